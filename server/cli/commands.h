@@ -1,0 +1,16 @@
+// Subcommands of the spikefly binary. Each Add*Commands registers its
+// subcommands on the root app; their callbacks run the command and may throw
+// std::invalid_argument for bad user input (main turns it into exit code 2).
+#ifndef SPIKEFLY_SERVER_CLI_COMMANDS_H_
+#define SPIKEFLY_SERVER_CLI_COMMANDS_H_
+
+#include <CLI/CLI.hpp>
+
+namespace spikefly::cli {
+
+// `spikefly neuron first-spike|trace|kernel`: look at the neuron model.
+void AddNeuronCommands(CLI::App& app);
+
+}  // namespace spikefly::cli
+
+#endif  // SPIKEFLY_SERVER_CLI_COMMANDS_H_

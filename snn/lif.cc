@@ -1,0 +1,83 @@
+#include "snn/lif.h"
+
+#include <cmath>
+#include <sstream>
+#include <stdexcept>
+
+namespace spikefly::snn {
+namespace {
+
+[[noreturn]] void Reject(const char* field, double value, const std::string& why) {
+  std::ostringstream msg;
+  msg << field << ": " << why << " (got " << value << ")";
+  throw std::invalid_argument(msg.str());
+}
+
+void RequirePositive(const char* field, double value) {
+  if (!std::isfinite(value) || value <= 0.0) Reject(field, value, "must be a finite number > 0");
+}
+
+// Steps from a reset to the next spike of a neuron driven at i_dc, by the
+// same recurrence the simulation runs, so the two can never disagree.
+int GridInterspikeSteps(const LifParams& p, double dc_decay) {
+  double v = p.v_reset;
+  for (int k = 1; k < 1'000'000; ++k) {
+    v = p.i_dc + (v - p.i_dc) * dc_decay;
+    if (v > p.theta) return k;
+  }
+  return -1;
+}
+
+}  // namespace
+
+void Validate(const LifParams& p) {
+  RequirePositive("dt_ms", p.dt_ms);
+  RequirePositive("tau0_ms", p.tau0_ms);
+  RequirePositive("theta", p.theta);
+  if (!std::isfinite(p.v_reset) || p.v_reset >= 0.0)
+    Reject("v_reset", p.v_reset, "must be a finite number < 0");
+  RequirePositive("tau_r_ms", p.tau_r_ms);
+  if (!std::isfinite(p.i_dc) || p.i_dc <= p.theta) {
+    std::ostringstream why;
+    why << "must exceed theta = " << p.theta << ", else a driven input never fires";
+    Reject("i_dc", p.i_dc, why.str());
+  }
+  RequirePositive("window_ms", p.window_ms);
+  if (p.window_ms < p.dt_ms) Reject("window_ms", p.window_ms, "must be at least one step (dt_ms)");
+  if (p.window_ms / p.dt_ms > 1e7) Reject("window_ms", p.window_ms, "must be at most 1e7 steps");
+  RequirePositive("tau_v_ms", p.tau_v_ms);
+  RequirePositive("min_slope_per_ms", p.min_slope_per_ms);
+
+  // Rising period against the interspike interval on the step grid.
+  const double tau1 = p.tau0_ms / 4.0;
+  const double rise = p.tau0_ms * tau1 / (p.tau0_ms - tau1) * std::log(p.tau0_ms / tau1);
+  const int isi_steps = GridInterspikeSteps(p, std::exp(-p.dt_ms / p.tau_r_ms));
+  const double isi = isi_steps * p.dt_ms;
+  if (isi_steps < 0 || rise <= isi) {
+    std::ostringstream why;
+    why << "kernel rising period s* = " << rise << " ms must be longer than the input "
+        << "interspike interval " << isi << " ms (tau_r_ms = " << p.tau_r_ms
+        << ", i_dc = " << p.i_dc << "), else first-spike time jumps with the weights";
+    Reject("tau0_ms", p.tau0_ms, why.str());
+  }
+}
+
+LifModel::LifModel(const LifParams& p) : params_(p) {
+  Validate(p);
+  const double tau0 = p.tau0_ms;
+  const double tau1 = tau1_ms();
+  rise_ms_ = tau0 * tau1 / (tau0 - tau1) * std::log(tau0 / tau1);
+  kappa_ = std::exp(-rise_ms_ / tau0) - std::exp(-rise_ms_ / tau1);
+  decay0_ = std::exp(-p.dt_ms / tau0);
+  decay1_ = std::exp(-p.dt_ms / tau1);
+  dc_decay_ = std::exp(-p.dt_ms / p.tau_r_ms);
+  isi_ms_ = p.tau_r_ms * std::log((p.i_dc - p.v_reset) / (p.i_dc - p.theta));
+  isi_steps_ = GridInterspikeSteps(p, dc_decay_);
+  window_steps_ = static_cast<int>(std::llround(p.window_ms / p.dt_ms));
+  for (int k = 0; k <= window_steps_ + 1; ++k) {
+    kernel_table_.push_back(Kernel(k * p.dt_ms));
+    slope_table_.push_back(KernelSlope(k * p.dt_ms));
+  }
+}
+
+}  // namespace spikefly::snn

@@ -1,0 +1,113 @@
+// The improved leaky integrate-and-fire neuron of Lu et al. (2022), §2, with
+// the discretisation of DESIGN.md §1: time advances in steps of dt_ms; at step
+// n a spike-driven neuron sums the kernel contributions K((n - m) * dt) of the
+// spikes it received at steps m < n and fires when V exceeds theta.
+#ifndef SPIKEFLY_SNN_LIF_H_
+#define SPIKEFLY_SNN_LIF_H_
+
+#include <cmath>
+#include <string>
+#include <type_traits>
+#include <vector>
+
+namespace spikefly::snn {
+
+// Timing semantics of a spiking network (DESIGN.md Table 1). Everything a
+// reader of exported weights needs to rebuild the same network.
+struct LifParams {
+  double dt_ms = 1.0;         // simulation step
+  double tau0_ms = 150.0;     // membrane integration constant (tau1 = tau0 / 4)
+  double theta = 2.0;         // firing threshold
+  double v_reset = -5.0;      // membrane potential right after a spike (< 0)
+  double tau_r_ms = 50.0;     // time constant of the DC regression towards the stimulus
+  double i_dc = 15.0;         // DC level of a driven input neuron
+  double window_ms = 560.0;   // length of one decision window
+  double tau_v_ms = 1000.0;   // decoding constant: value = exp(-t* / tau_v)
+  double min_slope_per_ms = 1e-3;  // gradient guard: smallest dV/dt used at a crossing
+};
+
+// Calls v(name, field, comment) for every field of p, in declaration order.
+// The one list of names that JSON, the CLI and the REST API share.
+template <class Params, class Visitor>
+  requires std::is_same_v<std::remove_const_t<Params>, LifParams>
+void VisitFields(Params& p, Visitor&& v) {
+  v("dt_ms", p.dt_ms, "simulation step");
+  v("tau0_ms", p.tau0_ms, "membrane integration constant (tau1 = tau0/4)");
+  v("theta", p.theta, "firing threshold");
+  v("v_reset", p.v_reset, "membrane potential right after a spike");
+  v("tau_r_ms", p.tau_r_ms, "DC regression time constant");
+  v("i_dc", p.i_dc, "DC level of a driven input neuron");
+  v("window_ms", p.window_ms, "decision window");
+  v("tau_v_ms", p.tau_v_ms, "decoding constant: value = exp(-t*/tau_v)");
+  v("min_slope_per_ms", p.min_slope_per_ms,
+    "gradient guard: smallest dV/dt used when differentiating a crossing");
+}
+
+// Throws std::invalid_argument whose message starts with "<field>: " when p
+// is not a usable configuration. Besides the ranges of single fields this
+// rejects a kernel rising period that is not longer than the input
+// interspike interval: first-spike time would then jump with the weights
+// (paper, Fig. 3).
+void Validate(const LifParams& p);
+
+// The neuron model: validated parameters and the constants derived from them,
+// computed once. Immutable; shared read-only by every thread.
+class LifModel {
+ public:
+  // Validates p (see Validate) and derives the constants.
+  explicit LifModel(const LifParams& p);
+
+  const LifParams& params() const { return params_; }
+
+  double tau1_ms() const { return params_.tau0_ms / 4.0; }
+  // Normaliser of the kernel: max_s exp(-s/tau0) - exp(-s/tau1).
+  double kappa() const { return kappa_; }
+  // Time of the kernel's peak, the "rising period" s*.
+  double rise_ms() const { return rise_ms_; }
+  // Per-step decay factors of the two kernel traces and of the DC part.
+  double decay0() const { return decay0_; }
+  double decay1() const { return decay1_; }
+  double dc_decay() const { return dc_decay_; }
+  // Interspike interval of a driven input neuron: the closed form
+  // tau_r * ln((I - V_reset) / (I - theta)) and its value on the step grid.
+  double isi_ms() const { return isi_ms_; }
+  int isi_steps() const { return isi_steps_; }
+  // Number of steps of a decision window (steps 0 .. window_steps - 1).
+  int window_steps() const { return window_steps_; }
+
+  // Kernel K(s) for s > 0 (0 otherwise), peak 1 at s = rise_ms().
+  double Kernel(double s_ms) const {
+    if (s_ms <= 0.0) return 0.0;
+    return (std::exp(-s_ms / params_.tau0_ms) - std::exp(-s_ms / tau1_ms())) / kappa_;
+  }
+  // dK/ds for s > 0 (0 otherwise), per ms.
+  double KernelSlope(double s_ms) const {
+    if (s_ms <= 0.0) return 0.0;
+    return (std::exp(-s_ms / tau1_ms()) / tau1_ms() -
+            std::exp(-s_ms / params_.tau0_ms) / params_.tau0_ms) /
+           kappa_;
+  }
+  // K(k * dt) and K'(k * dt) for 0 <= k <= window_steps() + 1, tabulated once:
+  // on-grid spike ages need no exp().
+  double KernelAtSteps(int k) const { return kernel_table_[static_cast<std::size_t>(k)]; }
+  double KernelSlopeAtSteps(int k) const { return slope_table_[static_cast<std::size_t>(k)]; }
+  // Decoded value of a first spike at t_ms; 0 for a silent neuron (t < 0).
+  double Decode(double t_ms) const { return t_ms < 0.0 ? 0.0 : std::exp(-t_ms / params_.tau_v_ms); }
+
+ private:
+  LifParams params_;
+  double kappa_ = 0.0;
+  double rise_ms_ = 0.0;
+  double decay0_ = 0.0;
+  double decay1_ = 0.0;
+  double dc_decay_ = 0.0;
+  double isi_ms_ = 0.0;
+  int isi_steps_ = 0;
+  int window_steps_ = 0;
+  std::vector<double> kernel_table_;
+  std::vector<double> slope_table_;
+};
+
+}  // namespace spikefly::snn
+
+#endif  // SPIKEFLY_SNN_LIF_H_

@@ -1,0 +1,21 @@
+include(GoogleTest)
+
+# One test executable per source folder, mirroring the tree.
+add_executable(snn_test
+  snn/lif_test.cc
+  snn/network_test.cc
+  snn/gradients_test.cc
+  snn/allocation_test.cc
+)
+target_link_libraries(snn_test PRIVATE spikefly_snn GTest::gtest_main spikefly_options)
+gtest_discover_tests(snn_test DISCOVERY_TIMEOUT 60)
+
+# The CLI, run as a user runs it.
+add_test(NAME cli.neuron COMMAND ${CMAKE_COMMAND}
+         -DSPIKEFLY=$<TARGET_FILE:spikefly> -P ${CMAKE_CURRENT_SOURCE_DIR}/cli/neuron_cli_test.cmake)
+
+# Benchmarks: not tests. Run with build/tests/spikefly_bench.
+add_executable(spikefly_bench
+  bench/snn_bench.cc
+)
+target_link_libraries(spikefly_bench PRIVATE spikefly_snn benchmark::benchmark spikefly_options)

@@ -1,0 +1,55 @@
+// Counts heap allocations around a window simulation and a backward pass:
+// after the state is made, neither may allocate.
+#include <cstdlib>
+#include <new>
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "snn/gradients.h"
+#include "tests/snn/test_util.h"
+
+namespace {
+thread_local long g_allocations = 0;
+}
+
+void* operator new(std::size_t n) {
+  ++g_allocations;
+  if (void* p = std::malloc(n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+
+namespace spikefly::snn {
+namespace {
+
+TEST(AllocationTest, WindowSimulationAndBackwardPassAllocateNothing) {
+  const LifModel model(LifParams{});
+  std::mt19937_64 rng(1);
+  Network net;
+  net.layers.push_back(testing::RandomWeights(rng, 64, 300, 0.0, 0.05));
+  net.layers.push_back(testing::RandomWeights(rng, 4, 64, 0.2, 0.8));
+  NetworkState s = MakeNetworkState(model, net);
+  std::vector<Weights> grads = ZeroGradients(net);
+  Eigen::VectorXd c = Eigen::VectorXd::Ones(4);
+  for (int i = 0; i < 300; i += 3) s.input.driven[static_cast<std::size_t>(i)] = 1;
+
+  const long before = g_allocations;
+  int fired = 0;
+  for (int window = 0; window < 20; ++window) {
+    ResetWindow(s);
+    // Switch some inputs on and off mid-window, as camera events do.
+    for (int n = 0; n < model.window_steps(); ++n) {
+      if (n % 33 == 5) SetDriven(model, s.input, (n * 7 + window) % 300, n % 2 == 0, n);
+      StepNetwork(model, net, s);
+    }
+    AccumulateSpikeTimeGradient(model, net, s, c, grads);
+    fired += s.layers.back().n_fired;
+  }
+  EXPECT_EQ(g_allocations - before, 0);
+  EXPECT_GT(fired, 0);
+}
+
+}  // namespace
+}  // namespace spikefly::snn
