@@ -1,0 +1,498 @@
+#include "server/http/api.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <set>
+#include <sstream>
+
+#include "server/engine/safetensors.h"
+#include "server/http/problem.h"
+
+namespace spikefly::server {
+namespace {
+
+using nlohmann::json;
+namespace fs = std::filesystem;
+
+constexpr std::string_view kApi = "/api/v1";
+
+HttpResponse Json(int status, const json& body) {
+  HttpResponse r;
+  r.status = status;
+  r.body = body.dump(-1, ' ', false, json::error_handler_t::replace);
+  return r;
+}
+
+HttpResponse MethodNotAllowed(const std::string& allow) {
+  HttpResponse r = Problem(405, "method_not_allowed", "allowed methods: " + allow);
+  r.headers.emplace_back("Allow", allow);
+  return r;
+}
+
+int HexDigit(char c) {
+  if (c >= '0' && c <= '9') return c - '0';
+  if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+  if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+  return -1;
+}
+
+// Percent-decoding; nullopt for a malformed escape or a NUL byte.
+std::optional<std::string> Decode(std::string_view s, bool plus_is_space) {
+  std::string out;
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    char c = s[i];
+    if (c == '%') {
+      if (i + 2 >= s.size()) return std::nullopt;
+      const int hi = HexDigit(s[i + 1]);
+      const int lo = HexDigit(s[i + 2]);
+      if (hi < 0 || lo < 0) return std::nullopt;
+      c = static_cast<char>(hi * 16 + lo);
+      i += 2;
+    } else if (c == '+' && plus_is_space) {
+      c = ' ';
+    }
+    if (c == '\0') return std::nullopt;
+    out.push_back(c);
+  }
+  return out;
+}
+
+std::vector<std::string> Split(std::string_view path) {
+  std::vector<std::string> parts;
+  std::size_t start = 0;
+  while (start <= path.size()) {
+    const std::size_t end = std::min(path.find('/', start), path.size());
+    if (end > start) parts.emplace_back(path.substr(start, end - start));
+    start = end + 1;
+  }
+  return parts;
+}
+
+std::string QueryValue(const std::vector<std::pair<std::string, std::string>>& q, const std::string& key,
+                       const std::string& fallback) {
+  for (const auto& [k, v] : q)
+    if (k == key) return v;
+  return fallback;
+}
+
+// Parses a JSON body with a nesting limit; throws ApiError 400.
+json ParseBody(const std::string& body, int max_depth) {
+  if (body.empty()) return json::object();
+  struct TooDeep {};
+  try {
+    return json::parse(body, [&](int depth, json::parse_event_t, json&) {
+      if (depth > max_depth) throw TooDeep{};
+      return true;
+    });
+  } catch (const TooDeep&) {
+    throw ApiError(400, "json_too_deep", "request body nests deeper than " + std::to_string(max_depth) + " levels");
+  } catch (const json::parse_error& e) {
+    throw ApiError(400, "malformed_json", std::string("request body is not valid JSON: ") + e.what());
+  }
+}
+
+void RequireJsonContent(const HttpRequest& req) {
+  if (req.body.empty() || req.content_type.empty()) return;
+  std::string ct = req.content_type.substr(0, req.content_type.find(';'));
+  std::transform(ct.begin(), ct.end(), ct.begin(), [](unsigned char c) { return std::tolower(c); });
+  while (!ct.empty() && ct.back() == ' ') ct.pop_back();
+  if (ct != "application/json" && !ct.ends_with("+json"))
+    throw ApiError(415, "unsupported_media_type", "request bodies must be application/json", "Content-Type");
+}
+
+std::uint64_t SeedField(const json& body, const char* name, std::uint64_t fallback) {
+  if (!body.contains(name)) return fallback;
+  const json& v = body[name];
+  if (!v.is_number_unsigned() && !(v.is_number_integer() && v.get<std::int64_t>() >= 0))
+    throw ApiError(400, "invalid_type", std::string(name) + " must be a non-negative integer", name);
+  return v.get<std::uint64_t>();
+}
+
+std::string CsvField(const json& v) {
+  if (v.is_null()) return "";
+  if (v.is_string()) {
+    std::string s = v.get<std::string>();
+    if (s.find_first_of(",\"\n") == std::string::npos) return s;
+    std::string q = "\"";
+    for (const char c : s) q += c == '"' ? std::string("\"\"") : std::string(1, c);
+    return q + "\"";
+  }
+  if (v.is_number_float()) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.9g", v.get<double>());
+    return buf;
+  }
+  if (v.is_primitive()) return v.dump();
+  return CsvField(json(v.dump()));
+}
+
+std::string ToCsv(const std::vector<json>& rows) {
+  // Columns: "unit" first, then every other key in order of first appearance.
+  std::vector<std::string> cols{"unit"};
+  std::set<std::string> seen{"unit"};
+  for (const json& r : rows)
+    for (const auto& [k, v] : r.items())
+      if (seen.insert(k).second) cols.push_back(k);
+  std::string out;
+  for (std::size_t i = 0; i < cols.size(); ++i) out += (i ? "," : "") + cols[i];
+  out += "\n";
+  for (const json& r : rows) {
+    for (std::size_t i = 0; i < cols.size(); ++i) {
+      if (i) out += ",";
+      if (r.contains(cols[i])) out += CsvField(r[cols[i]]);
+    }
+    out += "\n";
+  }
+  return out;
+}
+
+void AppendMetric(std::string& out, const char* name, const char* type, const char* help, double value,
+                  const std::string& labels = {}) {
+  out += "# HELP ";
+  out += name;
+  out += " ";
+  out += help;
+  out += "\n# TYPE ";
+  out += name;
+  out += " ";
+  out += type;
+  out += "\n";
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.17g", value);
+  out += name + labels + " " + buf + "\n";
+}
+
+}  // namespace
+
+HttpResponse Problem(int status, const std::string& code, const std::string& detail, const std::string& field) {
+  json p{{"type", "https://spikefly.dev/problems/" + code},
+         {"title", code},
+         {"status", status},
+         {"code", code},
+         {"detail", detail}};
+  if (!field.empty()) p["field"] = field;
+  HttpResponse r = Json(status, p);
+  r.content_type = "application/problem+json";
+  return r;
+}
+
+Api::Api(RunManager& manager, ServerStats& stats, ApiOptions options)
+    : manager_(manager), stats_(stats), options_(std::move(options)) {}
+
+std::optional<std::string> Api::StreamRunId(std::string_view target) {
+  const auto path = Decode(target.substr(0, target.find('?')), false);
+  if (!path) return std::nullopt;
+  const auto parts = Split(*path);
+  if (parts.size() == 5 && parts[0] == "api" && parts[1] == "v1" && parts[2] == "runs" && parts[4] == "stream")
+    return parts[3];
+  return std::nullopt;
+}
+
+std::optional<HttpResponse> Api::CheckStream(const std::string& run_id) const {
+  try {
+    manager_.Get(run_id);
+  } catch (const ApiError& e) {
+    return Problem(e.status(), e.code(), e.what(), e.field());
+  }
+  return std::nullopt;
+}
+
+void Api::Defer(Responder& done, bool& deferred, std::function<HttpResponse()> work) {
+  deferred = true;
+  auto shared = std::make_shared<Responder>(std::move(done));
+  const bool queued = manager_.Submit([shared, work = std::move(work)] {
+    HttpResponse r;
+    try {
+      r = work();
+    } catch (const ApiError& e) {
+      r = Problem(e.status(), e.code(), e.what(), e.field());
+    } catch (const std::exception& e) {
+      r = Problem(500, "internal_error", e.what());
+    }
+    (*shared)(std::move(r));
+  });
+  if (!queued) (*shared)(Problem(503, "shutting_down", "the server is shutting down"));
+}
+
+void Api::Handle(const HttpRequest& request, Responder done) {
+  HttpResponse r;
+  bool deferred = false;
+  try {
+    const std::string_view target = request.target;
+    const auto qpos = target.find('?');
+    const auto path = Decode(target.substr(0, qpos), false);
+    if (!path || path->empty() || path->front() != '/')
+      throw ApiError(400, "bad_target", "the request target is not a valid path", "path");
+    std::vector<std::pair<std::string, std::string>> query;
+    if (qpos != std::string_view::npos) {
+      std::string_view q = target.substr(qpos + 1);
+      while (!q.empty()) {
+        const auto amp = q.find('&');
+        const std::string_view kv = q.substr(0, amp);
+        const auto eq = kv.find('=');
+        const auto k = Decode(kv.substr(0, eq), true);
+        const auto v = Decode(eq == std::string_view::npos ? std::string_view{} : kv.substr(eq + 1), true);
+        if (!k || !v) throw ApiError(400, "bad_query", "malformed query string", "query");
+        query.emplace_back(*k, *v);
+        q = amp == std::string_view::npos ? std::string_view{} : q.substr(amp + 1);
+      }
+    }
+    r = Route(request, *path, query, done, deferred);
+  } catch (const ApiError& e) {
+    r = Problem(e.status(), e.code(), e.what(), e.field());
+  } catch (const std::exception& e) {
+    r = Problem(500, "internal_error", e.what());
+  }
+  if (!deferred) done(std::move(r));
+}
+
+HttpResponse Api::Route(const HttpRequest& req, const std::string& path,
+                        const std::vector<std::pair<std::string, std::string>>& query, Responder& done,
+                        bool& deferred) {
+  const std::string& m = req.method;
+  const bool get = m == "GET" || m == "HEAD";
+  if (path == "/healthz") {
+    if (!get) return MethodNotAllowed("GET, HEAD");
+    return Json(200, {{"status", "ok"}});
+  }
+  if (path == "/metrics") {
+    if (!get) return MethodNotAllowed("GET, HEAD");
+    return PrometheusText();
+  }
+  if (!path.starts_with(std::string(kApi) + "/") && path != kApi) return Static(req, path);
+
+  const auto parts = Split(path.substr(kApi.size()));
+  if ((m == "POST" || m == "DELETE" || m == "PUT" || m == "PATCH") && !options_.token.empty() &&
+      req.authorization != "Bearer " + options_.token) {
+    HttpResponse r = Problem(401, "unauthorized", "this endpoint needs 'Authorization: Bearer <token>'",
+                             "Authorization");
+    r.headers.emplace_back("WWW-Authenticate", "Bearer");
+    return r;
+  }
+  if (parts.size() == 1 && parts[0] == "openapi.json") {
+    if (!get) return MethodNotAllowed("GET, HEAD");
+    HttpResponse r;
+    r.body = OpenApiDocument();
+    return r;
+  }
+  if (!parts.empty() && parts[0] == "scenarios") {
+    if (!get) return MethodNotAllowed("GET, HEAD");
+    json list = json::array();
+    for (const auto& s : manager_.scenarios()) {
+      json j{{"name", s.name},
+             {"description", s.description},
+             {"default_config", s.default_config},
+             {"default_budget", s.default_budget}};
+      if (parts.size() == 2 && parts[1] == s.name) return Json(200, j);
+      list.push_back(std::move(j));
+    }
+    if (parts.size() == 1) return Json(200, list);
+    throw ApiError(404, "scenario_not_found", "no scenario named '" + (parts.size() > 1 ? parts[1] : "") + "'",
+                   "scenario");
+  }
+  if (parts.empty() || parts[0] != "runs")
+    throw ApiError(404, "not_found", "no endpoint " + path, "path");
+
+  if (parts.size() == 1) {
+    if (get) return Json(200, manager_.List());
+    if (m == "POST") return CreateRun(req, done, deferred);
+    return MethodNotAllowed("GET, HEAD, POST");
+  }
+  const std::string id = parts[1];
+  if (parts.size() == 2) {
+    if (get) return Json(200, manager_.Get(id));
+    if (m == "DELETE") {
+      manager_.Delete(id);
+      HttpResponse r;
+      r.status = 204;
+      r.content_type.clear();
+      return r;
+    }
+    return MethodNotAllowed("GET, HEAD, DELETE");
+  }
+  if (parts.size() != 3) throw ApiError(404, "not_found", "no endpoint " + path, "path");
+  const std::string& what = parts[2];
+  if (what == "stop") {
+    if (m != "POST") return MethodNotAllowed("POST");
+    return Json(202, manager_.Stop(id));
+  }
+  if (what == "resume") {
+    if (m != "POST") return MethodNotAllowed("POST");
+    manager_.Get(id);  // 404 now rather than from the worker
+    Defer(done, deferred, [this, id] { return Json(202, manager_.Resume(id)); });
+    return {};
+  }
+  if (what == "evaluate") {
+    if (m != "POST") return MethodNotAllowed("POST");
+    RequireJsonContent(req);
+    const json body = ParseBody(req.body, options_.max_json_depth);
+    if (!body.is_object()) throw ApiError(400, "invalid_type", "the body must be a JSON object", "body");
+    for (const auto& [k, v] : body.items())
+      if (k != "seed") throw ApiError(400, "unknown_field", "unknown field '" + k + "'", k);
+    const json run = manager_.Get(id);
+    const std::uint64_t seed = SeedField(body, "seed", run["seed"].get<std::uint64_t>() + 1000003u);
+    Defer(done, deferred, [this, id, seed] { return Json(200, manager_.Evaluate(id, seed)); });
+    return {};
+  }
+  if (what == "metrics") {
+    if (!get) return MethodNotAllowed("GET, HEAD");
+    const std::string format = QueryValue(query, "format", "jsonl");
+    if (format != "jsonl" && format != "csv")
+      throw ApiError(400, "invalid_value", "format must be jsonl or csv", "format");
+    const auto rows = manager_.Metrics(id);
+    HttpResponse r;
+    if (format == "csv") {
+      r.content_type = "text/csv; charset=utf-8";
+      r.body = ToCsv(rows);
+    } else {
+      r.content_type = "application/x-ndjson";
+      for (const json& row : rows) r.body += row.dump() + "\n";
+    }
+    return r;
+  }
+  if (what == "weights") {
+    if (!get) return MethodNotAllowed("GET, HEAD");
+    const std::string format = QueryValue(query, "format", "safetensors");
+    if (format != "safetensors" && format != "json")
+      throw ApiError(400, "invalid_value", "format must be safetensors or json", "format");
+    manager_.Get(id);
+    Defer(done, deferred, [this, id, format] {
+      const engine::WeightsExport w = manager_.Weights(id);
+      HttpResponse r;
+      if (format == "json") {
+        r.body = engine::WeightsToJson(w).dump(-1, ' ', false, json::error_handler_t::replace);
+      } else {
+        r.content_type = "application/octet-stream";
+        r.body = engine::WriteSafetensors(w);
+        r.headers.emplace_back("Content-Disposition", "attachment; filename=\"" + id + ".safetensors\"");
+      }
+      return r;
+    });
+    return {};
+  }
+  if (what == "stream") {
+    return Problem(426, "upgrade_required", "open this endpoint as a WebSocket");
+  }
+  throw ApiError(404, "not_found", "no endpoint " + path, "path");
+}
+
+HttpResponse Api::CreateRun(const HttpRequest& req, Responder& done, bool& deferred) {
+  RequireJsonContent(req);
+  const json body = ParseBody(req.body, options_.max_json_depth);
+  if (!body.is_object()) throw ApiError(400, "invalid_type", "the body must be a JSON object", "body");
+  RunManager::CreateRequest c;
+  for (const auto& [k, v] : body.items()) {
+    if (k == "scenario") {
+      if (!v.is_string()) throw ApiError(400, "invalid_type", "scenario must be a string", "scenario");
+      c.scenario = v.get<std::string>();
+    } else if (k == "seed") {
+      c.seed = SeedField(body, "seed", 0);
+    } else if (k == "config" || k == "budget") {
+      if (!v.is_object()) throw ApiError(400, "invalid_type", k + " must be an object", k);
+      (k == "config" ? c.config : c.budget) = v;
+    } else if (k == "init_weights") {
+      if (!v.is_null() && !v.is_string())
+        throw ApiError(400, "invalid_type", "init_weights must be a run id (string)", "init_weights");
+      if (v.is_string()) c.init_weights = v.get<std::string>();
+    } else {
+      throw ApiError(400, "unknown_field", "unknown field '" + k + "'", k);
+    }
+  }
+  if (c.scenario.empty()) throw ApiError(400, "missing_field", "scenario is required", "scenario");
+  Defer(done, deferred, [this, c] {
+    HttpResponse r = Json(201, manager_.Create(c));
+    r.headers.emplace_back("Location", std::string(kApi) + "/runs/" + json::parse(r.body)["id"].get<std::string>());
+    return r;
+  });
+  return {};
+}
+
+HttpResponse Api::Static(const HttpRequest& req, const std::string& path) const {
+  if (req.method != "GET" && req.method != "HEAD") return MethodNotAllowed("GET, HEAD");
+  if (options_.web_dir.empty()) throw ApiError(404, "not_found", "no static files are served", "path");
+  std::string rel = path.substr(1);
+  if (rel.empty() || rel.back() == '/') rel += "index.html";
+  for (const auto& seg : Split(rel))
+    if (seg == ".." || seg == "." || seg.find('\\') != std::string::npos)
+      throw ApiError(400, "bad_path", "the path may not contain '.', '..' or '\\' segments", "path");
+  std::error_code ec;
+  const fs::path root = fs::canonical(options_.web_dir, ec);
+  if (ec) throw ApiError(404, "not_found", "no static files are served", "path");
+  fs::path file = fs::weakly_canonical(root / rel, ec);
+  if (!ec && fs::is_directory(file)) file /= "index.html";
+  const auto [rit, fit] = std::mismatch(root.begin(), root.end(), file.begin(), file.end());
+  if (ec || rit != root.end() || !fs::is_regular_file(file, ec))
+    throw ApiError(404, "not_found", "no file " + path, "path");
+  const auto bytes = ReadFile(file);
+  if (!bytes) throw ApiError(404, "not_found", "no file " + path, "path");
+  HttpResponse r;
+  r.content_type = std::string(MimeType(file.string()));
+  r.body = *bytes;
+  r.headers.emplace_back("Cache-Control", "no-cache");
+  return r;
+}
+
+HttpResponse Api::PrometheusText() {
+  const ManagerStats s = manager_.Stats();
+  {
+    std::lock_guard lock(rate_mu_);
+    const auto now = std::chrono::steady_clock::now();
+    if (last_scrape_ != std::chrono::steady_clock::time_point{}) {
+      const double dt = std::chrono::duration<double>(now - last_scrape_).count();
+      if (dt > 0) episodes_per_s_ = static_cast<double>(s.episodes_total - last_episodes_) / dt;
+    }
+    last_scrape_ = now;
+    last_episodes_ = s.episodes_total;
+  }
+  std::string out;
+  out += "# HELP spikefly_runs Runs by status.\n# TYPE spikefly_runs gauge\n";
+  for (const auto& [status, n] : s.runs_by_status) out += "spikefly_runs{status=\"" + status + "\"} " + std::to_string(n) + "\n";
+  AppendMetric(out, "spikefly_training_units_per_second", "gauge",
+               "Training units (iterations or episode batches) per second, summed over running runs.", s.units_per_s);
+  AppendMetric(out, "spikefly_training_units_total", "counter", "Training units done since start.",
+               static_cast<double>(s.units_total));
+  AppendMetric(out, "spikefly_episodes_total", "counter", "Episode events reported by trainers since start.",
+               static_cast<double>(s.episodes_total));
+  AppendMetric(out, "spikefly_episodes_per_second", "gauge", "Episodes per second since the previous scrape.",
+               episodes_per_s_);
+  AppendMetric(out, "spikefly_stream_events_total", "counter", "Trainer stream events received.",
+               static_cast<double>(s.events_total));
+  AppendMetric(out, "spikefly_stream_events_dropped_total", "counter", "Trainer stream events dropped by the rate limit.",
+               static_cast<double>(s.events_dropped_total));
+  AppendMetric(out, "spikefly_http_connections", "gauge", "Open HTTP connections.",
+               static_cast<double>(stats_.http_connections.load()));
+  AppendMetric(out, "spikefly_ws_connections", "gauge", "Open WebSocket streams.",
+               static_cast<double>(stats_.ws_connections.load()));
+  AppendMetric(out, "spikefly_ws_queued_bytes", "gauge", "Bytes waiting in WebSocket send queues.",
+               static_cast<double>(stats_.ws_queued_bytes.load()));
+  AppendMetric(out, "spikefly_ws_dropped_clients_total", "counter", "WebSocket clients dropped for not reading.",
+               static_cast<double>(stats_.ws_dropped_total.load()));
+  AppendMetric(out, "spikefly_http_requests_total", "counter", "HTTP requests answered.",
+               static_cast<double>(stats_.requests_total.load()));
+  HttpResponse r;
+  r.content_type = "text/plain; version=0.0.4; charset=utf-8";
+  r.body = std::move(out);
+  return r;
+}
+
+std::string_view MimeType(std::string_view path) {
+  const auto dot = path.rfind('.');
+  const std::string_view ext = dot == std::string_view::npos ? std::string_view{} : path.substr(dot);
+  static constexpr std::pair<std::string_view, std::string_view> kTypes[] = {
+      {".html", "text/html; charset=utf-8"}, {".htm", "text/html; charset=utf-8"},
+      {".css", "text/css; charset=utf-8"},   {".js", "text/javascript; charset=utf-8"},
+      {".mjs", "text/javascript; charset=utf-8"}, {".json", "application/json"},
+      {".svg", "image/svg+xml"},             {".png", "image/png"},
+      {".jpg", "image/jpeg"},                {".jpeg", "image/jpeg"},
+      {".gif", "image/gif"},                 {".ico", "image/x-icon"},
+      {".wasm", "application/wasm"},         {".txt", "text/plain; charset=utf-8"},
+      {".map", "application/json"},          {".woff2", "font/woff2"},
+      {".woff", "font/woff"},                {".csv", "text/csv; charset=utf-8"},
+  };
+  for (const auto& [e, t] : kTypes)
+    if (e == ext) return t;
+  return "application/octet-stream";
+}
+
+}  // namespace spikefly::server

@@ -1,0 +1,234 @@
+#include "server/http/run_store.h"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+#include <stdexcept>
+
+namespace spikefly::server {
+namespace fs = std::filesystem;
+namespace {
+
+constexpr char kCheckpointMagic[8] = {'S', 'F', 'C', 'K', 'P', 'T', '0', '1'};
+
+[[noreturn]] void ThrowErrno(const std::string& what, const fs::path& path) {
+  throw std::runtime_error(what + " " + path.string() + ": " + std::strerror(errno));
+}
+
+std::uint64_t Fnv1a(std::string_view s) {
+  std::uint64_t h = 14695981039346656037ull;
+  for (const char c : s) {
+    h ^= static_cast<unsigned char>(c);
+    h *= 1099511628211ull;
+  }
+  return h;
+}
+
+std::string Hex16(std::uint64_t v) {
+  char buf[17];
+  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(v));
+  return buf;
+}
+
+void PutU64(std::string& out, std::uint64_t v) {
+  for (int i = 0; i < 8; ++i) out.push_back(static_cast<char>((v >> (8 * i)) & 0xffu));
+}
+std::uint64_t GetU64(std::string_view in) {
+  std::uint64_t v = 0;
+  for (int i = 0; i < 8; ++i) v |= std::uint64_t{static_cast<unsigned char>(in[i])} << (8 * i);
+  return v;
+}
+
+}  // namespace
+
+void WriteFileAtomic(const fs::path& path, std::string_view bytes) {
+  const fs::path tmp = path.string() + ".tmp";
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) ThrowErrno("cannot create", tmp);
+  std::size_t done = 0;
+  while (done < bytes.size()) {
+    const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      ::close(fd);
+      ThrowErrno("cannot write", tmp);
+    }
+    done += static_cast<std::size_t>(n);
+  }
+  if (::fsync(fd) != 0) {
+    ::close(fd);
+    ThrowErrno("cannot fsync", tmp);
+  }
+  ::close(fd);
+  if (::rename(tmp.c_str(), path.c_str()) != 0) ThrowErrno("cannot rename to", path);
+  // The rename itself is durable only once the folder is synced.
+  const int dfd = ::open(path.parent_path().c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dfd >= 0) {
+    ::fsync(dfd);
+    ::close(dfd);
+  }
+}
+
+std::optional<std::string> ReadFile(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return std::nullopt;
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return std::move(ss).str();
+}
+
+std::string ConfigHash(const nlohmann::json& resolved_config) {
+  return Hex16(Fnv1a(resolved_config.dump()));
+}
+
+nlohmann::json ToJson(const RunRecord& r) {
+  return {{"id", r.id},
+          {"scenario", r.scenario},
+          {"seed", r.seed},
+          {"config", r.config},
+          {"budget", r.budget},
+          {"resolved_config", r.resolved_config},
+          {"config_hash", r.config_hash},
+          {"init_weights", r.init_weights.empty() ? nlohmann::json(nullptr) : nlohmann::json(r.init_weights)},
+          {"created_at", r.created_at}};
+}
+
+RunRecord RunRecordFromJson(const nlohmann::json& j) {
+  RunRecord r;
+  r.id = j.at("id").get<std::string>();
+  r.scenario = j.at("scenario").get<std::string>();
+  r.seed = j.at("seed").get<std::uint64_t>();
+  r.config = j.value("config", nlohmann::json::object());
+  r.budget = j.value("budget", nlohmann::json::object());
+  r.resolved_config = j.value("resolved_config", nlohmann::json::object());
+  r.config_hash = j.value("config_hash", "");
+  if (j.contains("init_weights") && j["init_weights"].is_string()) r.init_weights = j["init_weights"];
+  r.created_at = j.value("created_at", "");
+  return r;
+}
+
+RunStore::RunStore(fs::path dir) : dir_(std::move(dir)) { fs::create_directories(dir_); }
+
+void RunStore::Create(const RunRecord& record, const std::string* init_safetensors) {
+  const fs::path d = RunDir(record.id);
+  fs::create_directories(d);
+  if (init_safetensors != nullptr) WriteFileAtomic(d / "init.safetensors", *init_safetensors);
+  WriteFileAtomic(d / "run.json", ToJson(record).dump(2) + "\n");
+}
+
+void RunStore::WriteStatus(const std::string& id, const nlohmann::json& status) {
+  WriteFileAtomic(RunDir(id) / "status.json", status.dump() + "\n");
+}
+
+// checkpoint.bin: magic, units_done, payload length, FNV-1a of the payload
+// (8 bytes each after the magic), then the payload.
+void RunStore::WriteCheckpoint(const std::string& id, const Checkpoint& ckpt) {
+  std::string out(kCheckpointMagic, sizeof kCheckpointMagic);
+  PutU64(out, static_cast<std::uint64_t>(ckpt.units_done));
+  PutU64(out, ckpt.bytes.size());
+  PutU64(out, Fnv1a(ckpt.bytes));
+  out += ckpt.bytes;
+  WriteFileAtomic(RunDir(id) / "checkpoint.bin", out);
+}
+
+std::optional<Checkpoint> RunStore::ReadCheckpoint(const std::string& id) const {
+  const auto bytes = ReadFile(RunDir(id) / "checkpoint.bin");
+  if (!bytes) return std::nullopt;
+  const std::string_view b(*bytes);
+  if (b.size() < 32 || b.substr(0, 8) != std::string_view(kCheckpointMagic, 8))
+    throw std::runtime_error("checkpoint of run " + id + " is corrupt (bad header)");
+  Checkpoint c;
+  c.units_done = static_cast<std::int64_t>(GetU64(b.substr(8)));
+  const std::uint64_t n = GetU64(b.substr(16));
+  if (n != b.size() - 32 || GetU64(b.substr(24)) != Fnv1a(b.substr(32)))
+    throw std::runtime_error("checkpoint of run " + id + " is corrupt (size or hash mismatch)");
+  c.bytes = std::string(b.substr(32));
+  return c;
+}
+
+std::optional<std::string> RunStore::ReadInitWeights(const std::string& id) const {
+  return ReadFile(RunDir(id) / "init.safetensors");
+}
+
+std::vector<nlohmann::json> RunStore::ReadMetrics(const std::string& id, std::int64_t max_unit) const {
+  std::vector<nlohmann::json> rows;
+  std::ifstream in(RunDir(id) / "metrics.jsonl");
+  std::string line;
+  while (std::getline(in, line)) {
+    if (in.eof()) break;  // no newline: a line torn by a crash
+    nlohmann::json row = nlohmann::json::parse(line, nullptr, false);
+    if (!row.is_object() || !row.contains("unit") || !row["unit"].is_number_integer()) continue;
+    if (row["unit"].get<std::int64_t>() > max_unit) break;
+    rows.push_back(std::move(row));
+  }
+  return rows;
+}
+
+void RunStore::TruncateMetrics(const std::string& id, std::int64_t units) {
+  std::string text;
+  for (const auto& row : ReadMetrics(id, units)) text += row.dump() + "\n";
+  WriteFileAtomic(RunDir(id) / "metrics.jsonl", text);
+}
+
+std::vector<StoredRun> RunStore::LoadAll() const {
+  std::vector<StoredRun> runs;
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(dir_, ec)) {
+    if (!entry.is_directory()) continue;
+    const std::string id = entry.path().filename().string();
+    try {
+      const auto run_json = ReadFile(entry.path() / "run.json");
+      if (!run_json) continue;  // a folder that is not (or not yet) a run
+      StoredRun s;
+      s.record = RunRecordFromJson(nlohmann::json::parse(*run_json));
+      if (s.record.id != id) throw std::runtime_error("id does not match its folder");
+      const auto status = ReadFile(entry.path() / "status.json");
+      s.status = status ? nlohmann::json::parse(*status, nullptr, false) : nlohmann::json::object();
+      if (!s.status.is_object()) s.status = nlohmann::json::object();
+      if (const auto ck = ReadCheckpoint(id)) s.checkpoint_units = ck->units_done;
+      runs.push_back(std::move(s));
+    } catch (const std::exception& e) {
+      std::cerr << "spikefly: skipping run folder " << entry.path() << ": " << e.what() << "\n";
+    }
+  }
+  return runs;
+}
+
+void RunStore::Remove(const std::string& id) {
+  std::error_code ec;
+  fs::remove_all(RunDir(id), ec);
+}
+
+MetricsLog::MetricsLog(const fs::path& path) {
+  file_ = std::fopen(path.c_str(), "ae");
+  if (file_ == nullptr) ThrowErrno("cannot open", path);
+}
+MetricsLog::MetricsLog(MetricsLog&& other) noexcept : file_(other.file_) { other.file_ = nullptr; }
+MetricsLog& MetricsLog::operator=(MetricsLog&& other) noexcept {
+  if (this != &other) {
+    Close();
+    file_ = other.file_;
+    other.file_ = nullptr;
+  }
+  return *this;
+}
+MetricsLog::~MetricsLog() { Close(); }
+
+void MetricsLog::Append(const nlohmann::json& row) {
+  if (file_ == nullptr) return;
+  const std::string line = row.dump() + "\n";
+  std::fwrite(line.data(), 1, line.size(), file_);
+  std::fflush(file_);
+}
+
+void MetricsLog::Close() {
+  if (file_ != nullptr) std::fclose(file_);
+  file_ = nullptr;
+}
+
+}  // namespace spikefly::server

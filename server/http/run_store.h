@@ -1,0 +1,117 @@
+// Durable storage of runs in the data directory, one folder per run:
+//   run.json         what was asked for and the resolved config + its hash (written once)
+//   status.json      the run's last known status (rewritten atomically)
+//   metrics.jsonl    one metrics row per unit, append-only, {"unit": n, ...}
+//   checkpoint.bin   the trainer's state (atomic: temp file, fsync, rename)
+//   init.safetensors the weights a run started from, if any
+// Knows nothing of HTTP or trainers; every call is synchronous file I/O.
+#ifndef SPIKEFLY_SERVER_HTTP_RUN_STORE_H_
+#define SPIKEFLY_SERVER_HTTP_RUN_STORE_H_
+
+#include <cstdint>
+#include <cstdio>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+namespace spikefly::server {
+
+// Writes `bytes` to `path` so that a reader sees the old or the new content,
+// never a part: temp file in the same folder, fsync, rename, fsync folder.
+// Throws std::runtime_error on I/O failure.
+void WriteFileAtomic(const std::filesystem::path& path, std::string_view bytes);
+
+// Reads a whole file; nullopt if it does not exist.
+std::optional<std::string> ReadFile(const std::filesystem::path& path);
+
+// FNV-1a 64-bit hash of the canonical (sorted-key) JSON text, as 16 hex digits.
+std::string ConfigHash(const nlohmann::json& resolved_config);
+
+// The immutable description of a run (run.json).
+struct RunRecord {
+  std::string id;
+  std::string scenario;
+  std::uint64_t seed = 0;
+  nlohmann::json config = nlohmann::json::object();  // overrides as requested
+  nlohmann::json budget = nlohmann::json::object();  // budget overrides as requested
+  nlohmann::json resolved_config;                    // Trainer::config()
+  std::string config_hash;                           // ConfigHash(resolved_config)
+  std::string init_weights;                          // id of the run it started from, or ""
+  std::string created_at;                            // ISO 8601 UTC
+};
+nlohmann::json ToJson(const RunRecord& r);
+RunRecord RunRecordFromJson(const nlohmann::json& j);
+
+// A checkpoint: the trainer bytes and the unit count they correspond to.
+struct Checkpoint {
+  std::int64_t units_done = 0;
+  std::string bytes;
+};
+
+// A run as found on disk at start-up.
+struct StoredRun {
+  RunRecord record;
+  nlohmann::json status;              // status.json (object; may be empty)
+  std::optional<std::int64_t> checkpoint_units;
+};
+
+// The data directory.
+class RunStore {
+ public:
+  explicit RunStore(std::filesystem::path dir);
+
+  const std::filesystem::path& dir() const { return dir_; }
+  std::filesystem::path RunDir(const std::string& id) const { return dir_ / id; }
+
+  // Creates the run's folder with run.json (and init.safetensors if given).
+  void Create(const RunRecord& record, const std::string* init_safetensors);
+  void WriteStatus(const std::string& id, const nlohmann::json& status);
+  void WriteCheckpoint(const std::string& id, const Checkpoint& ckpt);
+  // Reads and verifies the checkpoint; nullopt if there is none. Throws
+  // std::runtime_error if it exists but is corrupt.
+  std::optional<Checkpoint> ReadCheckpoint(const std::string& id) const;
+  std::optional<std::string> ReadInitWeights(const std::string& id) const;
+
+  // Complete metrics rows with unit <= max_unit (a torn last line is skipped).
+  std::vector<nlohmann::json> ReadMetrics(const std::string& id,
+                                          std::int64_t max_unit = INT64_MAX) const;
+  // Drops rows past `units` (written after the last checkpoint) before a resume.
+  void TruncateMetrics(const std::string& id, std::int64_t units);
+
+  // Every run folder with a readable run.json; unreadable ones are skipped
+  // with a message on stderr.
+  std::vector<StoredRun> LoadAll() const;
+
+  void Remove(const std::string& id);
+
+ private:
+  std::filesystem::path dir_;
+};
+
+// An open metrics.jsonl: each Append writes one line and flushes it to the OS
+// (a process crash loses nothing; a torn line is ignored by ReadMetrics).
+class MetricsLog {
+ public:
+  MetricsLog() = default;
+  explicit MetricsLog(const std::filesystem::path& path);
+  MetricsLog(MetricsLog&& other) noexcept;
+  MetricsLog& operator=(MetricsLog&& other) noexcept;
+  MetricsLog(const MetricsLog&) = delete;
+  MetricsLog& operator=(const MetricsLog&) = delete;
+  ~MetricsLog();
+
+  bool is_open() const { return file_ != nullptr; }
+  void Append(const nlohmann::json& row);
+  void Close();
+
+ private:
+  std::FILE* file_ = nullptr;
+};
+
+}  // namespace spikefly::server
+
+#endif  // SPIKEFLY_SERVER_HTTP_RUN_STORE_H_
