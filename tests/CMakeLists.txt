@@ -19,3 +19,21 @@ add_executable(spikefly_bench
   bench/snn_bench.cc
 )
 target_link_libraries(spikefly_bench PRIVATE spikefly_snn benchmark::benchmark spikefly_options)
+
+# The server: storage and formats without sockets, then the real server over
+# real sockets (Beast client in http_client.cc only).
+add_executable(server_unit_test
+  server/safetensors_test.cc
+  server/run_store_test.cc
+)
+target_link_libraries(server_unit_test PRIVATE spikefly_runs GTest::gtest_main spikefly_options)
+gtest_discover_tests(server_unit_test DISCOVERY_TIMEOUT 60)
+
+add_library(spikefly_test_http_client STATIC server/http_client.cc)
+target_include_directories(spikefly_test_http_client PUBLIC ${SPIKEFLY_ROOT})
+target_link_libraries(spikefly_test_http_client PUBLIC nlohmann_json::nlohmann_json PRIVATE Boost::headers spikefly_options)
+set_source_files_properties(server/http_client.cc PROPERTIES COMPILE_OPTIONS -Wno-null-dereference)
+
+add_executable(server_test server/server_test.cc)
+target_link_libraries(server_test PRIVATE spikefly_http spikefly_test_http_client GTest::gtest_main spikefly_options)
+gtest_discover_tests(server_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)

@@ -1,5 +1,6 @@
 #include "server/engine/safetensors.h"
 
+#include <algorithm>
 #include <bit>
 #include <cstdint>
 #include <cstring>
@@ -65,6 +66,7 @@ WeightsExport ReadSafetensors(std::string_view bytes) {
   nlohmann::json header = nlohmann::json::parse(bytes.substr(8, n), nullptr, false);
   if (!header.is_object()) throw std::invalid_argument("safetensors: header is not a JSON object");
   const std::string_view data = bytes.substr(8 + n);
+  std::vector<std::uint64_t> begins;  // to give the tensors back in file order
   WeightsExport w;
   w.metadata = nlohmann::json::object();
   for (const auto& [key, value] : header.items()) {
@@ -92,18 +94,29 @@ WeightsExport ReadSafetensors(std::string_view bytes) {
         throw std::invalid_argument(key + ": data_offsets do not match the shape");
       t.data.resize(count);
       std::memcpy(t.data.data(), data.data() + off[0], count * sizeof(float));
+      begins.push_back(off[0]);
     } catch (const nlohmann::json::exception& e) {
       throw std::invalid_argument(key + ": " + e.what());
     }
     w.tensors.push_back(std::move(t));
   }
+  std::vector<std::size_t> order(w.tensors.size());
+  for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return begins[a] < begins[b]; });
+  std::vector<Tensor> sorted;
+  for (const std::size_t i : order) sorted.push_back(std::move(w.tensors[i]));
+  w.tensors = std::move(sorted);
   return w;
 }
 
 nlohmann::json WeightsToJson(const WeightsExport& weights) {
   nlohmann::json tensors = nlohmann::json::object();
-  for (const Tensor& t : weights.tensors) tensors[t.name] = {{"shape", t.shape}, {"data", t.data}};
-  return {{"format", "spikefly-weights"}, {"metadata", weights.metadata}, {"tensors", tensors}};
+  nlohmann::json order = nlohmann::json::array();
+  for (const Tensor& t : weights.tensors) {
+    tensors[t.name] = {{"shape", t.shape}, {"data", t.data}};
+    order.push_back(t.name);
+  }
+  return {{"format", "spikefly-weights"}, {"metadata", weights.metadata}, {"tensor_order", order}, {"tensors", tensors}};
 }
 
 WeightsExport WeightsFromJson(const nlohmann::json& doc) {
@@ -111,7 +124,15 @@ WeightsExport WeightsFromJson(const nlohmann::json& doc) {
     throw std::invalid_argument("tensors: required object");
   WeightsExport w;
   w.metadata = doc.value("metadata", nlohmann::json::object());
-  for (const auto& [name, t] : doc["tensors"].items()) {
+  std::vector<std::string> names;
+  if (doc.contains("tensor_order") && doc["tensor_order"].is_array()) {
+    for (const auto& n : doc["tensor_order"])
+      if (n.is_string() && doc["tensors"].contains(n.get<std::string>())) names.push_back(n);
+  }
+  for (const auto& [name, t] : doc["tensors"].items())
+    if (std::find(names.begin(), names.end(), name) == names.end()) names.push_back(name);
+  for (const std::string& name : names) {
+    const nlohmann::json& t = doc["tensors"][name];
     Tensor out;
     out.name = name;
     try {

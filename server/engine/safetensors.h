@@ -19,13 +19,15 @@ namespace spikefly::engine {
 // stored as is, others as their JSON text (the format allows strings only).
 std::string WriteSafetensors(const WeightsExport& weights);
 
-// Parses a safetensors file with F32 tensors back into weights. Metadata
+// Parses a safetensors file with F32 tensors back into weights, tensors in
+// file order. Metadata
 // values that are valid JSON are parsed back. Throws std::invalid_argument
 // naming what is wrong for truncated or inconsistent files.
 WeightsExport ReadSafetensors(std::string_view bytes);
 
 // The same weights as one JSON document for humans and scripts:
-// {"metadata": {...}, "tensors": {"name": {"shape": [...], "data": [...]}}}.
+// {"format": "spikefly-weights", "metadata": {...}, "tensor_order": [names],
+//  "tensors": {"name": {"shape": [...], "data": [...]}}}.
 nlohmann::json WeightsToJson(const WeightsExport& weights);
 // The inverse of WeightsToJson; throws std::invalid_argument "field: reason".
 WeightsExport WeightsFromJson(const nlohmann::json& doc);
