@@ -31,12 +31,13 @@ find_package(Threads REQUIRED)
 # Every target includes from the repository root: #include "snn/lif.h".
 set(SPIKEFLY_ROOT ${CMAKE_CURRENT_SOURCE_DIR})
 
+include(CTest)
+
 add_subdirectory(snn)
 add_subdirectory(physics)
 add_subdirectory(scenarios)
 add_subdirectory(server)
 
-include(CTest)
 if(BUILD_TESTING)
   find_package(GTest REQUIRED)
   find_package(benchmark REQUIRED)

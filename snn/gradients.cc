@@ -62,10 +62,10 @@ void AccumulateSpikeTimeGradient(const LifModel& model, const Network& net, Netw
         const KernelPair before = KernelOf(model, q, n - 1);
         const KernelPair at = KernelOf(model, q, n);
         const double k = (1.0 - f) * before.k + f * at.k;
-        grads[l](i, q.neuron) -= c * scale * k;
+        grads[l](i, q.neuron) -= static_cast<Scalar>(c * scale * k);
         if (pre_adjoint) {
           const double slope = (1.0 - f) * before.slope + f * at.slope;
-          (*pre_adjoint)[q.neuron] += c * scale * w(i, q.neuron) * slope;
+          (*pre_adjoint)[q.neuron] += c * scale * static_cast<double>(w(i, q.neuron)) * slope;
         }
       }
     }

@@ -1,5 +1,6 @@
 #include "snn/lif.h"
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 #include <stdexcept>
@@ -78,6 +79,38 @@ LifModel::LifModel(const LifParams& p) : params_(p) {
     kernel_table_.push_back(Kernel(k * p.dt_ms));
     slope_table_.push_back(KernelSlope(k * p.dt_ms));
   }
+  // The regular train, stepped exactly as a layer steps it.
+  double a = 0.0, b = 0.0, vmax = 0.0;
+  for (int n = 0; n <= window_steps_; ++n) {
+    a *= decay0_;
+    b *= decay1_;
+    const double v = (a - b) / kappa_;
+    vmax = std::max(vmax, v);
+    train_v_.push_back(v);
+    train_vmax_.push_back(vmax);
+    if (n % isi_steps_ == 0) {
+      a += 1.0;
+      b += 1.0;
+    }
+    train_a_.push_back(a);
+    train_b_.push_back(b);
+  }
+  double v = p.v_reset;
+  dc_after_spike_.push_back(v);
+  for (int k = 1; k < isi_steps_; ++k) {
+    v = p.i_dc + (v - p.i_dc) * dc_decay_;
+    dc_after_spike_.push_back(v);
+  }
+}
+
+int LifModel::FirstTrainCrossing(double w) const {
+  if (!(w > 0.0)) return -1;
+  const double target = params_.theta / w;
+  // train_vmax_ is non-decreasing: the first n with vmax(n) > target is the
+  // first crossing (there vmax(n) = v(n)).
+  const auto it = std::upper_bound(train_vmax_.begin() + 1, train_vmax_.begin() + window_steps_, target);
+  if (it == train_vmax_.begin() + window_steps_) return -1;
+  return static_cast<int>(it - train_vmax_.begin());
 }
 
 }  // namespace spikefly::snn

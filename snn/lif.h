@@ -91,6 +91,18 @@ class LifModel {
   // on-grid spike ages need no exp().
   double KernelAtSteps(int k) const { return kernel_table_[static_cast<std::size_t>(k)]; }
   double KernelSlopeAtSteps(int k) const { return slope_table_[static_cast<std::size_t>(k)]; }
+  // Response to one regular input train (spikes at steps 0, isi, 2 isi, ...)
+  // through weight 1, for 0 <= n <= window_steps(): the potential tested at
+  // step n, its running maximum, and the two traces after step n.
+  double TrainResponse(int n) const { return train_v_[static_cast<std::size_t>(n)]; }
+  double TrainResponseMax(int n) const { return train_vmax_[static_cast<std::size_t>(n)]; }
+  double TrainTrace0(int n) const { return train_a_[static_cast<std::size_t>(n)]; }
+  double TrainTrace1(int n) const { return train_b_[static_cast<std::size_t>(n)]; }
+  // First step n >= 1 of the window at which w * TrainResponse(n) > theta,
+  // or -1 (w <= 0 never fires).
+  int FirstTrainCrossing(double w) const;
+  // DC potential of a driven input k steps after it fired (0 <= k < isi).
+  double DcAfterSpike(int k) const { return dc_after_spike_[static_cast<std::size_t>(k)]; }
   // Decoded value of a first spike at t_ms; 0 for a silent neuron (t < 0).
   double Decode(double t_ms) const { return t_ms < 0.0 ? 0.0 : std::exp(-t_ms / params_.tau_v_ms); }
 
@@ -106,6 +118,8 @@ class LifModel {
   int window_steps_ = 0;
   std::vector<double> kernel_table_;
   std::vector<double> slope_table_;
+  std::vector<double> train_v_, train_vmax_, train_a_, train_b_;
+  std::vector<double> dc_after_spike_;
 };
 
 }  // namespace spikefly::snn

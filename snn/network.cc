@@ -39,6 +39,7 @@ InputState MakeInputState(const LifModel& model, int n_in) {
 }
 
 void ResetInputs(InputState& s) {
+  s.synchronous = true;
   s.active.clear();
   s.spikes.clear();
   for (std::size_t i = 0; i < s.driven.size(); ++i) {
@@ -53,6 +54,7 @@ void SetDriven(const LifModel& model, InputState& s, int i, bool driven, int ste
   assert(u < s.driven.size());
   if (static_cast<bool>(s.driven[u]) == driven) return;
   s.driven[u] = driven ? 1 : 0;
+  if (step > 0) s.synchronous = false;
   auto pos = std::lower_bound(s.active.begin(), s.active.end(), i);
   if (driven) {
     // An undriven neuron relaxed towards 0 since it was last updated.
@@ -90,10 +92,12 @@ void StepInputs(const LifModel& model, InputState& s, int step) {
 LayerState MakeLayerState(int n_out) {
   assert(n_out > 0);
   LayerState s;
-  s.u0 = Eigen::VectorXd::Zero(n_out);
-  s.u1 = Eigen::VectorXd::Zero(n_out);
-  s.v = Eigen::VectorXd::Zero(n_out);
-  s.add = Eigen::VectorXd::Zero(n_out);
+  s.u0 = Vector::Zero(n_out);
+  s.u1 = Vector::Zero(n_out);
+  s.v = Vector::Zero(n_out);
+  s.silent = Vector::Ones(n_out);
+  s.add = Vector::Zero(n_out);
+  s.v_new = Vector::Zero(n_out);
   s.first_step.assign(static_cast<std::size_t>(n_out), -1);
   s.first_ms = Eigen::VectorXd::Zero(n_out);
   s.v_before = Eigen::VectorXd::Zero(n_out);
@@ -107,10 +111,61 @@ void ResetLayer(LayerState& s) {
   s.u0.setZero();
   s.u1.setZero();
   s.v.setZero();
+  s.silent.setOnes();
   std::fill(s.first_step.begin(), s.first_step.end(), -1);
   s.n_fired = 0;
   s.spikes.clear();
 }
+
+namespace {
+
+// The two inner loops of a layer step, compiled for AVX-512, AVX2 and the
+// baseline and picked at load time. Element-wise arithmetic only (no
+// reductions, no FMA contraction in ISO C++ mode), so every variant gives
+// bit-identical results.
+
+// Decays the traces, writes v = (u0 - u1) / kappa; returns whether some
+// still-silent neuron crossed theta.
+[[gnu::target_clones("avx512f", "avx2", "default")]]
+bool DecayAndTest(Scalar* __restrict u0, Scalar* __restrict u1, Scalar* __restrict v,
+                  const Scalar* __restrict silent, int n, Scalar d0, Scalar d1, Scalar inv_kappa,
+                  Scalar theta) {
+  int crossed = 0;
+  for (int i = 0; i < n; ++i) {
+    u0[i] *= d0;
+    u1[i] *= d1;
+    v[i] = (u0[i] - u1[i]) * inv_kappa;
+    crossed |= (v[i] * silent[i] > theta);
+  }
+  return crossed != 0;
+}
+
+// add = sum of the m columns cols[0..m), summed four at a time to save
+// loads and stores of `add` (the bottleneck when many inputs spike).
+[[gnu::target_clones("avx512f", "avx2", "default")]]
+void SumColumns(Scalar* __restrict add, const Scalar* const* cols, int m, int n) {
+  int k = 0;
+  for (; k + 4 <= m; k += 4) {
+    const Scalar* __restrict a = cols[k];
+    const Scalar* __restrict b = cols[k + 1];
+    const Scalar* __restrict c = cols[k + 2];
+    const Scalar* __restrict d = cols[k + 3];
+    if (k == 0) {
+      for (int i = 0; i < n; ++i) add[i] = (a[i] + b[i]) + (c[i] + d[i]);
+    } else {
+      for (int i = 0; i < n; ++i) add[i] += (a[i] + b[i]) + (c[i] + d[i]);
+    }
+  }
+  if (k == 0) {
+    for (int i = 0; i < n; ++i) add[i] = 0;
+  }
+  for (; k < m; ++k) {
+    const Scalar* __restrict a = cols[k];
+    for (int i = 0; i < n; ++i) add[i] += a[i];
+  }
+}
+
+}  // namespace
 
 void StepLayer(const LifModel& model, const Weights& w, LayerState& s, int step,
                std::span<const Spike> pre) {
@@ -118,47 +173,59 @@ void StepLayer(const LifModel& model, const Weights& w, LayerState& s, int step,
   // A layer whose neurons have all fired has nothing left to say.
   if (s.n_fired == n_out) return;
   const LifParams& p = model.params();
-  const double inv_kappa = 1.0 / model.kappa();
+  const auto theta = static_cast<Scalar>(p.theta);
 
-  s.u0 *= model.decay0();
-  s.u1 *= model.decay1();
-  for (std::int32_t i = 0; i < n_out; ++i) {
-    const double v = (s.u0[i] - s.u1[i]) * inv_kappa;
-    const auto u = static_cast<std::size_t>(i);
-    if (s.first_step[u] < 0 && v > p.theta) {
-      const double v_prev = s.v[i];
-      const double frac = (p.theta - v_prev) / (v - v_prev);
-      const double t_ms = (step - 1 + frac) * p.dt_ms;
-      s.first_step[u] = step;
+  // Fired neurons are masked to 0 < theta, so one pass finds the crossings.
+  if (DecayAndTest(s.u0.data(), s.u1.data(), s.v_new.data(), s.silent.data(), n_out,
+                   static_cast<Scalar>(model.decay0()), static_cast<Scalar>(model.decay1()),
+                   static_cast<Scalar>(1.0 / model.kappa()), theta)) {
+    for (std::int32_t i = 0; i < n_out; ++i) {
+      if (s.silent[i] == Scalar{0} || !(s.v_new[i] > theta)) continue;
+      const auto v = static_cast<double>(s.v_new[i]);
+      const auto v_prev = static_cast<double>(s.v[i]);
+      const double t_ms = (step - 1 + (p.theta - v_prev) / (v - v_prev)) * p.dt_ms;
+      s.first_step[static_cast<std::size_t>(i)] = step;
       s.first_ms[i] = t_ms;
       s.v_before[i] = v_prev;
       s.v_at[i] = v;
+      s.silent[i] = 0;
       s.spikes.push_back({i, step, t_ms});
       ++s.n_fired;
     }
-    s.v[i] = v;
   }
+  s.v.swap(s.v_new);
 
   // Spikes of this step act from the next step on. On-grid spikes add their
   // column to both traces; an interpolated spike at t < step*dt enters each
   // trace already decayed by the time since it was emitted.
   const double now_ms = step * p.dt_ms;
+  const Scalar* cols[16];
+  int n_cols = 0;
   bool any_on_grid = false;
+  auto flush = [&] {
+    if (n_cols == 0) return;
+    if (any_on_grid) {
+      s.v_new.noalias() = s.add;  // v_new is free scratch until the next step
+      SumColumns(s.add.data(), cols, n_cols, n_out);
+      s.add += s.v_new;
+    } else {
+      SumColumns(s.add.data(), cols, n_cols, n_out);
+    }
+    any_on_grid = true;
+    n_cols = 0;
+  };
   for (const Spike& sp : pre) {
-    const auto col = w.col(sp.neuron);
     const double age_ms = now_ms - sp.time_ms;
     if (age_ms <= 0.0) {
-      if (any_on_grid) {
-        s.add += col;
-      } else {
-        s.add = col;
-        any_on_grid = true;
-      }
+      cols[n_cols++] = w.col(sp.neuron).data();
+      if (n_cols == 16) flush();
     } else {
-      s.u0.noalias() += std::exp(-age_ms / p.tau0_ms) * col;
-      s.u1.noalias() += std::exp(-age_ms / model.tau1_ms()) * col;
+      const auto col = w.col(sp.neuron);
+      s.u0.noalias() += static_cast<Scalar>(std::exp(-age_ms / p.tau0_ms)) * col;
+      s.u1.noalias() += static_cast<Scalar>(std::exp(-age_ms / model.tau1_ms())) * col;
     }
   }
+  flush();
   if (any_on_grid) {
     s.u0 += s.add;
     s.u1 += s.add;
@@ -215,13 +282,77 @@ bool StepNetwork(const LifModel& model, const Network& net, NetworkState& s) {
   return out.n_fired == static_cast<std::int32_t>(out.u0.size());
 }
 
-int RunWindow(const LifModel& model, const Network& net, NetworkState& s, bool stop_early) {
+int RunWindowStepped(const LifModel& model, const Network& net, NetworkState& s, bool stop_early) {
   int steps = 0;
   while (s.step + 1 < model.window_steps()) {
     ++steps;
     if (StepNetwork(model, net, s) && stop_early) break;
   }
   return steps;
+}
+
+namespace {
+
+// RunWindow's shortcut (see the header): a fresh window, one layer, every
+// driven input on since step 0.
+int RunSynchronousWindow(const LifModel& model, const Network& net, NetworkState& s, bool stop_early) {
+  const LifParams& p = model.params();
+  const Weights& w = net.layers[0];
+  LayerState& out = s.layers[0];
+  const int n_out = static_cast<int>(w.rows());
+  const int last_step = model.window_steps() - 1;
+
+  // The first crossing of each neuron, from its summed weight of driven inputs.
+  int end = stop_early ? 0 : last_step;
+  for (int i = 0; i < n_out; ++i) {
+    double w_sum = 0.0;
+    for (const std::int32_t j : s.input.active) w_sum += static_cast<double>(w(i, j));
+    const int n = model.FirstTrainCrossing(w_sum);
+    if (n < 0) {
+      end = last_step;
+      continue;
+    }
+    const double v_prev = w_sum * model.TrainResponse(n - 1);
+    const double v = w_sum * model.TrainResponse(n);
+    const double t_ms = (n - 1 + (p.theta - v_prev) / (v - v_prev)) * p.dt_ms;
+    out.first_step[static_cast<std::size_t>(i)] = n;
+    out.first_ms[i] = t_ms;
+    out.v_before[i] = v_prev;
+    out.v_at[i] = v;
+    out.silent[i] = 0;
+    out.spikes.push_back({i, n, t_ms});
+    ++out.n_fired;
+    end = std::max(end, n);
+  }
+  // In time order (step, then neuron), as stepping records them.
+  std::sort(out.spikes.begin(), out.spikes.end(), [](const Spike& a, const Spike& b) {
+    return a.step != b.step ? a.step < b.step : a.neuron < b.neuron;
+  });
+  // The state after step `end`, as if stepped: traces, potentials, inputs.
+  for (int i = 0; i < n_out; ++i) {
+    double w_sum = 0.0;
+    for (const std::int32_t j : s.input.active) w_sum += static_cast<double>(w(i, j));
+    out.u0[i] = static_cast<Scalar>(w_sum * model.TrainTrace0(end));
+    out.u1[i] = static_cast<Scalar>(w_sum * model.TrainTrace1(end));
+    out.v[i] = static_cast<Scalar>(w_sum * model.TrainResponse(end));
+  }
+  const int isi = model.isi_steps();
+  for (int m = 0; m <= end; m += isi)
+    for (const std::int32_t j : s.input.active) s.input.spikes.push_back({j, m, m * p.dt_ms});
+  for (const std::int32_t j : s.input.active) {
+    s.input.v[j] = model.DcAfterSpike(end % isi);
+    s.input.since[static_cast<std::size_t>(j)] = end;
+  }
+  s.step = end;
+  return end + 1;
+}
+
+}  // namespace
+
+int RunWindow(const LifModel& model, const Network& net, NetworkState& s, bool stop_early) {
+  if (s.step == -1 && net.layers.size() == 1 && s.input.synchronous)
+    return RunSynchronousWindow(model, net, s, stop_early);
+  return RunWindowStepped(model, net, s, stop_early);
 }
 
 }  // namespace spikefly::snn

@@ -20,9 +20,20 @@
 
 namespace spikefly::snn {
 
+// Weights and traces are single precision: a presynaptic spike reads one
+// weight column, so the hot loop is bound by memory traffic, and float halves
+// it. Spike times, crossings and the backward pass's bookkeeping stay double.
+// The tests also build the library in double (SPIKEFLY_SNN_DOUBLE), where
+// gradients can be checked against finite differences to 1e-5.
+#ifdef SPIKEFLY_SNN_DOUBLE
+using Scalar = double;
+#else
+using Scalar = float;
+#endif
+using Vector = Eigen::Matrix<Scalar, Eigen::Dynamic, 1>;
 // Weights of one spike-driven layer, (n_out x n_in). Column-major, so the
 // column that a presynaptic spike adds to the traces is contiguous.
-using Weights = Eigen::MatrixXd;
+using Weights = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
 
 // One spike. `time_ms` is exact for DC-driven inputs (step * dt) and the
 // linearly interpolated threshold crossing in ((step - 1) * dt, step * dt] for
@@ -41,14 +52,17 @@ struct InputState {
   std::vector<std::int32_t> since;   // (n_in) step at which v was last brought up to date
   std::vector<std::int32_t> active;  // driven neurons, ascending; the only ones stepped
   std::vector<Spike> spikes;         // every input spike of the window, in time order
+  bool synchronous = true;           // every driven input has been driven since step 0
 };
 
 // State of one spike-driven layer during a window (structure of arrays).
 struct LayerState {
-  Eigen::VectorXd u0;              // (n_out) weighted slow trace
-  Eigen::VectorXd u1;              // (n_out) weighted fast trace
-  Eigen::VectorXd v;               // (n_out) potential (u0 - u1) / kappa at the last step
-  Eigen::VectorXd add;             // (n_out) scratch: columns of this step's on-grid spikes
+  Vector u0;                       // (n_out) weighted slow trace
+  Vector u1;                       // (n_out) weighted fast trace
+  Vector v;                        // (n_out) potential (u0 - u1) / kappa at the last step
+  Vector silent;                   // (n_out) 1 until the neuron fires, then 0
+  Vector add;                      // (n_out) scratch: columns of this step's on-grid spikes
+  Vector v_new;                    // (n_out) scratch: potential at this step
   std::vector<std::int32_t> first_step;  // (n_out) grid step of the first spike, -1 = silent
   Eigen::VectorXd first_ms;        // (n_out) interpolated first spike time (valid if fired)
   Eigen::VectorXd v_before;        // (n_out) V one step before the crossing
@@ -120,7 +134,19 @@ bool StepNetwork(const LifModel& model, const Network& net, NetworkState& s);
 // Simulates from the current step to the end of the window, stopping early
 // once every output has fired (when stop_early). Returns the number of steps
 // simulated in this call.
+//
+// A fresh window of a one-layer network whose driven inputs all started at
+// step 0 (the gridworld's case) is solved without stepping: every driven
+// input then emits the same regular train, so V_i(n) = W_i * S(n) with
+// W_i the sum of neuron i's weights from driven inputs and S the response
+// to one train (LifModel::TrainResponse), and the first crossing is a
+// binary search in the running maximum of S. Same grid semantics, same
+// state afterwards (traces, records) as stepping.
 int RunWindow(const LifModel& model, const Network& net, NetworkState& s, bool stop_early = true);
+
+// RunWindow by stepping only (no shortcut); for tests and benchmarks.
+int RunWindowStepped(const LifModel& model, const Network& net, NetworkState& s,
+                     bool stop_early = true);
 
 // The output layer's first spike times on the step grid (ms), -1 = silent.
 // The grid time is the one reported; the interpolated one drives gradients.

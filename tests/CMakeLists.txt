@@ -9,6 +9,10 @@ add_executable(snn_test
 )
 target_link_libraries(snn_test PRIVATE spikefly_snn GTest::gtest_main spikefly_options)
 gtest_discover_tests(snn_test DISCOVERY_TIMEOUT 60)
+# The gradient and reference checks again, on the double-precision build.
+add_executable(snn_f64_test snn/gradients_test.cc snn/network_test.cc)
+target_link_libraries(snn_f64_test PRIVATE spikefly_snn_f64 GTest::gtest_main spikefly_options)
+gtest_discover_tests(snn_f64_test TEST_PREFIX f64. DISCOVERY_TIMEOUT 60)
 
 # The CLI, run as a user runs it.
 add_test(NAME cli.neuron COMMAND ${CMAKE_COMMAND}

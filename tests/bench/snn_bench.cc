@@ -20,7 +20,8 @@ Weights Uniform(std::mt19937_64& rng, int rows, int cols, double lo, double hi) 
 
 // One gridworld decision: 25 inputs of which one is driven, 14 spike-driven
 // outputs (10 critic + 4 actor), a 560 ms window with early stop.
-void BM_GridworldDecision(benchmark::State& state) {
+template <bool kStepped>
+void GridworldDecision(benchmark::State& state) {
   const LifModel model(LifParams{});
   std::mt19937_64 rng(1);
   Network net;
@@ -30,13 +31,17 @@ void BM_GridworldDecision(benchmark::State& state) {
   long steps = 0;
   for (auto _ : state) {
     ResetWindow(s);
-    steps += RunWindow(model, net, s);
+    steps += kStepped ? RunWindowStepped(model, net, s) : RunWindow(model, net, s);
     benchmark::DoNotOptimize(s.layers[0].first_ms.data());
   }
   state.counters["steps/decision"] = benchmark::Counter(
       static_cast<double>(steps) / static_cast<double>(state.iterations()));
 }
+void BM_GridworldDecision(benchmark::State& state) { GridworldDecision<false>(state); }
 BENCHMARK(BM_GridworldDecision);
+// The same decision by stepping every 1 ms (the general path).
+void BM_GridworldDecisionStepped(benchmark::State& state) { GridworldDecision<true>(state); }
+BENCHMARK(BM_GridworldDecisionStepped);
 
 // One 1 ms step of a ball-sized network, 3072 inputs -> 256 hidden -> 4
 // outputs, with state.range(0) input spikes arriving per step. Weights are

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <random>
+#include <type_traits>
 
 #include <gtest/gtest.h>
 
@@ -20,17 +21,24 @@ using testing::Simulate;
 int CheckAgainstFiniteDifferences(const LifModel& model, Network net, const std::vector<int>& driven) {
   NetworkState s = Simulate(model, net, driven, /*stop_early=*/false);
   std::vector<Weights> grads = ZeroGradients(net);
-  const double eps = 1e-6;
+  // In double the check is tight. In float, traces carry ~1e-7 relative
+  // noise, ~1e-5 ms in a crossing time: a step of 1e-3 keeps that below the
+  // tolerance and the curvature of t(W) too.
+  constexpr bool kDouble = std::is_same_v<Scalar, double>;
+  const Scalar eps = kDouble ? Scalar(1e-6) : Scalar(1e-3);
+  const double rel = kDouble ? 1e-5 : 2e-2;
+  const double abs = kDouble ? 1e-5 : 5e-2;
   int compared = 0;
   for (int o = 0; o < net.n_outputs(); ++o) {
     if (!FirstSpikeGradient(model, net, s, o, grads)) continue;
     for (std::size_t l = 0; l < net.layers.size(); ++l) {
       for (int r = 0; r < net.layers[l].rows(); ++r) {
         for (int c = 0; c < net.layers[l].cols(); ++c) {
-          const double w0 = net.layers[l](r, c);
-          net.layers[l](r, c) = w0 + eps;
+          const Scalar w0 = net.layers[l](r, c);
+          const Scalar w_plus = w0 + eps, w_minus = w0 - eps;
+          net.layers[l](r, c) = w_plus;
           const NetworkState sp = Simulate(model, net, driven, false);
-          net.layers[l](r, c) = w0 - eps;
+          net.layers[l](r, c) = w_minus;
           const NetworkState sm = Simulate(model, net, driven, false);
           net.layers[l](r, c) = w0;
           // Same grid steps everywhere, or the finite difference is meaningless.
@@ -39,9 +47,10 @@ int CheckAgainstFiniteDifferences(const LifModel& model, Network net, const std:
             same = same && sp.layers[k].first_step == s.layers[k].first_step &&
                    sm.layers[k].first_step == s.layers[k].first_step;
           if (!same) continue;
-          const double fd = (sp.layers.back().first_ms[o] - sm.layers.back().first_ms[o]) / (2 * eps);
-          const double an = grads[l](r, c);
-          EXPECT_NEAR(an, fd, 1e-5 * std::max(1.0, std::abs(fd)))
+          const double fd = (sp.layers.back().first_ms[o] - sm.layers.back().first_ms[o]) /
+                            static_cast<double>(w_plus - w_minus);
+          const auto an = static_cast<double>(grads[l](r, c));
+          EXPECT_NEAR(an, fd, abs + rel * std::abs(fd))
               << "output " << o << " layer " << l << " w(" << r << "," << c << ")";
           ++compared;
         }

@@ -74,7 +74,7 @@ TEST(LayerTest, TracesReproduceTheReferenceSumOverSpikeHistory) {
         EXPECT_EQ(got, -1) << trial << " neuron " << i;
       } else {
         EXPECT_EQ(got, it->step) << trial << " neuron " << i;
-        EXPECT_NEAR(s.layers[0].first_ms[i], it->time_ms, 1e-9);
+        EXPECT_NEAR(s.layers[0].first_ms[i], it->time_ms, 1e-4);  // float traces
       }
     }
   }
@@ -94,7 +94,7 @@ TEST(LayerTest, HiddenSpikesActAtTheirInterpolatedTimes) {
   ASSERT_FALSE(out.empty());
   for (const Spike& q : out) {
     EXPECT_EQ(s.layers[1].first_step[static_cast<std::size_t>(q.neuron)], q.step);
-    EXPECT_NEAR(s.layers[1].first_ms[q.neuron], q.time_ms, 1e-9);
+    EXPECT_NEAR(s.layers[1].first_ms[q.neuron], q.time_ms, 1e-4);  // float traces
   }
 }
 
@@ -145,6 +145,50 @@ TEST(LayerTest, AnInputSwitchedOnLaterRelaxesUpFromRest) {
   const std::size_t n_spikes = s.spikes.size();
   for (int n = 100; n < 200; ++n) StepInputs(model, s, n);
   EXPECT_EQ(s.spikes.size(), n_spikes);
+}
+
+// The synchronous shortcut of RunWindow (one layer, inputs driven since step
+// 0) must give what stepping gives: spikes, crossings, and the state after.
+TEST(NetworkTest, SynchronousShortcutMatchesStepping) {
+  const LifModel model(LifParams{});
+  std::mt19937_64 rng(21);
+  for (int trial = 0; trial < 30; ++trial) {
+    Network net;
+    net.layers.push_back(RandomWeights(rng, 14, 25, 0.0, 0.35));
+    std::vector<int> driven{static_cast<int>(rng() % 25)};
+    if (trial % 3 == 0) driven.push_back((driven[0] + 7) % 25);
+    for (const bool stop_early : {true, false}) {
+      NetworkState fast = MakeNetworkState(model, net);
+      NetworkState slow = MakeNetworkState(model, net);
+      for (int i : driven) fast.input.driven[static_cast<std::size_t>(i)] = slow.input.driven[static_cast<std::size_t>(i)] = 1;
+      ResetWindow(fast);
+      ResetWindow(slow);
+      EXPECT_EQ(RunWindow(model, net, fast, stop_early), RunWindowStepped(model, net, slow, stop_early));
+      EXPECT_EQ(fast.step, slow.step);
+      const LayerState& a = fast.layers[0];
+      const LayerState& b = slow.layers[0];
+      EXPECT_EQ(a.first_step, b.first_step) << trial;
+      ASSERT_EQ(a.spikes.size(), b.spikes.size());
+      for (std::size_t k = 0; k < a.spikes.size(); ++k) {
+        EXPECT_EQ(a.spikes[k].neuron, b.spikes[k].neuron);
+        EXPECT_NEAR(a.spikes[k].time_ms, b.spikes[k].time_ms, 1e-2);  // stepping is float
+      }
+      ASSERT_EQ(fast.input.spikes.size(), slow.input.spikes.size());
+      for (std::size_t k = 0; k < fast.input.spikes.size(); ++k) {
+        EXPECT_EQ(fast.input.spikes[k].neuron, slow.input.spikes[k].neuron);
+        EXPECT_EQ(fast.input.spikes[k].step, slow.input.spikes[k].step);
+      }
+      EXPECT_LT((a.u0 - b.u0).lpNorm<Eigen::Infinity>(), 1e-4);
+      EXPECT_LT((a.u1 - b.u1).lpNorm<Eigen::Infinity>(), 1e-4);
+      EXPECT_LT((fast.input.v - slow.input.v).lpNorm<Eigen::Infinity>(), 1e-9);
+      // Both continue identically.
+      for (int n = 0; n < 30 && fast.step + 1 < model.window_steps(); ++n) {
+        StepNetwork(model, net, fast);
+        StepNetwork(model, net, slow);
+      }
+      EXPECT_EQ(fast.layers[0].first_step, slow.layers[0].first_step);
+    }
+  }
 }
 
 TEST(NetworkTest, RejectsShapesThatDoNotChain) {

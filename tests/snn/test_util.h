@@ -42,7 +42,7 @@ inline std::vector<Spike> ReferenceLayer(const LifModel& model, const Weights& w
     for (int n = 0; n < window_steps; ++n) {
       double v = 0.0;
       for (const Spike& q : pre)
-        if (q.step < n) v += w(i, q.neuron) * model.Kernel(n * p.dt_ms - q.time_ms);
+        if (q.step < n) v += static_cast<double>(w(i, q.neuron)) * model.Kernel(n * p.dt_ms - q.time_ms);
       if (v > p.theta) {
         out.push_back({i, n, (n - 1 + (p.theta - v_prev) / (v - v_prev)) * p.dt_ms});
         break;
