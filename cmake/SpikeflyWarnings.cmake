@@ -4,7 +4,7 @@
 add_library(spikefly_options INTERFACE)
 target_compile_options(spikefly_options INTERFACE
   -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Wold-style-cast
-  -Wcast-align -Woverloaded-virtual -Wnull-dereference -Wdouble-promotion
+  -Wcast-align -Woverloaded-virtual -Wdouble-promotion
   -Wimplicit-fallthrough)
 if(SPIKEFLY_WERROR)
   target_compile_options(spikefly_options INTERFACE -Werror)

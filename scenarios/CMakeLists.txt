@@ -1,4 +1,7 @@
-# scenarios: environments behind the Reset(seed)/Step(action) contract.
-add_library(spikefly_scenarios INTERFACE)
-target_include_directories(spikefly_scenarios INTERFACE ${SPIKEFLY_ROOT})
-target_link_libraries(spikefly_scenarios INTERFACE spikefly_physics)
+# scenarios: environments behind the Reset/Step contract. The Bullet ones
+# reach Bullet only through physics/.
+add_library(spikefly_scenarios
+  gridworld.cc
+)
+target_include_directories(spikefly_scenarios PUBLIC ${SPIKEFLY_ROOT})
+target_link_libraries(spikefly_scenarios PUBLIC spikefly_physics PRIVATE spikefly_options)

@@ -1,9 +1,20 @@
+# The training engine: joins snn and scenarios; knows nothing of HTTP.
+add_library(spikefly_engine
+  engine/gridworld_trainer.cc
+  engine/registry.cc
+  engine/weights_json.cc
+)
+target_include_directories(spikefly_engine PUBLIC ${SPIKEFLY_ROOT})
+target_link_libraries(spikefly_engine PUBLIC spikefly_snn spikefly_scenarios nlohmann_json::nlohmann_json
+                      PRIVATE spikefly_options)
+
 # The spikefly binary: CLI subcommands (and later the HTTP/WebSocket server).
 add_library(spikefly_cli
   cli/neuron_command.cc
+  cli/train_commands.cc
 )
 target_include_directories(spikefly_cli PUBLIC ${SPIKEFLY_ROOT})
-target_link_libraries(spikefly_cli PUBLIC spikefly_snn CLI11::CLI11 nlohmann_json::nlohmann_json
+target_link_libraries(spikefly_cli PUBLIC spikefly_engine spikefly_snn CLI11::CLI11 nlohmann_json::nlohmann_json
                       PRIVATE spikefly_options)
 
 add_executable(spikefly main.cc)

@@ -4,6 +4,7 @@ add_library(spikefly_snn
   lif.cc
   network.cc
   gradients.cc
+  actor_critic.cc
 )
 target_include_directories(spikefly_snn PUBLIC ${SPIKEFLY_ROOT})
 target_link_libraries(spikefly_snn PUBLIC Eigen3::Eigen PRIVATE spikefly_options)

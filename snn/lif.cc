@@ -113,4 +113,12 @@ int LifModel::FirstTrainCrossing(double w) const {
   return static_cast<int>(it - train_vmax_.begin());
 }
 
+double LifModel::TrainCrossingMs(double w) const {
+  const int n = FirstTrainCrossing(w);
+  if (n < 0) return -1.0;
+  const double v_prev = w * TrainResponse(n - 1);
+  const double v = w * TrainResponse(n);
+  return (n - 1 + (params_.theta - v_prev) / (v - v_prev)) * params_.dt_ms;
+}
+
 }  // namespace spikefly::snn

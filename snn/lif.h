@@ -101,6 +101,8 @@ class LifModel {
   // First step n >= 1 of the window at which w * TrainResponse(n) > theta,
   // or -1 (w <= 0 never fires).
   int FirstTrainCrossing(double w) const;
+  // The same crossing, linearly interpolated (ms), or -1.
+  double TrainCrossingMs(double w) const;
   // DC potential of a driven input k steps after it fired (0 <= k < isi).
   double DcAfterSpike(int k) const { return dc_after_spike_[static_cast<std::size_t>(k)]; }
   // Decoded value of a first spike at t_ms; 0 for a silent neuron (t < 0).

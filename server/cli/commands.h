@@ -11,6 +11,9 @@ namespace spikefly::cli {
 // `spikefly neuron first-spike|trace|kernel`: look at the neuron model.
 void AddNeuronCommands(CLI::App& app);
 
+// `spikefly train <scenario>` and `spikefly eval <scenario>`.
+void AddTrainCommands(CLI::App& app);
+
 }  // namespace spikefly::cli
 
 #endif  // SPIKEFLY_SERVER_CLI_COMMANDS_H_

@@ -1,0 +1,181 @@
+// `spikefly train <scenario>` and `spikefly eval <scenario>`: the engine's
+// trainers driven from the command line (the server drives the same ones).
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "server/cli/commands.h"
+#include "server/cli/param_flags.h"
+#include "server/engine/config_json.h"
+#include "server/engine/gridworld_trainer.h"
+#include "server/engine/weights_json.h"
+
+namespace spikefly::cli {
+namespace {
+
+// Stream events are for the server's live view; the CLI drops them.
+class DropSink final : public engine::EventSink {
+ public:
+  void Publish(engine::Event) override {}
+};
+
+std::vector<int> ParseCell(const std::string& text, const char* flag) {
+  std::vector<int> rc;
+  std::stringstream in(text);
+  std::string part;
+  while (std::getline(in, part, ',')) {
+    try {
+      std::size_t used = 0;
+      rc.push_back(std::stoi(part, &used));
+      if (used != part.size()) throw std::invalid_argument(part);
+    } catch (const std::exception&) {
+      rc.clear();
+      break;
+    }
+  }
+  if (rc.size() != 2) throw std::invalid_argument(std::string(flag) + ": expected ROW,COL (got \"" + text + "\")");
+  return rc;
+}
+
+void WriteFile(const std::filesystem::path& path, const std::string& text) {
+  std::ofstream out(path, std::ios::binary);
+  out << text;
+  if (!out) throw std::runtime_error("cannot write " + path.string());
+}
+
+std::string CsvRow(const nlohmann::json& row, bool header) {
+  std::string line;
+  for (const auto& [key, value] : row.items()) {
+    if (!line.empty()) line += ',';
+    line += header ? key : value.dump();
+  }
+  return line + "\n";
+}
+
+// Runs a trainer to its budget; progress on stderr when it takes long;
+// metrics.csv and final.json in `out` when given; summary on stdout.
+void RunTraining(engine::Trainer& trainer, const std::string& out_dir) {
+  DropSink sink;
+  std::string csv;
+  const auto start = std::chrono::steady_clock::now();
+  auto last_report = start;
+  while (!trainer.finished()) {
+    const nlohmann::json row = trainer.Advance(sink);
+    if (csv.empty()) csv = CsvRow(row, true);
+    csv += CsvRow(row, false);
+    const auto now = std::chrono::steady_clock::now();
+    if (now - last_report > std::chrono::seconds(2)) {
+      std::fprintf(stderr, "%s: %lld/%lld %s\n", trainer.scenario().c_str(),
+                   static_cast<long long>(trainer.units_done()), static_cast<long long>(trainer.units_total()),
+                   row.dump().c_str());
+      last_report = now;
+    }
+  }
+  const nlohmann::json summary = trainer.Summary();
+  if (!out_dir.empty()) {
+    std::filesystem::create_directories(out_dir);
+    WriteFile(std::filesystem::path(out_dir) / "metrics.csv", csv);
+    nlohmann::json final_json = trainer.Evaluate(0);
+    final_json["config"] = trainer.config();
+    final_json["weights"] = engine::WeightsToJson(trainer.ExportWeights());
+    WriteFile(std::filesystem::path(out_dir) / "final.json", final_json.dump(1) + "\n");
+  }
+  std::printf("%s\n", summary.dump().c_str());
+}
+
+nlohmann::json ReadJsonFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::invalid_argument("weights: cannot open \"" + path + "\"");
+  std::stringstream text;
+  text << in.rdbuf();
+  nlohmann::json j = nlohmann::json::parse(text.str(), nullptr, false);
+  if (j.is_discarded()) throw std::invalid_argument("weights: \"" + path + "\" is not JSON");
+  return j;
+}
+
+// A weights JSON export, or a final.json holding one under "weights".
+engine::WeightsExport LoadWeights(const std::string& path) {
+  nlohmann::json j = ReadJsonFile(path);
+  if (j.contains("weights") && !j.contains("tensors")) j = j["weights"];
+  return engine::WeightsFromJson(j);
+}
+
+void AddGridworld(CLI::App* train, CLI::App* eval) {
+  struct Options {
+    engine::GridworldConfig config;
+    std::uint64_t seed = 1;
+    std::string destination, start, mode = "sweep", out;
+    std::int64_t iterations = 200;
+  };
+  auto o = std::make_shared<Options>();
+  CLI::App* cmd = train->add_subcommand("gridworld", "Train the spiking actor-critic on the 5x5 gridworld (paper 4.1)");
+  cmd->add_option("--seed", o->seed, "Run seed (weights, destination, action sampling)")->capture_default_str();
+  cmd->add_option("--destination", o->destination, "Destination ROW,COL (default: drawn from the seed)");
+  cmd->add_option("--start", o->start, "Start ROW,COL of the latency metric (default: farthest corner)");
+  cmd->add_option("--iterations", o->iterations, "Sweeps (or episode batches) to train")
+      ->check(CLI::Range(std::int64_t{0}, std::int64_t{10'000'000}))
+      ->capture_default_str();
+  cmd->add_option("--mode", o->mode, "sweep: every state once per iteration, then one update; "
+                                     "episodic: episodes from random starts, online updates")
+      ->check(CLI::IsMember({"sweep", "episodic"}))
+      ->capture_default_str();
+  cmd->add_option("--out", o->out, "Write metrics.csv and final.json (values, policy, weights) here");
+  AddParamFlags(cmd, o->config.lif, "Neuron parameters (lif)");
+  AddParamFlags(cmd, o->config.agent, "Actor-critic parameters (agent)");
+  AddParamFlags(cmd, o->config.gridworld, "Gridworld parameters", {"dest_row", "dest_col", "start_row", "start_col"});
+  AddParamFlags(cmd, o->config.training, "Training parameters", {"sweep"});
+  cmd->callback([o] {
+    engine::GridworldConfig& c = o->config;
+    if (!o->destination.empty()) {
+      const auto rc = ParseCell(o->destination, "destination");
+      c.gridworld.dest_row = rc[0];
+      c.gridworld.dest_col = rc[1];
+    }
+    if (!o->start.empty()) {
+      const auto rc = ParseCell(o->start, "start");
+      c.gridworld.start_row = rc[0];
+      c.gridworld.start_col = rc[1];
+    }
+    c.training.sweep = o->mode == "sweep" ? 1 : 0;
+    auto trainer = engine::MakeTrainer("gridworld", o->seed, engine::ToJson(c), {{"iterations", o->iterations}});
+    RunTraining(*trainer, o->out);
+  });
+
+  auto weights = std::make_shared<std::string>();
+  CLI::App* ev = eval->add_subcommand("gridworld", "Re-compute the gridworld metrics from saved weights");
+  ev->add_option("--weights", *weights, "final.json of `train --out`, or a weights JSON export")->required();
+  ev->callback([weights] {
+    const engine::WeightsExport w = LoadWeights(*weights);
+    if (w.metadata.value("scenario", "") != "gridworld")
+      throw std::invalid_argument("weights: not gridworld weights (metadata.scenario = " +
+                                  w.metadata.value("scenario", std::string("?")) + ")");
+    nlohmann::json config = {{"lif", w.metadata.value("lif", nlohmann::json::object())},
+                             {"agent", w.metadata.value("agent", nlohmann::json::object())},
+                             {"gridworld", w.metadata.value("gridworld", nlohmann::json::object())}};
+    auto trainer = engine::MakeTrainer("gridworld", w.metadata.value("seed", std::uint64_t{0}), config,
+                                       {{"iterations", 0}}, &w);
+    nlohmann::json result = trainer->Evaluate(0);
+    result["iterations"] = w.metadata.value("iterations", 0);
+    std::printf("%s\n", result.dump().c_str());
+  });
+}
+
+}  // namespace
+
+void AddTrainCommands(CLI::App& app) {
+  CLI::App* train = app.add_subcommand("train", "Train an agent headless (the server runs the same code)");
+  train->require_subcommand(1);
+  CLI::App* eval = app.add_subcommand("eval", "Evaluate saved weights");
+  eval->require_subcommand(1);
+  AddGridworld(train, eval);
+}
+
+}  // namespace spikefly::cli

@@ -1,0 +1,328 @@
+#include "server/engine/gridworld_trainer.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <sstream>
+#include <stdexcept>
+
+#include "server/engine/config_json.h"
+#include "server/engine/seeding.h"
+#include "server/engine/weights_json.h"
+#include "snn/gradients.h"
+
+namespace spikefly::engine {
+namespace {
+
+constexpr std::uint64_t kTrainStream = 1;
+constexpr const char* kWeightsName = "output.weight";
+
+int SampleAction(const std::vector<double>& policy, std::mt19937_64& rng) {
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  double x = u(rng), acc = 0.0;
+  int last = -1;
+  for (std::size_t a = 0; a < policy.size(); ++a) {
+    if (policy[a] <= 0.0) continue;
+    last = static_cast<int>(a);
+    acc += policy[a];
+    if (x < acc) return last;
+  }
+  return last;
+}
+
+int Argmax(const std::array<double, 4>& p) {
+  return static_cast<int>(std::max_element(p.begin(), p.end()) - p.begin());
+}
+
+}  // namespace
+
+void Validate(const GridworldTrainingParams& p) {
+  if (p.sweep != 0 && p.sweep != 1) throw std::invalid_argument("sweep: must be 0 or 1 (got " + std::to_string(p.sweep) + ")");
+  if (p.episodes_per_iteration < 1 || p.episodes_per_iteration > 100000)
+    throw std::invalid_argument("episodes_per_iteration: must be in [1, 100000] (got " +
+                                std::to_string(p.episodes_per_iteration) + ")");
+  if (p.raster_every < 0) throw std::invalid_argument("raster_every: must be >= 0 (got " + std::to_string(p.raster_every) + ")");
+}
+
+nlohmann::json ToJson(const GridworldConfig& c) {
+  return {{"lif", ToJson(c.lif)}, {"agent", ToJson(c.agent)}, {"gridworld", ToJson(c.gridworld)},
+          {"training", ToJson(c.training)}};
+}
+
+GridworldConfig GridworldConfigFromJson(const nlohmann::json& overrides) {
+  GridworldConfig c;
+  if (!overrides.is_null() && !overrides.is_object()) throw std::invalid_argument("config: must be a JSON object");
+  for (const auto& [key, value] : overrides.items()) {
+    if (key == "lif") UpdateFromJson(value, c.lif, "lif");
+    else if (key == "agent") UpdateFromJson(value, c.agent, "agent");
+    else if (key == "gridworld") UpdateFromJson(value, c.gridworld, "gridworld");
+    else if (key == "training") UpdateFromJson(value, c.training, "training");
+    else throw std::invalid_argument("config." + key + ": unknown section (known: lif, agent, gridworld, training)");
+  }
+  ValidateAs(c.lif, "lif");
+  ValidateAs(c.agent, "agent");
+  ValidateAs(c.gridworld, "gridworld");
+  ValidateAs(c.training, "training");
+  return c;
+}
+
+nlohmann::json GridworldMetrics::ToJson(const scenarios::Gridworld& env) const {
+  const int rows = env.params().rows, cols = env.params().cols;
+  nlohmann::json v = nlohmann::json::array(), pol = nlohmann::json::array(), arr = nlohmann::json::array();
+  for (int r = 0; r < rows; ++r) {
+    nlohmann::json vr = nlohmann::json::array(), pr = nlohmann::json::array(), ar = nlohmann::json::array();
+    for (int c = 0; c < cols; ++c) {
+      const auto s = static_cast<std::size_t>(env.State(r, c));
+      vr.push_back(values[s]);
+      pr.push_back(policy[s]);
+      ar.push_back(arrows[s]);
+    }
+    v.push_back(vr);
+    pol.push_back(pr);
+    arr.push_back(ar);
+  }
+  return {{"rows", rows}, {"cols", cols}, {"destination", {env.params().dest_row, env.params().dest_col}},
+          {"values", v}, {"policy", pol}, {"arrows", arr}, {"actions", {"up", "down", "left", "right"}}};
+}
+
+GridworldMetrics EvaluateGridworld(const snn::ActorCritic& agent, const scenarios::Gridworld& env) {
+  GridworldMetrics m;
+  const int n = env.n_states();
+  const double gamma = agent.params().gamma;
+  m.values.assign(static_cast<std::size_t>(n), 0.0);
+  m.policy.assign(static_cast<std::size_t>(n), {0, 0, 0, 0});
+  m.arrows.assign(static_cast<std::size_t>(n), {0, 0});
+  snn::NetworkState st = agent.MakeState();
+  double se = 0, se_paper = 0, mass = 0, decision_ms = 0;
+  int decisions = 0;
+  for (int s = 0; s < n; ++s) {
+    if (s == env.destination()) continue;
+    const auto allowed = env.Allowed(s);
+    const int input[1] = {s};
+    const snn::Decision d = agent.Decide(st, input, allowed);
+    const auto u = static_cast<std::size_t>(s);
+    m.values[u] = d.value;
+    for (int a = 0; a < 4; ++a) {
+      m.policy[u][static_cast<std::size_t>(a)] = d.policy[static_cast<std::size_t>(a)];
+      m.arrows[u][0] += d.policy[static_cast<std::size_t>(a)] * scenarios::kMoveDirection[static_cast<std::size_t>(a)][0];
+      m.arrows[u][1] += d.policy[static_cast<std::size_t>(a)] * scenarios::kMoveDirection[static_cast<std::size_t>(a)][1];
+    }
+    if (d.decision_step >= 0) {
+      decision_ms += d.decision_step * agent.model().params().dt_ms;
+      ++decisions;
+    }
+    const int dist = env.Distance(s);
+    se += std::pow(d.value - std::pow(gamma, dist - 1), 2);
+    se_paper += std::pow(d.value - std::pow(gamma, dist), 2);
+    // Optimal moves reduce the distance to the destination.
+    int n_opt = 0;
+    bool abandoned = false;
+    double p_opt = 0;
+    for (int a = 0; a < 4; ++a) {
+      if (!allowed[static_cast<std::size_t>(a)] || env.Distance(env.Next(s, a)) >= dist) continue;
+      ++n_opt;
+      p_opt += m.policy[u][static_cast<std::size_t>(a)];
+      abandoned = abandoned || m.policy[u][static_cast<std::size_t>(a)] < 0.1;
+    }
+    mass += p_opt;
+    const int best = Argmax(m.policy[u]);
+    if (allowed[static_cast<std::size_t>(best)] && env.Distance(env.Next(s, best)) < dist) ++m.optimal_states;
+    if (n_opt >= 2) {
+      ++m.tie_states;
+      if (abandoned) ++m.abandoned_ties;
+    }
+  }
+  const int non_goal = n - 1;
+  m.sigma_v = std::sqrt(se / non_goal);
+  m.sigma_v_paper = std::sqrt(se_paper / non_goal);
+  m.optimal_mass = mass / non_goal;
+  m.mean_decision_ms = decisions ? decision_ms / decisions : 0.0;
+  // Latency: greedy moves from the start until the destination (capped).
+  const int start = env.State(env.params().start_row, env.params().start_col);
+  int s = start, moves = 0;
+  const int cap = 4 * n;
+  while (s != env.destination() && moves < cap) {
+    const int a = Argmax(m.policy[static_cast<std::size_t>(s)]);
+    if (!env.Allowed(s)[static_cast<std::size_t>(a)]) break;
+    s = env.Next(s, a);
+    ++moves;
+  }
+  if (s != env.destination()) moves = cap;
+  m.latency = moves - env.Distance(start);
+  return m;
+}
+
+GridworldTrainer::GridworldTrainer(std::uint64_t seed, const GridworldConfig& config, std::int64_t iterations)
+    : seed_(seed),
+      config_(config),
+      iterations_(iterations),
+      agent_(config.lif, config.agent, config.gridworld.rows * config.gridworld.cols, scenarios::kNumMoves),
+      env_(scenarios::ResolveDestination(config.gridworld, seed)) {
+  if (iterations < 0 || iterations > 10'000'000)
+    throw std::invalid_argument("iterations: must be in [0, 10000000] (got " + std::to_string(iterations) + ")");
+  config_.gridworld = env_.params();
+  std::mt19937_64 rng(SeedFor(seed, 0, 0));
+  agent_.InitWeights(rng);
+  st_ = agent_.MakeState();
+  st_next_ = agent_.MakeState();
+  update_ = snn::ZeroGradients(agent_.network());
+}
+
+nlohmann::json GridworldTrainer::config() const {
+  nlohmann::json c = ToJson(config_);
+  c["seed"] = seed_;
+  c["iterations"] = iterations_;
+  return c;
+}
+
+GridworldTrainer::Transition GridworldTrainer::Learn(int state, std::mt19937_64& rng) {
+  const auto allowed = env_.Allowed(state);
+  const int input[1] = {state};
+  const snn::Decision d = agent_.Decide(st_, input, allowed);
+  const int action = SampleAction(d.policy, rng);
+  env_.Reset(state);
+  const scenarios::GridStep step = env_.Step(action);
+  double v_next = 0.0;
+  if (!step.terminated) {
+    const int next_input[1] = {step.observation.state};
+    v_next = agent_.Decide(st_next_, next_input, step.observation.allowed).value;
+  }
+  const double delta = step.reward + agent_.params().gamma * v_next - d.value;
+  agent_.AccumulateUpdate(st_, d, allowed, action, delta, update_);
+  return {step.observation.state, step.reward, step.terminated};
+}
+
+void GridworldTrainer::Sweep(std::mt19937_64& rng) {
+  for (snn::Weights& u : update_) u.setZero();
+  for (int s = 0; s < env_.n_states(); ++s)
+    if (s != env_.destination()) Learn(s, rng);
+  agent_.ApplyUpdate(update_);
+}
+
+void GridworldTrainer::Episodes(std::mt19937_64& rng) {
+  std::uniform_int_distribution<int> cell(0, env_.n_states() - 2);
+  for (int e = 0; e < config_.training.episodes_per_iteration; ++e) {
+    int s = cell(rng);
+    if (s >= env_.destination()) ++s;  // any state but the destination
+    for (int t = 0; t < env_.params().max_steps; ++t) {
+      for (snn::Weights& u : update_) u.setZero();
+      const Transition tr = Learn(s, rng);
+      agent_.ApplyUpdate(update_);
+      if (tr.terminal) break;
+      s = tr.next;
+    }
+  }
+}
+
+nlohmann::json GridworldTrainer::Advance(EventSink& sink) {
+  const auto t0 = std::chrono::steady_clock::now();
+  std::mt19937_64 rng(SeedFor(seed_, kTrainStream, static_cast<std::uint64_t>(iteration_)));
+  if (config_.training.sweep) Sweep(rng);
+  else Episodes(rng);
+  ++iteration_;
+  wall_s_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+
+  const GridworldMetrics m = EvaluateGridworld(agent_, env_);
+  nlohmann::json row = {{"iteration", iteration_},     {"sigma_v", m.sigma_v},
+                        {"sigma_v_paper", m.sigma_v_paper}, {"latency", m.latency},
+                        {"optimal_states", m.optimal_states}, {"optimal_mass", m.optimal_mass},
+                        {"abandoned_ties", m.abandoned_ties}, {"mean_decision_ms", m.mean_decision_ms}};
+  sink.Publish({"iteration", row});
+  sink.Publish({"value_map", m.ToJson(env_)});
+  const int every = config_.training.raster_every;
+  if (every > 0 && (iteration_ % every == 0 || iteration_ == 1)) {
+    // The start state's decision: input and output spikes, time on x.
+    const int start = env_.State(env_.params().start_row, env_.params().start_col);
+    const int input[1] = {start};
+    agent_.Decide(st_, input, env_.Allowed(start));
+    nlohmann::json spikes = nlohmann::json::array();
+    for (const snn::Spike& sp : st_.input.spikes) spikes.push_back({0, sp.neuron, sp.time_ms});
+    for (const snn::Spike& sp : st_.layers[0].spikes) spikes.push_back({1, sp.neuron, sp.time_ms});
+    sink.Publish({"raster",
+                  {{"iteration", iteration_}, {"state", start}, {"layers", {"input", "output"}},
+                   {"layer_sizes", {agent_.n_inputs(), agent_.params().n_critic + agent_.n_actions()}},
+                   {"critic_neurons", agent_.params().n_critic}, {"window_ms", agent_.model().params().window_ms},
+                   {"spikes", spikes}}});
+  }
+  return row;
+}
+
+nlohmann::json GridworldTrainer::Summary() const {
+  const GridworldMetrics m = EvaluateGridworld(agent_, env_);
+  return {{"scenario", "gridworld"},
+          {"seed", seed_},
+          {"destination", {env_.params().dest_row, env_.params().dest_col}},
+          {"start", {env_.params().start_row, env_.params().start_col}},
+          {"iterations", iteration_},
+          {"sigma_v", m.sigma_v},
+          {"sigma_v_paper", m.sigma_v_paper},
+          {"latency_final", m.latency},
+          {"optimal_states", m.optimal_states},
+          {"optimal_mass", m.optimal_mass},
+          {"tie_states", m.tie_states},
+          {"abandoned_ties", m.abandoned_ties},
+          {"mean_decision_ms", m.mean_decision_ms},
+          {"wall_s", wall_s_}};
+}
+
+WeightsExport GridworldTrainer::ExportWeights() const {
+  WeightsExport w;
+  const snn::Weights& m = agent_.weights();
+  Tensor t{kWeightsName, {m.rows(), m.cols()}, {}};
+  t.data.reserve(static_cast<std::size_t>(m.size()));
+  for (int r = 0; r < m.rows(); ++r)
+    for (int c = 0; c < m.cols(); ++c) t.data.push_back(m(r, c));
+  w.tensors.push_back(std::move(t));
+  w.metadata = {{"format", "spikefly.weights.v1"},
+                {"scenario", "gridworld"},
+                {"lif", ToJson(config_.lif)},
+                {"agent", ToJson(config_.agent)},
+                {"gridworld", ToJson(config_.gridworld)},
+                {"layers", {{{"name", kWeightsName}, {"shape", {m.rows(), m.cols()}},
+                             {"inputs", "one DC-driven neuron per state (row * cols + col)"},
+                             {"outputs", "rows [0, n_critic): critic; then actions up, down, left, right"}}}},
+                {"decoding", {{"value", agent_.params().decode_offset ? "exp(-(t - t_min_ms)/tau_v_ms), mean over critic"
+                                                                      : "exp(-t/tau_v_ms), mean over critic"},
+                              {"t_min_ms", agent_.t_min_ms()},
+                              {"policy", "softmax of -t_a/T over allowed actions that fired"}}},
+                {"iterations", iteration_},
+                {"seed", seed_}};
+  return w;
+}
+
+void GridworldTrainer::ImportWeights(const WeightsExport& w) {
+  const Tensor& t = FindTensor(w, kWeightsName);
+  const snn::Weights& cur = agent_.weights();
+  if (t.shape.size() != 2 || t.shape[0] != cur.rows() || t.shape[1] != cur.cols()) {
+    std::ostringstream msg;
+    msg << "tensors." << kWeightsName << ".shape: expected [" << cur.rows() << ", " << cur.cols() << "]";
+    throw std::invalid_argument(msg.str());
+  }
+  snn::Weights m(cur.rows(), cur.cols());
+  for (int r = 0; r < m.rows(); ++r)
+    for (int c = 0; c < m.cols(); ++c) m(r, c) = t.data[static_cast<std::size_t>(r * m.cols() + c)];
+  agent_.SetWeights(m);
+}
+
+std::string GridworldTrainer::SaveCheckpoint() const {
+  nlohmann::json j = {{"iteration", iteration_}, {"wall_s", wall_s_}, {"weights", WeightsToJson(ExportWeights())}};
+  return j.dump();
+}
+
+void GridworldTrainer::LoadCheckpoint(std::string_view bytes) {
+  const nlohmann::json j = nlohmann::json::parse(bytes, nullptr, /*allow_exceptions=*/false);
+  if (j.is_discarded() || !j.contains("iteration") || !j.contains("weights"))
+    throw std::invalid_argument("checkpoint: not a gridworld checkpoint");
+  ImportWeights(WeightsFromJson(j["weights"]));
+  iteration_ = j["iteration"].get<std::int64_t>();
+  wall_s_ = j.value("wall_s", 0.0);
+}
+
+nlohmann::json GridworldTrainer::Evaluate(std::uint64_t) const {
+  // The gridworld is deterministic: evaluation visits every state once.
+  nlohmann::json s = Summary();
+  s["value_map"] = EvaluateGridworld(agent_, env_).ToJson(env_);
+  return s;
+}
+
+}  // namespace spikefly::engine

@@ -1,0 +1,113 @@
+// Training the spiking actor-critic on the gridworld (paper §4.1): the
+// synchronous sweep (every non-goal state once, then one update) or
+// episodes from random starts with online updates, and the metrics of
+// DESIGN.md §4: latency, value error, policy, arrows, optimal moves.
+#ifndef SPIKEFLY_SERVER_ENGINE_GRIDWORLD_TRAINER_H_
+#define SPIKEFLY_SERVER_ENGINE_GRIDWORLD_TRAINER_H_
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "scenarios/gridworld.h"
+#include "server/engine/trainer.h"
+#include "snn/actor_critic.h"
+
+namespace spikefly::engine {
+
+struct GridworldTrainingParams {
+  int sweep = 1;             // 1: synchronous sweeps; 0: episodes from random starts
+  int episodes_per_iteration = 24;  // episodic mode: episodes per iteration
+  int raster_every = 10;     // publish the spike raster of the start state every N iterations
+};
+
+template <class Params, class Visitor>
+  requires std::is_same_v<std::remove_const_t<Params>, GridworldTrainingParams>
+void VisitFields(Params& p, Visitor&& v) {
+  v("sweep", p.sweep, "1: synchronous sweeps over every state; 0: episodes from random starts");
+  v("episodes_per_iteration", p.episodes_per_iteration, "episodic mode: episodes per iteration");
+  v("raster_every", p.raster_every, "publish a spike raster every N iterations (0 = never)");
+}
+void Validate(const GridworldTrainingParams& p);
+
+// Everything a gridworld run is configured by.
+struct GridworldConfig {
+  snn::LifParams lif;
+  snn::ActorCriticParams agent;
+  scenarios::GridworldParams gridworld;
+  GridworldTrainingParams training;
+};
+nlohmann::json ToJson(const GridworldConfig& c);
+// Defaults overridden by `overrides` ({"lif":{...}, "agent":{...}, ...}); validated.
+GridworldConfig GridworldConfigFromJson(const nlohmann::json& overrides);
+
+// The metrics of one evaluation of the current weights on every state.
+struct GridworldMetrics {
+  std::vector<double> values;                       // (n_states) V(s); 0 at the destination
+  std::vector<std::array<double, 4>> policy;        // (n_states) pi(a|s)
+  std::vector<std::array<double, 2>> arrows;        // (n_states) sum_a pi(a|s) e_a (x right, y up)
+  double sigma_v = 0;        // vs the TD fixed point gamma^(d-1)
+  double sigma_v_paper = 0;  // vs gamma^d, the authors' scale
+  int latency = 0;           // greedy moves from the start minus d(S, D)
+  int optimal_states = 0;    // states whose most probable move is optimal
+  double optimal_mass = 0;   // mean probability on optimal moves
+  int tie_states = 0;        // states with two optimal moves
+  int abandoned_ties = 0;    // ... of which one has probability < 0.1
+  double mean_decision_ms = 0;  // mean time to the first actor spike
+
+  nlohmann::json ToJson(const scenarios::Gridworld& env) const;
+};
+
+// Evaluates an agent on every state of env (no learning).
+GridworldMetrics EvaluateGridworld(const snn::ActorCritic& agent, const scenarios::Gridworld& env);
+
+class GridworldTrainer final : public Trainer {
+ public:
+  GridworldTrainer(std::uint64_t seed, const GridworldConfig& config, std::int64_t iterations);
+
+  std::string scenario() const override { return "gridworld"; }
+  nlohmann::json config() const override;
+  std::int64_t units_done() const override { return iteration_; }
+  std::int64_t units_total() const override { return iterations_; }
+  nlohmann::json Advance(EventSink& sink) override;
+  nlohmann::json Summary() const override;
+  std::string SaveCheckpoint() const override;
+  void LoadCheckpoint(std::string_view bytes) override;
+  WeightsExport ExportWeights() const override;
+  nlohmann::json Evaluate(std::uint64_t seed) const override;
+
+  const snn::ActorCritic& agent() const { return agent_; }
+  const scenarios::Gridworld& env() const { return env_; }
+  // Loads weights exported by ExportWeights (shape and semantics checked).
+  void ImportWeights(const WeightsExport& w);
+
+ private:
+  void Sweep(std::mt19937_64& rng);
+  void Episodes(std::mt19937_64& rng);
+  // One TD(0) transition from `state` (decision already in st_); online
+  // updates go into update_ and are applied by the caller.
+  struct Transition {
+    int next = 0;
+    double reward = 0;
+    bool terminal = false;
+  };
+  Transition Learn(int state, std::mt19937_64& rng);
+
+  std::uint64_t seed_;
+  GridworldConfig config_;
+  std::int64_t iterations_;
+  std::int64_t iteration_ = 0;
+  double wall_s_ = 0;
+  snn::ActorCritic agent_;
+  scenarios::Gridworld env_;
+  snn::NetworkState st_, st_next_;
+  std::vector<snn::Weights> update_;
+};
+
+}  // namespace spikefly::engine
+
+#endif  // SPIKEFLY_SERVER_ENGINE_GRIDWORLD_TRAINER_H_

@@ -1,0 +1,203 @@
+#include "snn/actor_critic.h"
+
+#include <algorithm>
+#include <cassert>
+#include <cmath>
+#include <limits>
+#include <sstream>
+#include <stdexcept>
+
+#include "snn/gradients.h"
+
+namespace spikefly::snn {
+namespace {
+
+[[noreturn]] void Reject(const char* field, double value, const std::string& why) {
+  std::ostringstream msg;
+  msg << field << ": " << why << " (got " << value << ")";
+  throw std::invalid_argument(msg.str());
+}
+
+void RequireRange(const char* lo_name, double lo, const char* hi_name, double hi) {
+  if (!std::isfinite(lo)) Reject(lo_name, lo, "must be finite");
+  if (!std::isfinite(hi) || hi < lo) Reject(hi_name, hi, std::string("must be finite and >= ") + lo_name);
+}
+
+}  // namespace
+
+void Validate(const ActorCriticParams& p) {
+  if (p.n_critic < 1 || p.n_critic > 1000) Reject("n_critic", p.n_critic, "must be in [1, 1000]");
+  if (!(p.gamma >= 0.0 && p.gamma <= 1.0)) Reject("gamma", p.gamma, "must be in [0, 1]");
+  if (!(p.alpha >= 0.0 && std::isfinite(p.alpha))) Reject("alpha", p.alpha, "must be >= 0");
+  if (!(p.beta >= 0.0 && std::isfinite(p.beta))) Reject("beta", p.beta, "must be >= 0");
+  RequireRange("critic_w_min", p.critic_w_min, "critic_w_max", p.critic_w_max);
+  RequireRange("actor_w_min", p.actor_w_min, "actor_w_max", p.actor_w_max);
+  RequireRange("critic_init_min", p.critic_init_min, "critic_init_max", p.critic_init_max);
+  RequireRange("actor_init_min", p.actor_init_min, "actor_init_max", p.actor_init_max);
+  if (!(p.critic_w_max > 0.0)) Reject("critic_w_max", p.critic_w_max, "must be > 0");
+  if (!(p.recruit >= 0.0 && std::isfinite(p.recruit))) Reject("recruit", p.recruit, "must be >= 0");
+  if (!(p.policy_temperature_ms >= 0.0 && std::isfinite(p.policy_temperature_ms)))
+    Reject("policy_temperature_ms", p.policy_temperature_ms, "must be >= 0 (0 = use tau_v_ms)");
+  if (!(p.entropy_bonus >= 0.0 && std::isfinite(p.entropy_bonus)))
+    Reject("entropy_bonus", p.entropy_bonus, "must be >= 0");
+}
+
+ActorCritic::ActorCritic(const LifParams& lif, const ActorCriticParams& params, int n_inputs, int n_actions)
+    : model_(lif), params_(params), n_actions_(n_actions) {
+  Validate(params);
+  if (n_inputs < 1) Reject("n_inputs", n_inputs, "must be >= 1");
+  if (n_actions < 1) Reject("n_actions", n_actions, "must be >= 1");
+  net_.layers.push_back(Weights::Zero(params.n_critic + n_actions, n_inputs));
+  t_min_ms_ = model_.TrainCrossingMs(params.critic_w_max);
+  if (t_min_ms_ < 0.0) {
+    std::ostringstream why;
+    why << "a critic neuron at this weight never fires within window_ms = " << lif.window_ms;
+    Reject("critic_w_max", params.critic_w_max, why.str());
+  }
+}
+
+void ActorCritic::InitWeights(std::mt19937_64& rng) {
+  Weights& w = net_.layers[0];
+  std::uniform_real_distribution<double> critic(params_.critic_init_min, params_.critic_init_max);
+  std::uniform_real_distribution<double> actor(params_.actor_init_min, params_.actor_init_max);
+  // Row-major draw order, so the weights do not depend on storage order.
+  for (int r = 0; r < w.rows(); ++r)
+    for (int c = 0; c < w.cols(); ++c)
+      w(r, c) = static_cast<Scalar>(r < params_.n_critic ? critic(rng) : actor(rng));
+  Clip(w);
+}
+
+void ActorCritic::SetWeights(const Weights& w) {
+  const Weights& cur = net_.layers[0];
+  if (w.rows() != cur.rows() || w.cols() != cur.cols()) {
+    std::ostringstream msg;
+    msg << "weights: expected " << cur.rows() << " x " << cur.cols() << ", got " << w.rows() << " x "
+        << w.cols();
+    throw std::invalid_argument(msg.str());
+  }
+  if (!w.allFinite()) throw std::invalid_argument("weights: every weight must be finite");
+  net_.layers[0] = w;
+  Clip(net_.layers[0]);
+}
+
+double ActorCritic::DecodeValue(double t_ms) const {
+  if (t_ms < 0.0) return 0.0;
+  const double t0 = params_.decode_offset ? t_min_ms_ : 0.0;
+  return std::min(1.0, std::exp(-(t_ms - t0) / model_.params().tau_v_ms));
+}
+
+Decision ActorCritic::Decide(NetworkState& state, std::span<const int> driven,
+                             std::span<const std::uint8_t> allowed) const {
+  assert(static_cast<int>(allowed.size()) == n_actions_);
+  std::fill(state.input.driven.begin(), state.input.driven.end(), 0);
+  for (const int i : driven) state.input.driven[static_cast<std::size_t>(i)] = 1;
+  ResetWindow(state);
+  RunWindow(model_, net_, state);
+
+  const LayerState& out = state.layers[0];
+  const int n_out = params_.n_critic + n_actions_;
+  Decision d;
+  d.first_ms.resize(static_cast<std::size_t>(n_out));
+  for (int o = 0; o < n_out; ++o)
+    d.first_ms[static_cast<std::size_t>(o)] = out.first_step[static_cast<std::size_t>(o)] < 0 ? -1.0 : out.first_ms[o];
+  for (int c = 0; c < params_.n_critic; ++c) d.value += DecodeValue(d.first_ms[static_cast<std::size_t>(c)]);
+  d.value /= params_.n_critic;
+
+  // Softmax of -t_a / T over the allowed actions that fired.
+  const double temp = params_.policy_temperature_ms > 0 ? params_.policy_temperature_ms : model_.params().tau_v_ms;
+  d.policy.assign(static_cast<std::size_t>(n_actions_), 0.0);
+  double t_first = std::numeric_limits<double>::infinity();
+  int n_allowed = 0;
+  for (int a = 0; a < n_actions_; ++a) {
+    if (!allowed[static_cast<std::size_t>(a)]) continue;
+    ++n_allowed;
+    const double t = d.first_ms[static_cast<std::size_t>(params_.n_critic + a)];
+    if (t >= 0.0) {
+      t_first = std::min(t_first, t);
+      const int step = out.first_step[static_cast<std::size_t>(params_.n_critic + a)];
+      if (d.decision_step < 0 || step < d.decision_step) d.decision_step = step;
+    }
+  }
+  double total = 0.0;
+  if (std::isfinite(t_first)) {
+    for (int a = 0; a < n_actions_; ++a) {
+      const double t = d.first_ms[static_cast<std::size_t>(params_.n_critic + a)];
+      if (!allowed[static_cast<std::size_t>(a)] || t < 0.0) continue;
+      d.policy[static_cast<std::size_t>(a)] = std::exp(-(t - t_first) / temp);
+      total += d.policy[static_cast<std::size_t>(a)];
+    }
+    for (double& pa : d.policy) pa /= total;
+  } else if (n_allowed > 0) {
+    for (int a = 0; a < n_actions_; ++a)
+      if (allowed[static_cast<std::size_t>(a)]) d.policy[static_cast<std::size_t>(a)] = 1.0 / n_allowed;
+  }
+  return d;
+}
+
+void ActorCritic::AccumulateUpdate(NetworkState& state, const Decision& d,
+                                   std::span<const std::uint8_t> allowed, int action, double delta,
+                                   std::vector<Weights>& update) const {
+  const int nc = params_.n_critic;
+  const int n_out = nc + n_actions_;
+  const double tau_v = model_.params().tau_v_ms;
+  const double temp = params_.policy_temperature_ms > 0 ? params_.policy_temperature_ms : tau_v;
+  Eigen::VectorXd c = Eigen::VectorXd::Zero(n_out);
+  std::vector<int> silent;
+
+  // Critic: dv/dt = -v / tau_v (0 where the decoding is clipped at 1).
+  for (int o = 0; o < nc; ++o) {
+    const double t = d.first_ms[static_cast<std::size_t>(o)];
+    if (t < 0.0) {
+      silent.push_back(o);
+      continue;
+    }
+    const double v = DecodeValue(t);
+    if (v >= 1.0) continue;
+    c[o] = params_.alpha * delta * (-v / tau_v);
+  }
+  // Actor: z_b = -t_b / T; dlog pi(a)/dz_b = 1[a=b] - pi_b; dH/dz_b = -pi_b (log pi_b + H).
+  double entropy = 0.0;
+  for (const double p : d.policy)
+    if (p > 0.0) entropy -= p * std::log(p);
+  bool any_fired = false;
+  for (int b = 0; b < n_actions_; ++b) {
+    const double t = d.first_ms[static_cast<std::size_t>(nc + b)];
+    if (allowed[static_cast<std::size_t>(b)] && t >= 0.0) any_fired = true;
+  }
+  for (int b = 0; b < n_actions_; ++b) {
+    if (!allowed[static_cast<std::size_t>(b)]) continue;
+    const double t = d.first_ms[static_cast<std::size_t>(nc + b)];
+    if (t < 0.0) {
+      silent.push_back(nc + b);
+      continue;
+    }
+    if (!any_fired) continue;
+    const double pb = d.policy[static_cast<std::size_t>(b)];
+    double g = delta * ((b == action ? 1.0 : 0.0) - pb);
+    if (pb > 0.0) g += params_.entropy_bonus * (-pb * (std::log(pb) + entropy));
+    c[nc + b] = params_.beta * g * (-1.0 / temp);
+  }
+  AccumulateSpikeTimeGradient(model_, net_, state, c, update);
+
+  // Silent neurons have no gradient: push their weights from the driven inputs up.
+  if (params_.recruit > 0.0) {
+    for (const int o : silent)
+      for (const std::int32_t j : state.input.active) update[0](o, j) += static_cast<Scalar>(params_.recruit);
+  }
+}
+
+void ActorCritic::ApplyUpdate(const std::vector<Weights>& update) {
+  net_.layers[0] += update[0];
+  Clip(net_.layers[0]);
+}
+
+void ActorCritic::Clip(Weights& w) const {
+  const int nc = params_.n_critic;
+  w.topRows(nc) = w.topRows(nc).cwiseMax(static_cast<Scalar>(params_.critic_w_min))
+                      .cwiseMin(static_cast<Scalar>(params_.critic_w_max));
+  w.bottomRows(n_actions_) = w.bottomRows(n_actions_)
+                                 .cwiseMax(static_cast<Scalar>(params_.actor_w_min))
+                                 .cwiseMin(static_cast<Scalar>(params_.actor_w_max));
+}
+
+}  // namespace spikefly::snn

@@ -1,0 +1,129 @@
+// The temporal-coding spiking actor-critic (DESIGN.md §2-3): one layer of
+// spike-driven neurons over the input neurons, the first n_critic of which
+// are the critic (value = mean of their decoded first spikes) and the next
+// n_actions the actor (one neuron per action). It knows nothing of any task:
+// it takes which inputs are driven and which actions are allowed, and gives
+// back values, a policy and TD(0) weight updates.
+#ifndef SPIKEFLY_SNN_ACTOR_CRITIC_H_
+#define SPIKEFLY_SNN_ACTOR_CRITIC_H_
+
+#include <cstdint>
+#include <random>
+#include <span>
+#include <vector>
+
+#include "snn/lif.h"
+#include "snn/network.h"
+
+namespace spikefly::snn {
+
+// Learning and decoding parameters of the actor-critic (DESIGN.md Table 1;
+// the last group is what spikefly adds to the reference method).
+struct ActorCriticParams {
+  int n_critic = 10;                 // critic neurons; the value is their mean
+  double gamma = 0.9;                // discount
+  double alpha = 0.01;               // critic learning rate
+  double beta = 0.01;                // actor learning rate
+  double critic_w_min = 0.0;         // critic weights are clipped to [min, max]
+  double critic_w_max = 3.0;         // after every update
+  double actor_w_min = 0.1;          // actor weights are clipped to [min, max]
+  double actor_w_max = 0.35;         // after every update
+  double critic_init_min = 0.10;     // initial critic weights ~ U(min, max)
+  double critic_init_max = 0.18;
+  double actor_init_min = 0.20;      // initial actor weights ~ U(min, max)
+  double actor_init_max = 0.30;
+  double recruit = 0.01;             // weight push per visit for a silent neuron
+  // --- beyond the reference ---
+  bool decode_offset = false;        // value = exp(-(t* - t_min)/tau_v): the fastest
+                                     // reachable spike (t_min) decodes to 1.0
+  double policy_temperature_ms = 0;  // > 0: pi ~ exp(-t_a / T) instead of exp(-t_a / tau_v)
+  double entropy_bonus = 0;          // weight of the policy-entropy gradient in the actor update
+};
+
+template <class Params, class Visitor>
+  requires std::is_same_v<std::remove_const_t<Params>, ActorCriticParams>
+void VisitFields(Params& p, Visitor&& v) {
+  v("n_critic", p.n_critic, "critic neurons; the value is their mean");
+  v("gamma", p.gamma, "discount");
+  v("alpha", p.alpha, "critic learning rate");
+  v("beta", p.beta, "actor learning rate");
+  v("critic_w_min", p.critic_w_min, "lower clip of critic weights");
+  v("critic_w_max", p.critic_w_max, "upper clip of critic weights");
+  v("actor_w_min", p.actor_w_min, "lower clip of actor weights");
+  v("actor_w_max", p.actor_w_max, "upper clip of actor weights");
+  v("critic_init_min", p.critic_init_min, "initial critic weights ~ U(min, max)");
+  v("critic_init_max", p.critic_init_max, "initial critic weights ~ U(min, max)");
+  v("actor_init_min", p.actor_init_min, "initial actor weights ~ U(min, max)");
+  v("actor_init_max", p.actor_init_max, "initial actor weights ~ U(min, max)");
+  v("recruit", p.recruit, "weight push per visit for a silent neuron");
+  v("decode_offset", p.decode_offset,
+    "decode exp(-(t* - t_min)/tau_v) so that the fastest reachable spike is 1.0");
+  v("policy_temperature_ms", p.policy_temperature_ms,
+    "> 0: policy ~ exp(-t_a/T) (sharper readout); 0: exp(-t_a/tau_v) as the reference");
+  v("entropy_bonus", p.entropy_bonus, "weight of the policy-entropy gradient in the actor update");
+}
+
+// Throws std::invalid_argument "<field>: ..." for unusable parameters.
+void Validate(const ActorCriticParams& p);
+
+// What one decision window gives: values, policy and first spikes.
+struct Decision {
+  double value = 0.0;               // critic: mean decoded value
+  std::vector<double> policy;       // (n_actions) pi(a|s); 0 for disallowed actions
+  std::vector<double> first_ms;     // (n_outputs) interpolated first spikes, -1 = silent
+  int decision_step = -1;           // grid step of the first allowed actor spike, -1 if none
+};
+
+// The model: parameters, neuron model and the weights, (n_critic +
+// n_actions) x n_inputs. Rows [0, n_critic) are the critic.
+class ActorCritic {
+ public:
+  ActorCritic(const LifParams& lif, const ActorCriticParams& params, int n_inputs, int n_actions);
+
+  // Draws the initial weights from the parameters' ranges.
+  void InitWeights(std::mt19937_64& rng);
+
+  const LifModel& model() const { return model_; }
+  const ActorCriticParams& params() const { return params_; }
+  const Network& network() const { return net_; }
+  // Replaces the weights (shape checked); clips them to their ranges.
+  void SetWeights(const Weights& w);
+  const Weights& weights() const { return net_.layers[0]; }
+  int n_inputs() const { return net_.n_inputs(); }
+  int n_actions() const { return n_actions_; }
+  // Earliest reachable critic spike (one input at critic_w_max), the value 1.0.
+  double t_min_ms() const { return t_min_ms_; }
+
+  // Decoded value of a critic spike at t_ms (-1 = silent -> 0).
+  double DecodeValue(double t_ms) const;
+
+  // Runs one window with `driven` inputs on; `allowed[a]` masks actions.
+  // Uses (and leaves its spikes in) `state`, made by MakeState().
+  Decision Decide(NetworkState& state, std::span<const int> driven,
+                  std::span<const std::uint8_t> allowed) const;
+  NetworkState MakeState() const { return MakeNetworkState(model_, net_); }
+
+  // Adds to `update` (shaped like weights()) the TD(0) actor-critic update
+  // for the decision just made in `state`:
+  //   critic: alpha * delta * dv_c/dW,
+  //   actor:  beta * (delta * dlog pi(a)/dtheta + entropy_bonus * dH/dtheta),
+  // plus the recruit push for silent critic and allowed actor neurons.
+  void AccumulateUpdate(NetworkState& state, const Decision& d, std::span<const std::uint8_t> allowed,
+                        int action, double delta, std::vector<Weights>& update) const;
+
+  // weights += update, then clip every block to its range.
+  void ApplyUpdate(const std::vector<Weights>& update);
+
+ private:
+  void Clip(Weights& w) const;
+
+  LifModel model_;
+  ActorCriticParams params_;
+  int n_actions_;
+  Network net_;
+  double t_min_ms_ = 0.0;
+};
+
+}  // namespace spikefly::snn
+
+#endif  // SPIKEFLY_SNN_ACTOR_CRITIC_H_

@@ -1,0 +1,128 @@
+#include "server/engine/gridworld_trainer.h"
+
+#include <stdexcept>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "server/engine/weights_json.h"
+#include "snn/gradients.h"
+
+namespace spikefly::engine {
+namespace {
+
+class NullSink final : public EventSink {
+ public:
+  void Publish(Event e) override { ++count[e.type]; }
+  std::map<std::string, int> count;
+};
+
+GridworldConfig Tuned() {
+  GridworldConfig c;
+  c.lif.tau_v_ms = 500;
+  c.agent.decode_offset = true;
+  c.agent.alpha = 0.1;
+  c.agent.beta = 0.1;
+  c.agent.policy_temperature_ms = 60;
+  c.agent.entropy_bonus = 0.01;
+  return c;
+}
+
+TEST(GridworldTrainerTest, LearnsToReachTheDestinationOnAFixedSeed) {
+  GridworldTrainer t(3, Tuned(), 200);
+  NullSink sink;
+  while (!t.finished()) t.Advance(sink);
+  const GridworldMetrics m = EvaluateGridworld(t.agent(), t.env());
+  EXPECT_EQ(m.latency, 0);
+  EXPECT_EQ(m.optimal_states, 24);
+  EXPECT_GT(m.optimal_mass, 0.9);
+  // Not yet the 0.03: see the README's results table.
+  EXPECT_LT(m.sigma_v, 0.12);
+  EXPECT_EQ(sink.count["iteration"], 200);
+  EXPECT_EQ(sink.count["value_map"], 200);
+  EXPECT_GT(sink.count["raster"], 10);
+}
+
+TEST(GridworldTrainerTest, SameSeedGivesIdenticalWeights) {
+  GridworldTrainer a(7, Tuned(), 30), b(7, Tuned(), 30), c(8, Tuned(), 30);
+  NullSink sink;
+  while (!a.finished()) a.Advance(sink);
+  while (!b.finished()) b.Advance(sink);
+  while (!c.finished()) c.Advance(sink);
+  EXPECT_EQ(a.agent().weights(), b.agent().weights());
+  EXPECT_NE(a.agent().weights(), c.agent().weights());
+}
+
+TEST(GridworldTrainerTest, CheckpointResumesExactly) {
+  GridworldTrainer a(9, Tuned(), 40), b(9, Tuned(), 40);
+  NullSink sink;
+  for (int i = 0; i < 15; ++i) a.Advance(sink);
+  b.LoadCheckpoint(a.SaveCheckpoint());
+  EXPECT_EQ(b.units_done(), 15);
+  while (!a.finished()) a.Advance(sink);
+  while (!b.finished()) b.Advance(sink);
+  EXPECT_EQ(a.agent().weights(), b.agent().weights());
+}
+
+TEST(GridworldTrainerTest, ExportedWeightsRoundTripThroughJson) {
+  GridworldTrainer a(2, Tuned(), 20);
+  NullSink sink;
+  while (!a.finished()) a.Advance(sink);
+  const WeightsExport w = WeightsFromJson(WeightsToJson(a.ExportWeights()));
+  EXPECT_EQ(w.metadata["lif"]["tau0_ms"], 150.0);
+  GridworldTrainer b(2, Tuned(), 0);
+  b.ImportWeights(w);
+  EXPECT_EQ(a.agent().weights(), b.agent().weights());
+  EXPECT_EQ(a.Summary()["sigma_v"], b.Summary()["sigma_v"]);
+}
+
+TEST(GridworldTrainerTest, PositiveTdErrorRaisesTheValueOfTheVisitedState) {
+  const GridworldConfig c = Tuned();
+  snn::ActorCritic agent(c.lif, c.agent, 25, 4);
+  std::mt19937_64 rng(1);
+  agent.InitWeights(rng);
+  snn::Weights w = agent.weights();
+  w.topRows(c.agent.n_critic).col(12).setConstant(0.6f);  // the critic fires in state 12
+  agent.SetWeights(w);
+  snn::NetworkState st = agent.MakeState();
+  const int input[1] = {12};
+  const std::array<std::uint8_t, 4> allowed{1, 1, 1, 1};
+  const snn::Decision d = agent.Decide(st, input, allowed);
+  ASSERT_GT(d.value, 0.0);
+  for (const double delta : {0.2, -0.2}) {
+    std::vector<snn::Weights> update = snn::ZeroGradients(agent.network());
+    agent.AccumulateUpdate(st, d, allowed, 0, delta, update);
+    snn::ActorCritic moved = agent;
+    moved.ApplyUpdate(update);
+    snn::NetworkState st2 = moved.MakeState();
+    const snn::Decision after = moved.Decide(st2, input, allowed);
+    if (delta > 0) {
+      EXPECT_GT(after.value, d.value);
+      EXPECT_GT(after.policy[0], d.policy[0]);  // the taken action became likelier
+    } else {
+      EXPECT_LT(after.value, d.value);
+      EXPECT_LT(after.policy[0], d.policy[0]);
+    }
+  }
+}
+
+TEST(GridworldTrainerTest, BadConfigIsRejectedNamingTheField) {
+  try {
+    GridworldConfigFromJson({{"agent", {{"gamma", 2.0}}}});
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("agent.gamma: ", 0), 0u) << e.what();
+  }
+  try {
+    GridworldConfigFromJson({{"lif", {{"tau0", 1.0}}}});
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("lif.tau0: unknown field", 0), 0u) << e.what();
+  }
+  EXPECT_THROW(GridworldConfigFromJson({{"gridworld", {{"rows", "five"}}}}), std::invalid_argument);
+  EXPECT_THROW(MakeTrainer("nope", 1, {}, {}), std::invalid_argument);
+  EXPECT_THROW(MakeTrainer("gridworld", 1, {}, {{"iterations", -3}}), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace spikefly::engine
