@@ -109,43 +109,4 @@ WeightsExport ReadSafetensors(std::string_view bytes) {
   return w;
 }
 
-nlohmann::json WeightsToJson(const WeightsExport& weights) {
-  nlohmann::json tensors = nlohmann::json::object();
-  nlohmann::json order = nlohmann::json::array();
-  for (const Tensor& t : weights.tensors) {
-    tensors[t.name] = {{"shape", t.shape}, {"data", t.data}};
-    order.push_back(t.name);
-  }
-  return {{"format", "spikefly-weights"}, {"metadata", weights.metadata}, {"tensor_order", order}, {"tensors", tensors}};
-}
-
-WeightsExport WeightsFromJson(const nlohmann::json& doc) {
-  if (!doc.is_object() || !doc.contains("tensors") || !doc["tensors"].is_object())
-    throw std::invalid_argument("tensors: required object");
-  WeightsExport w;
-  w.metadata = doc.value("metadata", nlohmann::json::object());
-  std::vector<std::string> names;
-  if (doc.contains("tensor_order") && doc["tensor_order"].is_array()) {
-    for (const auto& n : doc["tensor_order"])
-      if (n.is_string() && doc["tensors"].contains(n.get<std::string>())) names.push_back(n);
-  }
-  for (const auto& [name, t] : doc["tensors"].items())
-    if (std::find(names.begin(), names.end(), name) == names.end()) names.push_back(name);
-  for (const std::string& name : names) {
-    const nlohmann::json& t = doc["tensors"][name];
-    Tensor out;
-    out.name = name;
-    try {
-      out.shape = t.at("shape").get<std::vector<std::int64_t>>();
-      out.data = t.at("data").get<std::vector<float>>();
-    } catch (const nlohmann::json::exception&) {
-      throw std::invalid_argument("tensors." + name + ": needs shape and data arrays of numbers");
-    }
-    if (static_cast<std::uint64_t>(Elements(out.shape, name)) != out.data.size())
-      throw std::invalid_argument("tensors." + name + ": data size does not match shape");
-    w.tensors.push_back(std::move(out));
-  }
-  return w;
-}
-
 }  // namespace spikefly::engine

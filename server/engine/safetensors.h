@@ -9,8 +9,6 @@
 #include <string>
 #include <string_view>
 
-#include <nlohmann/json.hpp>
-
 #include "server/engine/trainer.h"
 
 namespace spikefly::engine {
@@ -24,13 +22,6 @@ std::string WriteSafetensors(const WeightsExport& weights);
 // values that are valid JSON are parsed back. Throws std::invalid_argument
 // naming what is wrong for truncated or inconsistent files.
 WeightsExport ReadSafetensors(std::string_view bytes);
-
-// The same weights as one JSON document for humans and scripts:
-// {"format": "spikefly-weights", "metadata": {...}, "tensor_order": [names],
-//  "tensors": {"name": {"shape": [...], "data": [...]}}}.
-nlohmann::json WeightsToJson(const WeightsExport& weights);
-// The inverse of WeightsToJson; throws std::invalid_argument "field: reason".
-WeightsExport WeightsFromJson(const nlohmann::json& doc);
 
 }  // namespace spikefly::engine
 

@@ -14,7 +14,7 @@ add_library(spikefly_runs
   ${CMAKE_CURRENT_BINARY_DIR}/openapi.cc
 )
 target_include_directories(spikefly_runs PUBLIC ${SPIKEFLY_ROOT})
-target_link_libraries(spikefly_runs PUBLIC spikefly_safetensors nlohmann_json::nlohmann_json Threads::Threads
+target_link_libraries(spikefly_runs PUBLIC spikefly_engine spikefly_safetensors nlohmann_json::nlohmann_json Threads::Threads
                       PRIVATE spikefly_options)
 
 add_library(spikefly_http server.cc)

@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "server/engine/safetensors.h"
+#include "server/engine/weights_json.h"
 #include "server/http/problem.h"
 
 namespace spikefly::server {

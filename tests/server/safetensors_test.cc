@@ -39,8 +39,7 @@ TEST(Safetensors, RoundTrips) {
   EXPECT_EQ(back.tensors[0].data, Sample().tensors[0].data);
   EXPECT_EQ(back.metadata["tau0_ms"], 150.0);
   EXPECT_EQ(back.metadata["shapes"], Sample().metadata["shapes"]);
-  const WeightsExport j = WeightsFromJson(WeightsToJson(Sample()));
-  EXPECT_EQ(j.tensors[1].data, std::vector<float>{7.f});
+  EXPECT_EQ(back.tensors[1].name, "actor.layer0.weight") << "tensors come back in file order";
 }
 
 TEST(Safetensors, RejectsTruncatedAndInconsistentFiles) {
@@ -53,7 +52,6 @@ TEST(Safetensors, RejectsTruncatedAndInconsistentFiles) {
   WeightsExport bad = Sample();
   bad.tensors[0].shape = {5, 5};
   EXPECT_THROW(WriteSafetensors(bad), std::invalid_argument);
-  EXPECT_THROW(WeightsFromJson({{"tensors", {{"a", {{"shape", {2}}, {"data", {1.0}}}}}}}), std::invalid_argument);
 }
 
 }  // namespace
