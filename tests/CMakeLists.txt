@@ -52,6 +52,11 @@ add_executable(server_test server/server_test.cc)
 target_link_libraries(server_test PRIVATE spikefly_http spikefly_test_http_client GTest::gtest_main spikefly_options)
 gtest_discover_tests(server_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
 
+add_executable(gridworld_server_test server/gridworld_server_test.cc)
+target_link_libraries(gridworld_server_test PRIVATE spikefly_http spikefly_engine spikefly_test_http_client
+                      GTest::gtest_main spikefly_options)
+gtest_discover_tests(gridworld_server_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+
 # The real binary as a subprocess: kill -9, restart, resume; SIGTERM.
 add_executable(serve_process_test server/serve_process_test.cc)
 target_link_libraries(serve_process_test PRIVATE spikefly_runs spikefly_test_http_client GTest::gtest_main spikefly_options)

@@ -474,7 +474,14 @@ json RunManager::Create(const CreateRequest& req) {
   try {
     trainer = engine_.make_trainer(req.scenario, req.seed, req.config, req.budget, init ? &*init : nullptr);
   } catch (const std::invalid_argument& e) {
-    throw ApiError(422, "invalid_config", e.what(), FieldOf(e.what()));
+    // The field as a path in the request body: config.lif.tau0_ms, budget.iterations.
+    std::string field = FieldOf(e.what());
+    if (field == "scenario") throw ApiError(422, "unknown_scenario", e.what(), field);
+    if (!field.empty() && !field.starts_with("config") && !field.starts_with("budget") && field != "init_weights" &&
+        !field.starts_with("tensors"))
+      field = "config." + field;
+    if (field.starts_with("tensors")) field = "init_weights";
+    throw ApiError(422, "invalid_config", e.what(), field);
   } catch (const nlohmann::json::exception& e) {
     throw ApiError(422, "invalid_config", e.what(), "config");
   }

@@ -101,15 +101,15 @@ json Budget(unsigned short port, std::int64_t n) {
 
 // Units per second of gridworld on this machine, from a short run.
 double Calibrate(unsigned short port) {
+  const auto t0 = Clock::now();
   const Response r = Request(port, "POST", "/api/v1/runs",
-                             json{{"scenario", "gridworld"}, {"seed", 1}, {"budget", Budget(port, 20)}}.dump());
+                             json{{"scenario", "gridworld"}, {"seed", 1}, {"budget", Budget(port, 200)}}.dump());
   EXPECT_EQ(r.status, 201) << r.body;
   const std::string id = r.Json()["id"];
-  const auto t0 = Clock::now();
   WaitForStatus(port, id, {"succeeded"}, 60);
   const double s = std::chrono::duration<double>(Clock::now() - t0).count();
   EXPECT_EQ(Request(port, "DELETE", "/api/v1/runs/" + id).status, 204);
-  return 20.0 / std::max(s, 1e-3);
+  return 200.0 / std::max(s, 1e-3);
 }
 
 // Every file of the data folder is whole: JSON parses, the checkpoint

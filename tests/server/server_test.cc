@@ -104,7 +104,7 @@ TEST(Server, BadInputGetsItsStatusAndChangesNothing) {
   ExpectProblem(s.Post(runs, {{"scenario", "mechanism"}, {"config", 3}}), 400, "invalid_type", "config");
   ExpectProblem(s.Post(runs, {{"scenario", "warp-drive"}}), 422, "unknown_scenario", "scenario");
   ExpectProblem(s.Post(runs, {{"scenario", "mechanism"}, {"config", {{"unit_ms", -1}}}}), 422, "invalid_config",
-                "unit_ms");
+                "config.unit_ms");
   ExpectProblem(s.Post(runs, {{"scenario", "mechanism"}, {"init_weights", "no-such-run"}}), 422, "unknown_run",
                 "init_weights");
   ExpectProblem(Request(s.port, "POST", runs, "{}", {{"Content-Type", "text/plain"}}), 415, "unsupported_media_type");
