@@ -63,3 +63,9 @@ target_link_libraries(serve_process_test PRIVATE spikefly_runs spikefly_test_htt
 target_compile_definitions(serve_process_test PRIVATE SPIKEFLY_BIN="$<TARGET_FILE:spikefly>")
 add_dependencies(serve_process_test spikefly)
 gtest_discover_tests(serve_process_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+
+# Server measurements (throughput with stream clients, request latency under
+# load, a stalled client's memory): build/tests/server_bench.
+add_executable(server_bench bench/server_bench.cc)
+target_link_libraries(server_bench PRIVATE spikefly_http spikefly_engine Boost::headers spikefly_options)
+set_source_files_properties(bench/server_bench.cc PROPERTIES COMPILE_OPTIONS -Wno-null-dereference)

@@ -117,6 +117,7 @@ struct RunManager::Run {
   std::unique_ptr<engine::Trainer> trainer;
   MetricsLog log;
   Clock::time_point last_checkpoint{};
+  Clock::time_point last_log_flush{};
 };
 
 // Forwards a trainer's events to the run's stream clients, rate-limited per
@@ -272,6 +273,8 @@ void RunManager::EnsureTrainer(Run& run) {
 }
 
 void RunManager::CheckpointLocked(Run& run) {
+  run.log.Flush();  // the rows this checkpoint covers reach the file first
+  run.last_log_flush = Clock::now();
   Checkpoint c{run.trainer->units_done(), run.trainer->SaveCheckpoint()};
   store_.WriteCheckpoint(run.record.id, c);
   run.last_checkpoint = Clock::now();
@@ -316,10 +319,16 @@ void RunManager::Broadcast(Run& run, const json& message) {
 void RunManager::FlushMetrics(Run& run) {
   run.last_metrics_flush = Clock::now();
   if (run.pending_rows.empty()) return;
+  // A browser plots these: thin a fast run's rows evenly, always keeping the
+  // newest; the full table is at /metrics.
+  const std::size_t n = run.pending_rows.size();
+  const std::size_t keep = std::min(n, std::max<std::size_t>(options_.metrics_batch_rows, 1));
   json rows = json::array();
-  for (json& r : run.pending_rows) rows.push_back(std::move(r));
+  for (std::size_t i = 0; i < keep; ++i) rows.push_back(std::move(run.pending_rows[n - 1 - (keep - 1 - i) * n / keep]));
   run.pending_rows.clear();
-  Broadcast(run, {{"type", "metrics"}, {"run", run.record.id}, {"rows", std::move(rows)}});
+  json msg{{"type", "metrics"}, {"run", run.record.id}, {"rows", std::move(rows)}};
+  if (keep < n) msg["rows_skipped"] = n - keep;
+  Broadcast(run, msg);
 }
 
 void RunManager::AddCurveRow(Run& run, json row) {
@@ -407,6 +416,10 @@ void RunManager::Step(const std::shared_ptr<Run>& run) {
       stop = run->stop_requested;
     }
     run->log.Append(stored);
+    if (Clock::now() - run->last_log_flush >= std::chrono::duration<double>(options_.metrics_flush_s)) {
+      run->log.Flush();
+      run->last_log_flush = Clock::now();
+    }
   }
   const bool due = Clock::now() - run->last_checkpoint >= std::chrono::duration<double>(options_.checkpoint_interval_s);
   json summary = nullptr;

@@ -63,7 +63,9 @@ struct RunManagerOptions {
   double checkpoint_interval_s = 2.0;       // at most this long between checkpoints of a running run
   double stream_events_per_s = 20.0;        // per run and event type (token bucket refill)
   double stream_event_burst = 40.0;         // per run and event type (token bucket size)
-  double metrics_batch_s = 0.1;             // metric rows are batched into one message this often
+  double metrics_batch_s = 0.1;             // metric rows are batched into one stream message this often
+  std::size_t metrics_batch_rows = 100;     // at most this many rows per message (evenly thinned, last kept)
+  double metrics_flush_s = 0.1;             // metrics.jsonl is flushed at least this often (and before checkpoints)
   std::size_t curve_points = 2000;          // learning-curve rows kept per run for snapshots
 };
 

@@ -223,7 +223,10 @@ void MetricsLog::Append(const nlohmann::json& row) {
   if (file_ == nullptr) return;
   const std::string line = row.dump() + "\n";
   std::fwrite(line.data(), 1, line.size(), file_);
-  std::fflush(file_);
+}
+
+void MetricsLog::Flush() {
+  if (file_ != nullptr) std::fflush(file_);
 }
 
 void MetricsLog::Close() {

@@ -92,8 +92,10 @@ class RunStore {
   std::filesystem::path dir_;
 };
 
-// An open metrics.jsonl: each Append writes one line and flushes it to the OS
-// (a process crash loses nothing; a torn line is ignored by ReadMetrics).
+// An open metrics.jsonl. Append buffers one line; Flush hands the buffer to
+// the OS (a process crash then loses nothing flushed; a torn line is ignored
+// by ReadMetrics). The run manager flushes before every checkpoint, so the
+// rows a checkpoint covers are always on disk.
 class MetricsLog {
  public:
   MetricsLog() = default;
@@ -106,6 +108,7 @@ class MetricsLog {
 
   bool is_open() const { return file_ != nullptr; }
   void Append(const nlohmann::json& row);
+  void Flush();
   void Close();
 
  private:
