@@ -741,6 +741,14 @@ bool RunManager::Shutdown(std::chrono::milliseconds deadline) {
     else t.detach();  // the caller exits the process without destroying us
   }
   workers_.clear();
+  {
+    // Jobs that will not run: drop their responders now, while the network
+    // side that owns their connections still exists.
+    std::deque<std::function<void()>> dropped;
+    std::lock_guard lock(queue_mu_);
+    dropped.swap(jobs_);
+    ready_.clear();
+  }
   std::vector<std::shared_ptr<Run>> runs;
   {
     std::lock_guard lock(runs_mu_);

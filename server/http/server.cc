@@ -225,6 +225,25 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
     parser_->body_limit(srv_.options.body_limit_bytes);
     parser_->header_limit(static_cast<std::uint32_t>(srv_.options.header_limit_bytes));
     stream_.expires_after(Ms(srv_.options.request_timeout_s));
+    http::async_read_header(stream_, buffer_, *parser_,
+                            beast::bind_front_handler(&HttpSession::OnHeader, shared_from_this()));
+  }
+
+  // curl and others send "Expect: 100-continue" before a body over 1 KiB
+  // and wait a second for the go-ahead; give it at once (limits already apply).
+  void OnHeader(beast::error_code ec, std::size_t) {
+    if (ec) return OnRead(ec, 0);
+    if (beast::iequals(parser_->get()[http::field::expect], "100-continue") && !parser_->is_done()) {
+      auto cont = std::make_shared<http::response<http::empty_body>>(http::status::continue_, parser_->get().version());
+      return http::async_write(stream_, *cont, [self = shared_from_this(), cont](beast::error_code wec, std::size_t) {
+        if (wec) return self->DoClose();
+        self->ReadBody();
+      });
+    }
+    ReadBody();
+  }
+
+  void ReadBody() {
     http::async_read(stream_, buffer_, *parser_, beast::bind_front_handler(&HttpSession::OnRead, shared_from_this()));
   }
 

@@ -120,6 +120,11 @@ TEST(Server, BadInputGetsItsStatusAndChangesNothing) {
   ExpectProblem(Request(s.port, "POST", runs, std::string(5000, ' ')), 413, "body_too_large");
   ExpectProblem(Request(s.port, "GET", "/healthz", {}, {{"X-Filler", std::string(4000, 'a')}}), 431,
                 "headers_too_large");
+  const std::string expect = RawExchange(s.port,
+      "POST /api/v1/runs HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nExpect: 100-continue\r\n"
+      "Content-Length: 2\r\nConnection: close\r\n\r\n{}", 5);
+  EXPECT_EQ(expect.rfind("HTTP/1.1 100 Continue\r\n", 0), 0u) << expect;
+  EXPECT_NE(expect.find("missing_field"), std::string::npos) << expect;
   const std::string garbage = RawExchange(s.port, "NOT HTTP AT ALL\r\n\r\n", 5);
   EXPECT_NE(garbage.find("400"), std::string::npos) << garbage;
   EXPECT_EQ(s.Get(runs).Json(), json::array()) << "nothing was created";
@@ -279,10 +284,10 @@ TEST(Server, ClientThatStopsReadingIsDroppedAndTrainingGoesOn) {
   ro.stream_events_per_s = 1e6;  // let every 64 KiB event through
   ro.stream_event_burst = 1e6;
   server::ServerOptions so;
-  so.ws_queue_limit_bytes = 256u << 10;
+  so.ws_queue_limit_bytes = 512u << 10;
   TestServer s(MechanismEngine(), ro, so);
-  const int kUnits = 400;
-  const std::string id = s.Post("/api/v1/runs", CreateBody(2, kUnits, 64 << 10)).Json()["id"];
+  const int kUnits = 400;  // 4 ms and 32 KiB each: 8 MB/s, which a reading client keeps up with
+  const std::string id = s.Post("/api/v1/runs", CreateBody(4, kUnits, 32 << 10)).Json()["id"];
   StalledWsClient stalled(s.port, "/api/v1/runs/" + id + "/stream");
   WsClient reader(s.port, "/api/v1/runs/" + id + "/stream");
   std::int64_t peak_queued = 0;
@@ -301,7 +306,7 @@ TEST(Server, ClientThatStopsReadingIsDroppedAndTrainingGoesOn) {
   EXPECT_TRUE(dropped) << "the stalled client is dropped";
   EXPECT_EQ(s.stats.ws_dropped_total.load(), 1) << "only the stalled one";
   // Each client's queue holds at most its limit plus the message that crossed it.
-  EXPECT_LE(peak_queued, 2 * static_cast<std::int64_t>(so.ws_queue_limit_bytes + (80u << 10)));
+  EXPECT_LE(peak_queued, 2 * static_cast<std::int64_t>(so.ws_queue_limit_bytes + (40u << 10)));
   const json run = WaitForStatus(s.port, id, {"succeeded"}, 5);
   EXPECT_EQ(run["progress"]["units_done"], kUnits) << "training never waited for the stalled client";
   EXPECT_GT(read, kUnits / 2);
