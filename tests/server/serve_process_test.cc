@@ -106,8 +106,10 @@ double Calibrate(unsigned short port) {
                              json{{"scenario", "gridworld"}, {"seed", 1}, {"budget", Budget(port, 200)}}.dump());
   EXPECT_EQ(r.status, 201) << r.body;
   const std::string id = r.Json()["id"];
-  WaitForStatus(port, id, {"succeeded"}, 60);
-  const double s = std::chrono::duration<double>(Clock::now() - t0).count();
+  const json run = WaitForStatus(port, id, {"succeeded"}, 60);
+  // The trainer's own clock when it reports one, else ours (which includes polling).
+  double s = std::chrono::duration<double>(Clock::now() - t0).count();
+  if (run["summary"].is_object() && run["summary"].value("wall_s", 0.0) > 0) s = run["summary"]["wall_s"];
   EXPECT_EQ(Request(port, "DELETE", "/api/v1/runs/" + id).status, 204);
   return 200.0 / std::max(s, 1e-3);
 }
