@@ -98,6 +98,9 @@ void AddServeCommand(CLI::App& app) {
   cmd->add_option("--ws-queue-bytes", flags->server.ws_queue_limit_bytes,
                   "Send queue of one stream client; a client that falls further behind is dropped")
       ->capture_default_str();
+  cmd->add_option("--max-connections", flags->server.max_connections,
+                  "Open HTTP and WebSocket connections at most; more are closed at once")
+      ->capture_default_str();
   cmd->add_option("--checkpoint-interval-s", flags->runs.checkpoint_interval_s,
                   "Longest time between checkpoints of a running run")
       ->capture_default_str()

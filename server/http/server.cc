@@ -335,7 +335,11 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
 void Server::Impl::Accept() {
   acceptor.async_accept(net::make_strand(ioc), [this](beast::error_code ec, tcp::socket socket) {
     if (ec == net::error::operation_aborted || !acceptor.is_open()) return;
-    if (!ec) {
+    const auto open = static_cast<std::size_t>(stats.http_connections.load() + stats.ws_connections.load());
+    if (!ec && open >= options.max_connections) {
+      beast::error_code cec;
+      socket.close(cec);
+    } else if (!ec) {
       auto s = std::make_shared<HttpSession>(std::move(socket), *this);
       Track(s);
       s->Run();

@@ -21,6 +21,7 @@ struct ServerOptions {
   std::size_t header_limit_bytes = 16u << 10;     // larger request headers get 431
   double request_timeout_s = 30.0;                // to read a request or write a response (also keep-alive idle)
   std::size_t ws_queue_limit_bytes = 1u << 20;    // a stream client with more queued is dropped
+  std::size_t max_connections = 1024;             // HTTP + WebSocket; further connections are closed at once
 };
 
 class Server {
