@@ -35,11 +35,15 @@ void Validate(const ActorCriticParams& p) {
   RequireRange("critic_init_min", p.critic_init_min, "critic_init_max", p.critic_init_max);
   RequireRange("actor_init_min", p.actor_init_min, "actor_init_max", p.actor_init_max);
   if (!(p.critic_w_max > 0.0)) Reject("critic_w_max", p.critic_w_max, "must be > 0");
+  if (!(p.value_one_ms >= 0.0 && std::isfinite(p.value_one_ms)))
+    Reject("value_one_ms", p.value_one_ms, "must be >= 0 (0 = the reference decoding)");
   if (!(p.recruit >= 0.0 && std::isfinite(p.recruit))) Reject("recruit", p.recruit, "must be >= 0");
   if (!(p.policy_temperature_ms >= 0.0 && std::isfinite(p.policy_temperature_ms)))
     Reject("policy_temperature_ms", p.policy_temperature_ms, "must be >= 0 (0 = use tau_v_ms)");
   if (!(p.entropy_bonus >= 0.0 && std::isfinite(p.entropy_bonus)))
     Reject("entropy_bonus", p.entropy_bonus, "must be >= 0");
+  if (!(p.uniform_prior >= 0.0 && std::isfinite(p.uniform_prior)))
+    Reject("uniform_prior", p.uniform_prior, "must be >= 0");
 }
 
 ActorCritic::ActorCritic(const LifParams& lif, const ActorCriticParams& params, int n_inputs, int n_actions)
@@ -48,12 +52,6 @@ ActorCritic::ActorCritic(const LifParams& lif, const ActorCriticParams& params, 
   if (n_inputs < 1) Reject("n_inputs", n_inputs, "must be >= 1");
   if (n_actions < 1) Reject("n_actions", n_actions, "must be >= 1");
   net_.layers.push_back(Weights::Zero(params.n_critic + n_actions, n_inputs));
-  t_min_ms_ = model_.TrainCrossingMs(params.critic_w_max);
-  if (t_min_ms_ < 0.0) {
-    std::ostringstream why;
-    why << "a critic neuron at this weight never fires within window_ms = " << lif.window_ms;
-    Reject("critic_w_max", params.critic_w_max, why.str());
-  }
 }
 
 void ActorCritic::InitWeights(std::mt19937_64& rng) {
@@ -82,8 +80,7 @@ void ActorCritic::SetWeights(const Weights& w) {
 
 double ActorCritic::DecodeValue(double t_ms) const {
   if (t_ms < 0.0) return 0.0;
-  const double t0 = params_.decode_offset ? t_min_ms_ : 0.0;
-  return std::min(1.0, std::exp(-(t_ms - t0) / model_.params().tau_v_ms));
+  return std::min(1.0, std::exp(-(t_ms - params_.value_one_ms) / model_.params().tau_v_ms));
 }
 
 Decision ActorCritic::Decide(NetworkState& state, std::span<const int> driven,
@@ -104,7 +101,7 @@ Decision ActorCritic::Decide(NetworkState& state, std::span<const int> driven,
   d.value /= params_.n_critic;
 
   // Softmax of -t_a / T over the allowed actions that fired.
-  const double temp = params_.policy_temperature_ms > 0 ? params_.policy_temperature_ms : model_.params().tau_v_ms;
+  const double temp = temperature_ms();
   d.policy.assign(static_cast<std::size_t>(n_actions_), 0.0);
   double t_first = std::numeric_limits<double>::infinity();
   int n_allowed = 0;
@@ -136,11 +133,11 @@ Decision ActorCritic::Decide(NetworkState& state, std::span<const int> driven,
 
 void ActorCritic::AccumulateUpdate(NetworkState& state, const Decision& d,
                                    std::span<const std::uint8_t> allowed, int action, double delta,
-                                   std::vector<Weights>& update) const {
+                                   std::vector<Weights>& update, std::span<const double> action_deltas) const {
   const int nc = params_.n_critic;
   const int n_out = nc + n_actions_;
   const double tau_v = model_.params().tau_v_ms;
-  const double temp = params_.policy_temperature_ms > 0 ? params_.policy_temperature_ms : tau_v;
+  const double temp = temperature_ms();
   Eigen::VectorXd c = Eigen::VectorXd::Zero(n_out);
   std::vector<int> silent;
 
@@ -153,16 +150,18 @@ void ActorCritic::AccumulateUpdate(NetworkState& state, const Decision& d,
     }
     const double v = DecodeValue(t);
     if (v >= 1.0) continue;
-    c[o] = params_.alpha * delta * (-v / tau_v);
+    c[o] = params_.alpha * rate_scale_ * delta * (-v / tau_v);
   }
   // Actor: z_b = -t_b / T; dlog pi(a)/dz_b = 1[a=b] - pi_b; dH/dz_b = -pi_b (log pi_b + H).
   double entropy = 0.0;
   for (const double p : d.policy)
     if (p > 0.0) entropy -= p * std::log(p);
   bool any_fired = false;
+  int n_allowed = 0;
   for (int b = 0; b < n_actions_; ++b) {
     const double t = d.first_ms[static_cast<std::size_t>(nc + b)];
     if (allowed[static_cast<std::size_t>(b)] && t >= 0.0) any_fired = true;
+    n_allowed += allowed[static_cast<std::size_t>(b)] ? 1 : 0;
   }
   for (int b = 0; b < n_actions_; ++b) {
     if (!allowed[static_cast<std::size_t>(b)]) continue;
@@ -173,9 +172,18 @@ void ActorCritic::AccumulateUpdate(NetworkState& state, const Decision& d,
     }
     if (!any_fired) continue;
     const double pb = d.policy[static_cast<std::size_t>(b)];
-    double g = delta * ((b == action ? 1.0 : 0.0) - pb);
+    double g = 0.0;
+    if (action_deltas.empty()) {
+      g = delta * ((b == action ? 1.0 : 0.0) - pb);
+    } else {
+      // Expected over actions: sum_a pi_a delta_a dlog pi_a/dz_b = pi_b (delta_b - mean delta).
+      double mean = 0.0;
+      for (int a = 0; a < n_actions_; ++a) mean += d.policy[static_cast<std::size_t>(a)] * action_deltas[static_cast<std::size_t>(a)];
+      g = pb * (action_deltas[static_cast<std::size_t>(b)] - mean);
+    }
     if (pb > 0.0) g += params_.entropy_bonus * (-pb * (std::log(pb) + entropy));
-    c[nc + b] = params_.beta * g * (-1.0 / temp);
+    g += params_.uniform_prior * (1.0 / n_allowed - pb);
+    c[nc + b] = params_.beta * rate_scale_ * g * (-1.0 / temp);
   }
   AccumulateSpikeTimeGradient(model_, net_, state, c, update);
 
@@ -184,6 +192,18 @@ void ActorCritic::AccumulateUpdate(NetworkState& state, const Decision& d,
     for (const int o : silent)
       for (const std::int32_t j : state.input.active) update[0](o, j) += static_cast<Scalar>(params_.recruit);
   }
+}
+
+double ActorCritic::temperature_ms() const {
+  if (temperature_override_ms_ > 0) return temperature_override_ms_;
+  return params_.policy_temperature_ms > 0 ? params_.policy_temperature_ms : model_.params().tau_v_ms;
+}
+
+void ActorCritic::SetSchedule(double rate_scale, double temperature_ms) {
+  if (!(rate_scale >= 0.0 && std::isfinite(rate_scale))) Reject("rate_scale", rate_scale, "must be >= 0");
+  if (!(temperature_ms >= 0.0 && std::isfinite(temperature_ms))) Reject("temperature_ms", temperature_ms, "must be >= 0");
+  rate_scale_ = rate_scale;
+  temperature_override_ms_ = temperature_ms;
 }
 
 void ActorCritic::ApplyUpdate(const std::vector<Weights>& update) {

@@ -34,10 +34,12 @@ struct ActorCriticParams {
   double actor_init_max = 0.30;
   double recruit = 0.01;             // weight push per visit for a silent neuron
   // --- beyond the reference ---
-  bool decode_offset = false;        // value = exp(-(t* - t_min)/tau_v): the fastest
-                                     // reachable spike (t_min) decodes to 1.0
+  double value_one_ms = 0;           // > 0: value = min(1, exp(-(t* - value_one_ms)/tau_v)),
+                                     // so a spike at value_one_ms or earlier is worth 1.0
   double policy_temperature_ms = 0;  // > 0: pi ~ exp(-t_a / T) instead of exp(-t_a / tau_v)
   double entropy_bonus = 0;          // weight of the policy-entropy gradient in the actor update
+  double uniform_prior = 0;          // weight of the pull towards the uniform policy over the
+                                     // allowed actions, sum_a u_a log pi_a (= -KL(u || pi) + c)
 };
 
 template <class Params, class Visitor>
@@ -56,11 +58,13 @@ void VisitFields(Params& p, Visitor&& v) {
   v("actor_init_min", p.actor_init_min, "initial actor weights ~ U(min, max)");
   v("actor_init_max", p.actor_init_max, "initial actor weights ~ U(min, max)");
   v("recruit", p.recruit, "weight push per visit for a silent neuron");
-  v("decode_offset", p.decode_offset,
-    "decode exp(-(t* - t_min)/tau_v) so that the fastest reachable spike is 1.0");
+  v("value_one_ms", p.value_one_ms,
+    "> 0: value = min(1, exp(-(t* - value_one_ms)/tau_v)); 0: exp(-t*/tau_v) as the reference");
   v("policy_temperature_ms", p.policy_temperature_ms,
     "> 0: policy ~ exp(-t_a/T) (sharper readout); 0: exp(-t_a/tau_v) as the reference");
   v("entropy_bonus", p.entropy_bonus, "weight of the policy-entropy gradient in the actor update");
+  v("uniform_prior", p.uniform_prior,
+    "weight of the pull towards the uniform policy, sum_a u_a log pi_a: keeps equally good moves alive");
 }
 
 // Throws std::invalid_argument "<field>: ..." for unusable parameters.
@@ -91,8 +95,6 @@ class ActorCritic {
   const Weights& weights() const { return net_.layers[0]; }
   int n_inputs() const { return net_.n_inputs(); }
   int n_actions() const { return n_actions_; }
-  // Earliest reachable critic spike (one input at critic_w_max), the value 1.0.
-  double t_min_ms() const { return t_min_ms_; }
 
   // Decoded value of a critic spike at t_ms (-1 = silent -> 0).
   double DecodeValue(double t_ms) const;
@@ -106,10 +108,23 @@ class ActorCritic {
   // Adds to `update` (shaped like weights()) the TD(0) actor-critic update
   // for the decision just made in `state`:
   //   critic: alpha * delta * dv_c/dW,
-  //   actor:  beta * (delta * dlog pi(a)/dtheta + entropy_bonus * dH/dtheta),
+  //   actor:  beta * (delta * dlog pi(a)/dtheta + entropy_bonus * dH/dtheta
+  //                   + uniform_prior * d(sum_a u_a log pi_a)/dtheta),
   // plus the recruit push for silent critic and allowed actor neurons.
+  // With `action_deltas` (the TD error each action would have had, where the
+  // task can tell) the actor step is the expectation over the policy,
+  //   beta * sum_a pi_a delta_a dlog pi_a/dtheta
+  // (all-action / expected policy gradient): no sampling noise, so equally
+  // good actions are not driven apart. The critic step stays the sampled one.
   void AccumulateUpdate(NetworkState& state, const Decision& d, std::span<const std::uint8_t> allowed,
-                        int action, double delta, std::vector<Weights>& update) const;
+                        int action, double delta, std::vector<Weights>& update,
+                        std::span<const double> action_deltas = {}) const;
+
+  // A training schedule: learning rates alpha, beta scaled by rate_scale,
+  // and the policy temperature (0 = the parameters' own).
+  void SetSchedule(double rate_scale, double temperature_ms);
+  // The policy readout's temperature in force (ms).
+  double temperature_ms() const;
 
   // weights += update, then clip every block to its range.
   void ApplyUpdate(const std::vector<Weights>& update);
@@ -121,7 +136,8 @@ class ActorCritic {
   ActorCriticParams params_;
   int n_actions_;
   Network net_;
-  double t_min_ms_ = 0.0;
+  double rate_scale_ = 1.0;
+  double temperature_override_ms_ = 0.0;
 };
 
 }  // namespace spikefly::snn

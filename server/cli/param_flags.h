@@ -8,6 +8,7 @@
 #include <string>
 
 #include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
 
 namespace spikefly::cli {
 
@@ -25,6 +26,18 @@ void AddParamFlags(CLI::App* cmd, Params& params, const std::string& group,
     if (std::find(skip.begin(), skip.end(), name) != skip.end()) return;
     cmd->add_option(FlagName(name), field, comment)->capture_default_str()->group(group);
   });
+}
+
+// The fields of params whose flag was given on the command line, as JSON
+// {name: value}: overrides to apply on top of a preset.
+template <class Params>
+nlohmann::json GivenFlags(const CLI::App* cmd, const Params& params) {
+  nlohmann::json j = nlohmann::json::object();
+  VisitFields(params, [&](const char* name, const auto& field, const char*) {
+    const CLI::Option* opt = cmd->get_option_no_throw(FlagName(name));
+    if (opt != nullptr && opt->count() > 0) j[name] = field;
+  });
+  return j;
 }
 
 }  // namespace spikefly::cli

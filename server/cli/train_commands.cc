@@ -110,19 +110,22 @@ engine::WeightsExport LoadWeights(const std::string& path) {
 
 void AddGridworld(CLI::App* train, CLI::App* eval) {
   struct Options {
-    engine::GridworldConfig config;
+    engine::GridworldConfig config = engine::GridworldPreset("spikefly");  // --help shows its defaults
     std::uint64_t seed = 1;
-    std::string destination, start, mode = "sweep", out;
-    std::int64_t iterations = 200;
+    std::string method = "spikefly", destination, start, mode = "sweep", out;
+    std::int64_t iterations = 0;
   };
   auto o = std::make_shared<Options>();
   CLI::App* cmd = train->add_subcommand("gridworld", "Train the spiking actor-critic on the 5x5 gridworld (paper 4.1)");
   cmd->add_option("--seed", o->seed, "Run seed (weights, destination, action sampling)")->capture_default_str();
   cmd->add_option("--destination", o->destination, "Destination ROW,COL (default: drawn from the seed)");
   cmd->add_option("--start", o->start, "Start ROW,COL of the latency metric (default: farthest corner)");
-  cmd->add_option("--iterations", o->iterations, "Sweeps (or episode batches) to train")
-      ->check(CLI::Range(std::int64_t{0}, std::int64_t{10'000'000}))
+  cmd->add_option("--method", o->method, "spikefly: the improved method (README); reference: the paper's, "
+                                         "Table 1 as given. Parameter flags override the preset's values")
+      ->check(CLI::IsMember({"spikefly", "reference"}))
       ->capture_default_str();
+  cmd->add_option("--iterations", o->iterations, "Sweeps (or episode batches) to train [spikefly: 2000, reference: 200]")
+      ->check(CLI::Range(std::int64_t{1}, std::int64_t{10'000'000}));
   cmd->add_option("--mode", o->mode, "sweep: every state once per iteration, then one update; "
                                      "episodic: episodes from random starts, online updates")
       ->check(CLI::IsMember({"sweep", "episodic"}))
@@ -132,20 +135,27 @@ void AddGridworld(CLI::App* train, CLI::App* eval) {
   AddParamFlags(cmd, o->config.agent, "Actor-critic parameters (agent)");
   AddParamFlags(cmd, o->config.gridworld, "Gridworld parameters", {"dest_row", "dest_col", "start_row", "start_col"});
   AddParamFlags(cmd, o->config.training, "Training parameters", {"sweep"});
-  cmd->callback([o] {
-    engine::GridworldConfig& c = o->config;
+  cmd->callback([o, cmd] {
+    const engine::GridworldConfig& c = o->config;
+    nlohmann::json overrides = {{"method", o->method},
+                                {"lif", GivenFlags(cmd, c.lif)},
+                                {"agent", GivenFlags(cmd, c.agent)},
+                                {"gridworld", GivenFlags(cmd, c.gridworld)},
+                                {"training", GivenFlags(cmd, c.training)}};
     if (!o->destination.empty()) {
       const auto rc = ParseCell(o->destination, "destination");
-      c.gridworld.dest_row = rc[0];
-      c.gridworld.dest_col = rc[1];
+      overrides["gridworld"]["dest_row"] = rc[0];
+      overrides["gridworld"]["dest_col"] = rc[1];
     }
     if (!o->start.empty()) {
       const auto rc = ParseCell(o->start, "start");
-      c.gridworld.start_row = rc[0];
-      c.gridworld.start_col = rc[1];
+      overrides["gridworld"]["start_row"] = rc[0];
+      overrides["gridworld"]["start_col"] = rc[1];
     }
-    c.training.sweep = o->mode == "sweep" ? 1 : 0;
-    auto trainer = engine::MakeTrainer("gridworld", o->seed, engine::ToJson(c), {{"iterations", o->iterations}});
+    overrides["training"]["sweep"] = o->mode == "sweep" ? 1 : 0;
+    nlohmann::json budget = nlohmann::json::object();
+    if (o->iterations > 0) budget["iterations"] = o->iterations;
+    auto trainer = engine::MakeTrainer("gridworld", o->seed, overrides, budget);
     RunTraining(*trainer, o->out);
   });
 
@@ -157,9 +167,11 @@ void AddGridworld(CLI::App* train, CLI::App* eval) {
     if (w.metadata.value("scenario", "") != "gridworld")
       throw std::invalid_argument("weights: not gridworld weights (metadata.scenario = " +
                                   w.metadata.value("scenario", std::string("?")) + ")");
-    nlohmann::json config = {{"lif", w.metadata.value("lif", nlohmann::json::object())},
+    nlohmann::json config = {{"method", w.metadata.value("method", std::string("spikefly"))},
+                             {"lif", w.metadata.value("lif", nlohmann::json::object())},
                              {"agent", w.metadata.value("agent", nlohmann::json::object())},
-                             {"gridworld", w.metadata.value("gridworld", nlohmann::json::object())}};
+                             {"gridworld", w.metadata.value("gridworld", nlohmann::json::object())},
+                             {"training", w.metadata.value("training", nlohmann::json::object())}};
     auto trainer = engine::MakeTrainer("gridworld", w.metadata.value("seed", std::uint64_t{0}), config,
                                        {{"iterations", 0}}, &w);
     nlohmann::json result = trainer->Evaluate(0);

@@ -41,23 +41,53 @@ void Validate(const GridworldTrainingParams& p) {
   if (p.episodes_per_iteration < 1 || p.episodes_per_iteration > 100000)
     throw std::invalid_argument("episodes_per_iteration: must be in [1, 100000] (got " +
                                 std::to_string(p.episodes_per_iteration) + ")");
+  if (!(p.rate_end_scale > 0.0 && p.rate_end_scale <= 1.0))
+    throw std::invalid_argument("rate_end_scale: must be in (0, 1] (got " + std::to_string(p.rate_end_scale) + ")");
+  if (!(p.temperature_start_ms >= 0.0 && std::isfinite(p.temperature_start_ms)))
+    throw std::invalid_argument("temperature_start_ms: must be >= 0 (got " + std::to_string(p.temperature_start_ms) + ")");
   if (p.raster_every < 0) throw std::invalid_argument("raster_every: must be >= 0 (got " + std::to_string(p.raster_every) + ")");
 }
 
+GridworldConfig GridworldPreset(const std::string& method) {
+  GridworldConfig c;
+  c.method = method;
+  if (method == "reference") return c;
+  if (method != "spikefly")
+    throw std::invalid_argument("method: unknown method \"" + method + "\" (known: spikefly, reference)");
+  c.lif.tau_v_ms = 500;
+  c.agent.value_one_ms = 100;
+  c.agent.alpha = 0.05;
+  c.agent.beta = 0.3;
+  c.agent.policy_temperature_ms = 40;
+  c.agent.uniform_prior = 0.005;
+  c.training.expected_actor = true;
+  c.training.temperature_start_ms = 500;
+  c.training.rate_end_scale = 0.1;
+  return c;
+}
+
+std::int64_t GridworldDefaultIterations(const std::string& method) { return method == "reference" ? 200 : 2000; }
+
 nlohmann::json ToJson(const GridworldConfig& c) {
-  return {{"lif", ToJson(c.lif)}, {"agent", ToJson(c.agent)}, {"gridworld", ToJson(c.gridworld)},
+  return {{"method", c.method}, {"lif", ToJson(c.lif)}, {"agent", ToJson(c.agent)}, {"gridworld", ToJson(c.gridworld)},
           {"training", ToJson(c.training)}};
 }
 
 GridworldConfig GridworldConfigFromJson(const nlohmann::json& overrides) {
-  GridworldConfig c;
   if (!overrides.is_null() && !overrides.is_object()) throw std::invalid_argument("config: must be a JSON object");
+  std::string method = "spikefly";
+  if (overrides.contains("method")) {
+    if (!overrides["method"].is_string()) throw std::invalid_argument("method: must be a string (spikefly, reference)");
+    method = overrides["method"].get<std::string>();
+  }
+  GridworldConfig c = GridworldPreset(method);
   for (const auto& [key, value] : overrides.items()) {
+    if (key == "method") continue;
     if (key == "lif") UpdateFromJson(value, c.lif, "lif");
     else if (key == "agent") UpdateFromJson(value, c.agent, "agent");
     else if (key == "gridworld") UpdateFromJson(value, c.gridworld, "gridworld");
     else if (key == "training") UpdateFromJson(value, c.training, "training");
-    else throw std::invalid_argument("config." + key + ": unknown section (known: lif, agent, gridworld, training)");
+    else throw std::invalid_argument("config." + key + ": unknown section (known: method, lif, agent, gridworld, training)");
   }
   ValidateAs(c.lif, "lif");
   ValidateAs(c.agent, "agent");
@@ -135,6 +165,25 @@ GridworldMetrics EvaluateGridworld(const snn::ActorCritic& agent, const scenario
   const int non_goal = n - 1;
   m.sigma_v = std::sqrt(se / non_goal);
   m.sigma_v_paper = std::sqrt(se_paper / non_goal);
+  // V^pi of the current policy, by iterating its Bellman equation.
+  std::vector<double> v_pi(static_cast<std::size_t>(n), 0.0), next(v_pi.size(), 0.0);
+  for (int it = 0; it < 1000; ++it) {
+    for (int s = 0; s < n; ++s) {
+      if (s == env.destination()) continue;
+      double acc = 0.0;
+      for (int a = 0; a < 4; ++a) {
+        const double pa = m.policy[static_cast<std::size_t>(s)][static_cast<std::size_t>(a)];
+        if (pa <= 0.0) continue;
+        const int s2 = env.Next(s, a);
+        acc += pa * (s2 == env.destination() ? env.params().goal_reward : gamma * v_pi[static_cast<std::size_t>(s2)]);
+      }
+      next[static_cast<std::size_t>(s)] = acc;
+    }
+    v_pi.swap(next);
+  }
+  double se_pi = 0.0;
+  for (int s = 0; s < n; ++s) se_pi += std::pow(m.values[static_cast<std::size_t>(s)] - v_pi[static_cast<std::size_t>(s)], 2);
+  m.sigma_v_pi = std::sqrt(se_pi / non_goal);
   m.optimal_mass = mass / non_goal;
   m.mean_decision_ms = decisions ? decision_ms / decisions : 0.0;
   // Latency: greedy moves from the start until the destination (capped).
@@ -187,13 +236,35 @@ GridworldTrainer::Transition GridworldTrainer::Learn(int state, std::mt19937_64&
     const int next_input[1] = {step.observation.state};
     v_next = agent_.Decide(st_next_, next_input, step.observation.allowed).value;
   }
-  const double delta = step.reward + agent_.params().gamma * v_next - d.value;
-  agent_.AccumulateUpdate(st_, d, allowed, action, delta, update_);
+  const double gamma = agent_.params().gamma;
+  const double delta = step.reward + gamma * v_next - d.value;
+  if (config_.training.sweep && config_.training.expected_actor) {
+    // Every move's TD error, from this sweep's snapshot of the values.
+    std::array<double, scenarios::kNumMoves> deltas{};
+    for (int b = 0; b < scenarios::kNumMoves; ++b) {
+      if (!allowed[static_cast<std::size_t>(b)]) continue;
+      const int s2 = env_.Next(state, b);
+      deltas[static_cast<std::size_t>(b)] = s2 == env_.destination()
+                                                ? env_.params().goal_reward - d.value
+                                                : gamma * sweep_values_[static_cast<std::size_t>(s2)] - d.value;
+    }
+    agent_.AccumulateUpdate(st_, d, allowed, action, delta, update_, deltas);
+  } else {
+    agent_.AccumulateUpdate(st_, d, allowed, action, delta, update_);
+  }
   return {step.observation.state, step.reward, step.terminated};
 }
 
 void GridworldTrainer::Sweep(std::mt19937_64& rng) {
   for (snn::Weights& u : update_) u.setZero();
+  if (config_.training.expected_actor) {
+    sweep_values_.assign(static_cast<std::size_t>(env_.n_states()), 0.0);
+    for (int s = 0; s < env_.n_states(); ++s) {
+      if (s == env_.destination()) continue;
+      const int input[1] = {s};
+      sweep_values_[static_cast<std::size_t>(s)] = agent_.Decide(st_next_, input, env_.Allowed(s)).value;
+    }
+  }
   for (int s = 0; s < env_.n_states(); ++s)
     if (s != env_.destination()) Learn(s, rng);
   agent_.ApplyUpdate(update_);
@@ -217,6 +288,13 @@ void GridworldTrainer::Episodes(std::mt19937_64& rng) {
 nlohmann::json GridworldTrainer::Advance(EventSink& sink) {
   const auto t0 = std::chrono::steady_clock::now();
   std::mt19937_64 rng(SeedFor(seed_, kTrainStream, static_cast<std::uint64_t>(iteration_)));
+  // Schedules: geometric from the start value to the end value over the run.
+  const double progress = iterations_ > 1 ? static_cast<double>(iteration_) / static_cast<double>(iterations_ - 1) : 1.0;
+  const GridworldTrainingParams& tp = config_.training;
+  const double t_end = agent_.params().policy_temperature_ms > 0 ? agent_.params().policy_temperature_ms
+                                                                   : config_.lif.tau_v_ms;
+  const double temperature = tp.temperature_start_ms > 0 ? tp.temperature_start_ms * std::pow(t_end / tp.temperature_start_ms, progress) : 0.0;
+  agent_.SetSchedule(std::pow(tp.rate_end_scale, progress), temperature);
   if (config_.training.sweep) Sweep(rng);
   else Episodes(rng);
   ++iteration_;
@@ -224,7 +302,8 @@ nlohmann::json GridworldTrainer::Advance(EventSink& sink) {
 
   const GridworldMetrics m = EvaluateGridworld(agent_, env_);
   nlohmann::json row = {{"iteration", iteration_},     {"sigma_v", m.sigma_v},
-                        {"sigma_v_paper", m.sigma_v_paper}, {"latency", m.latency},
+                        {"sigma_v_paper", m.sigma_v_paper},
+          {"sigma_v_pi", m.sigma_v_pi}, {"sigma_v_pi", m.sigma_v_pi}, {"latency", m.latency},
                         {"optimal_states", m.optimal_states}, {"optimal_mass", m.optimal_mass},
                         {"abandoned_ties", m.abandoned_ties}, {"mean_decision_ms", m.mean_decision_ms}};
   sink.Publish({"iteration", row});
@@ -250,12 +329,14 @@ nlohmann::json GridworldTrainer::Advance(EventSink& sink) {
 nlohmann::json GridworldTrainer::Summary() const {
   const GridworldMetrics m = EvaluateGridworld(agent_, env_);
   return {{"scenario", "gridworld"},
+          {"method", config_.method},
           {"seed", seed_},
           {"destination", {env_.params().dest_row, env_.params().dest_col}},
           {"start", {env_.params().start_row, env_.params().start_col}},
           {"iterations", iteration_},
           {"sigma_v", m.sigma_v},
           {"sigma_v_paper", m.sigma_v_paper},
+          {"sigma_v_pi", m.sigma_v_pi},
           {"latency_final", m.latency},
           {"optimal_states", m.optimal_states},
           {"optimal_mass", m.optimal_mass},
@@ -275,15 +356,17 @@ WeightsExport GridworldTrainer::ExportWeights() const {
   w.tensors.push_back(std::move(t));
   w.metadata = {{"format", "spikefly.weights.v1"},
                 {"scenario", "gridworld"},
+                {"method", config_.method},
                 {"lif", ToJson(config_.lif)},
                 {"agent", ToJson(config_.agent)},
                 {"gridworld", ToJson(config_.gridworld)},
+                {"training", ToJson(config_.training)},
                 {"layers", {{{"name", kWeightsName}, {"shape", {m.rows(), m.cols()}},
                              {"inputs", "one DC-driven neuron per state (row * cols + col)"},
                              {"outputs", "rows [0, n_critic): critic; then actions up, down, left, right"}}}},
-                {"decoding", {{"value", agent_.params().decode_offset ? "exp(-(t - t_min_ms)/tau_v_ms), mean over critic"
-                                                                      : "exp(-t/tau_v_ms), mean over critic"},
-                              {"t_min_ms", agent_.t_min_ms()},
+                {"decoding", {{"value", "min(1, exp(-(t - value_one_ms)/tau_v_ms)), mean over the critic rows"},
+                              {"value_one_ms", agent_.params().value_one_ms},
+                              {"policy_temperature_ms", agent_.temperature_ms()},
                               {"policy", "softmax of -t_a/T over allowed actions that fired"}}},
                 {"iterations", iteration_},
                 {"seed", seed_}};

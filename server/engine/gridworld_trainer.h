@@ -21,28 +21,53 @@ namespace spikefly::engine {
 
 struct GridworldTrainingParams {
   int sweep = 1;             // 1: synchronous sweeps; 0: episodes from random starts
+  bool expected_actor = false;  // sweep mode: actor step over every move's TD error
   int episodes_per_iteration = 24;  // episodic mode: episodes per iteration
   int raster_every = 10;     // publish the spike raster of the start state every N iterations
+  double rate_end_scale = 1.0;   // learning rates decay geometrically to this fraction by the last iteration
+  double temperature_start_ms = 0;  // > 0: policy temperature anneals geometrically from this
+                                    // to agent.policy_temperature_ms over the run
 };
 
 template <class Params, class Visitor>
   requires std::is_same_v<std::remove_const_t<Params>, GridworldTrainingParams>
 void VisitFields(Params& p, Visitor&& v) {
   v("sweep", p.sweep, "1: synchronous sweeps over every state; 0: episodes from random starts");
+  v("expected_actor", p.expected_actor,
+    "sweep mode: the actor steps along the expectation over every move's TD error (all-action policy gradient)");
   v("episodes_per_iteration", p.episodes_per_iteration, "episodic mode: episodes per iteration");
   v("raster_every", p.raster_every, "publish a spike raster every N iterations (0 = never)");
+  v("rate_end_scale", p.rate_end_scale, "learning rates decay geometrically to this fraction by the end");
+  v("temperature_start_ms", p.temperature_start_ms,
+    "> 0: the policy temperature anneals geometrically from this to agent.policy_temperature_ms");
 }
 void Validate(const GridworldTrainingParams& p);
 
 // Everything a gridworld run is configured by.
 struct GridworldConfig {
+  std::string method = "reference";  // the preset the fields started from
   snn::LifParams lif;
   snn::ActorCriticParams agent;
   scenarios::GridworldParams gridworld;
   GridworldTrainingParams training;
 };
 nlohmann::json ToJson(const GridworldConfig& c);
-// Defaults overridden by `overrides` ({"lif":{...}, "agent":{...}, ...}); validated.
+
+// The two presets. "reference": the paper's method with Table 1 as given
+// (sampled TD actor-critic, value exp(-t/tau_v), policy ~ exp(-t/tau_v)).
+// "spikefly": what reaches the targets (README, results table):
+//   value decoded as min(1, exp(-(t - 100 ms)/500 ms)), so 1.0 and the
+//     far states' 0.48 both fall inside the window where t(w) is steep;
+//   policy readout exp(-t/T), T annealed 500 -> 40 ms, so the policy can
+//     become near-greedy (its TD fixed point is then gamma^(d-1));
+//   the actor steps along every move's TD error (sweep mode) plus a pull
+//     towards the uniform policy, so equally good moves stay alive;
+//   learning rates decaying to 1/10 over 2000 sweeps (0.2 s).
+GridworldConfig GridworldPreset(const std::string& method);
+// Sweeps a preset trains for unless the budget says otherwise.
+std::int64_t GridworldDefaultIterations(const std::string& method);
+// A preset ("method", default "spikefly") overridden by the sections of
+// `overrides` ({"method": ..., "lif": {...}, "agent": {...}, ...}); validated.
 GridworldConfig GridworldConfigFromJson(const nlohmann::json& overrides);
 
 // The metrics of one evaluation of the current weights on every state.
@@ -52,6 +77,7 @@ struct GridworldMetrics {
   std::vector<std::array<double, 2>> arrows;        // (n_states) sum_a pi(a|s) e_a (x right, y up)
   double sigma_v = 0;        // vs the TD fixed point gamma^(d-1)
   double sigma_v_paper = 0;  // vs gamma^d, the authors' scale
+  double sigma_v_pi = 0;     // vs V^pi of the current policy: how well the critic tracks it
   int latency = 0;           // greedy moves from the start minus d(S, D)
   int optimal_states = 0;    // states whose most probable move is optimal
   double optimal_mass = 0;   // mean probability on optimal moves
@@ -96,6 +122,7 @@ class GridworldTrainer final : public Trainer {
     bool terminal = false;
   };
   Transition Learn(int state, std::mt19937_64& rng);
+  std::vector<double> sweep_values_;  // V(s) of every state at the start of a sweep
 
   std::uint64_t seed_;
   GridworldConfig config_;

@@ -20,22 +20,20 @@ std::int64_t BudgetIterations(const nlohmann::json& budget, std::int64_t fallbac
   return it.get<std::int64_t>();
 }
 
-constexpr std::int64_t kGridworldIterations = 200;
-
 }  // namespace
 
 std::vector<ScenarioInfo> Scenarios() {
   return {{"gridworld",
            "5x5 gridworld (paper 4.1): reach the destination; spiking actor-critic, one input neuron per state",
-           ToJson(GridworldConfig{}),
-           {{"iterations", kGridworldIterations}}}};
+           ToJson(GridworldPreset("spikefly")),
+           {{"iterations", GridworldDefaultIterations("spikefly")}}}};
 }
 
 std::unique_ptr<Trainer> MakeTrainer(const std::string& scenario, std::uint64_t seed, const nlohmann::json& config,
                                      const nlohmann::json& budget, const WeightsExport* init) {
   if (scenario == "gridworld") {
-    auto t = std::make_unique<GridworldTrainer>(seed, GridworldConfigFromJson(config),
-                                                BudgetIterations(budget, kGridworldIterations));
+    const GridworldConfig c = GridworldConfigFromJson(config);
+    auto t = std::make_unique<GridworldTrainer>(seed, c, BudgetIterations(budget, GridworldDefaultIterations(c.method)));
     if (init) t->ImportWeights(*init);
     return t;
   }

@@ -17,30 +17,32 @@ class NullSink final : public EventSink {
   std::map<std::string, int> count;
 };
 
-GridworldConfig Tuned() {
-  GridworldConfig c;
-  c.lif.tau_v_ms = 500;
-  c.agent.decode_offset = true;
-  c.agent.alpha = 0.1;
-  c.agent.beta = 0.1;
-  c.agent.policy_temperature_ms = 60;
-  c.agent.entropy_bonus = 0.01;
-  return c;
-}
+GridworldConfig Tuned() { return GridworldPreset("spikefly"); }
 
-TEST(GridworldTrainerTest, LearnsToReachTheDestinationOnAFixedSeed) {
-  GridworldTrainer t(3, Tuned(), 200);
+TEST(GridworldTrainerTest, LearnsValuesAndPolicyOnAFixedSeed) {
+  GridworldTrainer t(3, Tuned(), GridworldDefaultIterations("spikefly"));
   NullSink sink;
   while (!t.finished()) t.Advance(sink);
   const GridworldMetrics m = EvaluateGridworld(t.agent(), t.env());
+  EXPECT_LE(m.sigma_v, 0.03);
   EXPECT_EQ(m.latency, 0);
   EXPECT_EQ(m.optimal_states, 24);
-  EXPECT_GT(m.optimal_mass, 0.9);
-  // Not yet the 0.03: see the README's results table.
-  EXPECT_LT(m.sigma_v, 0.12);
-  EXPECT_EQ(sink.count["iteration"], 200);
-  EXPECT_EQ(sink.count["value_map"], 200);
-  EXPECT_GT(sink.count["raster"], 10);
+  EXPECT_GE(m.optimal_mass, 0.9);
+  EXPECT_EQ(m.abandoned_ties, 0);
+  EXPECT_EQ(sink.count["iteration"], 2000);
+  EXPECT_EQ(sink.count["value_map"], 2000);
+  EXPECT_GT(sink.count["raster"], 100);
+}
+
+// The paper's method, as given, learns a policy too but does not reach the
+// targets: the reason the spikefly preset exists (README, results table).
+TEST(GridworldTrainerTest, ReferenceMethodLearnsButMissesTheTargets) {
+  GridworldTrainer t(3, GridworldPreset("reference"), GridworldDefaultIterations("reference"));
+  NullSink sink;
+  while (!t.finished()) t.Advance(sink);
+  const GridworldMetrics m = EvaluateGridworld(t.agent(), t.env());
+  EXPECT_GT(m.sigma_v, 0.1);
+  EXPECT_LT(m.optimal_mass, 0.9);
 }
 
 TEST(GridworldTrainerTest, SameSeedGivesIdenticalWeights) {
@@ -82,7 +84,7 @@ TEST(GridworldTrainerTest, PositiveTdErrorRaisesTheValueOfTheVisitedState) {
   std::mt19937_64 rng(1);
   agent.InitWeights(rng);
   snn::Weights w = agent.weights();
-  w.topRows(c.agent.n_critic).col(12).setConstant(0.6f);  // the critic fires in state 12
+  w.topRows(c.agent.n_critic).col(12).setConstant(0.3f);  // fires in state 12, v < 1
   agent.SetWeights(w);
   snn::NetworkState st = agent.MakeState();
   const int input[1] = {12};
