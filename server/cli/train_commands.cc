@@ -1,5 +1,6 @@
 // `spikefly train <scenario>` and `spikefly eval <scenario>`: the engine's
 // trainers driven from the command line (the server drives the same ones).
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -43,6 +44,34 @@ std::vector<int> ParseCell(const std::string& text, const char* flag) {
   }
   if (rc.size() != 2) throw std::invalid_argument(std::string(flag) + ": expected ROW,COL (got \"" + text + "\")");
   return rc;
+}
+
+std::pair<std::uint64_t, std::uint64_t> ParseSeedRange(const std::string& text) {
+  const auto dash = text.find('-');
+  try {
+    std::size_t used = 0;
+    const std::uint64_t a = std::stoull(text.substr(0, dash), &used);
+    std::uint64_t b = a;
+    if (dash != std::string::npos) b = std::stoull(text.substr(dash + 1), &used);
+    if (b >= a && b - a < 100000) return {a, b};
+  } catch (const std::exception&) {
+  }
+  throw std::invalid_argument("seeds: expected A-B with A <= B (got \"" + text + "\")");
+}
+
+// Median, min and max over the runs of every numeric summary field.
+nlohmann::json AggregateSummaries(const std::vector<nlohmann::json>& rows) {
+  nlohmann::json out = {{"seeds", rows.size()}};
+  for (const auto& [key, value] : rows.front().items()) {
+    if (!value.is_number() || key == "seed") continue;
+    std::vector<double> xs;
+    for (const auto& r : rows) xs.push_back(r[key].get<double>());
+    std::sort(xs.begin(), xs.end());
+    const std::size_t n = xs.size();
+    const double median = n % 2 ? xs[n / 2] : 0.5 * (xs[n / 2 - 1] + xs[n / 2]);
+    out[key] = {{"median", median}, {"min", xs.front()}, {"max", xs.back()}};
+  }
+  return out;
 }
 
 void WriteFile(const std::filesystem::path& path, const std::string& text) {
@@ -114,6 +143,7 @@ void AddGridworld(CLI::App* train, CLI::App* eval) {
     std::uint64_t seed = 1;
     std::string method = "spikefly", destination, start, mode = "sweep", out;
     std::int64_t iterations = 0;
+    std::string seeds;
   };
   auto o = std::make_shared<Options>();
   CLI::App* cmd = train->add_subcommand("gridworld", "Train the spiking actor-critic on the 5x5 gridworld (paper 4.1)");
@@ -131,6 +161,10 @@ void AddGridworld(CLI::App* train, CLI::App* eval) {
       ->check(CLI::IsMember({"sweep", "episodic"}))
       ->capture_default_str();
   cmd->add_option("--out", o->out, "Write metrics.csv and final.json (values, policy, weights) here");
+  cmd->add_option("--seeds", o->seeds,
+                  "Train once per seed A-B instead (e.g. 1-10): one summary line per seed, then the "
+                  "medians, minima and maxima over the seeds (the README's results table)")
+      ->excludes("--out");
   AddParamFlags(cmd, o->config.lif, "Neuron parameters (lif)");
   AddParamFlags(cmd, o->config.agent, "Actor-critic parameters (agent)");
   AddParamFlags(cmd, o->config.gridworld, "Gridworld parameters", {"dest_row", "dest_col", "start_row", "start_col"});
@@ -155,8 +189,21 @@ void AddGridworld(CLI::App* train, CLI::App* eval) {
     overrides["training"]["sweep"] = o->mode == "sweep" ? 1 : 0;
     nlohmann::json budget = nlohmann::json::object();
     if (o->iterations > 0) budget["iterations"] = o->iterations;
-    auto trainer = engine::MakeTrainer("gridworld", o->seed, overrides, budget);
-    RunTraining(*trainer, o->out);
+    if (o->seeds.empty()) {
+      auto trainer = engine::MakeTrainer("gridworld", o->seed, overrides, budget);
+      RunTraining(*trainer, o->out);
+      return;
+    }
+    const auto range = ParseSeedRange(o->seeds);
+    std::vector<nlohmann::json> rows;
+    for (std::uint64_t seed = range.first; seed <= range.second; ++seed) {
+      auto trainer = engine::MakeTrainer("gridworld", seed, overrides, budget);
+      DropSink sink;
+      while (!trainer->finished()) trainer->Advance(sink);
+      rows.push_back(trainer->Summary());
+      std::printf("%s\n", rows.back().dump().c_str());
+    }
+    std::printf("%s\n", AggregateSummaries(rows).dump().c_str());
   });
 
   auto weights = std::make_shared<std::string>();

@@ -167,7 +167,8 @@ GridworldMetrics EvaluateGridworld(const snn::ActorCritic& agent, const scenario
   m.sigma_v_paper = std::sqrt(se_paper / non_goal);
   // V^pi of the current policy, by iterating its Bellman equation.
   std::vector<double> v_pi(static_cast<std::size_t>(n), 0.0), next(v_pi.size(), 0.0);
-  for (int it = 0; it < 1000; ++it) {
+  for (int it = 0; it < 2000; ++it) {
+    double change = 0.0;
     for (int s = 0; s < n; ++s) {
       if (s == env.destination()) continue;
       double acc = 0.0;
@@ -178,8 +179,10 @@ GridworldMetrics EvaluateGridworld(const snn::ActorCritic& agent, const scenario
         acc += pa * (s2 == env.destination() ? env.params().goal_reward : gamma * v_pi[static_cast<std::size_t>(s2)]);
       }
       next[static_cast<std::size_t>(s)] = acc;
+      change = std::max(change, std::abs(acc - v_pi[static_cast<std::size_t>(s)]));
     }
     v_pi.swap(next);
+    if (change < 1e-9) break;
   }
   double se_pi = 0.0;
   for (int s = 0; s < n; ++s) se_pi += std::pow(m.values[static_cast<std::size_t>(s)] - v_pi[static_cast<std::size_t>(s)], 2);
@@ -298,7 +301,6 @@ nlohmann::json GridworldTrainer::Advance(EventSink& sink) {
   if (config_.training.sweep) Sweep(rng);
   else Episodes(rng);
   ++iteration_;
-  wall_s_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
   const GridworldMetrics m = EvaluateGridworld(agent_, env_);
   nlohmann::json row = {{"iteration", iteration_},     {"sigma_v", m.sigma_v},
@@ -323,6 +325,8 @@ nlohmann::json GridworldTrainer::Advance(EventSink& sink) {
                    {"critic_neurons", agent_.params().n_critic}, {"window_ms", agent_.model().params().window_ms},
                    {"spikes", spikes}}});
   }
+  // Training and its per-iteration metrics: what one training costs.
+  wall_s_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return row;
 }
 
