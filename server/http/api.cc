@@ -341,14 +341,13 @@ HttpResponse Api::Route(const HttpRequest& req, const std::string& path,
     const std::string format = QueryValue(query, "format", "jsonl");
     if (format != "jsonl" && format != "csv")
       throw ApiError(400, "invalid_value", "format must be jsonl or csv", "format");
-    const auto rows = manager_.Metrics(id);
     HttpResponse r;
     if (format == "csv") {
       r.content_type = "text/csv; charset=utf-8";
-      r.body = ToCsv(rows);
+      r.body = ToCsv(manager_.Metrics(id));
     } else {
       r.content_type = "application/x-ndjson";
-      for (const json& row : rows) r.body += row.dump() + "\n";
+      r.body = manager_.MetricsJsonl(id);
     }
     return r;
   }

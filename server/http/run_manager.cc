@@ -681,6 +681,23 @@ std::vector<json> RunManager::Metrics(const std::string& id) const {
   return store_.ReadMetrics(id, units);
 }
 
+std::string RunManager::MetricsJsonl(const std::string& id) const {
+  const auto run = Find(id);
+  bool cut = false;
+  {
+    std::lock_guard lock(run->mu);
+    cut = run->status == RunStatus::kInterrupted;
+  }
+  std::string text;
+  if (!cut) {
+    text = ReadFile(store_.RunDir(id) / "metrics.jsonl").value_or("");
+    text.resize(text.rfind('\n') == std::string::npos ? 0 : text.rfind('\n') + 1);  // no torn last line
+    return text;
+  }
+  for (const json& row : Metrics(id)) text += row.dump() + "\n";
+  return text;
+}
+
 void RunManager::Subscribe(const std::string& id, std::shared_ptr<StreamClient> client) {
   const auto run = Find(id);
   std::lock_guard lock(run->mu);

@@ -118,6 +118,9 @@ class RunManager {
   void Delete(const std::string& id);
   // The stored metric rows (throws ApiError 404 for an unknown run).
   std::vector<nlohmann::json> Metrics(const std::string& id) const;
+  // The same as JSON lines; straight from the file (no parsing) unless rows
+  // past the last checkpoint must be cut (an interrupted run).
+  std::string MetricsJsonl(const std::string& id) const;
   // Registers a client and offers it the snapshot first; throws ApiError 404.
   void Subscribe(const std::string& id, std::shared_ptr<StreamClient> client);
   void Unsubscribe(const std::string& id, const StreamClient* client);
