@@ -632,7 +632,10 @@ json RunManager::List() const {
 json RunManager::Get(const std::string& id) const {
   const auto run = Find(id);
   std::lock_guard lock(run->mu);
-  return RunJson(*run);
+  json j = RunJson(*run);
+  j["config"] = run->record.resolved_config;
+  j["request"] = {{"config", run->record.config}, {"budget", run->record.budget}};
+  return j;
 }
 
 json RunManager::Stop(const std::string& id) {

@@ -113,6 +113,7 @@ class RunManager {
 
   // --- fast calls, safe on network threads ---
   nlohmann::json List() const;
+  // The run as in List, plus its resolved config and the overrides asked for.
   nlohmann::json Get(const std::string& id) const;
   nlohmann::json Stop(const std::string& id);
   void Delete(const std::string& id);

@@ -181,6 +181,9 @@ TEST(Server, RunLifecycleOverRest) {
   const json stored = json::parse(*server::ReadFile(s.data_dir / id / "run.json"));
   EXPECT_EQ(stored["resolved_config"]["unit_ms"], 20.0);
   EXPECT_EQ(stored["config_hash"], server::ConfigHash(stored["resolved_config"]));
+  const json got = s.Get("/api/v1/runs/" + id).Json();
+  EXPECT_EQ(got["config"], stored["resolved_config"]);
+  EXPECT_EQ(got["request"]["budget"], json({{"units", 60}}));
 
   WaitForStatus(s.port, id, {"running"});
   const Response stop = s.Post("/api/v1/runs/" + id + "/stop");
@@ -347,6 +350,23 @@ TEST(Server, ShutdownCheckpointsAndRestartShowsInterrupted) {
   const auto rows = again.manager->Metrics(id);
   ASSERT_EQ(rows.size(), 100u);
   for (std::size_t i = 0; i < rows.size(); ++i) EXPECT_EQ(rows[i]["unit"], static_cast<std::int64_t>(i + 1));
+}
+
+TEST(Server, ConnectionsBeyondTheLimitAreClosed) {
+  server::ServerOptions so;
+  so.max_connections = 2;
+  TestServer s(MechanismEngine(), {}, so);
+  const std::string id = s.Post("/api/v1/runs", CreateBody(5, 400)).Json()["id"];
+  auto a = std::make_unique<WsClient>(s.port, "/api/v1/runs/" + id + "/stream");
+  WsClient b(s.port, "/api/v1/runs/" + id + "/stream");
+  EXPECT_EQ(s.Get("/healthz").status, 0) << "a third connection is closed at once";
+  a.reset();
+  bool ok = false;
+  for (int i = 0; i < 100 && !ok; ++i) {
+    ok = s.Get("/healthz").status == 200;
+    if (!ok) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  EXPECT_TRUE(ok) << "a freed slot is usable again";
 }
 
 }  // namespace
