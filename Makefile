@@ -16,8 +16,9 @@ $(BUILD)/build.ninja:
 build: deps $(BUILD)/build.ninja
 	cmake --build $(BUILD) -j $(JOBS)
 
+# Until `spikefly serve` lands: train the gridworld agent into a local data directory.
 run: build
-	$(BUILD)/server/spikefly neuron first-spike --weights 0.1,0.2,0.3,0.5,1.0,2.0
+	$(BUILD)/server/spikefly train gridworld --seed 1 --out runs/gridworld-seed1
 
 test: build
 	ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS)
