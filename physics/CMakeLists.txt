@@ -1,4 +1,15 @@
 # physics: Bullet worlds, the UAV, the ball, the camera and OpenCV perception.
 # Bullet stays inside this library: public headers expose Eigen and our types.
-add_library(spikefly_physics INTERFACE)
-target_include_directories(spikefly_physics INTERFACE ${SPIKEFLY_ROOT})
+add_library(spikefly_physics
+  uav.cc
+  ball.cc
+  wall.cc
+  world.cc
+  camera.cc
+  events.cc
+  window_perception.cc
+)
+target_include_directories(spikefly_physics PUBLIC ${SPIKEFLY_ROOT})
+target_link_libraries(spikefly_physics
+  PUBLIC Eigen3::Eigen opencv::parts
+  PRIVATE PkgConfig::BULLET spikefly_options)

@@ -1,4 +1,9 @@
 # scenarios: environments behind the Reset(seed)/Step(action) contract.
-add_library(spikefly_scenarios INTERFACE)
-target_include_directories(spikefly_scenarios INTERFACE ${SPIKEFLY_ROOT})
-target_link_libraries(spikefly_scenarios INTERFACE spikefly_physics)
+add_library(spikefly_scenarios
+  # Ball avoidance and window crossing (Bullet worlds through physics/).
+  ball_avoidance.cc
+  ball_policies.cc
+  window_crossing.cc
+)
+target_include_directories(spikefly_scenarios PUBLIC ${SPIKEFLY_ROOT})
+target_link_libraries(spikefly_scenarios PUBLIC spikefly_physics PRIVATE spikefly_options)

@@ -1,0 +1,206 @@
+#include "physics/camera.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numbers>
+
+#include "physics/param_checks.h"
+
+namespace spikefly::physics {
+namespace {
+
+// Shading: a directional light from behind the camera, above and to the
+// left, so that faces of different orientation differ in brightness; haze
+// blends distant surfaces towards the sky.
+constexpr double kSky = 0.92;
+constexpr double kAmbient = 0.25;
+constexpr double kHazeM = 40.0;
+const Eigen::Vector3d kToLight = Eigen::Vector3d(-1.0, 0.5, 0.5).normalized();
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+double Lambert(double albedo, double n_dot_l) {
+  return albedo * (kAmbient + (1.0 - kAmbient) * std::max(0.0, n_dot_l));
+}
+
+// Brightness of a box face whose outward normal is +-axis.
+double FaceShade(double albedo, int axis, bool positive) {
+  const double l = kToLight[axis];
+  return Lambert(albedo, positive ? l : -l);
+}
+
+std::uint8_t ToGray(double intensity) {
+  return static_cast<std::uint8_t>(std::lround(std::clamp(intensity, 0.0, 1.0) * 255.0));
+}
+
+double SafeInverse(double d) { return std::abs(d) < 1e-12 ? 1e30 : 1.0 / d; }
+
+}  // namespace
+
+void Validate(const CameraParams& p) {
+  if (p.width_px < 2 || p.width_px > 4096)
+    check::Reject("width_px", p.width_px, "must be in [2, 4096]");
+  if (p.height_px < 2 || p.height_px > 4096)
+    check::Reject("height_px", p.height_px, "must be in [2, 4096]");
+  if (!std::isfinite(p.hfov_deg) || p.hfov_deg <= 1.0 || p.hfov_deg >= 170.0)
+    check::Reject("hfov_deg", p.hfov_deg, "must be in (1, 170)");
+  check::InRange("fps", p.fps, 0.1, 1000.0);
+}
+
+Camera::Camera(const CameraParams& p) : params_(p) {
+  Validate(p);
+  focal_px_ = 0.5 * p.width_px / std::tan(0.5 * p.hfov_deg * std::numbers::pi / 180.0);
+  const auto n = static_cast<std::size_t>(p.width_px) * static_cast<std::size_t>(p.height_px);
+  for (auto* v : {&dx_, &dy_, &dz_, &inv_dx_, &inv_dy_, &inv_dz_}) v->resize(n);
+  for (int row = 0; row < p.height_px; ++row) {
+    for (int col = 0; col < p.width_px; ++col) {
+      const Eigen::Vector3d d = RayDirection(row, col);
+      const auto i = static_cast<std::size_t>(row * p.width_px + col);
+      dx_[i] = d.x();
+      dy_[i] = d.y();
+      dz_[i] = d.z();
+      inv_dx_[i] = SafeInverse(d.x());
+      inv_dy_[i] = SafeInverse(d.y());
+      inv_dz_[i] = SafeInverse(d.z());
+    }
+  }
+}
+
+Eigen::Vector3d Camera::RayDirection(int row, int col) const {
+  const double u = (col + 0.5 - 0.5 * params_.width_px) / focal_px_;
+  const double v = (row + 0.5 - 0.5 * params_.height_px) / focal_px_;
+  return Eigen::Vector3d(1.0, -u, -v).normalized();
+}
+
+std::optional<Eigen::Vector2d> Camera::Project(const Eigen::Vector3d& p_WC,
+                                               const Eigen::Vector3d& p_W) const {
+  const Eigen::Vector3d r = p_W - p_WC;
+  if (r.x() <= 1e-9) return std::nullopt;
+  return Eigen::Vector2d(0.5 * params_.width_px - focal_px_ * r.y() / r.x(),
+                         0.5 * params_.height_px - focal_px_ * r.z() / r.x());
+}
+
+void Camera::Render(const Scene& scene, const Eigen::Vector3d& p_WC, cv::Mat& gray) const {
+  gray.create(params_.height_px, params_.width_px, CV_8UC1);
+  Trace<true>(scene, p_WC, gray);
+}
+
+void Camera::RenderDepth(const Scene& scene, const Eigen::Vector3d& p_WC, cv::Mat& depth) const {
+  depth.create(params_.height_px, params_.width_px, CV_64FC1);
+  Trace<false>(scene, p_WC, depth);
+}
+
+template <bool kShade>
+void Camera::Trace(const Scene& scene, const Eigen::Vector3d& o, cv::Mat& out) const {
+  const int w = params_.width_px;
+  const int h = params_.height_px;
+  const double ground_shade = Lambert(scene.ground_albedo, kToLight.z());
+
+  // Per box: its six face shades, computed once per frame.
+  std::array<std::array<double, 6>, Scene::kMaxBoxes> face{};
+  for (int b = 0; b < scene.n_boxes; ++b)
+    for (int axis = 0; axis < 3; ++axis)
+      for (int s = 0; s < 2; ++s)
+        face[static_cast<std::size_t>(b)][static_cast<std::size_t>(2 * axis + s)] =
+            FaceShade(scene.boxes[static_cast<std::size_t>(b)].albedo, axis, s == 1);
+
+  // Per sphere: the image rectangle its bounding cube projects into; only
+  // those pixels test the sphere.
+  struct SphereRect {
+    int r0, r1, c0, c1;
+  };
+  std::array<SphereRect, Scene::kMaxSpheres> rect{};
+  for (int s = 0; s < scene.n_spheres; ++s) {
+    const Sphere& sp = scene.spheres[static_cast<std::size_t>(s)];
+    const Eigen::Vector3d rel = sp.c_W - o;
+    SphereRect& r = rect[static_cast<std::size_t>(s)];
+    if (rel.x() - sp.radius_m <= 1e-6) {
+      r = rel.x() + sp.radius_m <= 0.0 ? SphereRect{0, -1, 0, -1} : SphereRect{0, h - 1, 0, w - 1};
+      continue;
+    }
+    double u0 = kInf, u1 = -kInf, v0 = kInf, v1 = -kInf;
+    for (int corner = 0; corner < 8; ++corner) {
+      const double x = rel.x() + ((corner & 1) ? sp.radius_m : -sp.radius_m);
+      const double y = rel.y() + ((corner & 2) ? sp.radius_m : -sp.radius_m);
+      const double z = rel.z() + ((corner & 4) ? sp.radius_m : -sp.radius_m);
+      const double u = 0.5 * w - focal_px_ * y / x;
+      const double v = 0.5 * h - focal_px_ * z / x;
+      u0 = std::min(u0, u);
+      u1 = std::max(u1, u);
+      v0 = std::min(v0, v);
+      v1 = std::max(v1, v);
+    }
+    r.c0 = std::max(0, static_cast<int>(std::floor(u0)) - 1);
+    r.c1 = std::min(w - 1, static_cast<int>(std::floor(u1)) + 1);
+    r.r0 = std::max(0, static_cast<int>(std::floor(v0)) - 1);
+    r.r1 = std::min(h - 1, static_cast<int>(std::floor(v1)) + 1);
+  }
+
+  for (int row = 0; row < h; ++row) {
+    for (int col = 0; col < w; ++col) {
+      const auto i = static_cast<std::size_t>(row * w + col);
+      const double dx = dx_[i], dy = dy_[i], dz = dz_[i];
+      double best = kInf;
+      double shade = kSky;
+      if (scene.has_ground && dz < 0.0) {
+        const double t = -o.z() * inv_dz_[i];
+        if (t > 0.0) {
+          best = t;
+          shade = ground_shade;
+        }
+      }
+      for (int b = 0; b < scene.n_boxes; ++b) {
+        // Slab test; the entering slab's axis gives the face hit.
+        const Box& box = scene.boxes[static_cast<std::size_t>(b)];
+        const double inv[3] = {inv_dx_[i], inv_dy_[i], inv_dz_[i]};
+        double t_in = -kInf, t_out = kInf;
+        int face_index = 0;
+        for (int a = 0; a < 3; ++a) {
+          double t0 = (box.lo_W[a] - o[a]) * inv[a];
+          double t1 = (box.hi_W[a] - o[a]) * inv[a];
+          // Entering through the low face means an outward normal along -axis.
+          bool enters_low = true;
+          if (t0 > t1) {
+            std::swap(t0, t1);
+            enters_low = false;
+          }
+          if (t0 > t_in) {
+            t_in = t0;
+            face_index = 2 * a + (enters_low ? 0 : 1);
+          }
+          t_out = std::min(t_out, t1);
+        }
+        if (t_in <= t_out && t_in > 0.0 && t_in < best) {
+          best = t_in;
+          shade = face[static_cast<std::size_t>(b)][static_cast<std::size_t>(face_index)];
+        }
+      }
+      for (int s = 0; s < scene.n_spheres; ++s) {
+        const SphereRect& r = rect[static_cast<std::size_t>(s)];
+        if (row < r.r0 || row > r.r1 || col < r.c0 || col > r.c1) continue;
+        const Sphere& sp = scene.spheres[static_cast<std::size_t>(s)];
+        const double ox = o.x() - sp.c_W.x(), oy = o.y() - sp.c_W.y(), oz = o.z() - sp.c_W.z();
+        const double b = dx * ox + dy * oy + dz * oz;
+        const double c = ox * ox + oy * oy + oz * oz - sp.radius_m * sp.radius_m;
+        const double disc = b * b - c;
+        if (disc < 0.0) continue;
+        const double t = -b - std::sqrt(disc);
+        if (t <= 0.0 || t >= best) continue;
+        best = t;
+        if constexpr (kShade) {
+          const Eigen::Vector3d n((ox + t * dx) / sp.radius_m, (oy + t * dy) / sp.radius_m,
+                                  (oz + t * dz) / sp.radius_m);
+          shade = Lambert(sp.albedo, n.dot(kToLight));
+        }
+      }
+      if constexpr (kShade) {
+        if (best < kInf) shade += (kSky - shade) * best / (best + kHazeM);
+        out.ptr<std::uint8_t>(row)[col] = ToGray(shade);
+      } else {
+        out.ptr<double>(row)[col] = best;
+      }
+    }
+  }
+}
+
+}  // namespace spikefly::physics

@@ -1,0 +1,82 @@
+// A forward-looking pinhole camera on the UAV that sees the bodies of a
+// world: one ray per pixel centre, intersected analytically with the scene's
+// ground plane, boxes and spheres (the same shapes Bullet holds; a test
+// checks the two against each other), shaded with a directional light and
+// distance haze so that edges stand out. The camera is level and looks along
+// +x; image columns grow towards -y, rows towards -z.
+#ifndef SPIKEFLY_PHYSICS_CAMERA_H_
+#define SPIKEFLY_PHYSICS_CAMERA_H_
+
+#include <optional>
+#include <type_traits>
+#include <vector>
+
+#include <Eigen/Core>
+#include <opencv2/core.hpp>
+
+#include "physics/geometry.h"
+
+namespace spikefly::physics {
+
+// Resolution, field of view and frame rate.
+struct CameraParams {
+  int width_px = 64;          // image width
+  int height_px = 48;         // image height
+  double hfov_deg = 60.0;     // horizontal field of view (square pixels)
+  double fps = 31.0;          // frames per second
+};
+
+template <class Params, class Visitor>
+  requires std::is_same_v<std::remove_const_t<Params>, CameraParams>
+void VisitFields(Params& p, Visitor&& v) {
+  v("width_px", p.width_px, "image width");
+  v("height_px", p.height_px, "image height");
+  v("hfov_deg", p.hfov_deg, "horizontal field of view (square pixels)");
+  v("fps", p.fps, "frames per second");
+}
+
+// Throws std::invalid_argument "<field>: ..." for an unusable configuration.
+void Validate(const CameraParams& p);
+
+// The camera model with its per-pixel ray directions, computed once.
+// Immutable after construction; Render is const and allocates nothing once
+// the output image has its size.
+class Camera {
+ public:
+  explicit Camera(const CameraParams& p);
+
+  const CameraParams& params() const { return params_; }
+  int width() const { return params_.width_px; }
+  int height() const { return params_.height_px; }
+  // Focal length in pixels.
+  double focal_px() const { return focal_px_; }
+  // Time between frames.
+  double frame_period_ms() const { return 1000.0 / params_.fps; }
+
+  // Pinhole projection of p_W seen from a camera at p_WC: continuous image
+  // coordinates (u right, v down), pixel (col, row) covering [col, col + 1) x
+  // [row, row + 1). Empty when the point is not in front of the camera.
+  std::optional<Eigen::Vector2d> Project(const Eigen::Vector3d& p_WC, const Eigen::Vector3d& p_W) const;
+
+  // Unit direction (world frame) of the ray through the centre of pixel (row, col).
+  Eigen::Vector3d RayDirection(int row, int col) const;
+
+  // Renders the scene seen from p_WC into gray (CV_8UC1, resized if needed).
+  void Render(const Scene& scene, const Eigen::Vector3d& p_WC, cv::Mat& gray) const;
+  // Distance along each pixel's ray to the first surface (CV_64FC1; +inf for sky).
+  void RenderDepth(const Scene& scene, const Eigen::Vector3d& p_WC, cv::Mat& depth) const;
+
+ private:
+  template <bool kShade>
+  void Trace(const Scene& scene, const Eigen::Vector3d& p_WC, cv::Mat& out) const;
+
+  CameraParams params_;
+  double focal_px_ = 0.0;
+  // Ray directions, one entry per pixel in row-major order (structure of arrays).
+  std::vector<double> dx_, dy_, dz_;
+  std::vector<double> inv_dx_, inv_dy_, inv_dz_;
+};
+
+}  // namespace spikefly::physics
+
+#endif  // SPIKEFLY_PHYSICS_CAMERA_H_

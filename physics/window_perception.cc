@@ -1,0 +1,68 @@
+#include "physics/window_perception.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <opencv2/imgproc.hpp>
+
+#include "physics/param_checks.h"
+
+namespace spikefly::physics {
+
+void Validate(const PerceptionParams& p) {
+  check::InRange("canny_low", p.canny_low, 0.0, 2000.0);
+  check::InRange("canny_high", p.canny_high, 0.0, 2000.0);
+  check::Ordered("canny_high", p.canny_low, p.canny_high);
+  check::InRange("size_tolerance", p.size_tolerance, 0.0, 0.9);
+  check::InRange("min_fill", p.min_fill, 0.0, 1.0);
+  check::Positive("grid_cell_m", p.grid_cell_m);
+}
+
+WindowPerception::WindowPerception(const PerceptionParams& p, const Camera& camera,
+                                   double window_side_m, double distance_m)
+    : params_(p), width_(camera.width()), height_(camera.height()) {
+  Validate(p);
+  check::Positive("window_side_m", window_side_m);
+  check::Positive("distance_m", distance_m);
+  cell_px_ = camera.focal_px() * p.grid_cell_m / distance_m;
+  expected_side_px_ = camera.focal_px() * window_side_m / distance_m;
+  if (expected_side_px_ < 4.0)
+    check::Reject("window_side_m", window_side_m,
+                  "appears smaller than 4 pixels: raise the camera resolution");
+}
+
+std::optional<WindowSighting> WindowPerception::Find(const cv::Mat& gray) {
+  cv::Canny(gray, edges_, params_.canny_low, params_.canny_high);
+  contours_.clear();
+  cv::findContours(edges_, contours_, cv::RETR_LIST, cv::CHAIN_APPROX_SIMPLE);
+  const double lo = expected_side_px_ * (1.0 - params_.size_tolerance);
+  const double hi = expected_side_px_ * (1.0 + params_.size_tolerance);
+  std::optional<WindowSighting> best;
+  double best_score = 1e300;
+  for (const auto& c : contours_) {
+    const cv::Rect r = cv::boundingRect(c);
+    // A window touching the border may be cut off: not wholly visible.
+    if (r.x <= 0 || r.y <= 0 || r.x + r.width >= width_ || r.y + r.height >= height_) continue;
+    if (r.width < lo || r.width > hi || r.height < lo || r.height > hi) continue;
+    const double fill = std::abs(cv::contourArea(c)) / (static_cast<double>(r.width - 1) * (r.height - 1));
+    if (fill < params_.min_fill) continue;
+    // Prefer the outline whose size is closest to the expected one.
+    const double score = std::abs(r.width - expected_side_px_) + std::abs(r.height - expected_side_px_);
+    if (score < best_score) {
+      best_score = score;
+      best = WindowSighting{{r.x + 0.5 * r.width, r.y + 0.5 * r.height},
+                            {static_cast<double>(r.width), static_cast<double>(r.height)}};
+    }
+  }
+  return best;
+}
+
+GridState WindowPerception::StateOf(const Eigen::Vector2d& window_px) const {
+  const auto cell = [this](double offset_px) {
+    return std::clamp(static_cast<int>(std::lround(offset_px / cell_px_)), -2, 2);
+  };
+  // Window right of / below the centre: the UAV is left of / above it.
+  return {2 - cell(window_px.y() - 0.5 * height_), 2 - cell(window_px.x() - 0.5 * width_)};
+}
+
+}  // namespace spikefly::physics

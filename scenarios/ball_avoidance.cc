@@ -1,0 +1,166 @@
+#include "scenarios/ball_avoidance.h"
+
+#include <cmath>
+#include <sstream>
+#include <stdexcept>
+
+#include "physics/param_checks.h"
+
+namespace spikefly::scenarios {
+
+namespace check = physics::check;
+
+const char* BallActionName(BallAction a) {
+  switch (a) {
+    case BallAction::kLeft: return "left";
+    case BallAction::kRight: return "right";
+    case BallAction::kHover: return "hover";
+  }
+  return "invalid";
+}
+
+void Validate(const BallAvoidanceParams& p) {
+  physics::Validate(p.world);
+  physics::Validate(p.uav, p.world.dt_ms * 1e-3);
+  physics::Validate(p.ball);
+  physics::Validate(p.camera);
+  physics::Validate(p.events);
+  if (!std::isfinite(p.episode.altitude_m) || p.episode.altitude_m <= 0.5 * p.uav.height_m)
+    check::Reject("altitude_m", p.episode.altitude_m, "must keep the UAV above the ground");
+  check::Positive("time_limit_ms", p.episode.time_limit_ms);
+  check::NonNegative("survival_reward_per_s", p.reward.survival_reward_per_s);
+  check::Positive("distance_decay_m", p.reward.distance_decay_m);
+  if (!std::isfinite(p.reward.hit_penalty_factor) || p.reward.hit_penalty_factor < 1.0)
+    check::Reject("hit_penalty_factor", p.reward.hit_penalty_factor,
+                  "must be >= 1 so that a hit cancels the episode's reward");
+}
+
+BallAvoidance::BallAvoidance(const BallAvoidanceParams& p) : params_(p), camera_(p.camera) {
+  Validate(p);
+  for (cv::Mat& f : frames_) f.create(p.camera.height_px, p.camera.width_px, CV_8UC1);
+  events_.reserve(static_cast<std::size_t>(p.camera.width_px) * static_cast<std::size_t>(p.camera.height_px));
+}
+
+double BallAvoidance::RewardBase(double distance_m) const {
+  return std::exp(-distance_m / params_.reward.distance_decay_m);
+}
+
+BallObservation BallAvoidance::Reset(std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  world_.emplace(params_.world);
+  start_W_ = Eigen::Vector3d(0.0, 0.0, params_.episode.altitude_m);
+  world_->AddUav(params_.uav, start_W_);
+  throw_ = physics::SampleThrow(params_.ball, params_.world.gravity_mps2, world_->dt_s(), start_W_, rng);
+  world_->AddBall(params_.ball, throw_.p0_W, throw_.v0_W);
+  // Left/right fly in y; x and altitude are held at the start.
+  physics::UavCommand cmd;
+  cmd.p_ref_W = start_W_;
+  cmd.hold_position = {true, false, true};
+  world_->SetUavCommand(cmd);
+
+  done_ = false;
+  return_ = 0.0;
+  frame_index_ = 0;
+  frame_time_ms_ = 0.0;
+  events_.clear();
+  world_->Snapshot(scene_);
+  camera_.Render(scene_, world_->camera_W(), frames_[current_]);
+  last_info_ = MakeInfo();
+  return Observe(true);
+}
+
+BallStep BallAvoidance::Step(int action) {
+  if (action < 0 || action >= kBallActionCount) {
+    std::ostringstream msg;
+    msg << "action: must be 0 (left), 1 (right) or 2 (hover) (got " << action << ")";
+    throw std::invalid_argument(msg.str());
+  }
+  return Step(static_cast<BallAction>(action));
+}
+
+BallStep BallAvoidance::Step(BallAction action) {
+  const int a = static_cast<int>(action);
+  if (a < 0 || a >= kBallActionCount) return Step(a);  // throws, naming the field
+  if (done_) throw std::logic_error("BallAvoidance::Step: the episode has ended; call Reset");
+
+  BallStep out;
+  // A diverged state never reaches Bullet.
+  if (!world_->finite()) {
+    done_ = true;
+    out.truncated = true;
+    out.info = last_info_;
+    out.info.non_finite = true;
+    out.observation = Observe(false);
+    return out;
+  }
+  physics::UavCommand cmd = world_->uav_command();
+  const double speed = params_.uav.max_speed_mps;
+  cmd.v_ref_W.y() = action == BallAction::kLeft ? speed : action == BallAction::kRight ? -speed : 0.0;
+  world_->SetUavCommand(cmd);
+  world_->Step();
+
+  bool frame_ready = false;
+  const double now = world_->time_ms();
+  if (now + 1e-9 >= (frame_index_ + 1) * camera_.frame_period_ms()) {
+    TakeFrame();
+    frame_ready = true;
+  }
+
+  BallInfo info = MakeInfo();
+  if (!world_->finite()) {
+    info.non_finite = true;
+    out.truncated = true;
+  } else if (info.hit) {
+    out.reward = -params_.reward.hit_penalty_factor * return_;
+    out.terminated = true;
+  } else {
+    out.reward = params_.reward.survival_reward_per_s * world_->dt_s() * RewardBase(info.distance_m);
+    if (info.success) out.terminated = true;
+  }
+  if (!out.terminated && now + 1e-9 >= params_.episode.time_limit_ms) out.truncated = true;
+  return_ += out.reward;
+  info.episode_return = return_;
+  done_ = out.terminated || out.truncated;
+  last_info_ = info;
+  out.info = info;
+  out.observation = Observe(frame_ready);
+  return out;
+}
+
+void BallAvoidance::TakeFrame() {
+  const int previous = current_;
+  current_ = 1 - current_;
+  world_->Snapshot(scene_);
+  camera_.Render(scene_, world_->camera_W(), frames_[current_]);
+  physics::EncodeEvents(frames_[previous], frames_[current_], params_.events, events_);
+  ++frame_index_;
+  frame_time_ms_ = world_->time_ms();
+}
+
+BallObservation BallAvoidance::Observe(bool frame_ready) const {
+  BallObservation o;
+  o.events = std::span<const physics::PixelEvent>(events_.data(), events_.size());
+  o.frame_time_ms = frame_time_ms_;
+  o.frame_index = frame_index_;
+  o.frame_ready = frame_ready;
+  o.time_ms = world_->time_ms();
+  return o;
+}
+
+BallInfo BallAvoidance::MakeInfo() const {
+  BallInfo info;
+  info.uav = world_->uav();
+  info.ball = world_->ball();
+  info.distance_m = (info.uav.p_W - start_W_).norm();
+  const physics::Contacts& c = world_->contacts();
+  info.hit = c.uav_ball;
+  // Behind the UAV's rear face and moving away: it cannot come back.
+  const double clear = params_.ball.radius_m + 0.5 * params_.uav.span_m;
+  info.ball_passed = info.ball.p_W.x() < info.uav.p_W.x() - clear && info.ball.v_W.x() <= 0.0;
+  info.ball_landed = c.ball_ground;
+  info.success = !info.hit && (info.ball_passed || info.ball_landed);
+  info.episode_return = return_;
+  return info;
+}
+
+}  // namespace spikefly::scenarios

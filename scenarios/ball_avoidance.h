@@ -1,0 +1,170 @@
+// Ball avoidance (DESIGN.md §4, paper §4.3): a hovering UAV, a basketball
+// thrown at it, a 31 fps camera whose frames are differentially coded into
+// events. Physics and the network share the 1 ms clock: one Step is one
+// physics step, and a new frame arrives every 1000/31 ms.
+#ifndef SPIKEFLY_SCENARIOS_BALL_AVOIDANCE_H_
+#define SPIKEFLY_SCENARIOS_BALL_AVOIDANCE_H_
+
+#include <cstdint>
+#include <optional>
+#include <random>
+#include <span>
+#include <type_traits>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "physics/ball.h"
+#include "physics/camera.h"
+#include "physics/events.h"
+#include "physics/geometry.h"
+#include "physics/uav.h"
+#include "physics/world.h"
+#include "scenarios/step_result.h"
+
+namespace spikefly::scenarios {
+
+// The UAV's three moves: fly left (+y) or right (-y) at the speed limit, or
+// hover (lateral velocity 0). Altitude and forward position are held.
+enum class BallAction : int { kLeft = 0, kRight = 1, kHover = 2 };
+inline constexpr int kBallActionCount = 3;
+const char* BallActionName(BallAction a);
+
+// Episode set-up and limits.
+struct BallEpisodeParams {
+  double altitude_m = 1.5;         // UAV start altitude (held by the flight controller)
+  double time_limit_ms = 3000.0;   // the episode is truncated after this
+};
+
+template <class Params, class Visitor>
+  requires std::is_same_v<std::remove_const_t<Params>, BallEpisodeParams>
+void VisitFields(Params& p, Visitor&& v) {
+  v("altitude_m", p.altitude_m, "UAV start altitude (held)");
+  v("time_limit_ms", p.time_limit_ms, "the episode is truncated after this");
+}
+
+// Reward (DESIGN.md §4): each step earns survival_reward_per_s * dt *
+// r_base(d) with r_base(d) = exp(-d / distance_decay_m), d the UAV's distance
+// from its start; a hit earns -hit_penalty_factor times the reward gathered
+// so far, so a factor >= 1 cancels the whole episode's reward.
+struct BallRewardParams {
+  double survival_reward_per_s = 1.0;  // reward per second survived at the start position
+  double distance_decay_m = 0.5;       // r_base(d) = exp(-d / distance_decay_m)
+  double hit_penalty_factor = 2.0;     // a hit earns -factor * (reward so far); >= 1 cancels it
+};
+
+template <class Params, class Visitor>
+  requires std::is_same_v<std::remove_const_t<Params>, BallRewardParams>
+void VisitFields(Params& p, Visitor&& v) {
+  v("survival_reward_per_s", p.survival_reward_per_s, "reward per second survived at the start");
+  v("distance_decay_m", p.distance_decay_m, "r_base(d) = exp(-d / distance_decay_m)");
+  v("hit_penalty_factor", p.hit_penalty_factor, "a hit earns -factor * reward so far (>= 1)");
+}
+
+// Everything that configures the scenario, one struct per component.
+struct BallAvoidanceParams {
+  physics::WorldParams world;
+  physics::UavParams uav;
+  physics::BallParams ball;
+  physics::CameraParams camera;  // 64x48, 31 fps by default
+  physics::EventParams events;
+  BallEpisodeParams episode;
+  BallRewardParams reward;
+};
+
+// Calls v(group_name, group_struct) for each component struct.
+template <class Params, class Visitor>
+  requires std::is_same_v<std::remove_const_t<Params>, BallAvoidanceParams>
+void VisitGroups(Params& p, Visitor&& v) {
+  v("world", p.world);
+  v("uav", p.uav);
+  v("ball", p.ball);
+  v("camera", p.camera);
+  v("events", p.events);
+  v("episode", p.episode);
+  v("reward", p.reward);
+}
+
+// Throws std::invalid_argument "<field>: ..." for an unusable configuration.
+void Validate(const BallAvoidanceParams& p);
+
+// What the agent sees: the events of the newest frame. The span points into
+// the environment and stays valid until the next Step or Reset.
+struct BallObservation {
+  std::span<const physics::PixelEvent> events;  // pixel index row * width + col, polarity +-1
+  double frame_time_ms = 0.0;  // when the newest frame was taken
+  int frame_index = 0;         // 0 for the frame taken at Reset
+  bool frame_ready = false;    // a new frame was taken in this step (or at Reset)
+  double time_ms = 0.0;        // simulated time now
+};
+
+// The true state and the outcome so far (for logging, metrics and the oracle).
+struct BallInfo {
+  bool hit = false;          // the ball touched the UAV (terminated)
+  bool ball_passed = false;  // the ball is behind the UAV (success, terminated)
+  bool ball_landed = false;  // the ball touched the ground first (success, terminated)
+  bool success = false;      // passed or landed without a hit
+  bool non_finite = false;   // the simulation diverged (truncated)
+  double distance_m = 0.0;   // UAV from its start
+  double episode_return = 0.0;
+  physics::BodyState uav;
+  physics::BodyState ball;
+};
+
+using BallStep = StepResult<BallObservation, BallInfo>;
+
+// One ball-avoidance episode at a time. Buffers are sized at construction:
+// Step allocates nothing (Reset builds a fresh Bullet world).
+class BallAvoidance {
+ public:
+  // Validates p.
+  explicit BallAvoidance(const BallAvoidanceParams& p = {});
+
+  const BallAvoidanceParams& params() const { return params_; }
+  const physics::Camera& camera() const { return camera_; }
+
+  // Starts an episode: a fresh world, a throw drawn from seed, the first frame.
+  BallObservation Reset(std::uint64_t seed);
+  // Advances 1 ms holding `action`. Throws std::invalid_argument naming
+  // "action" for a value outside the enum, std::logic_error after the
+  // episode ended.
+  BallStep Step(BallAction action);
+  // The same for an action index 0 (left), 1 (right), 2 (hover).
+  BallStep Step(int action);
+
+  bool done() const { return done_; }
+  // The newest camera frame (CV_8UC1) and the throw of this episode.
+  const cv::Mat& frame() const { return frames_[current_]; }
+  const physics::Throw& current_throw() const { return throw_; }
+  const Eigen::Vector3d& start_W() const { return start_W_; }
+  const physics::World& world() const { return *world_; }
+  // Mutable access for tests (e.g. injecting a diverged state).
+  physics::World& mutable_world() { return *world_; }
+
+  // r_base(d) of the reward.
+  double RewardBase(double distance_m) const;
+
+ private:
+  BallObservation Observe(bool frame_ready) const;
+  void TakeFrame();
+  BallInfo MakeInfo() const;
+
+  BallAvoidanceParams params_;
+  physics::Camera camera_;
+  std::optional<physics::World> world_;
+  physics::Throw throw_;
+  Eigen::Vector3d start_W_ = Eigen::Vector3d::Zero();
+  physics::Scene scene_;
+  cv::Mat frames_[2];
+  int current_ = 0;
+  std::vector<physics::PixelEvent> events_;
+  int frame_index_ = 0;
+  double frame_time_ms_ = 0.0;
+  bool done_ = true;
+  double return_ = 0.0;
+  BallInfo last_info_;
+};
+
+}  // namespace spikefly::scenarios
+
+#endif  // SPIKEFLY_SCENARIOS_BALL_AVOIDANCE_H_
