@@ -44,12 +44,16 @@ void Validate(const CameraParams& p) {
     check::Reject("height_px", p.height_px, "must be in [2, 4096]");
   if (!std::isfinite(p.hfov_deg) || p.hfov_deg <= 1.0 || p.hfov_deg >= 170.0)
     check::Reject("hfov_deg", p.hfov_deg, "must be in (1, 170)");
+  check::InRange("pitch_deg", p.pitch_deg, -80.0, 80.0);
   check::InRange("fps", p.fps, 0.1, 1000.0);
 }
 
 Camera::Camera(const CameraParams& p) : params_(p) {
   Validate(p);
   focal_px_ = 0.5 * p.width_px / std::tan(0.5 * p.hfov_deg * std::numbers::pi / 180.0);
+  const double pitch = p.pitch_deg * std::numbers::pi / 180.0;
+  forward_W_ = Eigen::Vector3d(std::cos(pitch), 0.0, std::sin(pitch));
+  up_W_ = Eigen::Vector3d(-std::sin(pitch), 0.0, std::cos(pitch));
   const auto n = static_cast<std::size_t>(p.width_px) * static_cast<std::size_t>(p.height_px);
   for (auto* v : {&dx_, &dy_, &dz_, &inv_dx_, &inv_dy_, &inv_dz_}) v->resize(n);
   for (int row = 0; row < p.height_px; ++row) {
@@ -69,15 +73,16 @@ Camera::Camera(const CameraParams& p) : params_(p) {
 Eigen::Vector3d Camera::RayDirection(int row, int col) const {
   const double u = (col + 0.5 - 0.5 * params_.width_px) / focal_px_;
   const double v = (row + 0.5 - 0.5 * params_.height_px) / focal_px_;
-  return Eigen::Vector3d(1.0, -u, -v).normalized();
+  return (forward_W_ - u * Eigen::Vector3d::UnitY() - v * up_W_).normalized();
 }
 
 std::optional<Eigen::Vector2d> Camera::Project(const Eigen::Vector3d& p_WC,
                                                const Eigen::Vector3d& p_W) const {
   const Eigen::Vector3d r = p_W - p_WC;
-  if (r.x() <= 1e-9) return std::nullopt;
-  return Eigen::Vector2d(0.5 * params_.width_px - focal_px_ * r.y() / r.x(),
-                         0.5 * params_.height_px - focal_px_ * r.z() / r.x());
+  const double depth = r.dot(forward_W_);
+  if (depth <= 1e-9) return std::nullopt;
+  return Eigen::Vector2d(0.5 * params_.width_px - focal_px_ * r.y() / depth,
+                         0.5 * params_.height_px - focal_px_ * r.dot(up_W_) / depth);
 }
 
 void Camera::Render(const Scene& scene, const Eigen::Vector3d& p_WC, cv::Mat& gray) const {
@@ -114,15 +119,20 @@ void Camera::Trace(const Scene& scene, const Eigen::Vector3d& o, cv::Mat& out) c
     const Sphere& sp = scene.spheres[static_cast<std::size_t>(s)];
     const Eigen::Vector3d rel = sp.c_W - o;
     SphereRect& r = rect[static_cast<std::size_t>(s)];
-    if (rel.x() - sp.radius_m <= 1e-6) {
-      r = rel.x() + sp.radius_m <= 0.0 ? SphereRect{0, -1, 0, -1} : SphereRect{0, h - 1, 0, w - 1};
+    // Camera axes: depth along forward, then left (+y) and up.
+    const double depth = rel.dot(forward_W_);
+    const double r_bound = std::sqrt(3.0) * sp.radius_m;  // the bounding cube, in any axes
+    if (depth - r_bound <= 1e-6) {
+      r = depth + r_bound <= 0.0 ? SphereRect{0, -1, 0, -1} : SphereRect{0, h - 1, 0, w - 1};
       continue;
     }
+    const double left = rel.y();
+    const double up = rel.dot(up_W_);
     double u0 = kInf, u1 = -kInf, v0 = kInf, v1 = -kInf;
     for (int corner = 0; corner < 8; ++corner) {
-      const double x = rel.x() + ((corner & 1) ? sp.radius_m : -sp.radius_m);
-      const double y = rel.y() + ((corner & 2) ? sp.radius_m : -sp.radius_m);
-      const double z = rel.z() + ((corner & 4) ? sp.radius_m : -sp.radius_m);
+      const double x = depth + ((corner & 1) ? sp.radius_m : -sp.radius_m);
+      const double y = left + ((corner & 2) ? sp.radius_m : -sp.radius_m);
+      const double z = up + ((corner & 4) ? sp.radius_m : -sp.radius_m);
       const double u = 0.5 * w - focal_px_ * y / x;
       const double v = 0.5 * h - focal_px_ * z / x;
       u0 = std::min(u0, u);

@@ -2,8 +2,8 @@
 // world: one ray per pixel centre, intersected analytically with the scene's
 // ground plane, boxes and spheres (the same shapes Bullet holds; a test
 // checks the two against each other), shaded with a directional light and
-// distance haze so that edges stand out. The camera is level and looks along
-// +x; image columns grow towards -y, rows towards -z.
+// distance haze so that edges stand out. The camera looks along +x, pitched
+// up by pitch_deg (no roll, no yaw); image columns grow towards -y.
 #ifndef SPIKEFLY_PHYSICS_CAMERA_H_
 #define SPIKEFLY_PHYSICS_CAMERA_H_
 
@@ -19,10 +19,13 @@
 namespace spikefly::physics {
 
 // Resolution, field of view and frame rate.
+// The defaults are the ball task's: a thrown ball arrives on a lob from
+// above, hence the wide view tilted up.
 struct CameraParams {
   int width_px = 64;          // image width
   int height_px = 48;         // image height
-  double hfov_deg = 60.0;     // horizontal field of view (square pixels)
+  double hfov_deg = 90.0;     // horizontal field of view (square pixels)
+  double pitch_deg = 20.0;    // optical axis above the horizontal
   double fps = 31.0;          // frames per second
 };
 
@@ -32,6 +35,7 @@ void VisitFields(Params& p, Visitor&& v) {
   v("width_px", p.width_px, "image width");
   v("height_px", p.height_px, "image height");
   v("hfov_deg", p.hfov_deg, "horizontal field of view (square pixels)");
+  v("pitch_deg", p.pitch_deg, "optical axis above the horizontal");
   v("fps", p.fps, "frames per second");
 }
 
@@ -72,6 +76,8 @@ class Camera {
 
   CameraParams params_;
   double focal_px_ = 0.0;
+  Eigen::Vector3d forward_W_;  // optical axis
+  Eigen::Vector3d up_W_;       // image up (rows grow against it)
   // Ray directions, one entry per pixel in row-major order (structure of arrays).
   std::vector<double> dx_, dy_, dz_;
   std::vector<double> inv_dx_, inv_dy_, inv_dz_;

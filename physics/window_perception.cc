@@ -33,10 +33,14 @@ WindowPerception::WindowPerception(const PerceptionParams& p, const Camera& came
 
 std::optional<WindowSighting> WindowPerception::Find(const cv::Mat& gray) {
   cv::Canny(gray, edges_, params_.canny_low, params_.canny_high);
+  // Thicken the edges by one pixel on every side: closes the one-pixel gaps
+  // Canny leaves at corners and merges the double edge of the window's
+  // reveal, and, being symmetric, leaves an outline's centre where it was.
+  cv::dilate(edges_, dilated_, cv::Mat());
   contours_.clear();
-  cv::findContours(edges_, contours_, cv::RETR_LIST, cv::CHAIN_APPROX_SIMPLE);
-  const double lo = expected_side_px_ * (1.0 - params_.size_tolerance);
-  const double hi = expected_side_px_ * (1.0 + params_.size_tolerance);
+  cv::findContours(dilated_, contours_, cv::RETR_LIST, cv::CHAIN_APPROX_SIMPLE);
+  const double lo = expected_side_px_ * (1.0 - params_.size_tolerance) + 2.0;
+  const double hi = expected_side_px_ * (1.0 + params_.size_tolerance) + 2.0;
   std::optional<WindowSighting> best;
   double best_score = 1e300;
   for (const auto& c : contours_) {
@@ -47,11 +51,12 @@ std::optional<WindowSighting> WindowPerception::Find(const cv::Mat& gray) {
     const double fill = std::abs(cv::contourArea(c)) / (static_cast<double>(r.width - 1) * (r.height - 1));
     if (fill < params_.min_fill) continue;
     // Prefer the outline whose size is closest to the expected one.
-    const double score = std::abs(r.width - expected_side_px_) + std::abs(r.height - expected_side_px_);
+    const double score =
+        std::abs(r.width - 2.0 - expected_side_px_) + std::abs(r.height - 2.0 - expected_side_px_);
     if (score < best_score) {
       best_score = score;
       best = WindowSighting{{r.x + 0.5 * r.width, r.y + 0.5 * r.height},
-                            {static_cast<double>(r.width), static_cast<double>(r.height)}};
+                            {r.width - 2.0, r.height - 2.0}};
     }
   }
   return best;

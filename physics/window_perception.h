@@ -83,6 +83,7 @@ class WindowPerception {
   double cell_px_ = 0.0;
   double expected_side_px_ = 0.0;
   cv::Mat edges_;
+  cv::Mat dilated_;
   std::vector<std::vector<cv::Point>> contours_;
 };
 

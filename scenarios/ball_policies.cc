@@ -29,22 +29,25 @@ BallAction OraclePolicy::Act(const BallObservation&, const BallInfo& info) {
   const Eigen::Vector3d& vb = info.ball.v_W;
   const Eigen::Vector3d& pu = info.uav.p_W;
   // Ball moving towards the UAV and not yet past its rear face.
-  if (vb.x() >= -1e-6 || pb.x() < pu.x() - depth_m_) return BallAction::kHover;
-  // Check the whole passage through the UAV's depth: front face, centre, rear face.
-  double closest_y = 1e9;
   bool threat = false;
-  for (const double dx : {depth_m_, 0.0, -depth_m_}) {
-    const double t = std::max(0.0, (pu.x() + dx - pb.x()) / vb.x());
-    const double y = pb.y() + vb.y() * t;
-    const double z = pb.z() + vb.z() * t - 0.5 * gravity_mps2_ * t * t;
-    if (std::abs(z - pu.z()) < reach_z_m_ && std::abs(y - pu.y()) < reach_y_m_) {
-      threat = true;
-      if (std::abs(y - pu.y()) < std::abs(closest_y - pu.y())) closest_y = y;
+  double centre_y = pb.y();
+  if (vb.x() < -1e-6 && pb.x() >= pu.x() - depth_m_) {
+    // Sample the passage through the UAV's depth: front face, centre, rear face.
+    for (const double dx : {depth_m_, 0.0, -depth_m_}) {
+      const double t = std::max(0.0, (pu.x() + dx - pb.x()) / vb.x());
+      const double y = pb.y() + vb.y() * t;
+      const double z = pb.z() + vb.z() * t - 0.5 * gravity_mps2_ * t * t;
+      if (dx == 0.0) centre_y = y;
+      if (std::abs(z - pu.z()) < reach_z_m_ && std::abs(y - pu.y()) < reach_y_m_) threat = true;
     }
   }
-  if (!threat) return BallAction::kHover;
-  // Away from the crossing point; a dead-centre throw: towards the left.
-  return pu.y() >= closest_y ? BallAction::kLeft : BallAction::kRight;
+  if (!threat) {
+    dodge_ = BallAction::kHover;
+    return dodge_;
+  }
+  // Away from the crossing (a dead-centre throw: left), and keep to it.
+  if (dodge_ == BallAction::kHover) dodge_ = pu.y() >= centre_y ? BallAction::kLeft : BallAction::kRight;
+  return dodge_;
 }
 
 std::unique_ptr<BallPolicy> MakeBallPolicy(const std::string& name, const BallAvoidanceParams& p) {

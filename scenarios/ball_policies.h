@@ -41,12 +41,13 @@ class RandomPolicy final : public BallPolicy {
 };
 
 // Knows the ball's true position and velocity: predicts where the ballistic
-// path crosses the UAV's plane and, if it would hit, flies away from that
-// point at full speed; otherwise hovers.
+// path passes through the UAV's depth and, if it would hit, flies away from
+// the crossing at full speed, keeping that direction until the threat is
+// gone; otherwise hovers.
 class OraclePolicy final : public BallPolicy {
  public:
   explicit OraclePolicy(const BallAvoidanceParams& p, double margin_m = 0.1);
-  void Reset(std::uint64_t) override {}
+  void Reset(std::uint64_t) override { dodge_ = BallAction::kHover; }
   BallAction Act(const BallObservation& obs, const BallInfo& info) override;
 
  private:
@@ -54,6 +55,7 @@ class OraclePolicy final : public BallPolicy {
   double reach_y_m_;  // ball centre closer than this sideways: a hit
   double reach_z_m_;  // ... vertically
   double depth_m_;    // half depth of the UAV plus the ball radius
+  BallAction dodge_ = BallAction::kHover;  // the direction chosen for the current threat
 };
 
 // "hover", "random" or "oracle"; throws std::invalid_argument naming

@@ -43,6 +43,8 @@ void Validate(const WindowCrossingParams& p) {
   physics::Validate(p.wall);
   physics::Validate(p.camera);
   physics::Validate(p.perception);
+  if (p.camera.pitch_deg != 0.0)
+    check::Reject("pitch_deg", p.camera.pitch_deg, "must be 0: the grid mapping assumes a level camera");
   const WindowEpisodeParams& e = p.episode;
   check::InRange("start_jitter_cells", e.start_jitter_cells, 0.0, 0.5);
   if (!std::isfinite(e.min_altitude_m) || e.min_altitude_m <= 0.5 * p.uav.height_m)
@@ -252,6 +254,15 @@ WindowInfo WindowCrossing::MakeInfo() const {
   al[static_cast<std::size_t>(A::kRight)] = !seen || s.col < 4;
   al[static_cast<std::size_t>(A::kForward)] = seen && s == physics::GridState{2, 2};
   return info;
+}
+
+std::optional<WindowAction> GreedyWindowAction(const WindowObservation& obs) {
+  if (!obs.window_seen) return std::nullopt;
+  if (obs.state.row < 2) return WindowAction::kDown;
+  if (obs.state.row > 2) return WindowAction::kUp;
+  if (obs.state.col < 2) return WindowAction::kRight;
+  if (obs.state.col > 2) return WindowAction::kLeft;
+  return WindowAction::kForward;
 }
 
 }  // namespace spikefly::scenarios

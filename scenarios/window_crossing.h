@@ -54,12 +54,13 @@ void VisitFields(Params& p, Visitor&& v) {
   v("max_moves", p.max_moves, "the episode is truncated after this many moves");
 }
 
-// The window task's camera: larger than the ball task's.
+// The window task's camera: larger than the ball task's, and level.
 inline physics::CameraParams DefaultWindowCamera() {
   physics::CameraParams c;
   c.width_px = 160;
   c.height_px = 120;
   c.hfov_deg = 90.0;
+  c.pitch_deg = 0.0;
   return c;
 }
 
@@ -161,6 +162,11 @@ class WindowCrossing {
   bool crossed_ = false;
   bool done_ = true;
 };
+
+// The optimal gridworld policy for destination (2, 2) on the perceived
+// state: one move towards the centre (rows first), forward once there.
+// Empty when the window is not seen.
+std::optional<WindowAction> GreedyWindowAction(const WindowObservation& obs);
 
 }  // namespace spikefly::scenarios
 

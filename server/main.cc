@@ -13,6 +13,7 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   app.set_help_all_flag("--help-all", "Show the help of every subcommand");
   spikefly::cli::AddNeuronCommands(app);
+  spikefly::cli::AddPhysicsCommands(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

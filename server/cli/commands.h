@@ -10,6 +10,8 @@ namespace spikefly::cli {
 
 // `spikefly neuron first-spike|trace|kernel`: look at the neuron model.
 void AddNeuronCommands(CLI::App& app);
+// `spikefly render|baseline ball|perceive window`: the Bullet scenarios.
+void AddPhysicsCommands(CLI::App& app);
 
 }  // namespace spikefly::cli
 
