@@ -8,6 +8,11 @@
 #include "physics/param_checks.h"
 
 namespace spikefly::physics {
+namespace {
+
+constexpr double kGrowPx = 4.0;
+
+}  // namespace
 
 void Validate(const PerceptionParams& p) {
   check::InRange("canny_low", p.canny_low, 0.0, 2000.0);
@@ -36,11 +41,13 @@ std::optional<WindowSighting> WindowPerception::Find(const cv::Mat& gray) {
   // Thicken the edges by one pixel on every side: closes the one-pixel gaps
   // Canny leaves at corners and merges the double edge of the window's
   // reveal, and, being symmetric, leaves an outline's centre where it was.
+  // An outline's box then exceeds the window by about kGrowPx: Canny marks
+  // the pixels on both sides of a step, and the dilation adds one more.
   cv::dilate(edges_, dilated_, cv::Mat());
   contours_.clear();
   cv::findContours(dilated_, contours_, cv::RETR_LIST, cv::CHAIN_APPROX_SIMPLE);
-  const double lo = expected_side_px_ * (1.0 - params_.size_tolerance) + 2.0;
-  const double hi = expected_side_px_ * (1.0 + params_.size_tolerance) + 2.0;
+  const double lo = expected_side_px_ * (1.0 - params_.size_tolerance) + kGrowPx;
+  const double hi = expected_side_px_ * (1.0 + params_.size_tolerance) + kGrowPx;
   std::optional<WindowSighting> best;
   double best_score = 1e300;
   for (const auto& c : contours_) {
@@ -52,11 +59,11 @@ std::optional<WindowSighting> WindowPerception::Find(const cv::Mat& gray) {
     if (fill < params_.min_fill) continue;
     // Prefer the outline whose size is closest to the expected one.
     const double score =
-        std::abs(r.width - 2.0 - expected_side_px_) + std::abs(r.height - 2.0 - expected_side_px_);
+        std::abs(r.width - kGrowPx - expected_side_px_) + std::abs(r.height - kGrowPx - expected_side_px_);
     if (score < best_score) {
       best_score = score;
       best = WindowSighting{{r.x + 0.5 * r.width, r.y + 0.5 * r.height},
-                            {r.width - 2.0, r.height - 2.0}};
+                            {r.width - kGrowPx, r.height - kGrowPx}};
     }
   }
   return best;

@@ -94,9 +94,13 @@ struct World::Impl {
     const int n = dispatcher.getNumManifolds();
     for (int i = 0; i < n; ++i) {
       const btPersistentManifold* m = dispatcher.getManifoldByIndexInternal(i);
+      // Touching: overlapping, or pushed apart by the solver this step (it
+      // resolves contacts a hair before they overlap).
       bool touching = false;
-      for (int j = 0; j < m->getNumContacts(); ++j)
-        if (m->getContactPoint(j).getDistance() <= 0.0) touching = true;
+      for (int j = 0; j < m->getNumContacts(); ++j) {
+        const btManifoldPoint& pt = m->getContactPoint(j);
+        if (pt.getDistance() <= 0.0 || pt.getAppliedImpulse() > 0.0) touching = true;
+      }
       if (!touching) continue;
       BodyKind a = KindOf(m->getBody0());
       BodyKind b = KindOf(m->getBody1());

@@ -10,6 +10,29 @@ add_executable(snn_test
 target_link_libraries(snn_test PRIVATE spikefly_snn GTest::gtest_main spikefly_options)
 gtest_discover_tests(snn_test DISCOVERY_TIMEOUT 60)
 
+# physics: real Bullet worlds, the camera, event coding, window perception.
+add_executable(physics_test
+  physics/ball_test.cc
+  physics/uav_test.cc
+  physics/world_test.cc
+  physics/camera_test.cc
+  physics/events_test.cc
+  physics/window_perception_test.cc
+  physics/allocation_test.cc
+)
+# The allocation test hooks Bullet's allocator, so this one links Bullet too.
+target_link_libraries(physics_test PRIVATE spikefly_physics PkgConfig::BULLET GTest::gtest_main spikefly_options)
+gtest_discover_tests(physics_test DISCOVERY_TIMEOUT 60)
+
+# scenarios: the ball-avoidance and window-crossing environments, policies.
+add_executable(scenarios_test
+  scenarios/ball_avoidance_test.cc
+  scenarios/window_crossing_test.cc
+  scenarios/allocation_test.cc
+)
+target_link_libraries(scenarios_test PRIVATE spikefly_scenarios GTest::gtest_main spikefly_options)
+gtest_discover_tests(scenarios_test DISCOVERY_TIMEOUT 60)
+
 # The CLI, run as a user runs it.
 add_test(NAME cli.neuron COMMAND ${CMAKE_COMMAND}
          -DSPIKEFLY=$<TARGET_FILE:spikefly> -P ${CMAKE_CURRENT_SOURCE_DIR}/cli/neuron_cli_test.cmake)

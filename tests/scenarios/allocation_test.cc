@@ -1,0 +1,52 @@
+// Counts heap allocations (operator new) around a whole ball-avoidance
+// episode after Reset: Step, with its physics, frames and events, allocates
+// nothing.
+#include <cstdlib>
+#include <new>
+
+#include <gtest/gtest.h>
+
+#include "scenarios/ball_avoidance.h"
+#include "scenarios/ball_policies.h"
+
+namespace {
+thread_local long g_allocations = 0;
+}
+
+void* operator new(std::size_t n) {
+  ++g_allocations;
+  if (void* p = std::malloc(n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+
+namespace spikefly::scenarios {
+namespace {
+
+TEST(AllocationTest, BallEpisodeStepsAllocateNothing) {
+  BallAvoidance env;
+  OraclePolicy oracle{BallAvoidanceParams{}};
+  HoverPolicy hover;
+  for (BallPolicy* policy : {static_cast<BallPolicy*>(&oracle), static_cast<BallPolicy*>(&hover)}) {
+    BallObservation obs = env.Reset(77);
+    BallInfo info;
+    info.uav = env.world().uav();
+    info.ball = env.world().ball();
+    const long before = g_allocations;
+    int steps = 0, frames = 0;
+    BallStep s;
+    do {
+      s = env.Step(policy->Act(obs, info));
+      obs = s.observation;
+      info = s.info;
+      ++steps;
+      frames += obs.frame_ready;
+    } while (!s.terminated && !s.truncated);
+    EXPECT_EQ(g_allocations - before, 0) << steps << " steps, " << frames << " frames";
+    EXPECT_GT(frames, 20);
+  }
+}
+
+}  // namespace
+}  // namespace spikefly::scenarios

@@ -1,0 +1,185 @@
+// The ball-avoidance environment: contract, clock, reward, determinism and
+// the reference policies' success rates.
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "scenarios/ball_avoidance.h"
+#include "scenarios/ball_policies.h"
+
+namespace spikefly::scenarios {
+namespace {
+
+struct Outcome {
+  bool success = false;
+  bool hit = false;
+  double ret = 0.0;
+};
+
+Outcome RunEpisode(BallAvoidance& env, BallPolicy& policy, std::uint64_t seed) {
+  BallObservation obs = env.Reset(seed);
+  policy.Reset(seed + 17);
+  BallInfo info;
+  info.uav = env.world().uav();
+  info.ball = env.world().ball();
+  BallStep step;
+  do {
+    step = env.Step(policy.Act(obs, info));
+    obs = step.observation;
+    info = step.info;
+  } while (!step.terminated && !step.truncated);
+  return {info.success, info.hit, info.episode_return};
+}
+
+double SuccessRate(BallPolicy& policy, int episodes) {
+  BallAvoidance env;
+  int ok = 0;
+  for (int e = 0; e < episodes; ++e) ok += RunEpisode(env, policy, 1000 + static_cast<std::uint64_t>(e)).success;
+  return static_cast<double>(ok) / episodes;
+}
+
+TEST(BallAvoidanceTest, OracleDodgesAlmostEveryThrowAndHoverDoesNot) {
+  OraclePolicy oracle{BallAvoidanceParams{}};
+  HoverPolicy hover;
+  RandomPolicy random;
+  const double oracle_rate = SuccessRate(oracle, 500);
+  const double hover_rate = SuccessRate(hover, 500);
+  const double random_rate = SuccessRate(random, 200);
+  std::printf("success rates over seeds 1000..: oracle %.3f (500), hover %.3f (500), random %.3f (200)\n",
+              oracle_rate, hover_rate, random_rate);
+  EXPECT_GE(oracle_rate, 0.99);
+  EXPECT_LE(hover_rate, 0.3);
+  EXPECT_GT(random_rate, hover_rate);
+  EXPECT_LT(random_rate, oracle_rate);
+}
+
+TEST(BallAvoidanceTest, SameSeedGivesTheSameEpisodeBitForBit) {
+  const auto record = [](std::uint64_t seed) {
+    BallAvoidance env;
+    RandomPolicy policy;
+    BallObservation obs = env.Reset(seed);
+    policy.Reset(seed);
+    std::vector<double> out;
+    BallStep step;
+    BallInfo info;
+    do {
+      step = env.Step(policy.Act(obs, info));
+      obs = step.observation;
+      info = step.info;
+      for (int k = 0; k < 3; ++k) {
+        out.push_back(info.uav.p_W[k]);
+        out.push_back(info.ball.p_W[k]);
+      }
+      out.push_back(step.reward);
+      for (const auto& e : obs.events) out.push_back(e.pixel * 2.0 + e.polarity);
+    } while (!step.terminated && !step.truncated);
+    return out;
+  };
+  const std::vector<double> a = record(42), b = record(42), c = record(43);
+  ASSERT_EQ(a.size(), b.size());
+  EXPECT_EQ(std::memcmp(a.data(), b.data(), a.size() * sizeof(double)), 0);
+  EXPECT_NE(a, c);
+}
+
+TEST(BallAvoidanceTest, SharesTheOneMillisecondClockAndFramesArriveAt31Fps) {
+  BallAvoidance env;
+  BallObservation obs = env.Reset(3);
+  EXPECT_TRUE(obs.frame_ready);
+  EXPECT_EQ(obs.frame_index, 0);
+  EXPECT_TRUE(obs.events.empty()) << "no previous frame, no events";
+  std::vector<double> frame_times;
+  int events = 0;
+  for (int n = 1; n <= 1000; ++n) {
+    BallStep s = env.Step(BallAction::kHover);
+    EXPECT_DOUBLE_EQ(s.observation.time_ms, n);
+    if (s.observation.frame_ready) {
+      frame_times.push_back(s.observation.frame_time_ms);
+      events += static_cast<int>(s.observation.events.size());
+    }
+    if (s.terminated || s.truncated) break;
+  }
+  ASSERT_GE(frame_times.size(), 18u);
+  for (std::size_t k = 0; k < frame_times.size(); ++k)
+    EXPECT_EQ(frame_times[k], std::ceil((static_cast<double>(k) + 1) * 1000.0 / 31.0 - 1e-9)) << k;
+  EXPECT_GT(events, 20) << "the flying ball makes events";
+}
+
+TEST(BallAvoidanceTest, RewardFallsWithDistanceAndAHitCancelsIt) {
+  BallAvoidance env;
+  EXPECT_DOUBLE_EQ(env.RewardBase(0.0), 1.0);
+  EXPECT_NEAR(env.RewardBase(0.5), std::exp(-1.0), 1e-12);
+  HoverPolicy hover;
+  // Find a hit and check the final return: -(factor - 1) * gathered.
+  for (std::uint64_t seed = 1; seed < 50; ++seed) {
+    env.Reset(seed);
+    double gathered = 0.0;
+    BallStep s;
+    do {
+      s = env.Step(BallAction::kHover);
+      if (!s.info.hit) {
+        EXPECT_NEAR(s.reward, 1e-3 * env.RewardBase(s.info.distance_m), 1e-15);
+        gathered += s.reward;
+      }
+    } while (!s.terminated && !s.truncated);
+    if (!s.info.hit) continue;
+    EXPECT_NEAR(s.reward, -2.0 * gathered, 1e-9);
+    EXPECT_NEAR(s.info.episode_return, -gathered, 1e-9);
+    EXPECT_TRUE(s.terminated);
+    return;
+  }
+  FAIL() << "no hit in 49 hovering episodes";
+}
+
+TEST(BallAvoidanceTest, RejectsInvalidActionsAndStepsAfterTheEnd) {
+  BallAvoidance env;
+  env.Reset(1);
+  try {
+    env.Step(7);
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("action: ", 0), 0u) << e.what();
+    EXPECT_NE(std::string(e.what()).find("7"), std::string::npos);
+  }
+  EXPECT_THROW(env.Step(static_cast<BallAction>(-1)), std::invalid_argument);
+  BallStep s;
+  do s = env.Step(2);
+  while (!s.terminated && !s.truncated);
+  EXPECT_THROW(env.Step(BallAction::kHover), std::logic_error);
+}
+
+TEST(BallAvoidanceTest, ANonFiniteStateTruncatesTheEpisode) {
+  BallAvoidance env;
+  env.Reset(1);
+  env.Step(BallAction::kLeft);
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  env.mutable_world().SetBallState({nan, 0, 1}, {0, 0, 0});
+  const BallStep s = env.Step(BallAction::kLeft);
+  EXPECT_TRUE(s.truncated);
+  EXPECT_FALSE(s.terminated);
+  EXPECT_TRUE(s.info.non_finite);
+  EXPECT_TRUE(env.done());
+  EXPECT_THROW(env.Step(0), std::logic_error);
+  // The environment is reusable.
+  env.Reset(2);
+  EXPECT_FALSE(env.Step(BallAction::kHover).truncated);
+}
+
+TEST(BallAvoidanceTest, RejectsBadParametersNamingTheField) {
+  BallAvoidanceParams p;
+  p.reward.hit_penalty_factor = 0.5;
+  try {
+    BallAvoidance env(p);
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("hit_penalty_factor: ", 0), 0u) << e.what();
+  }
+  p = BallAvoidanceParams{};
+  p.camera.width_px = 0;
+  EXPECT_THROW(BallAvoidance{p}, std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace spikefly::scenarios
