@@ -95,122 +95,188 @@ void Camera::RenderDepth(const Scene& scene, const Eigen::Vector3d& p_WC, cv::Ma
   Trace<false>(scene, p_WC, depth);
 }
 
-template <bool kShade>
-void Camera::Trace(const Scene& scene, const Eigen::Vector3d& o, cv::Mat& out) const {
+// What a frame needs besides the rays: per box its six face shades, per
+// sphere the image rectangle its bounding cube projects into (only those
+// pixels test the sphere).
+struct Camera::FrameSetup {
+  double ground_shade = 0.0;
+  std::array<std::array<double, 6>, Scene::kMaxBoxes> face{};
+  struct Rect {
+    int r0 = 0, r1 = -1, c0 = 0, c1 = -1;
+  };
+  std::array<Rect, Scene::kMaxSpheres> rect{};
+  Rect all_spheres;  // the union of the rectangles
+};
+
+Camera::FrameSetup Camera::Setup(const Scene& scene, const Eigen::Vector3d& o) const {
   const int w = params_.width_px;
   const int h = params_.height_px;
-  const double ground_shade = Lambert(scene.ground_albedo, kToLight.z());
-
-  // Per box: its six face shades, computed once per frame.
-  std::array<std::array<double, 6>, Scene::kMaxBoxes> face{};
+  FrameSetup f;
+  f.ground_shade = Lambert(scene.ground_albedo, kToLight.z());
   for (int b = 0; b < scene.n_boxes; ++b)
     for (int axis = 0; axis < 3; ++axis)
       for (int s = 0; s < 2; ++s)
-        face[static_cast<std::size_t>(b)][static_cast<std::size_t>(2 * axis + s)] =
+        f.face[static_cast<std::size_t>(b)][static_cast<std::size_t>(2 * axis + s)] =
             FaceShade(scene.boxes[static_cast<std::size_t>(b)].albedo, axis, s == 1);
-
-  // Per sphere: the image rectangle its bounding cube projects into; only
-  // those pixels test the sphere.
-  struct SphereRect {
-    int r0, r1, c0, c1;
-  };
-  std::array<SphereRect, Scene::kMaxSpheres> rect{};
+  f.all_spheres = {h, -1, w, -1};
   for (int s = 0; s < scene.n_spheres; ++s) {
     const Sphere& sp = scene.spheres[static_cast<std::size_t>(s)];
     const Eigen::Vector3d rel = sp.c_W - o;
-    SphereRect& r = rect[static_cast<std::size_t>(s)];
+    FrameSetup::Rect& r = f.rect[static_cast<std::size_t>(s)];
     // Camera axes: depth along forward, then left (+y) and up.
     const double depth = rel.dot(forward_W_);
     const double r_bound = std::sqrt(3.0) * sp.radius_m;  // the bounding cube, in any axes
     if (depth - r_bound <= 1e-6) {
-      r = depth + r_bound <= 0.0 ? SphereRect{0, -1, 0, -1} : SphereRect{0, h - 1, 0, w - 1};
-      continue;
+      r = depth + r_bound <= 0.0 ? FrameSetup::Rect{0, -1, 0, -1} : FrameSetup::Rect{0, h - 1, 0, w - 1};
+    } else {
+      const double left = rel.y();
+      const double up = rel.dot(up_W_);
+      double u0 = kInf, u1 = -kInf, v0 = kInf, v1 = -kInf;
+      for (int corner = 0; corner < 8; ++corner) {
+        const double x = depth + ((corner & 1) ? sp.radius_m : -sp.radius_m);
+        const double y = left + ((corner & 2) ? sp.radius_m : -sp.radius_m);
+        const double z = up + ((corner & 4) ? sp.radius_m : -sp.radius_m);
+        const double u = 0.5 * w - focal_px_ * y / x;
+        const double v = 0.5 * h - focal_px_ * z / x;
+        u0 = std::min(u0, u);
+        u1 = std::max(u1, u);
+        v0 = std::min(v0, v);
+        v1 = std::max(v1, v);
+      }
+      // Clamp in double first: a sphere near the image plane projects far out.
+      const auto to_int = [](double x, int lo, int hi) {
+        return static_cast<int>(std::clamp(std::floor(x), static_cast<double>(lo), static_cast<double>(hi)));
+      };
+      r.c0 = to_int(u0 - 1, 0, w);
+      r.c1 = to_int(u1 + 1, -1, w - 1);
+      r.r0 = to_int(v0 - 1, 0, h);
+      r.r1 = to_int(v1 + 1, -1, h - 1);
     }
-    const double left = rel.y();
-    const double up = rel.dot(up_W_);
-    double u0 = kInf, u1 = -kInf, v0 = kInf, v1 = -kInf;
-    for (int corner = 0; corner < 8; ++corner) {
-      const double x = depth + ((corner & 1) ? sp.radius_m : -sp.radius_m);
-      const double y = left + ((corner & 2) ? sp.radius_m : -sp.radius_m);
-      const double z = up + ((corner & 4) ? sp.radius_m : -sp.radius_m);
-      const double u = 0.5 * w - focal_px_ * y / x;
-      const double v = 0.5 * h - focal_px_ * z / x;
-      u0 = std::min(u0, u);
-      u1 = std::max(u1, u);
-      v0 = std::min(v0, v);
-      v1 = std::max(v1, v);
-    }
-    r.c0 = std::max(0, static_cast<int>(std::floor(u0)) - 1);
-    r.c1 = std::min(w - 1, static_cast<int>(std::floor(u1)) + 1);
-    r.r0 = std::max(0, static_cast<int>(std::floor(v0)) - 1);
-    r.r1 = std::min(h - 1, static_cast<int>(std::floor(v1)) + 1);
+    f.all_spheres.r0 = std::min(f.all_spheres.r0, r.r0);
+    f.all_spheres.r1 = std::max(f.all_spheres.r1, r.r1);
+    f.all_spheres.c0 = std::min(f.all_spheres.c0, r.c0);
+    f.all_spheres.c1 = std::max(f.all_spheres.c1, r.c1);
   }
+  return f;
+}
 
-  for (int row = 0; row < h; ++row) {
-    for (int col = 0; col < w; ++col) {
-      const auto i = static_cast<std::size_t>(row * w + col);
-      const double dx = dx_[i], dy = dy_[i], dz = dz_[i];
-      double best = kInf;
-      double shade = kSky;
-      if (scene.has_ground && dz < 0.0) {
-        const double t = -o.z() * inv_dz_[i];
-        if (t > 0.0) {
-          best = t;
-          shade = ground_shade;
-        }
+double Camera::StaticHit(const Scene& scene, const FrameSetup& f, const Eigen::Vector3d& o,
+                         std::size_t i, double* shade) const {
+  double best = kInf;
+  *shade = kSky;
+  if (scene.has_ground && dz_[i] < 0.0) {
+    const double t = -o.z() * inv_dz_[i];
+    if (t > 0.0) {
+      best = t;
+      *shade = f.ground_shade;
+    }
+  }
+  const double inv[3] = {inv_dx_[i], inv_dy_[i], inv_dz_[i]};
+  for (int b = 0; b < scene.n_boxes; ++b) {
+    // Slab test; the entering slab's axis gives the face hit.
+    const Box& box = scene.boxes[static_cast<std::size_t>(b)];
+    double t_in = -kInf, t_out = kInf;
+    int face_index = 0;
+    for (int a = 0; a < 3; ++a) {
+      double t0 = (box.lo_W[a] - o[a]) * inv[a];
+      double t1 = (box.hi_W[a] - o[a]) * inv[a];
+      // Entering through the low face means an outward normal along -axis.
+      bool enters_low = true;
+      if (t0 > t1) {
+        std::swap(t0, t1);
+        enters_low = false;
       }
-      for (int b = 0; b < scene.n_boxes; ++b) {
-        // Slab test; the entering slab's axis gives the face hit.
-        const Box& box = scene.boxes[static_cast<std::size_t>(b)];
-        const double inv[3] = {inv_dx_[i], inv_dy_[i], inv_dz_[i]};
-        double t_in = -kInf, t_out = kInf;
-        int face_index = 0;
-        for (int a = 0; a < 3; ++a) {
-          double t0 = (box.lo_W[a] - o[a]) * inv[a];
-          double t1 = (box.hi_W[a] - o[a]) * inv[a];
-          // Entering through the low face means an outward normal along -axis.
-          bool enters_low = true;
-          if (t0 > t1) {
-            std::swap(t0, t1);
-            enters_low = false;
-          }
-          if (t0 > t_in) {
-            t_in = t0;
-            face_index = 2 * a + (enters_low ? 0 : 1);
-          }
-          t_out = std::min(t_out, t1);
-        }
-        if (t_in <= t_out && t_in > 0.0 && t_in < best) {
-          best = t_in;
-          shade = face[static_cast<std::size_t>(b)][static_cast<std::size_t>(face_index)];
-        }
+      if (t0 > t_in) {
+        t_in = t0;
+        face_index = 2 * a + (enters_low ? 0 : 1);
       }
-      for (int s = 0; s < scene.n_spheres; ++s) {
-        const SphereRect& r = rect[static_cast<std::size_t>(s)];
-        if (row < r.r0 || row > r.r1 || col < r.c0 || col > r.c1) continue;
-        const Sphere& sp = scene.spheres[static_cast<std::size_t>(s)];
-        const double ox = o.x() - sp.c_W.x(), oy = o.y() - sp.c_W.y(), oz = o.z() - sp.c_W.z();
-        const double b = dx * ox + dy * oy + dz * oz;
-        const double c = ox * ox + oy * oy + oz * oz - sp.radius_m * sp.radius_m;
-        const double disc = b * b - c;
-        if (disc < 0.0) continue;
-        const double t = -b - std::sqrt(disc);
-        if (t <= 0.0 || t >= best) continue;
-        best = t;
-        if constexpr (kShade) {
-          const Eigen::Vector3d n((ox + t * dx) / sp.radius_m, (oy + t * dy) / sp.radius_m,
-                                  (oz + t * dz) / sp.radius_m);
-          shade = Lambert(sp.albedo, n.dot(kToLight));
-        }
-      }
+      t_out = std::min(t_out, t1);
+    }
+    if (t_in <= t_out && t_in > 0.0 && t_in < best) {
+      best = t_in;
+      *shade = f.face[static_cast<std::size_t>(b)][static_cast<std::size_t>(face_index)];
+    }
+  }
+  return best;
+}
+
+bool Camera::SphereHit(const Scene& scene, const FrameSetup& f, const Eigen::Vector3d& o, int row,
+                       int col, double* best, double* shade) const {
+  const auto i = static_cast<std::size_t>(row * params_.width_px + col);
+  bool hit = false;
+  for (int s = 0; s < scene.n_spheres; ++s) {
+    const FrameSetup::Rect& r = f.rect[static_cast<std::size_t>(s)];
+    if (row < r.r0 || row > r.r1 || col < r.c0 || col > r.c1) continue;
+    const Sphere& sp = scene.spheres[static_cast<std::size_t>(s)];
+    const double ox = o.x() - sp.c_W.x(), oy = o.y() - sp.c_W.y(), oz = o.z() - sp.c_W.z();
+    const double dx = dx_[i], dy = dy_[i], dz = dz_[i];
+    const double b = dx * ox + dy * oy + dz * oz;
+    const double c = ox * ox + oy * oy + oz * oz - sp.radius_m * sp.radius_m;
+    const double disc = b * b - c;
+    if (disc < 0.0) continue;
+    const double t = -b - std::sqrt(disc);
+    if (t <= 0.0 || t >= *best) continue;
+    *best = t;
+    hit = true;
+    const Eigen::Vector3d n((ox + t * dx) / sp.radius_m, (oy + t * dy) / sp.radius_m, (oz + t * dz) / sp.radius_m);
+    *shade = Lambert(sp.albedo, n.dot(kToLight));
+  }
+  return hit;
+}
+
+namespace {
+double Hazy(double shade, double t) { return t < kInf ? shade + (kSky - shade) * t / (t + kHazeM) : shade; }
+}  // namespace
+
+template <bool kShade>
+void Camera::Trace(const Scene& scene, const Eigen::Vector3d& o, cv::Mat& out) const {
+  const FrameSetup f = Setup(scene, o);
+  for (int row = 0; row < params_.height_px; ++row) {
+    for (int col = 0; col < params_.width_px; ++col) {
+      const auto i = static_cast<std::size_t>(row * params_.width_px + col);
+      double shade = 0.0;
+      double best = StaticHit(scene, f, o, i, &shade);
+      SphereHit(scene, f, o, row, col, &best, &shade);
       if constexpr (kShade) {
-        if (best < kInf) shade += (kSky - shade) * best / (best + kHazeM);
-        out.ptr<std::uint8_t>(row)[col] = ToGray(shade);
+        out.ptr<std::uint8_t>(row)[col] = ToGray(Hazy(shade, best));
       } else {
         out.ptr<double>(row)[col] = best;
       }
     }
   }
+}
+
+void Camera::Render(const Scene& scene, const Eigen::Vector3d& p_WC, cv::Mat& gray,
+                    CameraCache& cache) const {
+  gray.create(params_.height_px, params_.width_px, CV_8UC1);
+  // The static layer (ground, boxes) depends on the camera's height only,
+  // or on its whole position when there are boxes.
+  const Eigen::Vector3d d = p_WC - cache.p_WC;
+  const bool same_view = scene.n_boxes == 0 ? std::abs(d.z()) < 1e-9 : d.cwiseAbs().maxCoeff() < 1e-9;
+  const FrameSetup f = Setup(scene, p_WC);
+  if (!cache.valid || !same_view || cache.n_boxes != scene.n_boxes || cache.has_ground != scene.has_ground) {
+    cache.background.create(params_.height_px, params_.width_px, CV_8UC1);
+    cache.depth.create(params_.height_px, params_.width_px, CV_64FC1);
+    for (int row = 0; row < params_.height_px; ++row)
+      for (int col = 0; col < params_.width_px; ++col) {
+        double shade = 0.0;
+        const double t = StaticHit(scene, f, p_WC, static_cast<std::size_t>(row * params_.width_px + col), &shade);
+        cache.depth.ptr<double>(row)[col] = t;
+        cache.background.ptr<std::uint8_t>(row)[col] = ToGray(Hazy(shade, t));
+      }
+    cache.p_WC = p_WC;
+    cache.n_boxes = scene.n_boxes;
+    cache.has_ground = scene.has_ground;
+    cache.valid = true;
+  }
+  cache.background.copyTo(gray);
+  for (int row = f.all_spheres.r0; row <= f.all_spheres.r1; ++row)
+    for (int col = f.all_spheres.c0; col <= f.all_spheres.c1; ++col) {
+      double best = cache.depth.ptr<double>(row)[col];
+      double shade = 0.0;
+      if (SphereHit(scene, f, p_WC, row, col, &best, &shade))
+        gray.ptr<std::uint8_t>(row)[col] = ToGray(Hazy(shade, best));
+    }
 }
 
 }  // namespace spikefly::physics

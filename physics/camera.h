@@ -42,6 +42,18 @@ void VisitFields(Params& p, Visitor&& v) {
 // Throws std::invalid_argument "<field>: ..." for an unusable configuration.
 void Validate(const CameraParams& p);
 
+// Per-episode scratch of a camera: the static layer (ground and boxes) of
+// the last frame with its depth, reused while the camera has not moved
+// relative to it. Invalidate it (valid = false) when the static bodies change.
+struct CameraCache {
+  cv::Mat background;  // CV_8UC1, shaded static layer
+  cv::Mat depth;       // CV_64FC1, distance to the static layer (+inf: sky)
+  Eigen::Vector3d p_WC = Eigen::Vector3d::Zero();
+  int n_boxes = 0;
+  bool has_ground = false;
+  bool valid = false;
+};
+
 // The camera model with its per-pixel ray directions, computed once.
 // Immutable after construction; Render is const and allocates nothing once
 // the output image has its size.
@@ -67,10 +79,22 @@ class Camera {
 
   // Renders the scene seen from p_WC into gray (CV_8UC1, resized if needed).
   void Render(const Scene& scene, const Eigen::Vector3d& p_WC, cv::Mat& gray) const;
+  // The same image, tracing only the spheres' pixels while the static layer
+  // in cache still holds for p_WC (a level flight over the plain ground
+  // keeps it; boxes require the same position).
+  void Render(const Scene& scene, const Eigen::Vector3d& p_WC, cv::Mat& gray, CameraCache& cache) const;
   // Distance along each pixel's ray to the first surface (CV_64FC1; +inf for sky).
   void RenderDepth(const Scene& scene, const Eigen::Vector3d& p_WC, cv::Mat& depth) const;
 
  private:
+  struct FrameSetup;
+  FrameSetup Setup(const Scene& scene, const Eigen::Vector3d& p_WC) const;
+  // Distance to and shade of the ground or box a pixel's ray meets first.
+  double StaticHit(const Scene& scene, const FrameSetup& f, const Eigen::Vector3d& p_WC, std::size_t i,
+                   double* shade) const;
+  // Whether a sphere is nearer than *best on pixel (row, col); updates *best, *shade.
+  bool SphereHit(const Scene& scene, const FrameSetup& f, const Eigen::Vector3d& p_WC, int row, int col,
+                 double* best, double* shade) const;
   template <bool kShade>
   void Trace(const Scene& scene, const Eigen::Vector3d& p_WC, cv::Mat& out) const;
 

@@ -64,7 +64,8 @@ BallObservation BallAvoidance::Reset(std::uint64_t seed) {
   frame_time_ms_ = 0.0;
   events_.clear();
   world_->Snapshot(scene_);
-  camera_.Render(scene_, world_->camera_W(), frames_[current_]);
+  camera_cache_.valid = false;
+  camera_.Render(scene_, world_->camera_W(), frames_[current_], camera_cache_);
   last_info_ = MakeInfo();
   return Observe(true);
 }
@@ -131,7 +132,7 @@ void BallAvoidance::TakeFrame() {
   const int previous = current_;
   current_ = 1 - current_;
   world_->Snapshot(scene_);
-  camera_.Render(scene_, world_->camera_W(), frames_[current_]);
+  camera_.Render(scene_, world_->camera_W(), frames_[current_], camera_cache_);
   physics::EncodeEvents(frames_[previous], frames_[current_], params_.events, events_);
   ++frame_index_;
   frame_time_ms_ = world_->time_ms();

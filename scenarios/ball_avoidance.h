@@ -155,6 +155,7 @@ class BallAvoidance {
   physics::Throw throw_;
   Eigen::Vector3d start_W_ = Eigen::Vector3d::Zero();
   physics::Scene scene_;
+  physics::CameraCache camera_cache_;
   cv::Mat frames_[2];
   int current_ = 0;
   std::vector<physics::PixelEvent> events_;

@@ -40,5 +40,7 @@ add_test(NAME cli.neuron COMMAND ${CMAKE_COMMAND}
 # Benchmarks: not tests. Run with build/tests/spikefly_bench.
 add_executable(spikefly_bench
   bench/snn_bench.cc
+  bench/physics_bench.cc
 )
 target_link_libraries(spikefly_bench PRIVATE spikefly_snn benchmark::benchmark spikefly_options)
+target_link_libraries(spikefly_bench PRIVATE spikefly_scenarios)

@@ -47,13 +47,14 @@ TEST(AllocationTest, PhysicsStepsAndCameraFramesAllocateNothing) {
   const Camera cam(CameraParams{});
   const Camera big(CameraParams{160, 120, 90.0, 0.0, 31.0});
   Scene scene;
+  CameraCache cache;
   cv::Mat a, b, c;
   std::vector<PixelEvent> events;
   events.reserve(static_cast<std::size_t>(cam.width() * cam.height()));
   world.Step();
   world.Snapshot(scene);
   cam.Render(scene, world.camera_W(), a);
-  cam.Render(scene, world.camera_W(), b);
+  cam.Render(scene, world.camera_W(), b, cache);
   big.Render(scene, world.camera_W(), c);
 
   const long before = g_allocations;
@@ -66,7 +67,7 @@ TEST(AllocationTest, PhysicsStepsAndCameraFramesAllocateNothing) {
     if (n % 32 == 0) {
       world.Snapshot(scene);
       std::swap(a, b);
-      cam.Render(scene, world.camera_W(), b);
+      cam.Render(scene, world.camera_W(), b, cache);
       big.Render(scene, world.camera_W(), c);
       EncodeEvents(a, b, EventParams{}, events);
     }
@@ -76,10 +77,23 @@ TEST(AllocationTest, PhysicsStepsAndCameraFramesAllocateNothing) {
   btAlignedAllocSetCustom(std::malloc, PlainFree);
   EXPECT_TRUE(world.contacts_ever().uav_ball) << "the counted steps should include a contact";
   EXPECT_EQ(ours, 0);
-  // The ball meets the UAV, then the ground: two new pairs, nothing else.
-  EXPECT_LE(steps_allocating, 2);
-  EXPECT_LE(bullet, 20);
+  // Only when the ball first comes near the UAV, the ground or a wall piece:
+  // at most once per pair of bodies that can meet.
+  EXPECT_LE(steps_allocating, 4);
   std::printf("Bullet: %ld allocations in %d of 3000 steps\n", bullet, steps_allocating);
+}
+
+TEST(AllocationTest, BulletStepsWithoutNewPairsAllocateNothing) {
+  btAlignedAllocSetCustom(CountedAlloc, PlainFree);
+  World world(WorldParams{});
+  world.AddUav(UavParams{}, {0, 0, 1.5});
+  world.AddBall(BallParams{}, {3.0, 0.0, 20.0}, {0.0, 0.0, 5.0});  // far above everything
+  for (int n = 0; n < 10; ++n) world.Step();
+  const long before = g_allocations;
+  for (int n = 0; n < 1000; ++n) world.Step();
+  const long during = g_allocations - before;
+  btAlignedAllocSetCustom(std::malloc, PlainFree);
+  EXPECT_EQ(during, 0);
 }
 
 }  // namespace

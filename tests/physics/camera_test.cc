@@ -129,6 +129,27 @@ TEST(CameraTest, WallAndWindowEdgesAreWhereTheyProject) {
   EXPECT_GT(img.at<std::uint8_t>(above, col) - wall_gray, 30);
 }
 
+TEST(CameraTest, CachedStaticLayerGivesTheSameImages) {
+  for (const bool wall : {false, true}) {
+    const Camera cam(wall ? Level(160, 120) : CameraParams{});
+    Scene scene;
+    if (wall)
+      for (const Box& b : WallPieces(WallParams{}, {0.2, 2.0})) scene.boxes[static_cast<std::size_t>(scene.n_boxes++)] = b;
+    scene.n_spheres = 1;
+    scene.spheres[0].radius_m = 0.123;
+    CameraCache cache;
+    cv::Mat full, cached;
+    for (int k = 0; k < 30; ++k) {
+      scene.spheres[0].c_W = {3.5 - 0.1 * k, 0.3 - 0.02 * k, 2.0 + 0.01 * k};
+      // Sideways flight every few frames; hovering in between.
+      const Eigen::Vector3d c(0.25, 0.05 * (k / 4), 1.5);
+      cam.Render(scene, c, full);
+      cam.Render(scene, c, cached, cache);
+      ASSERT_EQ(cv::norm(full, cached, cv::NORM_INF), 0.0) << "frame " << k << (wall ? " with wall" : "");
+    }
+  }
+}
+
 TEST(CameraTest, AnalyticDepthMatchesBulletRayTests) {
   World world(WorldParams{});
   WallParams wall;
