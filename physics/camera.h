@@ -25,7 +25,7 @@ struct CameraParams {
   int width_px = 64;          // image width
   int height_px = 48;         // image height
   double hfov_deg = 90.0;     // horizontal field of view (square pixels)
-  double pitch_deg = 20.0;    // optical axis above the horizontal
+  double pitch_deg = 30.0;    // optical axis above the horizontal
   double fps = 31.0;          // frames per second
 };
 

@@ -36,6 +36,9 @@ gtest_discover_tests(scenarios_test DISCOVERY_TIMEOUT 60)
 # The CLI, run as a user runs it.
 add_test(NAME cli.neuron COMMAND ${CMAKE_COMMAND}
          -DSPIKEFLY=$<TARGET_FILE:spikefly> -P ${CMAKE_CURRENT_SOURCE_DIR}/cli/neuron_cli_test.cmake)
+add_test(NAME cli.physics COMMAND ${CMAKE_COMMAND}
+         -DSPIKEFLY=$<TARGET_FILE:spikefly> -DOUT=${CMAKE_CURRENT_BINARY_DIR}/cli_physics_out
+         -P ${CMAKE_CURRENT_SOURCE_DIR}/cli/physics_cli_test.cmake)
 
 # Benchmarks: not tests. Run with build/tests/spikefly_bench.
 add_executable(spikefly_bench

@@ -40,7 +40,7 @@ TEST(EventsTest, StaticSceneAndLateralFlightOverStaticBackgroundGiveNoEvents) {
 TEST(EventsTest, AMovingBallGivesEventsAtItsImagePosition) {
   World world(WorldParams{});
   world.AddUav(UavParams{}, {0, 0, 1.5});
-  world.AddBall(BallParams{}, {3.0, 0.5, 2.2}, {-4.0, -0.5, 1.0});
+  world.AddBall(BallParams{}, {3.0, 0.5, 2.2}, {-2.0, -4.0, 1.0});  // mostly sideways
   const Camera cam(CameraParams{});
   Scene scene;
   cv::Mat a, b;
@@ -48,7 +48,7 @@ TEST(EventsTest, AMovingBallGivesEventsAtItsImagePosition) {
   const Eigen::Vector3d c0 = world.camera_W();
   const Eigen::Vector3d ball0 = world.ball().p_W;
   cam.Render(scene, c0, a);
-  for (int n = 0; n < 32; ++n) world.Step();
+  for (int n = 0; n < 64; ++n) world.Step();  // two frame intervals: a few pixels apart
   world.Snapshot(scene);
   const Eigen::Vector3d ball1 = world.ball().p_W;
   cam.Render(scene, world.camera_W(), b);
