@@ -150,6 +150,22 @@ TEST(BallAvoidanceTest, RejectsInvalidActionsAndStepsAfterTheEnd) {
   EXPECT_THROW(env.Step(BallAction::kHover), std::logic_error);
 }
 
+TEST(BallAvoidanceTest, TheTimeLimitTruncatesTheEpisode) {
+  BallAvoidanceParams p;
+  p.episode.time_limit_ms = 100.0;
+  BallAvoidance env(p);
+  env.Reset(4);
+  BallStep s;
+  int steps = 0;
+  do {
+    s = env.Step(BallAction::kHover);
+    ++steps;
+  } while (!s.terminated && !s.truncated);
+  EXPECT_TRUE(s.truncated);
+  EXPECT_FALSE(s.terminated);
+  EXPECT_EQ(steps, 100);
+}
+
 TEST(BallAvoidanceTest, ANonFiniteStateTruncatesTheEpisode) {
   BallAvoidance env;
   env.Reset(1);
