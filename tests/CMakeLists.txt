@@ -30,7 +30,7 @@ add_executable(scenarios_test
   scenarios/window_crossing_test.cc
   scenarios/allocation_test.cc
 )
-target_link_libraries(scenarios_test PRIVATE spikefly_scenarios GTest::gtest_main spikefly_options)
+target_link_libraries(scenarios_test PRIVATE spikefly_scenarios Threads::Threads GTest::gtest_main spikefly_options)
 gtest_discover_tests(scenarios_test DISCOVERY_TIMEOUT 60)
 
 # The CLI, run as a user runs it.

@@ -48,7 +48,7 @@ void AddGroupFlags(CLI::App* cmd, Params& params) {
 }
 
 template <class Params>
-json ParamsJson(Params& params) {
+json ParamsJson(const Params& params) {
   json out = json::object();
   VisitGroups(params, [&](const char* group, auto& sub) {
     VisitFields(sub, [&](const char* name, auto& field, const char*) { out[group][name] = field; });
@@ -124,7 +124,7 @@ void RenderBall(const scenarios::BallAvoidanceParams& params, const std::string&
   json episode{{"scenario", "ball"},
                {"seed", seed},
                {"policy", policy_name},
-               {"params", ParamsJson(const_cast<scenarios::BallAvoidanceParams&>(env.params()))},
+               {"params", ParamsJson(env.params())},
                {"throw", {{"p0", Vec(th.p0_W)}, {"v0", Vec(th.v0_W)}, {"aim", Vec(th.aim_W)}}},
                {"outcome",
                 {{"success", info.success}, {"hit", info.hit}, {"ball_passed", info.ball_passed},
@@ -190,7 +190,7 @@ void RenderWindow(const scenarios::WindowCrossingParams& params, std::uint64_t s
   json episode{{"scenario", "window"},
                {"seed", seed},
                {"policy", "greedy"},
-               {"params", ParamsJson(const_cast<scenarios::WindowCrossingParams&>(env.params()))},
+               {"params", ParamsJson(env.params())},
                {"window_centre_yz", {w.x(), w.y()}},
                {"start_cell", {env.start_cell().row, env.start_cell().col}},
                {"outcome",
@@ -251,7 +251,7 @@ json RunPerceive(const scenarios::WindowCrossingParams& params, int placements, 
   if (placements < 1)
     throw std::invalid_argument("placements: must be >= 1 (got " + std::to_string(placements) + ")");
   scenarios::WindowCrossing env(params);
-  int seen = 0, correct = 0, visible = 0;
+  int seen = 0, correct = 0;
   for (int i = 0; i < placements; ++i) {
     const scenarios::WindowObservation obs = env.Reset(EpisodeSeed(seed, static_cast<std::uint64_t>(i)));
     const physics::Camera& cam = env.camera();
@@ -260,7 +260,6 @@ json RunPerceive(const scenarios::WindowCrossingParams& params, int placements, 
     const physics::GridState truth = px ? env.perception().StateOf(*px) : physics::GridState{};
     seen += obs.window_seen;
     correct += obs.window_seen && px && obs.state == truth;
-    visible += px.has_value();
   }
   const double n = placements;
   return {{"scenario", "window"}, {"placements", placements}, {"seed", seed},

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <thread>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -82,6 +83,25 @@ TEST(BallAvoidanceTest, SameSeedGivesTheSameEpisodeBitForBit) {
   ASSERT_EQ(a.size(), b.size());
   EXPECT_EQ(std::memcmp(a.data(), b.data(), a.size() * sizeof(double)), 0);
   EXPECT_NE(a, c);
+}
+
+TEST(BallAvoidanceTest, EpisodesRunOnTwoThreadsMatchTheSequentialOnes) {
+  // One environment per thread, no shared state: same seeds, same returns.
+  const auto returns = [](std::uint64_t first, int n) {
+    BallAvoidance env;
+    OraclePolicy policy{BallAvoidanceParams{}};
+    std::vector<double> out;
+    for (int e = 0; e < n; ++e) out.push_back(RunEpisode(env, policy, first + static_cast<std::uint64_t>(e)).ret);
+    return out;
+  };
+  const std::vector<double> sequential = returns(200, 20);
+  std::vector<double> a, b;
+  std::thread ta([&] { a = returns(200, 20); });
+  std::thread tb([&] { b = returns(200, 20); });
+  ta.join();
+  tb.join();
+  EXPECT_EQ(a, sequential);
+  EXPECT_EQ(b, sequential);
 }
 
 TEST(BallAvoidanceTest, SharesTheOneMillisecondClockAndFramesArriveAt31Fps) {
