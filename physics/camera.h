@@ -18,9 +18,9 @@
 
 namespace spikefly::physics {
 
-// Resolution, field of view and frame rate.
-// The defaults are the ball task's: a thrown ball arrives on a lob from
-// above, hence the wide view tilted up.
+// Resolution, field of view, tilt and frame rate. The defaults are the ball
+// task's: a thrown ball arrives on a lob from above, hence the wide view
+// tilted up.
 struct CameraParams {
   int width_px = 64;          // image width
   int height_px = 48;         // image height
