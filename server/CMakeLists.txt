@@ -12,10 +12,12 @@ target_link_libraries(spikefly_engine PUBLIC spikefly_snn spikefly_scenarios nlo
 add_library(spikefly_cli
   cli/neuron_command.cc
   cli/train_commands.cc
+  cli/physics_commands.cc
 )
 target_include_directories(spikefly_cli PUBLIC ${SPIKEFLY_ROOT})
 target_link_libraries(spikefly_cli PUBLIC spikefly_engine spikefly_snn CLI11::CLI11 nlohmann_json::nlohmann_json
                       PRIVATE spikefly_options)
+target_link_libraries(spikefly_cli PRIVATE spikefly_scenarios)
 
 add_executable(spikefly main.cc)
 target_link_libraries(spikefly PRIVATE spikefly_cli spikefly_options)

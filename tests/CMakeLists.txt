@@ -14,22 +14,47 @@ add_executable(snn_f64_test snn/gradients_test.cc snn/network_test.cc)
 target_link_libraries(snn_f64_test PRIVATE spikefly_snn_f64 GTest::gtest_main spikefly_options)
 gtest_discover_tests(snn_f64_test TEST_PREFIX f64. DISCOVERY_TIMEOUT 60)
 
-add_executable(scenarios_test scenarios/gridworld_test.cc)
-target_link_libraries(scenarios_test PRIVATE spikefly_scenarios GTest::gtest_main spikefly_options)
-gtest_discover_tests(scenarios_test DISCOVERY_TIMEOUT 60)
-
 add_executable(engine_test engine/gridworld_trainer_test.cc)
 target_link_libraries(engine_test PRIVATE spikefly_engine GTest::gtest_main spikefly_options)
 gtest_discover_tests(engine_test DISCOVERY_TIMEOUT 60)
+
+# physics: real Bullet worlds, the camera, event coding, window perception.
+add_executable(physics_test
+  physics/ball_test.cc
+  physics/uav_test.cc
+  physics/world_test.cc
+  physics/camera_test.cc
+  physics/events_test.cc
+  physics/window_perception_test.cc
+  physics/allocation_test.cc
+)
+# The allocation test hooks Bullet's allocator, so this one links Bullet too.
+target_link_libraries(physics_test PRIVATE spikefly_physics PkgConfig::BULLET GTest::gtest_main spikefly_options)
+gtest_discover_tests(physics_test DISCOVERY_TIMEOUT 60)
+
+# scenarios: the ball-avoidance and window-crossing environments, policies.
+add_executable(scenarios_test
+  scenarios/gridworld_test.cc
+  scenarios/ball_avoidance_test.cc
+  scenarios/window_crossing_test.cc
+  scenarios/allocation_test.cc
+)
+target_link_libraries(scenarios_test PRIVATE spikefly_scenarios Threads::Threads GTest::gtest_main spikefly_options)
+gtest_discover_tests(scenarios_test DISCOVERY_TIMEOUT 60)
 
 # The CLI, run as a user runs it.
 add_test(NAME cli.neuron COMMAND ${CMAKE_COMMAND}
          -DSPIKEFLY=$<TARGET_FILE:spikefly> -P ${CMAKE_CURRENT_SOURCE_DIR}/cli/neuron_cli_test.cmake)
 add_test(NAME cli.train_gridworld COMMAND ${CMAKE_COMMAND} -DSPIKEFLY=$<TARGET_FILE:spikefly>
          -DWORKDIR=${CMAKE_CURRENT_BINARY_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/cli/train_cli_test.cmake)
+add_test(NAME cli.physics COMMAND ${CMAKE_COMMAND}
+         -DSPIKEFLY=$<TARGET_FILE:spikefly> -DOUT=${CMAKE_CURRENT_BINARY_DIR}/cli_physics_out
+         -P ${CMAKE_CURRENT_SOURCE_DIR}/cli/physics_cli_test.cmake)
 
 # Benchmarks: not tests. Run with build/tests/spikefly_bench.
 add_executable(spikefly_bench
   bench/snn_bench.cc
+  bench/physics_bench.cc
 )
 target_link_libraries(spikefly_bench PRIVATE spikefly_snn benchmark::benchmark spikefly_options)
+target_link_libraries(spikefly_bench PRIVATE spikefly_scenarios)
