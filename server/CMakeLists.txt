@@ -20,11 +20,13 @@ add_subdirectory(http)
 add_library(spikefly_cli
   cli/neuron_command.cc
   cli/train_commands.cc
+  cli/physics_commands.cc
   cli/serve_command.cc
 )
 target_include_directories(spikefly_cli PUBLIC ${SPIKEFLY_ROOT})
 target_link_libraries(spikefly_cli PUBLIC spikefly_engine spikefly_http spikefly_snn CLI11::CLI11
                       nlohmann_json::nlohmann_json PRIVATE spikefly_options)
+target_link_libraries(spikefly_cli PRIVATE spikefly_scenarios)
 target_compile_definitions(spikefly_cli PRIVATE SPIKEFLY_DEFAULT_WEB_DIR="${SPIKEFLY_ROOT}/web")
 
 add_executable(spikefly main.cc)
