@@ -253,11 +253,12 @@ HttpResponse Api::Route(const HttpRequest& req, const std::string& path,
                         bool& deferred) {
   const std::string& m = req.method;
   const bool get = m == "GET" || m == "HEAD";
-  if (path == "/healthz") {
+  // Health and metrics answer both at the root (probes, Prometheus) and under the API.
+  if (path == "/healthz" || path == std::string(kApi) + "/healthz") {
     if (!get) return MethodNotAllowed("GET, HEAD");
     return Json(200, {{"status", "ok"}});
   }
-  if (path == "/metrics") {
+  if (path == "/metrics" || path == std::string(kApi) + "/metrics") {
     if (!get) return MethodNotAllowed("GET, HEAD");
     return PrometheusText();
   }

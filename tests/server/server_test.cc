@@ -39,6 +39,8 @@ TEST(Server, HealthMetricsAndOpenApi) {
   const Response h = s.Get("/healthz");
   EXPECT_EQ(h.status, 200);
   EXPECT_EQ(h.Json()["status"], "ok");
+  EXPECT_EQ(s.Get("/api/v1/healthz").status, 200);  // the docker HEALTHCHECK's path
+  EXPECT_EQ(s.Get("/api/v1/metrics").status, 200);
   const Response m = s.Get("/metrics");
   EXPECT_EQ(m.status, 200);
   EXPECT_NE(m.Header("content-type").find("text/plain"), std::string::npos);
@@ -48,7 +50,7 @@ TEST(Server, HealthMetricsAndOpenApi) {
   ASSERT_TRUE(doc.is_object());
   EXPECT_EQ(doc["openapi"].get<std::string>().substr(0, 2), "3.");
   for (const char* p : {"/api/v1/runs", "/api/v1/runs/{id}", "/api/v1/runs/{id}/stop", "/api/v1/runs/{id}/weights",
-                        "/api/v1/runs/{id}/stream", "/api/v1/scenarios", "/healthz", "/metrics"})
+                        "/api/v1/runs/{id}/stream", "/api/v1/scenarios", "/healthz", "/metrics", "/api/v1/healthz"})
     EXPECT_TRUE(doc["paths"].contains(p)) << p;
   const json sc = s.Get("/api/v1/scenarios").Json();
   ASSERT_EQ(sc.size(), 1u);
