@@ -89,6 +89,7 @@ bool IsActive(RunStatus s) {
 
 struct RunManager::Run {
   RunRecord record;
+  std::string config_text;  // record.resolved_config serialised once
 
   // State seen by the network side; short critical sections only.
   mutable std::mutex mu;
@@ -102,7 +103,9 @@ struct RunManager::Run {
   std::string updated_at;
   bool stop_requested = false;
   bool deleted = false;
-  std::vector<json> curve;  // every curve_stride-th row, bounded by options.curve_points
+  // Every curve_stride-th metrics row as (unit, JSON text), bounded by
+  // options.curve_points; kept serialised so a snapshot is a concatenation.
+  std::vector<std::pair<std::int64_t, std::string>> curve;
   std::int64_t curve_stride = 1;
   std::vector<json> pending_rows;  // rows not yet streamed
   Clock::time_point last_metrics_flush{};
@@ -163,6 +166,7 @@ RunManager::RunManager(RunManagerOptions options, EngineHooks engine)
   for (StoredRun& s : store_.LoadAll()) {
     auto run = std::make_shared<Run>();
     run->record = std::move(s.record);
+    run->config_text = run->record.resolved_config.dump(-1, ' ', false, json::error_handler_t::replace);
     const json& st = s.status;
     RunStatus status = RunStatus::kInterrupted;
     if (st.contains("status") && st["status"].is_string())
@@ -173,8 +177,9 @@ RunManager::RunManager(RunManagerOptions options, EngineHooks engine)
     run->summary = st.value("summary", json(nullptr));
     run->error = st.value("error", "");
     run->updated_at = st.value("updated_at", "");
-    for (json& row : store_.ReadMetrics(run->record.id, run->units_done)) AddCurveRow(*run, std::move(row));
-    if (!run->curve.empty()) run->latest = run->curve.back();
+    const auto rows = store_.ReadMetrics(run->record.id, run->units_done);
+    for (const json& row : rows) AddCurveRow(*run, row);
+    if (!rows.empty()) run->latest = rows.back();
     run->status = status;
     if (IsActive(status)) {
       // The server went away while this run trained: it resumes from its last checkpoint.
@@ -331,14 +336,14 @@ void RunManager::FlushMetrics(Run& run) {
   Broadcast(run, msg);
 }
 
-void RunManager::AddCurveRow(Run& run, json row) {
+void RunManager::AddCurveRow(Run& run, const json& row) {
   const std::int64_t unit = row.value("unit", std::int64_t{0});
   if (unit % run.curve_stride != 0) return;
-  run.curve.push_back(std::move(row));
+  run.curve.emplace_back(unit, row.dump(-1, ' ', false, json::error_handler_t::replace));
   if (run.curve.size() >= std::max<std::size_t>(options_.curve_points, 2)) {
     // Keep the curve bounded: halve its resolution.
     run.curve_stride *= 2;
-    std::erase_if(run.curve, [&](const json& r) { return r.value("unit", std::int64_t{0}) % run.curve_stride != 0; });
+    std::erase_if(run.curve, [&](const auto& r) { return r.first % run.curve_stride != 0; });
   }
 }
 
@@ -506,6 +511,7 @@ json RunManager::Create(const CreateRequest& req) {
   r.budget = req.budget;
   r.resolved_config = trainer->config();
   r.config_hash = ConfigHash(r.resolved_config);
+  run->config_text = r.resolved_config.dump(-1, ' ', false, json::error_handler_t::replace);
   r.init_weights = req.init_weights;
   r.created_at = NowIso();
   {
@@ -578,8 +584,9 @@ json RunManager::Resume(const std::string& id) {
     std::lock_guard lock(run->mu);
     run->curve.clear();
     run->curve_stride = 1;
-    for (json& row : store_.ReadMetrics(id, units)) AddCurveRow(*run, std::move(row));
-    run->latest = run->curve.empty() ? json(nullptr) : run->curve.back();
+    const auto rows = store_.ReadMetrics(id, units);
+    for (const json& row : rows) AddCurveRow(*run, row);
+    run->latest = rows.empty() ? json(nullptr) : rows.back();
     run->units_done = run->trainer->units_done();
     run->units_total = run->trainer->units_total();
     run->checkpoint_units = units;
@@ -704,15 +711,22 @@ std::string RunManager::MetricsJsonl(const std::string& id) const {
 void RunManager::Subscribe(const std::string& id, std::shared_ptr<StreamClient> client) {
   const auto run = Find(id);
   std::lock_guard lock(run->mu);
-  json curve = json::array();
-  for (const json& r : run->curve) curve.push_back(r);
-  json snap{{"type", "snapshot"},
-            {"run", RunJson(*run)},
-            {"config", run->record.resolved_config},
-            {"curve_stride", run->curve_stride},
-            {"curve", std::move(curve)}};
-  auto text = std::make_shared<const std::string>(snap.dump(-1, ' ', false, json::error_handler_t::replace));
-  if (client->Offer(std::move(text))) run->clients.push_back(std::move(client));
+  // Assembled from pre-serialised parts: the worker may be waiting for this lock.
+  std::size_t bytes = run->config_text.size() + 256;
+  for (const auto& r : run->curve) bytes += r.second.size() + 1;
+  std::string text;
+  text.reserve(bytes + 1024);
+  text += R"({"type":"snapshot","run":)";
+  text += RunJson(*run).dump(-1, ' ', false, json::error_handler_t::replace);
+  text += R"(,"config":)";
+  text += run->config_text;
+  text += R"(,"curve_stride":)" + std::to_string(run->curve_stride) + R"(,"curve":[)";
+  for (std::size_t i = 0; i < run->curve.size(); ++i) {
+    if (i) text += ',';
+    text += run->curve[i].second;
+  }
+  text += "]}";
+  if (client->Offer(std::make_shared<const std::string>(std::move(text)))) run->clients.push_back(std::move(client));
 }
 
 void RunManager::Unsubscribe(const std::string& id, const StreamClient* client) {

@@ -64,9 +64,9 @@ struct RunManagerOptions {
   double stream_events_per_s = 20.0;        // per run and event type (token bucket refill)
   double stream_event_burst = 40.0;         // per run and event type (token bucket size)
   double metrics_batch_s = 0.1;             // metric rows are batched into one stream message this often
-  std::size_t metrics_batch_rows = 100;     // at most this many rows per message (evenly thinned, last kept)
+  std::size_t metrics_batch_rows = 20;      // at most this many rows per message (evenly thinned, last kept)
   double metrics_flush_s = 0.1;             // metrics.jsonl is flushed at least this often (and before checkpoints)
-  std::size_t curve_points = 2000;          // learning-curve rows kept per run for snapshots
+  std::size_t curve_points = 1000;          // learning-curve rows kept per run for snapshots
 };
 
 // Counters for /metrics.
@@ -146,7 +146,7 @@ class RunManager {
   void FlushMetrics(Run& run);                             // mu held
   void SetStatus(Run& run, RunStatus status, std::string error = {});  // mu held
   nlohmann::json RunJson(const Run& run) const;             // mu held
-  void AddCurveRow(Run& run, nlohmann::json row);           // mu held
+  void AddCurveRow(Run& run, const nlohmann::json& row);    // mu held
   void Enqueue(std::shared_ptr<Run> run);
   int ActiveRuns() const;                                   // runs_mu_ held
 

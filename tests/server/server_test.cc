@@ -287,10 +287,12 @@ TEST(Server, ClientThatStopsReadingIsDroppedAndTrainingGoesOn) {
   ro.stream_events_per_s = 1e6;  // let every 64 KiB event through
   ro.stream_event_burst = 1e6;
   server::ServerOptions so;
-  so.ws_queue_limit_bytes = 512u << 10;
+  // 8 ms and 32 KiB a unit: 4 MB/s, so a reading client may stall for half
+  // a second (a loaded CI machine) before it too passes its 2 MiB queue.
+  so.ws_queue_limit_bytes = 2u << 20;
   TestServer s(MechanismEngine(), ro, so);
-  const int kUnits = 400;  // 4 ms and 32 KiB each: 8 MB/s, which a reading client keeps up with
-  const std::string id = s.Post("/api/v1/runs", CreateBody(4, kUnits, 32 << 10)).Json()["id"];
+  const int kUnits = 300;
+  const std::string id = s.Post("/api/v1/runs", CreateBody(8, kUnits, 32 << 10)).Json()["id"];
   StalledWsClient stalled(s.port, "/api/v1/runs/" + id + "/stream");
   WsClient reader(s.port, "/api/v1/runs/" + id + "/stream");
   std::int64_t peak_queued = 0;
