@@ -2,7 +2,7 @@
 //   1. gridworld training throughput (steady state) with 0 and with 50 WebSocket clients attached;
 //   2. GET /api/v1/runs/{id} latency (keep-alive) while training saturates the workers;
 //   3. a client that never reads: peak queued bytes and process RSS.
-// Usage: server_bench [iterations_per_run=10000] [workers=2]
+// Usage: server_bench [iterations=10000 (measured, summed over the runs)] [workers=2]
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -123,27 +123,30 @@ class Readers {
   std::atomic<std::int64_t> messages_{0};
 };
 
-// Steady-state training throughput of `workers` runs (one per worker) over a
-// window, with `clients` stream readers attached beforehand.
-double Throughput(int workers, double window_s, int clients, std::int64_t* messages) {
+// Training throughput of `workers` runs (one per worker) with `clients`
+// stream readers attached, over the same stretch of training in every trial
+// (iterations [warm, warm + span) summed over the runs): the gridworld's cost
+// per iteration changes as it learns, so a fixed time window would compare
+// different phases.
+double Throughput(int workers, int clients, std::int64_t warm, std::int64_t span, double* messages_per_s) {
   Bench b(workers);
   std::vector<std::string> ids;
   for (int r = 0; r < workers; ++r) ids.push_back(b.Create(100 + static_cast<std::uint64_t>(r), 10000000));
   std::unique_ptr<Readers> readers;
   if (clients > 0) readers = std::make_unique<Readers>(b.server->port(), ids, clients);
-  std::this_thread::sleep_for(std::chrono::milliseconds(300));
   auto units = [&] {
     std::int64_t n = 0;
     for (const auto& id : ids) n += b.manager->Get(id)["progress"]["units_done"].get<std::int64_t>();
     return n;
   };
+  while (units() < warm) std::this_thread::sleep_for(std::chrono::microseconds(200));
   const std::int64_t m0 = readers ? readers->messages() : 0;
   const std::int64_t u0 = units();
   const auto t0 = Clock::now();
-  std::this_thread::sleep_for(std::chrono::duration<double>(window_s));
-  const std::int64_t u1 = units();
+  std::int64_t u1 = u0;
+  while ((u1 = units()) < u0 + span) std::this_thread::sleep_for(std::chrono::microseconds(200));
   const double s = std::chrono::duration<double>(Clock::now() - t0).count();
-  if (messages != nullptr) *messages = readers ? readers->messages() - m0 : 0;
+  if (messages_per_s != nullptr) *messages_per_s = readers ? static_cast<double>(readers->messages() - m0) / s : 0;
   return static_cast<double>(u1 - u0) / s;
 }
 
@@ -162,21 +165,22 @@ int main(int argc, char** argv) {
   const int workers = argc > 2 ? std::atoi(argv[2]) : 2;
   std::printf("gridworld, %d runs on %d workers\n", workers, workers);
 
-  // 1. Throughput without and with 50 stream clients: 7 windows of each,
+  // 1. Throughput without and with 50 stream clients: 7 trials of each,
   // interleaved so that the load of a shared machine hits both alike; medians.
   std::vector<double> none, fifty;
-  std::int64_t msgs = 0;
+  double msgs = 0;
+  const std::int64_t warm = 2000, span = iterations;
   for (int rep = 0; rep < 7; ++rep) {
-    none.push_back(Throughput(workers, 1.5, 0, nullptr));
-    fifty.push_back(Throughput(workers, 1.5, 50, &msgs));
+    none.push_back(Throughput(workers, 0, warm, span, nullptr));
+    fifty.push_back(Throughput(workers, 50, warm, span, &msgs));
   }
   std::sort(none.begin(), none.end());
   std::sort(fifty.begin(), fifty.end());
   const double n50 = none[none.size() / 2], f50 = fifty[fifty.size() / 2];
-  std::printf("throughput (median of 7 windows of 1.5 s): %.0f it/s with no client [%.0f..%.0f], %.0f it/s with 50 "
-              "clients attached [%.0f..%.0f] = %.1f%% (%.0f messages/s delivered to the 50)\n",
-              n50, none.front(), none.back(), f50, fifty.front(), fifty.back(), 100.0 * f50 / n50,
-              static_cast<double>(msgs) / 1.5);
+  std::printf("throughput over iterations [%lld, %lld) (median of 7): %.0f it/s with no client [%.0f..%.0f], %.0f it/s "
+              "with 50 clients attached [%.0f..%.0f] = %.1f%% (%.0f messages/s delivered to the 50)\n",
+              static_cast<long long>(warm), static_cast<long long>(warm + span), n50, none.front(), none.back(), f50,
+              fifty.front(), fifty.back(), 100.0 * f50 / n50, msgs);
 
   // 2. Latency of GET /api/v1/runs/{id} on one keep-alive connection while training saturates the workers.
   {
