@@ -94,3 +94,10 @@ gtest_discover_tests(serve_process_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 
 add_executable(server_bench bench/server_bench.cc)
 target_link_libraries(server_bench PRIVATE spikefly_http spikefly_engine Boost::headers spikefly_options)
 set_source_files_properties(bench/server_bench.cc PROPERTIES COMPILE_OPTIONS -Wno-null-dereference)
+
+# The dashboard in a real browser (chromium + playwright-core) against a real
+# `spikefly serve`; skipped (code 77) only when chromium is not installed.
+add_test(NAME web.dashboard
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/web/run_dashboard_test.sh $<TARGET_FILE:spikefly>
+                 ${SPIKEFLY_ROOT}/web ${CMAKE_CURRENT_BINARY_DIR}/web)
+set_tests_properties(web.dashboard PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 180)
