@@ -292,7 +292,8 @@ class RunView {
     this.evaluating = false;
     this.evaluatedAt = -1;
     $('#curves').replaceChildren();
-    this.connect();
+    // Look the run up first: a missing run's stream upgrade fails without saying why.
+    this.reconnect();
   }
 
   close() {
@@ -318,8 +319,7 @@ class RunView {
     };
   }
 
-  // Before reopening the stream, ask whether the run still exists (the
-  // upgrade of a deleted run's stream fails without saying why).
+  // Opens the stream once the run is known to exist.
   async reconnect() {
     if (this.closed) return;
     try {
