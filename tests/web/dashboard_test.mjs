@@ -109,6 +109,9 @@ async function main() {
   const errors = [];
   let serverDown = false;
   let expectedHttpErrors = 0;  // responses the test provokes on purpose
+  diagnostics = async () => `page: status ${await page.textContent('#run-status')}, stream ${await page.textContent('#stream-state')}, ` +
+    `run error '${await page.textContent('#run-error')}', form error '${await page.textContent('#form-error')}'\n` +
+    `errors so far:\n  ${errors.join('\n  ')}`;
   page.on('pageerror', e => errors.push(`page error: ${e.message}`));
   page.on('console', m => {
     if (m.type() !== 'error') return;
@@ -229,12 +232,14 @@ async function main() {
 }
 
 let failed = false;
+let diagnostics = () => '';
 try {
   await main();
   log('PASS');
 } catch (e) {
   failed = true;
   console.error(`FAIL: ${e.stack || e.message}`);
+  console.error(await diagnostics().catch(() => ''));
 } finally {
   if (context) await context.close().catch(() => {});
   await stopServer(server);

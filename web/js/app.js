@@ -291,6 +291,7 @@ class RunView {
     this.dirty = new Set();
     this.evaluating = false;
     this.evaluatedAt = -1;
+    this.statusSeq = 0;  // counts run states received on the stream
     $('#curves').replaceChildren();
     // Look the run up first: a missing run's stream upgrade fails without saying why.
     this.reconnect();
@@ -342,6 +343,7 @@ class RunView {
   onMessage(m) {
     switch (m.type) {
       case 'snapshot':
+        ++this.statusSeq;
         this.config = m.config;
         this.rows = [];
         this.addRows(m.curve || []);
@@ -349,7 +351,7 @@ class RunView {
         $('#run-config').textContent = JSON.stringify(m.config, null, 2);
         break;
       case 'metrics': this.addRows(m.rows || []); break;
-      case 'status': this.setRun(m.run); refreshRuns(); break;
+      case 'status': ++this.statusSeq; this.setRun(m.run); refreshRuns(); break;
       case 'value_map': this.valueMap = m.data; this.valueMapNote = `after unit ${this.lastUnit()}`; this.dirty.add('value'); break;
       case 'raster': this.onRaster(m.data); break;
       case 'episode': this.onEpisode(m.data); break;
@@ -554,8 +556,12 @@ async function runAction(action) {
       view.close();
       location.hash = '#/';
     } else {
-      const run = await api('POST', `runs/${encodeURIComponent(view.id)}/${action}`);
-      view.setRun(run);
+      // The stream may have told of a newer state before this answer came
+      // (a resumed run is running before the 202 is written): keep the newer.
+      const v = view;
+      const seq = v.statusSeq;
+      const run = await api('POST', `runs/${encodeURIComponent(v.id)}/${action}`);
+      if (v.statusSeq === seq && !v.closed) v.setRun(run);
     }
   } catch (e) {
     err.textContent = describeError(e);
