@@ -16,7 +16,7 @@ $(BUILD)/build.ninja:
 build: deps $(BUILD)/build.ninja
 	cmake --build $(BUILD) -j $(JOBS)
 
-# Until `spikefly serve` lands: train the gridworld agent into a local data directory.
+# The main job: the server and its dashboard on a local data directory (runs/).
 run: build
 	$(BUILD)/server/spikefly serve --data runs
 
