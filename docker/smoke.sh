@@ -104,7 +104,7 @@ else
   say "base rootfs from cache: $base_tar"
 fi
 if ! podman image exists "$base_img"; then
-  podman import --change 'CMD ["bash"]' "$base_tar" "$base_img" >/dev/null
+  podman import -q --change 'CMD ["bash"]' "$base_tar" "$base_img" >/dev/null
   images_before=$(printf '%s\n%s\n' "$images_before" "$(podman images -q --no-trunc "$base_img")" | sort -u)
 fi
 say "base image $base_img"
@@ -127,8 +127,9 @@ mapfile -t entry < <(cfg Entrypoint | python3 -c 'import json,sys; print("\n".jo
 [ "${entry[0]}" = spikefly ] && [ "${entry[1]}" = serve ] || die "unexpected entrypoint: ${entry[*]}"
 say "image config: user $(cfg User), exposed $(cfg ExposedPorts), volumes $(cfg Volumes)"
 say "  entrypoint $(cfg Entrypoint) cmd $(cfg Cmd)"
-health=$(podman image inspect --format '{{json .Healthcheck}}' "$img")
-[ "$health" != null ] || health=$(cfg Healthcheck 2>/dev/null || echo null)
+# podman keeps a docker-format image's HEALTHCHECK beside Config, not in it.
+health=$(podman image inspect "$img" | python3 -c '
+import json,sys; d=json.load(sys.stdin)[0]; print(json.dumps(d.get("Healthcheck") or d["Config"].get("Healthcheck")))')
 echo "$health" | grep -q /api/v1/healthz || die "no HEALTHCHECK on /api/v1/healthz: $health"
 
 port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
