@@ -100,4 +100,4 @@ set_source_files_properties(bench/server_bench.cc PROPERTIES COMPILE_OPTIONS -Wn
 add_test(NAME web.dashboard
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/web/run_dashboard_test.sh $<TARGET_FILE:spikefly>
                  ${SPIKEFLY_ROOT}/web ${CMAKE_CURRENT_BINARY_DIR}/web)
-set_tests_properties(web.dashboard PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 180)
+set_tests_properties(web.dashboard PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 180 LABELS browser)
