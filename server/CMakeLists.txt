@@ -1,17 +1,22 @@
 # The training engine: joins snn and scenarios; knows nothing of HTTP.
 add_library(spikefly_engine
+  engine/ball_agents.cc
+  engine/ball_trainer.cc
   engine/gridworld_trainer.cc
   engine/registry.cc
+  engine/thread_pool.cc
+  engine/window_trainer.cc
   engine/weights_json.cc
 )
 target_include_directories(spikefly_engine PUBLIC ${SPIKEFLY_ROOT})
 target_link_libraries(spikefly_engine PUBLIC spikefly_snn spikefly_scenarios nlohmann_json::nlohmann_json
-                      PRIVATE spikefly_options)
+                      Threads::Threads PRIVATE spikefly_options)
 
 # The spikefly binary: CLI subcommands (and later the HTTP/WebSocket server).
 add_library(spikefly_cli
   cli/neuron_command.cc
   cli/train_commands.cc
+  cli/ball_commands.cc
   cli/physics_commands.cc
 )
 target_include_directories(spikefly_cli PUBLIC ${SPIKEFLY_ROOT})

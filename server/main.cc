@@ -14,6 +14,7 @@ int main(int argc, char** argv) {
   app.set_help_all_flag("--help-all", "Show the help of every subcommand");
   spikefly::cli::AddNeuronCommands(app);
   spikefly::cli::AddTrainCommands(app);
+  spikefly::cli::AddBallCommands(app);
   spikefly::cli::AddPhysicsCommands(app);
   try {
     app.parse(argc, argv);

@@ -15,6 +15,8 @@ void AddPhysicsCommands(CLI::App& app);
 
 // `spikefly train <scenario>` and `spikefly eval <scenario>`.
 void AddTrainCommands(CLI::App& app);
+// `spikefly train|eval ball|window`, under the parents AddTrainCommands made.
+void AddBallCommands(CLI::App& app);
 
 }  // namespace spikefly::cli
 

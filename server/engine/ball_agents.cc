@@ -1,0 +1,382 @@
+#include "server/engine/ball_agents.h"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+#include <stdexcept>
+
+#include "server/engine/config_json.h"
+#include "server/engine/weights_json.h"
+
+namespace spikefly::engine {
+namespace {
+
+using snn::Scalar;
+using snn::Weights;
+
+[[noreturn]] void Reject(const char* field, double value, const std::string& why) {
+  std::ostringstream msg;
+  msg << field << ": " << why << " (got " << value << ")";
+  throw std::invalid_argument(msg.str());
+}
+
+Tensor ToTensor(const std::string& name, const Weights& m) {
+  Tensor t{name, {m.rows(), m.cols()}, {}};
+  t.data.reserve(static_cast<std::size_t>(m.size()));
+  for (Eigen::Index r = 0; r < m.rows(); ++r)
+    for (Eigen::Index c = 0; c < m.cols(); ++c) t.data.push_back(static_cast<float>(m(r, c)));
+  return t;
+}
+
+Weights FromTensor(const WeightsExport& w, const std::string& name, Eigen::Index rows, Eigen::Index cols) {
+  const Tensor& t = FindTensor(w, name);
+  if (t.shape.size() != 2 || t.shape[0] != rows || t.shape[1] != cols) {
+    std::ostringstream msg;
+    msg << "tensors." << name << ".shape: expected [" << rows << ", " << cols << "]";
+    throw std::invalid_argument(msg.str());
+  }
+  Weights m(rows, cols);
+  for (Eigen::Index r = 0; r < rows; ++r)
+    for (Eigen::Index c = 0; c < cols; ++c) m(r, c) = t.data[static_cast<std::size_t>(r * cols + c)];
+  if (!m.allFinite()) throw std::invalid_argument("tensors." + name + ".data: every weight must be finite");
+  return m;
+}
+
+AgentGradient MakeGradientLike(const std::vector<Weights>& blocks) {
+  AgentGradient g;
+  for (const Weights& b : blocks) g.blocks.push_back(Weights::Zero(b.rows(), b.cols()));
+  g.touched.assign(static_cast<std::size_t>(blocks.front().cols()), 0);
+  return g;
+}
+
+// ---------------------------------------------------------------- spiking
+
+class SpikingAgent;
+
+class SpikingWorker final : public BallAgentWorker {
+ public:
+  explicit SpikingWorker(const snn::HiddenActorCritic& ac) : ac_(ac) {
+    for (auto& s : slots_) s = ac.MakeWindow();
+    pixels_.reserve(static_cast<std::size_t>(ac.n_pixels()));
+  }
+  void Open(std::span<const physics::PixelEvent> events) override {
+    pixels_.clear();
+    for (const physics::PixelEvent& e : events) pixels_.push_back(e.pixel);
+    ac_.Begin(slots_[cur_], pixels_);
+  }
+  bool Tick(bool, std::span<const physics::PixelEvent>) override {
+    snn::HiddenWindow& w = slots_[cur_];
+    ac_.Step(w);
+    return ac_.FirstActor(w) >= 0 || ac_.ended(w);
+  }
+  const BallDecision& Finish(bool learning) override {
+    snn::HiddenWindow& w = slots_[cur_];
+    if (learning) ac_.Finish(w);
+    dec_[cur_] = ac_.Readout(w);
+    BallDecision& d = out_[cur_];
+    d.greedy = dec_[cur_].action;
+    d.value = dec_[cur_].value;
+    d.policy = dec_[cur_].policy;
+    d.hidden_active = dec_[cur_].hidden_fired;
+    return d;
+  }
+  void LearnPrevious(int action, double delta, AgentGradient& g) override {
+    const int prev = 1 - cur_;
+    ac_.AccumulateUpdate(slots_[prev], dec_[prev], action, delta, g.blocks, g.touched);
+  }
+  void Swap() override { cur_ = 1 - cur_; }
+  int window_ms() const override { return slots_[cur_].net.step + 1; }
+  nlohmann::json Raster() const override {
+    const snn::NetworkState& s = slots_[cur_].net;
+    const int h = ac_.params().n_hidden;
+    nlohmann::json spikes = nlohmann::json::array();
+    for (const snn::Spike& sp : s.input.spikes) spikes.push_back({0, sp.neuron, sp.time_ms});
+    for (const snn::Spike& sp : s.layers[0].spikes) spikes.push_back({1, sp.neuron, sp.time_ms});
+    for (const snn::Spike& sp : s.layers[1].spikes) spikes.push_back({2, sp.neuron, sp.time_ms});
+    nlohmann::json pixels = slots_[cur_].pixels;
+    return {{"layers", {"input", "hidden", "output"}},
+            {"layer_sizes", {ac_.n_inputs(), 2 * h, ac_.params().n_actions + 1}},
+            {"hidden_heads", {{"actor", {0, h}}, {"critic", {h, 2 * h}}}},
+            {"outputs", {"left", "right", "hover", "critic"}},
+            {"window_ms", ac_.model().params().window_ms},
+            {"event_pixels", pixels},
+            {"spikes", spikes}};
+  }
+
+ private:
+  const snn::HiddenActorCritic& ac_;
+  snn::HiddenWindow slots_[2];
+  snn::HiddenDecision dec_[2];
+  BallDecision out_[2];
+  std::vector<std::int32_t> pixels_;
+  int cur_ = 0;
+};
+
+class SpikingAgent final : public BallAgent {
+ public:
+  SpikingAgent(const snn::LifParams& lif, const snn::HiddenActorCriticParams& p, int n_pixels)
+      : ac_(lif, p, n_pixels) {}
+  std::string kind() const override { return "snn"; }
+  void InitWeights(std::mt19937_64& rng) override { ac_.InitWeights(rng); }
+  std::unique_ptr<BallAgentWorker> MakeWorker() const override { return std::make_unique<SpikingWorker>(ac_); }
+  AgentGradient MakeGradient() const override { return MakeGradientLike(ac_.network().layers); }
+  void Apply(const AgentGradient& g, double scale) override { ac_.ApplyUpdate(g.blocks, scale); }
+  double max_grad_norm() const override { return ac_.params().max_grad_norm; }
+  std::vector<Tensor> Tensors() const override {
+    return {ToTensor("layer0.weight", ac_.network().layers[0]), ToTensor("layer1.weight", ac_.network().layers[1])};
+  }
+  void LoadTensors(const WeightsExport& w) override {
+    const auto& l = ac_.network().layers;
+    ac_.SetWeights({FromTensor(w, "layer0.weight", l[0].rows(), l[0].cols()),
+                    FromTensor(w, "layer1.weight", l[1].rows(), l[1].cols())});
+  }
+  nlohmann::json Describe() const override {
+    const auto& l = ac_.network().layers;
+    const auto& p = ac_.params();
+    return {{"layers",
+             {{{"name", "layer0.weight"},
+               {"shape", {l[0].rows(), l[0].cols()}},
+               {"inputs", "one DC-driven neuron per pixel (row * width + col), then the bias neuron"},
+               {"outputs", "hidden: rows [0, n_hidden) actor head, [n_hidden, 2 n_hidden) critic head"}},
+              {{"name", "layer1.weight"},
+               {"shape", {l[1].rows(), l[1].cols()}},
+               {"inputs", "hidden neurons"},
+               {"outputs", "left, right, hover (read actor hidden only), critic (reads critic hidden only)"}}}},
+            {"decoding",
+             {{"action", "the first actor neuron to spike; decision time = its grid time"},
+              {"policy", "softmax of -t_a / policy_temperature_ms over the actors that fired"},
+              {"value", "value_min + (value_max - value_min) * min(1, exp(-(t - value_one_ms)/tau_v_ms))"},
+              {"policy_temperature_ms", p.policy_temperature_ms},
+              {"value_min", p.value_min},
+              {"value_max", p.value_max},
+              {"value_one_ms", p.value_one_ms}}}};
+  }
+
+ private:
+  snn::HiddenActorCritic ac_;
+};
+
+// ---------------------------------------------------------------- conventional
+
+class MlpAgent;
+
+// Parameter blocks: W1 (2H x n_pix), b1 (2H x 1), W2 (4 x 2H), b2 (4 x 1).
+// Rows [0, H) of W1 are the actor's hidden units, [H, 2H) the critic's;
+// W2's actor rows read only the actor's units, its critic row the critic's.
+class MlpWorker final : public BallAgentWorker {
+ public:
+  MlpWorker(const MlpAgent& agent);
+  void Open(std::span<const physics::PixelEvent>) override { ms_ = 0; }
+  bool Tick(bool frame_ready, std::span<const physics::PixelEvent> events) override;
+  const BallDecision& Finish(bool) override { return slots_[cur_].d; }
+  void LearnPrevious(int action, double delta, AgentGradient& g) override;
+  void Swap() override { cur_ = 1 - cur_; }
+  int window_ms() const override { return ms_; }
+  nlohmann::json Raster() const override;
+
+ private:
+  struct Slot {
+    std::vector<std::int32_t> active;
+    Eigen::VectorXf h;  // (2H) hidden activations
+    BallDecision d;
+  };
+  const MlpAgent& agent_;
+  Slot slots_[2];
+  Eigen::VectorXf x_, z_, g_h_;
+  int cur_ = 0;
+  int ms_ = 0;
+};
+
+class MlpAgent final : public BallAgent {
+ public:
+  MlpAgent(const MlpParams& p, int n_pixels) : p_(p), n_pixels_(n_pixels) {
+    Validate(p);
+    if (n_pixels < 1) Reject("n_pixels", n_pixels, "must be >= 1");
+    const int h2 = 2 * p.n_hidden;
+    blocks_ = {Weights::Zero(h2, n_pixels), Weights::Zero(h2, 1), Weights::Zero(4, h2), Weights::Zero(4, 1)};
+  }
+  std::string kind() const override { return "ann"; }
+  void InitWeights(std::mt19937_64& rng) override {
+    std::normal_distribution<double> in(0.0, p_.init_in_std), out(0.0, p_.init_out_std);
+    for (Eigen::Index r = 0; r < blocks_[0].rows(); ++r)
+      for (Eigen::Index c = 0; c < blocks_[0].cols(); ++c) blocks_[0](r, c) = static_cast<Scalar>(in(rng));
+    for (Eigen::Index r = 0; r < blocks_[2].rows(); ++r)
+      for (Eigen::Index c = 0; c < blocks_[2].cols(); ++c) blocks_[2](r, c) = static_cast<Scalar>(out(rng));
+    Constrain();
+  }
+  std::unique_ptr<BallAgentWorker> MakeWorker() const override { return std::make_unique<MlpWorker>(*this); }
+  AgentGradient MakeGradient() const override { return MakeGradientLike(blocks_); }
+  void Apply(const AgentGradient& g, double scale) override {
+    for (std::size_t b = 0; b < blocks_.size(); ++b) blocks_[b] += static_cast<Scalar>(scale) * g.blocks[b];
+    Constrain();
+  }
+  double max_grad_norm() const override { return p_.max_grad_norm; }
+  std::vector<Tensor> Tensors() const override {
+    return {ToTensor("hidden.weight", blocks_[0]), ToTensor("hidden.bias", blocks_[1]),
+            ToTensor("output.weight", blocks_[2]), ToTensor("output.bias", blocks_[3])};
+  }
+  void LoadTensors(const WeightsExport& w) override {
+    const char* names[4] = {"hidden.weight", "hidden.bias", "output.weight", "output.bias"};
+    std::vector<Weights> next;
+    for (int b = 0; b < 4; ++b) next.push_back(FromTensor(w, names[b], blocks_[b].rows(), blocks_[b].cols()));
+    blocks_ = std::move(next);
+    Constrain();
+  }
+  nlohmann::json Describe() const override {
+    return {{"layers",
+             {{{"name", "hidden.weight"}, {"shape", {blocks_[0].rows(), blocks_[0].cols()}},
+               {"inputs", "1 for a pixel with an event in the newest frame, else 0"},
+               {"outputs", "tanh units: rows [0, n_hidden) actor, [n_hidden, 2 n_hidden) critic"}},
+              {{"name", "output.weight"}, {"shape", {blocks_[2].rows(), blocks_[2].cols()}},
+               {"outputs", "logits left, right, hover (actor units only), value (critic units only)"}}}},
+            {"decoding", {{"policy", "softmax of the logits"}, {"value", "linear output"},
+                          {"decision", "one forward pass per camera frame"}}}};
+  }
+  const MlpParams& params() const { return p_; }
+  const std::vector<Weights>& blocks() const { return blocks_; }
+  int n_pixels() const { return n_pixels_; }
+
+ private:
+  void Constrain() {
+    const int h = p_.n_hidden;
+    blocks_[2].topRightCorner(3, h).setZero();
+    blocks_[2].bottomLeftCorner(1, h).setZero();
+  }
+  MlpParams p_;
+  int n_pixels_;
+  std::vector<Weights> blocks_;
+};
+
+MlpWorker::MlpWorker(const MlpAgent& agent) : agent_(agent) {
+  const int h2 = 2 * agent.params().n_hidden;
+  for (Slot& s : slots_) {
+    s.active.reserve(static_cast<std::size_t>(agent.n_pixels()));
+    s.h = Eigen::VectorXf::Zero(h2);
+    s.d.policy.assign(3, 1.0 / 3.0);
+  }
+  x_ = Eigen::VectorXf::Zero(agent.n_pixels());
+  z_ = Eigen::VectorXf::Zero(h2);
+  g_h_ = Eigen::VectorXf::Zero(h2);
+}
+
+bool MlpWorker::Tick(bool frame_ready, std::span<const physics::PixelEvent> events) {
+  ++ms_;
+  if (!frame_ready) return false;
+  const auto& w = agent_.blocks();
+  const int h = agent_.params().n_hidden;
+  Slot& s = slots_[cur_];
+  s.active.clear();
+  for (const physics::PixelEvent& e : events) s.active.push_back(e.pixel);
+  if (agent_.params().sparse_input) {
+    z_ = w[1].col(0);
+    for (const std::int32_t j : s.active) z_ += w[0].col(j);
+  } else {
+    for (const std::int32_t j : s.active) x_[j] = 1.0f;
+    z_.noalias() = w[0] * x_;
+    z_ += w[1].col(0);
+    for (const std::int32_t j : s.active) x_[j] = 0.0f;
+  }
+  s.h = z_.array().tanh().matrix();
+  float logits[3];
+  for (int a = 0; a < 3; ++a) logits[a] = w[2].row(a).head(h).dot(s.h.head(h)) + w[3](a, 0);
+  s.d.value = w[2].row(3).tail(h).dot(s.h.tail(h)) + w[3](3, 0);
+  const float m = std::max({logits[0], logits[1], logits[2]});
+  double total = 0.0;
+  for (int a = 0; a < 3; ++a) total += (s.d.policy[static_cast<std::size_t>(a)] = std::exp(logits[a] - m));
+  for (double& p : s.d.policy) p /= total;
+  s.d.greedy = static_cast<int>(std::max_element(s.d.policy.begin(), s.d.policy.end()) - s.d.policy.begin());
+  s.d.hidden_active = static_cast<int>((s.h.array().abs() > 0.5f).count());
+  return true;
+}
+
+void MlpWorker::LearnPrevious(int action, double delta, AgentGradient& g) {
+  const Slot& s = slots_[1 - cur_];
+  const MlpParams& p = agent_.params();
+  const auto& w = agent_.blocks();
+  const int h = p.n_hidden;
+  // Output gradients of alpha delta V + beta (delta log pi(a) + entropy_bonus H).
+  double entropy = 0.0;
+  for (const double pb : s.d.policy)
+    if (pb > 0.0) entropy -= pb * std::log(pb);
+  float g_out[4];
+  for (int b = 0; b < 3; ++b) {
+    const double pb = s.d.policy[static_cast<std::size_t>(b)];
+    double gb = delta * ((b == action ? 1.0 : 0.0) - pb);
+    if (pb > 0.0) gb += p.entropy_bonus * (-pb * (std::log(pb) + entropy));
+    g_out[b] = static_cast<float>(p.beta * gb);
+  }
+  g_out[3] = static_cast<float>(p.alpha * delta);
+  g_h_.setZero();
+  for (int b = 0; b < 3; ++b) {
+    g.blocks[2].row(b).head(h) += g_out[b] * s.h.head(h).transpose();
+    g_h_.head(h) += g_out[b] * w[2].row(b).head(h).transpose();
+    g.blocks[3](b, 0) += g_out[b];
+  }
+  g.blocks[2].row(3).tail(h) += g_out[3] * s.h.tail(h).transpose();
+  g_h_.tail(h) += g_out[3] * w[2].row(3).tail(h).transpose();
+  g.blocks[3](3, 0) += g_out[3];
+  // Through tanh; the input is 0/1, so only event columns get a gradient.
+  g_h_.array() *= 1.0f - s.h.array().square();
+  g.blocks[1].col(0) += g_h_;
+  for (const std::int32_t j : s.active) {
+    g.blocks[0].col(j) += g_h_;
+    g.touched[static_cast<std::size_t>(j)] = 1;
+  }
+}
+
+nlohmann::json MlpWorker::Raster() const {
+  const Slot& s = slots_[cur_];
+  std::vector<float> h(s.h.data(), s.h.data() + s.h.size());
+  return {{"layers", {"input", "hidden"}}, {"event_pixels", s.active}, {"hidden_activation", h},
+          {"policy", s.d.policy}, {"value", s.d.value}};
+}
+
+}  // namespace
+
+void Validate(const MlpParams& p) {
+  if (p.n_hidden < 1 || p.n_hidden > 100000) Reject("n_hidden", p.n_hidden, "must be in [1, 100000]");
+  if (!(p.alpha >= 0.0 && std::isfinite(p.alpha))) Reject("alpha", p.alpha, "must be >= 0");
+  if (!(p.beta >= 0.0 && std::isfinite(p.beta))) Reject("beta", p.beta, "must be >= 0");
+  if (!(p.init_in_std >= 0.0 && std::isfinite(p.init_in_std))) Reject("init_in_std", p.init_in_std, "must be >= 0");
+  if (!(p.init_out_std >= 0.0 && std::isfinite(p.init_out_std))) Reject("init_out_std", p.init_out_std, "must be >= 0");
+  if (!(p.entropy_bonus >= 0.0 && std::isfinite(p.entropy_bonus))) Reject("entropy_bonus", p.entropy_bonus, "must be >= 0");
+  if (p.sparse_input != 0 && p.sparse_input != 1) Reject("sparse_input", p.sparse_input, "must be 0 or 1");
+  if (!(p.max_grad_norm >= 0.0 && std::isfinite(p.max_grad_norm))) Reject("max_grad_norm", p.max_grad_norm, "must be >= 0");
+}
+
+void AgentGradient::Clear() {
+  for (std::size_t c = 0; c < touched.size(); ++c) {
+    if (!touched[c]) continue;
+    blocks[0].col(static_cast<Eigen::Index>(c)).setZero();
+    touched[c] = 0;
+  }
+  for (std::size_t b = 1; b < blocks.size(); ++b) blocks[b].setZero();
+}
+
+void AgentGradient::Add(const AgentGradient& other) {
+  for (std::size_t c = 0; c < touched.size(); ++c) {
+    if (!other.touched[c]) continue;
+    blocks[0].col(static_cast<Eigen::Index>(c)) += other.blocks[0].col(static_cast<Eigen::Index>(c));
+    touched[c] = 1;
+  }
+  for (std::size_t b = 1; b < blocks.size(); ++b) blocks[b] += other.blocks[b];
+}
+
+double AgentGradient::SquaredNorm() const {
+  double s = 0.0;
+  for (std::size_t c = 0; c < touched.size(); ++c)
+    if (touched[c]) s += static_cast<double>(blocks[0].col(static_cast<Eigen::Index>(c)).squaredNorm());
+  for (std::size_t b = 1; b < blocks.size(); ++b) s += static_cast<double>(blocks[b].squaredNorm());
+  return s;
+}
+
+std::unique_ptr<BallAgent> MakeSpikingBallAgent(const snn::LifParams& lif, const snn::HiddenActorCriticParams& p,
+                                                int n_pixels) {
+  return std::make_unique<SpikingAgent>(lif, p, n_pixels);
+}
+
+std::unique_ptr<BallAgent> MakeMlpBallAgent(const MlpParams& p, int n_pixels) {
+  return std::make_unique<MlpAgent>(p, n_pixels);
+}
+
+}  // namespace spikefly::engine

@@ -1,0 +1,156 @@
+// Training an agent to dodge a thrown ball (DESIGN.md §4-5, paper §4.3):
+// batches of Bullet episodes on a thread pool against one snapshot of the
+// weights, per-episode gradients reduced in episode order, then applied.
+// The same engine trains the spiking hidden-layer actor-critic ("snn") and
+// the conventional MLP actor-critic ("ann").
+//
+// TD between consecutive decisions, discounted per elapsed time:
+//   delta = sum_k g^k r_k + g^dt V(s') - V(s),  g = exp(-1 ms / discount_horizon_ms),
+// r_k the 1 ms rewards in between and dt the milliseconds between the two
+// decisions. Per-time (not per-decision) discounting makes the objective
+// the same for agents that decide at different rates: a faster network
+// must not see a shorter horizon in seconds. A hit or a passed ball ends
+// the episode (V = 0); so does the time limit (rare: the ball passes in ~1 s).
+#ifndef SPIKEFLY_SERVER_ENGINE_BALL_TRAINER_H_
+#define SPIKEFLY_SERVER_ENGINE_BALL_TRAINER_H_
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <type_traits>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "scenarios/ball_avoidance.h"
+#include "server/engine/ball_agents.h"
+#include "server/engine/gradient_reduce.h"
+#include "server/engine/thread_pool.h"
+#include "server/engine/trainer.h"
+#include "snn/hidden_actor_critic.h"
+
+namespace spikefly::engine {
+
+struct BallTrainingParams {
+  int episodes_per_batch = 16;        // episodes against one weight snapshot, then one update
+  int threads = 2;                    // worker threads (results do not depend on it)
+  double discount_horizon_ms = 400;   // per-ms discount exp(-1/horizon)
+  double rate_end_scale = 1.0;        // learning rates decay geometrically to this fraction by the end
+  int eval_episodes = 200;            // held-out throws of an evaluation
+  int eval_every = 0;                 // evaluate every N batches into the metrics (0 = never)
+  int raster_every = 10;              // publish a spike raster every N batches (0 = never)
+};
+
+template <class Params, class Visitor>
+  requires std::is_same_v<std::remove_const_t<Params>, BallTrainingParams>
+void VisitFields(Params& p, Visitor&& v) {
+  v("episodes_per_batch", p.episodes_per_batch, "episodes against one weight snapshot, then one update");
+  v("threads", p.threads, "worker threads (the results do not depend on it)");
+  v("discount_horizon_ms", p.discount_horizon_ms, "TD discount per elapsed ms: exp(-1/horizon)");
+  v("rate_end_scale", p.rate_end_scale, "learning rates decay geometrically to this fraction by the end");
+  v("eval_episodes", p.eval_episodes, "held-out throws of an evaluation");
+  v("eval_every", p.eval_every, "evaluate on held-out throws every N batches (0 = only at the end)");
+  v("raster_every", p.raster_every, "publish a spike raster every N batches (0 = never)");
+}
+void Validate(const BallTrainingParams& p);
+
+// Everything a ball run is configured by.
+struct BallConfig {
+  std::string agent = "snn";  // "snn" (spiking) or "ann" (conventional)
+  snn::LifParams lif;          // the spiking agent's neuron model
+  snn::HiddenActorCriticParams snn;
+  MlpParams ann;
+  scenarios::BallAvoidanceParams scenario;
+  BallTrainingParams training;
+};
+nlohmann::json ToJson(const BallConfig& c);
+// The defaults (what README's results use) for an agent kind.
+BallConfig BallDefaults(const std::string& agent = "snn");
+std::int64_t BallDefaultEpisodes(const std::string& agent = "snn");
+// Defaults overridden by {"agent": ..., "lif": {...}, "snn": {...}, "ann": {...},
+// "scenario": {"ball": {...}, ...}, "training": {...}}; validated, errors name the field.
+BallConfig BallConfigFromJson(const nlohmann::json& overrides);
+
+// What one episode gave.
+struct BallEpisodeResult {
+  bool success = false;
+  bool hit = false;
+  double episode_return = 0.0;
+  int decisions = 0;
+  double decision_ms_sum = 0.0;   // simulated ms from window opening to action
+  double compute_us = 0.0;        // wall time of the agent's decisions (forward only when evaluating)
+  int hidden_active_sum = 0;
+  double value_sum = 0.0;
+  double duration_ms = 0.0;
+  std::vector<int> decision_hist;  // decisions per 1 ms bin of decision time
+};
+
+// Aggregate of an evaluation on held-out throws.
+struct BallEvaluation {
+  int episodes = 0;
+  double success_rate = 0.0;
+  double mean_return = 0.0;
+  double mean_decision_ms = 0.0;
+  double decisions_per_episode = 0.0;
+  double compute_us_per_decision = 0.0;
+  std::vector<int> decision_hist;
+  nlohmann::json ToJson() const;
+};
+
+class BallTrainer final : public Trainer {
+ public:
+  BallTrainer(std::uint64_t seed, const BallConfig& config, std::int64_t episodes);
+
+  std::string scenario() const override { return "ball"; }
+  nlohmann::json config() const override;
+  std::int64_t units_done() const override { return episodes_done_; }
+  std::int64_t units_total() const override { return episodes_; }
+  nlohmann::json Advance(EventSink& sink) override;
+  nlohmann::json Summary() const override;
+  std::string SaveCheckpoint() const override;
+  void LoadCheckpoint(std::string_view bytes) override;
+  WeightsExport ExportWeights() const override;
+  nlohmann::json Evaluate(std::uint64_t seed) const override;
+
+  // Greedy evaluation on `episodes` held-out throws of `seed`.
+  BallEvaluation EvaluateAgent(std::uint64_t seed, int episodes) const;
+  void ImportWeights(const WeightsExport& w);
+  const BallAgent& agent() const { return *agent_; }
+  double wall_s() const { return wall_s_; }
+  // Replaces the reduce backend (e.g. a distributed one).
+  void SetReducer(std::unique_ptr<GradientReducer> r) { reducer_ = std::move(r); }
+
+ private:
+  std::uint64_t seed_;
+  BallConfig config_;
+  std::int64_t episodes_;
+  std::int64_t episodes_done_ = 0;
+  std::int64_t batches_ = 0;
+  double wall_s_ = 0.0;
+  std::unique_ptr<BallAgent> agent_;
+  mutable ThreadPool pool_;
+  std::unique_ptr<GradientReducer> reducer_;
+  // One environment and agent worker per thread; one gradient per batch slot.
+  mutable std::vector<std::unique_ptr<scenarios::BallAvoidance>> envs_;
+  mutable std::vector<std::unique_ptr<BallAgentWorker>> workers_;
+  std::vector<AgentGradient> grads_;
+  AgentGradient total_;
+  mutable std::vector<BallEpisodeResult> results_;
+  nlohmann::json last_eval_;
+};
+
+// Runs one episode of `env` from `seed` with a worker of `agent`. With `g`
+// the episode learns (policy sampled, TD updates added to g); without, the
+// greedy action is taken and only the forward pass is timed.
+BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker, scenarios::BallAvoidance& env,
+                                 std::uint64_t seed, double discount_horizon_ms, AgentGradient* g,
+                                 nlohmann::json* raster = nullptr);
+
+// A reference policy (hover, random, oracle) on the same held-out throws as
+// BallTrainer::EvaluateAgent(seed, episodes).
+nlohmann::json EvaluateBallPolicy(const std::string& policy, const scenarios::BallAvoidanceParams& p,
+                                  std::uint64_t seed, int episodes);
+
+}  // namespace spikefly::engine
+
+#endif  // SPIKEFLY_SERVER_ENGINE_BALL_TRAINER_H_

@@ -1,0 +1,260 @@
+#include "snn/hidden_actor_critic.h"
+
+#include <algorithm>
+#include <cassert>
+#include <cmath>
+#include <limits>
+#include <sstream>
+#include <stdexcept>
+
+#include "snn/gradients.h"
+
+namespace spikefly::snn {
+namespace {
+
+[[noreturn]] void Reject(const char* field, double value, const std::string& why) {
+  std::ostringstream msg;
+  msg << field << ": " << why << " (got " << value << ")";
+  throw std::invalid_argument(msg.str());
+}
+
+void NonNegative(const char* field, double x) {
+  if (!(x >= 0.0 && std::isfinite(x))) Reject(field, x, "must be finite and >= 0");
+}
+
+void Positive(const char* field, double x) {
+  if (!(x > 0.0 && std::isfinite(x))) Reject(field, x, "must be finite and > 0");
+}
+
+}  // namespace
+
+void Validate(const HiddenActorCriticParams& p) {
+  if (p.n_hidden < 1 || p.n_hidden > 100000) Reject("n_hidden", p.n_hidden, "must be in [1, 100000]");
+  if (p.n_actions < 1 || p.n_actions > 64) Reject("n_actions", p.n_actions, "must be in [1, 64]");
+  if (p.bias_input != 0 && p.bias_input != 1) Reject("bias_input", p.bias_input, "must be 0 or 1");
+  Positive("drive_ms", p.drive_ms);
+  NonNegative("alpha", p.alpha);
+  NonNegative("beta", p.beta);
+  if (!std::isfinite(p.value_min)) Reject("value_min", p.value_min, "must be finite");
+  if (!(std::isfinite(p.value_max) && p.value_max > p.value_min))
+    Reject("value_max", p.value_max, "must be finite and > value_min");
+  NonNegative("value_one_ms", p.value_one_ms);
+  Positive("policy_temperature_ms", p.policy_temperature_ms);
+  NonNegative("entropy_bonus", p.entropy_bonus);
+  NonNegative("latency_weight", p.latency_weight);
+  NonNegative("latency_target_ms", p.latency_target_ms);
+  Positive("w_in_max", p.w_in_max);
+  Positive("w_out_max", p.w_out_max);
+  if (!std::isfinite(p.init_in_mean)) Reject("init_in_mean", p.init_in_mean, "must be finite");
+  NonNegative("init_in_std", p.init_in_std);
+  if (!std::isfinite(p.init_bias_mean)) Reject("init_bias_mean", p.init_bias_mean, "must be finite");
+  NonNegative("init_bias_std", p.init_bias_std);
+  if (!std::isfinite(p.init_out_mean)) Reject("init_out_mean", p.init_out_mean, "must be finite");
+  NonNegative("init_out_std", p.init_out_std);
+  NonNegative("recruit_hidden", p.recruit_hidden);
+  NonNegative("recruit_output", p.recruit_output);
+  NonNegative("max_grad_norm", p.max_grad_norm);
+}
+
+HiddenActorCritic::HiddenActorCritic(const LifParams& lif, const HiddenActorCriticParams& params, int n_pixels)
+    : model_(lif), params_(params), n_pixels_(n_pixels) {
+  Validate(params);
+  if (n_pixels < 1) Reject("n_pixels", n_pixels, "must be >= 1");
+  const int h2 = 2 * params.n_hidden;
+  net_.layers.push_back(Weights::Zero(h2, n_pixels + params.bias_input));
+  net_.layers.push_back(Weights::Zero(params.n_actions + 1, h2));
+}
+
+void HiddenActorCritic::InitWeights(std::mt19937_64& rng) {
+  const HiddenActorCriticParams& p = params_;
+  std::normal_distribution<double> in(p.init_in_mean, p.init_in_std);
+  std::normal_distribution<double> bias(p.init_bias_mean, p.init_bias_std);
+  std::normal_distribution<double> out(p.init_out_mean, p.init_out_std);
+  // Row-major draw order: the weights do not depend on storage order.
+  Weights& w0 = net_.layers[0];
+  for (int r = 0; r < w0.rows(); ++r)
+    for (int c = 0; c < w0.cols(); ++c) w0(r, c) = static_cast<Scalar>(c < n_pixels_ ? in(rng) : bias(rng));
+  Weights& w1 = net_.layers[1];
+  for (int r = 0; r < w1.rows(); ++r)
+    for (int c = 0; c < w1.cols(); ++c) w1(r, c) = static_cast<Scalar>(out(rng));
+  Constrain();
+}
+
+void HiddenActorCritic::SetWeights(const std::vector<Weights>& layers) {
+  if (layers.size() != net_.layers.size()) throw std::invalid_argument("layers: expected 2 layers");
+  for (std::size_t l = 0; l < layers.size(); ++l) {
+    if (layers[l].rows() != net_.layers[l].rows() || layers[l].cols() != net_.layers[l].cols()) {
+      std::ostringstream msg;
+      msg << "layers: layer " << l << " must be " << net_.layers[l].rows() << " x " << net_.layers[l].cols()
+          << " (got " << layers[l].rows() << " x " << layers[l].cols() << ")";
+      throw std::invalid_argument(msg.str());
+    }
+    if (!layers[l].allFinite()) throw std::invalid_argument("layers: every weight must be finite");
+  }
+  net_.layers = layers;
+  Constrain();
+}
+
+void HiddenActorCritic::Constrain() {
+  const int h = params_.n_hidden;
+  const auto in_max = static_cast<Scalar>(params_.w_in_max);
+  const auto out_max = static_cast<Scalar>(params_.w_out_max);
+  Weights& w0 = net_.layers[0];
+  w0 = w0.cwiseMax(-in_max).cwiseMin(in_max);
+  Weights& w1 = net_.layers[1];
+  w1 = w1.cwiseMax(-out_max).cwiseMin(out_max);
+  w1.topRightCorner(params_.n_actions, h).setZero();
+  w1.bottomLeftCorner(1, h).setZero();
+}
+
+HiddenWindow HiddenActorCritic::MakeWindow() const {
+  HiddenWindow w;
+  w.net = MakeNetworkState(model_, net_);
+  w.pixels.reserve(static_cast<std::size_t>(n_pixels_));
+  w.dloss_dt = Eigen::VectorXd::Zero(params_.n_actions + 1);
+  w.drive_steps = std::max(1, static_cast<int>(std::lround(params_.drive_ms / model_.params().dt_ms)));
+  return w;
+}
+
+void HiddenActorCritic::Begin(HiddenWindow& w, std::span<const std::int32_t> pixels) const {
+  InputState& in = w.net.input;
+  for (const std::int32_t i : w.pixels) in.driven[static_cast<std::size_t>(i)] = 0;
+  w.pixels.clear();
+  for (const std::int32_t i : pixels) {
+    assert(i >= 0 && i < n_pixels_);
+    if (in.driven[static_cast<std::size_t>(i)]) continue;
+    in.driven[static_cast<std::size_t>(i)] = 1;
+    w.pixels.push_back(i);
+  }
+  if (params_.bias_input) in.driven[static_cast<std::size_t>(n_pixels_)] = 1;
+  w.inputs_off = false;
+  ResetWindow(w.net);
+}
+
+int HiddenActorCritic::Step(HiddenWindow& w) const {
+  const int next = w.net.step + 1;
+  if (!w.inputs_off && next >= w.drive_steps) {
+    for (const std::int32_t i : w.pixels) SetDriven(model_, w.net.input, i, false, next);
+    w.inputs_off = true;
+  }
+  StepNetwork(model_, net_, w.net);
+  return w.net.step;
+}
+
+int HiddenActorCritic::FirstActor(const HiddenWindow& w) const {
+  const LayerState& out = w.net.layers[1];
+  int best = -1;
+  for (int a = 0; a < params_.n_actions; ++a) {
+    if (out.first_step[static_cast<std::size_t>(a)] < 0) continue;
+    if (best < 0 || out.first_ms[a] < out.first_ms[best]) best = a;
+  }
+  return best;
+}
+
+void HiddenActorCritic::Finish(HiddenWindow& w) const {
+  const LayerState& out = w.net.layers[1];
+  while (!ended(w) && out.n_fired < static_cast<std::int32_t>(out.first_step.size())) Step(w);
+}
+
+double HiddenActorCritic::DecodeValue(double t_ms) const {
+  if (t_ms < 0.0) return params_.value_min;
+  const double x = std::min(1.0, std::exp(-(t_ms - params_.value_one_ms) / model_.params().tau_v_ms));
+  return params_.value_min + (params_.value_max - params_.value_min) * x;
+}
+
+HiddenDecision HiddenActorCritic::Readout(const HiddenWindow& w) const {
+  const LayerState& out = w.net.layers[1];
+  const int na = params_.n_actions;
+  HiddenDecision d;
+  d.first_ms.assign(static_cast<std::size_t>(na + 1), -1.0);
+  for (int o = 0; o <= na; ++o)
+    if (out.first_step[static_cast<std::size_t>(o)] >= 0) d.first_ms[static_cast<std::size_t>(o)] = out.first_ms[o];
+  d.value = DecodeValue(d.first_ms[static_cast<std::size_t>(na)]);
+  d.action = FirstActor(w);
+  d.decision_step = d.action < 0 ? -1 : out.first_step[static_cast<std::size_t>(d.action)];
+  d.hidden_fired = w.net.layers[0].n_fired;
+  d.policy.assign(static_cast<std::size_t>(na), 0.0);
+  if (d.action < 0) {
+    std::fill(d.policy.begin(), d.policy.end(), 1.0 / na);
+    return d;
+  }
+  const double t_first = d.first_ms[static_cast<std::size_t>(d.action)];
+  const double temp = params_.policy_temperature_ms;
+  double total = 0.0;
+  for (int a = 0; a < na; ++a) {
+    const double t = d.first_ms[static_cast<std::size_t>(a)];
+    if (t < 0.0) continue;
+    d.policy[static_cast<std::size_t>(a)] = std::exp(-(t - t_first) / temp);
+    total += d.policy[static_cast<std::size_t>(a)];
+  }
+  for (double& p : d.policy) p /= total;
+  return d;
+}
+
+void HiddenActorCritic::AccumulateUpdate(HiddenWindow& w, const HiddenDecision& d, int action, double delta,
+                                         std::vector<Weights>& grads, std::vector<std::uint8_t>& touched) const {
+  const HiddenActorCriticParams& p = params_;
+  const int na = p.n_actions, h = p.n_hidden;
+  const double tau_v = model_.params().tau_v_ms;
+  w.dloss_dt.setZero();
+
+  // Critic: dV/dt = -(V - value_min) / tau_v where the decoding is not clipped.
+  const double t_c = d.first_ms[static_cast<std::size_t>(na)];
+  const bool critic_silent = t_c < 0.0;
+  if (!critic_silent && t_c > p.value_one_ms) w.dloss_dt[na] = p.alpha * delta * (-(d.value - p.value_min) / tau_v);
+
+  // Actor: z_b = -t_b / T; dlog pi(a)/dz_b = 1[a=b] - pi_b; dH/dz_b = -pi_b (log pi_b + H).
+  if (d.action >= 0) {
+    double entropy = 0.0;
+    for (const double pb : d.policy)
+      if (pb > 0.0) entropy -= pb * std::log(pb);
+    const bool late = d.first_ms[static_cast<std::size_t>(d.action)] > p.latency_target_ms;
+    for (int b = 0; b < na; ++b) {
+      if (d.first_ms[static_cast<std::size_t>(b)] < 0.0) continue;
+      const double pb = d.policy[static_cast<std::size_t>(b)];
+      double g = delta * ((b == action ? 1.0 : 0.0) - pb);
+      if (pb > 0.0) g += p.entropy_bonus * (-pb * (std::log(pb) + entropy));
+      w.dloss_dt[b] = p.beta * g * (-1.0 / p.policy_temperature_ms);
+      if (late) w.dloss_dt[b] -= p.latency_weight;
+    }
+  }
+  AccumulateSpikeTimeGradient(model_, net_, w.net, w.dloss_dt, grads);
+  // Layer 1 is block-structured: the entries held at zero get no update.
+  grads[1].topRightCorner(na, h).setZero();
+  grads[1].bottomLeftCorner(1, h).setZero();
+
+  // Silent neurons have no gradient: push their weights from what fired.
+  const LayerState& hidden = w.net.layers[0];
+  const LayerState& out = w.net.layers[1];
+  const InputState& in = w.net.input;
+  if (p.recruit_hidden > 0.0 && hidden.n_fired < 2 * h) {
+    const auto r = static_cast<Scalar>(p.recruit_hidden);
+    for (int i = 0; i < 2 * h; ++i) {
+      if (hidden.first_step[static_cast<std::size_t>(i)] >= 0) continue;
+      for (const std::int32_t j : w.pixels) grads[0](i, j) += r;
+      if (p.bias_input) grads[0](i, n_pixels_) += r;
+    }
+  }
+  if (p.recruit_output > 0.0) {
+    const auto r = static_cast<Scalar>(p.recruit_output);
+    for (int o = 0; o <= na; ++o) {
+      if (out.first_step[static_cast<std::size_t>(o)] >= 0) continue;
+      // A silent critic is only pushed up when the value should rise.
+      if (o == na && delta <= 0.0) continue;
+      const int lo = o == na ? h : 0;
+      for (const Spike& sp : hidden.spikes)
+        if (sp.neuron >= lo && sp.neuron < lo + h) grads[1](o, sp.neuron) += r;
+    }
+  }
+  for (const Spike& sp : in.spikes) touched[static_cast<std::size_t>(sp.neuron)] = 1;
+  for (const std::int32_t j : w.pixels) touched[static_cast<std::size_t>(j)] = 1;
+  if (p.bias_input) touched[static_cast<std::size_t>(n_pixels_)] = 1;
+}
+
+void HiddenActorCritic::ApplyUpdate(const std::vector<Weights>& update, double scale) {
+  assert(update.size() == net_.layers.size());
+  for (std::size_t l = 0; l < update.size(); ++l) net_.layers[l] += static_cast<Scalar>(scale) * update[l];
+  Constrain();
+}
+
+}  // namespace spikefly::snn
