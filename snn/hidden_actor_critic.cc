@@ -179,7 +179,7 @@ HiddenDecision HiddenActorCritic::Readout(const HiddenWindow& w) const {
     return d;
   }
   const double t_first = d.first_ms[static_cast<std::size_t>(d.action)];
-  const double temp = params_.policy_temperature_ms;
+  const double temp = temperature_ms();
   double total = 0.0;
   for (int a = 0; a < na; ++a) {
     const double t = d.first_ms[static_cast<std::size_t>(a)];
@@ -214,7 +214,7 @@ void HiddenActorCritic::AccumulateUpdate(HiddenWindow& w, const HiddenDecision& 
       const double pb = d.policy[static_cast<std::size_t>(b)];
       double g = delta * ((b == action ? 1.0 : 0.0) - pb);
       if (pb > 0.0) g += p.entropy_bonus * (-pb * (std::log(pb) + entropy));
-      w.dloss_dt[b] = p.beta * g * (-1.0 / p.policy_temperature_ms);
+      w.dloss_dt[b] = p.beta * g * (-1.0 / temperature_ms());
       if (late) w.dloss_dt[b] -= p.latency_weight;
     }
   }
@@ -249,6 +249,11 @@ void HiddenActorCritic::AccumulateUpdate(HiddenWindow& w, const HiddenDecision& 
   for (const Spike& sp : in.spikes) touched[static_cast<std::size_t>(sp.neuron)] = 1;
   for (const std::int32_t j : w.pixels) touched[static_cast<std::size_t>(j)] = 1;
   if (p.bias_input) touched[static_cast<std::size_t>(n_pixels_)] = 1;
+}
+
+void HiddenActorCritic::SetTemperature(double temperature_ms) {
+  if (!(temperature_ms >= 0.0 && std::isfinite(temperature_ms))) Reject("temperature_ms", temperature_ms, "must be >= 0");
+  temperature_ms_ = temperature_ms;
 }
 
 void HiddenActorCritic::ApplyUpdate(const std::vector<Weights>& update, double scale) {

@@ -163,6 +163,11 @@ class HiddenActorCritic {
   // Decoded value of a critic spike at t_ms (-1 = silent).
   double DecodeValue(double t_ms) const;
 
+  // The policy temperature in force: a schedule's (SetTemperature) or the parameters'.
+  double temperature_ms() const { return temperature_ms_ > 0 ? temperature_ms_ : params_.policy_temperature_ms; }
+  // Overrides policy_temperature_ms (0 = back to the parameters').
+  void SetTemperature(double temperature_ms);
+
  private:
   void Constrain();
 
@@ -170,6 +175,7 @@ class HiddenActorCritic {
   HiddenActorCriticParams params_;
   int n_pixels_;
   Network net_;
+  double temperature_ms_ = 0.0;
 };
 
 }  // namespace spikefly::snn

@@ -55,10 +55,13 @@ class SpikingAgent;
 
 class SpikingWorker final : public BallAgentWorker {
  public:
-  explicit SpikingWorker(const snn::HiddenActorCritic& ac) : ac_(ac) {
+  SpikingWorker(const snn::HiddenActorCritic& ac, int slots)
+      : ac_(ac), slots_(static_cast<std::size_t>(slots)), dec_(slots_.size()), out_(slots_.size()) {
     for (auto& s : slots_) s = ac.MakeWindow();
     pixels_.reserve(static_cast<std::size_t>(ac.n_pixels()));
   }
+  int slots() const override { return static_cast<int>(slots_.size()); }
+  void Select(int slot) override { cur_ = static_cast<std::size_t>(slot); }
   void Open(std::span<const physics::PixelEvent> events) override {
     pixels_.clear();
     for (const physics::PixelEvent& e : events) pixels_.push_back(e.pixel);
@@ -80,11 +83,10 @@ class SpikingWorker final : public BallAgentWorker {
     d.hidden_active = dec_[cur_].hidden_fired;
     return d;
   }
-  void LearnPrevious(int action, double delta, AgentGradient& g) override {
-    const int prev = 1 - cur_;
-    ac_.AccumulateUpdate(slots_[prev], dec_[prev], action, delta, g.blocks, g.touched);
+  void Learn(int slot, int action, double delta, AgentGradient& g) override {
+    const auto k = static_cast<std::size_t>(slot);
+    ac_.AccumulateUpdate(slots_[k], dec_[k], action, delta, g.blocks, g.touched);
   }
-  void Swap() override { cur_ = 1 - cur_; }
   int window_ms() const override { return slots_[cur_].net.step + 1; }
   nlohmann::json Raster() const override {
     const snn::NetworkState& s = slots_[cur_].net;
@@ -105,11 +107,11 @@ class SpikingWorker final : public BallAgentWorker {
 
  private:
   const snn::HiddenActorCritic& ac_;
-  snn::HiddenWindow slots_[2];
-  snn::HiddenDecision dec_[2];
-  BallDecision out_[2];
+  std::vector<snn::HiddenWindow> slots_;
+  std::vector<snn::HiddenDecision> dec_;
+  std::vector<BallDecision> out_;
   std::vector<std::int32_t> pixels_;
-  int cur_ = 0;
+  std::size_t cur_ = 0;
 };
 
 class SpikingAgent final : public BallAgent {
@@ -118,10 +120,13 @@ class SpikingAgent final : public BallAgent {
       : ac_(lif, p, n_pixels) {}
   std::string kind() const override { return "snn"; }
   void InitWeights(std::mt19937_64& rng) override { ac_.InitWeights(rng); }
-  std::unique_ptr<BallAgentWorker> MakeWorker() const override { return std::make_unique<SpikingWorker>(ac_); }
+  std::unique_ptr<BallAgentWorker> MakeWorker(int slots) const override {
+    return std::make_unique<SpikingWorker>(ac_, slots);
+  }
   AgentGradient MakeGradient() const override { return MakeGradientLike(ac_.network().layers); }
   void Apply(const AgentGradient& g, double scale) override { ac_.ApplyUpdate(g.blocks, scale); }
   double max_grad_norm() const override { return ac_.params().max_grad_norm; }
+  void SetTemperature(double t) override { ac_.SetTemperature(t); }
   std::vector<Tensor> Tensors() const override {
     return {ToTensor("layer0.weight", ac_.network().layers[0]), ToTensor("layer1.weight", ac_.network().layers[1])};
   }
@@ -146,7 +151,7 @@ class SpikingAgent final : public BallAgent {
              {{"action", "the first actor neuron to spike; decision time = its grid time"},
               {"policy", "softmax of -t_a / policy_temperature_ms over the actors that fired"},
               {"value", "value_min + (value_max - value_min) * min(1, exp(-(t - value_one_ms)/tau_v_ms))"},
-              {"policy_temperature_ms", p.policy_temperature_ms},
+              {"policy_temperature_ms", ac_.temperature_ms()},
               {"value_min", p.value_min},
               {"value_max", p.value_max},
               {"value_one_ms", p.value_one_ms}}}};
@@ -165,12 +170,13 @@ class MlpAgent;
 // W2's actor rows read only the actor's units, its critic row the critic's.
 class MlpWorker final : public BallAgentWorker {
  public:
-  MlpWorker(const MlpAgent& agent);
+  MlpWorker(const MlpAgent& agent, int slots);
+  int slots() const override { return static_cast<int>(slots_.size()); }
+  void Select(int slot) override { cur_ = static_cast<std::size_t>(slot); }
   void Open(std::span<const physics::PixelEvent>) override { ms_ = 0; }
   bool Tick(bool frame_ready, std::span<const physics::PixelEvent> events) override;
   const BallDecision& Finish(bool) override { return slots_[cur_].d; }
-  void LearnPrevious(int action, double delta, AgentGradient& g) override;
-  void Swap() override { cur_ = 1 - cur_; }
+  void Learn(int slot, int action, double delta, AgentGradient& g) override;
   int window_ms() const override { return ms_; }
   nlohmann::json Raster() const override;
 
@@ -181,9 +187,9 @@ class MlpWorker final : public BallAgentWorker {
     BallDecision d;
   };
   const MlpAgent& agent_;
-  Slot slots_[2];
+  std::vector<Slot> slots_;
   Eigen::VectorXf x_, z_, g_h_;
-  int cur_ = 0;
+  std::size_t cur_ = 0;
   int ms_ = 0;
 };
 
@@ -204,7 +210,9 @@ class MlpAgent final : public BallAgent {
       for (Eigen::Index c = 0; c < blocks_[2].cols(); ++c) blocks_[2](r, c) = static_cast<Scalar>(out(rng));
     Constrain();
   }
-  std::unique_ptr<BallAgentWorker> MakeWorker() const override { return std::make_unique<MlpWorker>(*this); }
+  std::unique_ptr<BallAgentWorker> MakeWorker(int slots) const override {
+    return std::make_unique<MlpWorker>(*this, slots);
+  }
   AgentGradient MakeGradient() const override { return MakeGradientLike(blocks_); }
   void Apply(const AgentGradient& g, double scale) override {
     for (std::size_t b = 0; b < blocks_.size(); ++b) blocks_[b] += static_cast<Scalar>(scale) * g.blocks[b];
@@ -247,7 +255,7 @@ class MlpAgent final : public BallAgent {
   std::vector<Weights> blocks_;
 };
 
-MlpWorker::MlpWorker(const MlpAgent& agent) : agent_(agent) {
+MlpWorker::MlpWorker(const MlpAgent& agent, int slots) : agent_(agent), slots_(static_cast<std::size_t>(slots)) {
   const int h2 = 2 * agent.params().n_hidden;
   for (Slot& s : slots_) {
     s.active.reserve(static_cast<std::size_t>(agent.n_pixels()));
@@ -289,8 +297,8 @@ bool MlpWorker::Tick(bool frame_ready, std::span<const physics::PixelEvent> even
   return true;
 }
 
-void MlpWorker::LearnPrevious(int action, double delta, AgentGradient& g) {
-  const Slot& s = slots_[1 - cur_];
+void MlpWorker::Learn(int slot, int action, double delta, AgentGradient& g) {
+  const Slot& s = slots_[static_cast<std::size_t>(slot)];
   const MlpParams& p = agent_.params();
   const auto& w = agent_.blocks();
   const int h = p.n_hidden;

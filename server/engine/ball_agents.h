@@ -92,10 +92,13 @@ class BallAgent {
   virtual ~BallAgent() = default;
   virtual std::string kind() const = 0;  // "snn" or "ann"
   virtual void InitWeights(std::mt19937_64& rng) = 0;
-  virtual std::unique_ptr<BallAgentWorker> MakeWorker() const = 0;
+  // A worker with `slots` decision slots (windows kept for the TD(lambda) update).
+  virtual std::unique_ptr<BallAgentWorker> MakeWorker(int slots) const = 0;
   virtual AgentGradient MakeGradient() const = 0;
   // weights += scale * g, then the agent's constraints (clips, blocks).
   virtual void Apply(const AgentGradient& g, double scale) = 0;
+  // A training schedule's policy temperature (spiking agent; 0 = the parameters').
+  virtual void SetTemperature(double) {}
   // Largest L2 norm of a batch update (0 = none).
   virtual double max_grad_norm() const = 0;
   virtual std::vector<Tensor> Tensors() const = 0;
@@ -105,11 +108,15 @@ class BallAgent {
   virtual nlohmann::json Describe() const = 0;
 };
 
-// One episode's scratch: two decision slots (the one in progress and the
-// previous one, whose TD update waits for the next value).
+// One episode's scratch: a fixed number of decision slots, each keeping one
+// decision's window (spikes or activations) until its TD(lambda) update,
+// which needs the values of the decisions after it.
 class BallAgentWorker {
  public:
   virtual ~BallAgentWorker() = default;
+  virtual int slots() const = 0;
+  // Makes `slot` the current one (Open, Tick, Finish, window_ms, Raster act on it).
+  virtual void Select(int slot) = 0;
   // Opens a decision window in the current slot on the newest frame's events.
   virtual void Open(std::span<const physics::PixelEvent> events) = 0;
   // One millisecond of the open window; `frame_ready` with `events`: a new
@@ -118,10 +125,9 @@ class BallAgentWorker {
   // Reads the decision of the current slot; with `learning`, completes what
   // the TD update needs first (the spiking window runs on, inputs frozen).
   virtual const BallDecision& Finish(bool learning) = 0;
-  // Adds the TD actor-critic update of the previous slot's decision.
-  virtual void LearnPrevious(int action, double delta, AgentGradient& g) = 0;
-  // The current slot becomes the previous one.
-  virtual void Swap() = 0;
+  // Adds the actor-critic update of the decision in `slot` for `action`
+  // with TD error (or lambda-advantage) `delta`.
+  virtual void Learn(int slot, int action, double delta, AgentGradient& g) = 0;
   // Milliseconds since the current window opened.
   virtual int window_ms() const = 0;
   // Spike raster (or activations) of the current slot, for the live view.

@@ -77,6 +77,11 @@ void Validate(const BallTrainingParams& p) {
           "must be > 0 (got " + std::to_string(p.discount_horizon_ms) + ")");
   Require(p.rate_end_scale > 0 && p.rate_end_scale <= 1, "rate_end_scale",
           "must be in (0, 1] (got " + std::to_string(p.rate_end_scale) + ")");
+  Require(p.temperature_start_ms >= 0 && std::isfinite(p.temperature_start_ms), "temperature_start_ms",
+          "must be >= 0 (got " + std::to_string(p.temperature_start_ms) + ")");
+  Require(p.lambda >= 0 && p.lambda <= 1, "lambda", "must be in [0, 1] (got " + std::to_string(p.lambda) + ")");
+  Require(p.decision_slots >= 2 && p.decision_slots <= 4096, "decision_slots",
+          "must be in [2, 4096] (got " + std::to_string(p.decision_slots) + ")");
   Require(p.eval_episodes >= 1 && p.eval_episodes <= 1000000, "eval_episodes",
           "must be in [1, 1000000] (got " + std::to_string(p.eval_episodes) + ")");
   Require(p.eval_every >= 0, "eval_every", "must be >= 0 (got " + std::to_string(p.eval_every) + ")");
@@ -153,7 +158,7 @@ nlohmann::json BallEvaluation::ToJson() const {
 }
 
 BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker, scenarios::BallAvoidance& env,
-                                 std::uint64_t seed, double discount_horizon_ms, AgentGradient* g,
+                                 std::uint64_t seed, double discount_horizon_ms, double lambda, AgentGradient* g,
                                  nlohmann::json* raster) {
   using Clock = std::chrono::steady_clock;
   (void)agent;
@@ -162,15 +167,42 @@ BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker
   r.decision_hist.assign(kHistBins, 0);
   std::mt19937_64 rng(Mix64(seed ^ kPolicySalt));
   const double gamma_ms = std::exp(-1.0 / discount_horizon_ms);
+  const int capacity = worker.slots();
+
+  // The decisions whose update waits for later values: slot, action, value,
+  // then the discounted reward and the discount up to the next decision.
+  struct Pending {
+    int slot;
+    int action;
+    double value;
+    double reward;
+    double discount;
+  };
+  std::vector<Pending> chunk;
+  chunk.reserve(static_cast<std::size_t>(capacity));
+  // TD(lambda) advantages backwards over the chunk; the last entry is
+  // terminal (V(end) = 0) or, when not, kept for the next chunk.
+  auto flush = [&](bool terminal) {
+    const std::size_t n = chunk.size();
+    const std::size_t learn = terminal ? n : n - 1;
+    double adv = 0.0;
+    for (std::size_t k = learn; k-- > 0;) {
+      const Pending& p = chunk[k];
+      const double v_next = k + 1 < n ? chunk[k + 1].value : 0.0;
+      const double delta = p.reward + p.discount * v_next - p.value;
+      adv = k + 1 < learn ? delta + p.discount * lambda * adv : delta;
+      worker.Learn(p.slot, p.action, adv, *g);
+    }
+    if (!terminal) chunk.erase(chunk.begin(), chunk.begin() + static_cast<std::ptrdiff_t>(n - 1));
+  };
 
   scenarios::BallObservation obs = env.Reset(seed);
   std::span<const physics::PixelEvent> events = obs.events;
   bool frame_ready = obs.frame_ready;
   int action = static_cast<int>(scenarios::BallAction::kHover);
+  int slot = 0;
+  worker.Select(slot);
   worker.Open(events);
-  bool has_prev = false;
-  int prev_action = action;
-  double prev_value = 0.0, reward_acc = 0.0, discount = 1.0;
   double compute_s = 0.0;
   const int raster_at = 8;  // the decision whose raster is published
   for (;;) {
@@ -182,10 +214,6 @@ BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker
       int next = d.greedy;
       if (learning) next = Sample(d.policy, rng);
       else if (next < 0) next = action;  // no actor spiked: the action holds
-      if (has_prev && learning) {
-        const double delta = reward_acc + discount * d.value - prev_value;
-        worker.LearnPrevious(prev_action, delta, *g);
-      }
       const int ms = worker.window_ms();
       r.decision_ms_sum += ms;
       ++r.decision_hist[static_cast<std::size_t>(std::min(ms, kHistBins - 1))];
@@ -193,24 +221,27 @@ BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker
       r.hidden_active_sum += d.hidden_active;
       r.value_sum += d.value;
       if (raster && r.decisions == raster_at) *raster = worker.Raster();
-      worker.Swap();
-      has_prev = true;
-      prev_action = next;
-      prev_value = d.value;
-      reward_acc = 0.0;
-      discount = 1.0;
+      if (learning) {
+        chunk.push_back({slot, next, d.value, 0.0, 1.0});
+        if (static_cast<int>(chunk.size()) == capacity) flush(false);
+      }
       action = next;
+      slot = (slot + 1) % capacity;
+      worker.Select(slot);
       worker.Open(events);  // the next window opens on the newest frame
     } else {
       compute_s += std::chrono::duration<double>(Clock::now() - t0).count();
     }
     const scenarios::BallStep step = env.Step(action);
-    reward_acc += discount * step.reward;
-    discount *= gamma_ms;
+    if (!chunk.empty()) {
+      Pending& p = chunk.back();
+      p.reward += p.discount * step.reward;
+      p.discount *= gamma_ms;
+    }
     events = step.observation.events;
     frame_ready = step.observation.frame_ready;
     if (step.terminated || step.truncated) {
-      if (has_prev && learning) worker.LearnPrevious(prev_action, reward_acc - prev_value, *g);
+      if (learning && !chunk.empty()) flush(true);
       r.success = step.info.success;
       r.hit = step.info.hit;
       r.episode_return = step.info.episode_return;
@@ -256,7 +287,7 @@ BallTrainer::BallTrainer(std::uint64_t seed, const BallConfig& config, std::int6
   agent_->InitWeights(rng);
   for (int w = 0; w < pool_.size(); ++w) {
     envs_.push_back(std::make_unique<scenarios::BallAvoidance>(config.scenario));
-    workers_.push_back(agent_->MakeWorker());
+    workers_.push_back(agent_->MakeWorker(config.training.decision_slots));
   }
   for (int b = 0; b < config.training.episodes_per_batch; ++b) grads_.push_back(agent_->MakeGradient());
   total_ = agent_->MakeGradient();
@@ -278,18 +309,21 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
   const bool want_raster = tp.raster_every > 0 && batches_ % tp.raster_every == 0;
   nlohmann::json raster;
   const std::int64_t first = episodes_done_;
+  const double progress = episodes_ > 1 ? static_cast<double>(first) / static_cast<double>(episodes_) : 1.0;
+  if (tp.temperature_start_ms > 0)
+    agent_->SetTemperature(tp.temperature_start_ms *
+                           std::pow(config_.snn.policy_temperature_ms / tp.temperature_start_ms, progress));
   pool_.Run(n, [&](int task, int worker) {
     AgentGradient& g = grads_[static_cast<std::size_t>(task)];
     g.Clear();
     const std::uint64_t s = SeedFor(seed_, kTrainStream, static_cast<std::uint64_t>(first + task));
     results_[static_cast<std::size_t>(task)] =
         RunBallEpisode(*agent_, *workers_[static_cast<std::size_t>(worker)], *envs_[static_cast<std::size_t>(worker)], s,
-                       tp.discount_horizon_ms, &g, want_raster && task == 0 ? &raster : nullptr);
+                       tp.discount_horizon_ms, tp.lambda, &g, want_raster && task == 0 ? &raster : nullptr);
   });
   std::vector<const AgentGradient*> parts;
   for (int i = 0; i < n; ++i) parts.push_back(&grads_[static_cast<std::size_t>(i)]);
   reducer_->Reduce(parts, total_);
-  const double progress = episodes_ > 1 ? static_cast<double>(first) / static_cast<double>(episodes_) : 1.0;
   double scale = std::pow(tp.rate_end_scale, progress) / n;
   const double norm = std::sqrt(total_.SquaredNorm()) * scale;
   if (agent_->max_grad_norm() > 0 && norm > agent_->max_grad_norm()) scale *= agent_->max_grad_norm() / norm;
@@ -348,7 +382,7 @@ BallEvaluation BallTrainer::EvaluateAgent(std::uint64_t seed, int episodes) cons
     const std::uint64_t s = SeedFor(seed, kEvalStream, static_cast<std::uint64_t>(task));
     results[static_cast<std::size_t>(task)] =
         RunBallEpisode(*agent_, *workers_[static_cast<std::size_t>(worker)], *envs_[static_cast<std::size_t>(worker)], s,
-                       config_.training.discount_horizon_ms, nullptr);
+                       config_.training.discount_horizon_ms, config_.training.lambda, nullptr);
   });
   return Aggregate(results, results.size());
 }

@@ -5,9 +5,12 @@
 // the conventional MLP actor-critic ("ann").
 //
 // TD between consecutive decisions, discounted per elapsed time:
-//   delta = sum_k g^k r_k + g^dt V(s') - V(s),  g = exp(-1 ms / discount_horizon_ms),
+//   delta_i = sum_k g^k r_k + g^dt V(s_{i+1}) - V(s_i),  g = exp(-1 ms / discount_horizon_ms),
 // r_k the 1 ms rewards in between and dt the milliseconds between the two
-// decisions. Per-time (not per-decision) discounting makes the objective
+// decisions; the update of decision i uses the TD(lambda) advantage
+//   A_i = delta_i + g^dt lambda A_{i+1}
+// (lambda = 0: plain TD(0)). The weights are fixed during an episode (they
+// change only between batches), so this forward view is exact. Per-time (not per-decision) discounting makes the objective
 // the same for agents that decide at different rates: a faster network
 // must not see a shorter horizon in seconds. A hit or a passed ball ends
 // the episode (V = 0); so does the time limit (rare: the ball passes in ~1 s).
@@ -35,7 +38,12 @@ struct BallTrainingParams {
   int episodes_per_batch = 16;        // episodes against one weight snapshot, then one update
   int threads = 2;                    // worker threads (results do not depend on it)
   double discount_horizon_ms = 400;   // per-ms discount exp(-1/horizon)
+  double lambda = 0.9;                // TD(lambda) over decisions (0 = TD(0) between consecutive ones)
+  int decision_slots = 64;            // decisions kept per episode for the lambda-advantages; the
+                                      // lambda-return is truncated every decision_slots - 1 decisions
   double rate_end_scale = 1.0;        // learning rates decay geometrically to this fraction by the end
+  double temperature_start_ms = 0;    // > 0: the spiking policy's temperature anneals geometrically
+                                      // from this to snn.policy_temperature_ms over the run
   int eval_episodes = 200;            // held-out throws of an evaluation
   int eval_every = 0;                 // evaluate every N batches into the metrics (0 = never)
   int raster_every = 10;              // publish a spike raster every N batches (0 = never)
@@ -47,7 +55,12 @@ void VisitFields(Params& p, Visitor&& v) {
   v("episodes_per_batch", p.episodes_per_batch, "episodes against one weight snapshot, then one update");
   v("threads", p.threads, "worker threads (the results do not depend on it)");
   v("discount_horizon_ms", p.discount_horizon_ms, "TD discount per elapsed ms: exp(-1/horizon)");
+  v("lambda", p.lambda, "TD(lambda) over decisions: 0 = TD(0) between consecutive decisions");
+  v("decision_slots", p.decision_slots,
+    "decision windows kept per episode for the lambda-advantages (the lambda-return is truncated at this length)");
   v("rate_end_scale", p.rate_end_scale, "learning rates decay geometrically to this fraction by the end");
+  v("temperature_start_ms", p.temperature_start_ms,
+    "> 0: the spiking policy temperature anneals geometrically from this to snn.policy_temperature_ms");
   v("eval_episodes", p.eval_episodes, "held-out throws of an evaluation");
   v("eval_every", p.eval_every, "evaluate on held-out throws every N batches (0 = only at the end)");
   v("raster_every", p.raster_every, "publish a spike raster every N batches (0 = never)");
@@ -143,7 +156,7 @@ class BallTrainer final : public Trainer {
 // the episode learns (policy sampled, TD updates added to g); without, the
 // greedy action is taken and only the forward pass is timed.
 BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker, scenarios::BallAvoidance& env,
-                                 std::uint64_t seed, double discount_horizon_ms, AgentGradient* g,
+                                 std::uint64_t seed, double discount_horizon_ms, double lambda, AgentGradient* g,
                                  nlohmann::json* raster = nullptr);
 
 // A reference policy (hover, random, oracle) on the same held-out throws as
