@@ -198,10 +198,18 @@ void HiddenActorCritic::AccumulateUpdate(HiddenWindow& w, const HiddenDecision& 
   const double tau_v = model_.params().tau_v_ms;
   w.dloss_dt.setZero();
 
-  // Critic: dV/dt = -(V - value_min) / tau_v where the decoding is not clipped.
+  // Critic: dV/dt = -(V - value_min) / tau_v where the decoding is not
+  // clipped. A spike before value_one_ms reads the clipped 1: were it left
+  // without a gradient, a critic that fires too early would stay there for
+  // good (a dead critic, seen in training), so when the value must fall it
+  // moves later with the slope at the clip.
   const double t_c = d.first_ms[static_cast<std::size_t>(na)];
   const bool critic_silent = t_c < 0.0;
-  if (!critic_silent && t_c > p.value_one_ms) w.dloss_dt[na] = p.alpha * delta * (-(d.value - p.value_min) / tau_v);
+  if (!critic_silent && t_c > p.value_one_ms) {
+    w.dloss_dt[na] = p.alpha * delta * (-(d.value - p.value_min) / tau_v);
+  } else if (!critic_silent && delta < 0.0) {
+    w.dloss_dt[na] = p.alpha * delta * (-(p.value_max - p.value_min) / tau_v);
+  }
 
   // Actor: z_b = -t_b / T; dlog pi(a)/dz_b = 1[a=b] - pi_b; dH/dz_b = -pi_b (log pi_b + H).
   if (d.action >= 0) {

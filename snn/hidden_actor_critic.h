@@ -36,23 +36,23 @@ struct HiddenActorCriticParams {
   int n_actions = 3;                // actor outputs
   int bias_input = 1;               // 1: one extra input neuron driven in every window
   double drive_ms = 32.0;           // an event pixel drives its input for this long from the window's start
-  double alpha = 0.02;              // critic learning rate
+  double alpha = 0.05;              // critic learning rate
   double beta = 0.02;               // actor learning rate
   double value_min = -1.0;          // value of a silent critic (decoded 0)
   double value_max = 1.0;           // value of a critic spike at or before value_one_ms (decoded 1)
   double value_one_ms = 5.0;        // decoded = min(1, exp(-(t - value_one_ms) / tau_v))
-  double policy_temperature_ms = 4.0;  // pi ~ exp(-t_a / T)
+  double policy_temperature_ms = 1.0;  // pi ~ exp(-t_a / T)
   double entropy_bonus = 0.0;       // weight of the policy-entropy gradient
   double latency_weight = 0.0;      // pushes every fired actor earlier by this (per ms of lateness)
   double latency_target_ms = 10.0;  // ... while the decision time exceeds this
-  double w_in_max = 1.0;            // |input -> hidden| weights clipped to this
+  double w_in_max = 6.0;            // |input -> hidden| weights clipped to this (bias included)
   double w_out_max = 1.0;           // |hidden -> output| weights clipped to this
-  double init_in_mean = 0.02;       // input -> hidden weights ~ N(mean, std)
-  double init_in_std = 0.2;
-  double init_bias_mean = 0.5;      // bias -> hidden weights ~ N(mean, std)
-  double init_bias_std = 0.3;
-  double init_out_mean = 0.08;      // hidden -> output weights ~ N(mean, std)
-  double init_out_std = 0.05;
+  double init_in_mean = 0.0;        // input -> hidden weights ~ N(mean, std)
+  double init_in_std = 0.3;
+  double init_bias_mean = 4.0;      // bias -> hidden weights ~ N(mean, std)
+  double init_bias_std = 0.5;
+  double init_out_mean = 0.04;      // hidden -> output weights ~ N(mean, std)
+  double init_out_std = 0.02;
   double recruit_hidden = 0.001;    // weight push per window from the driven inputs to a silent hidden neuron
   double recruit_output = 0.005;    // weight push per window from the fired hidden neurons to a silent output
   double max_grad_norm = 0.0;       // > 0: a batch's update is scaled down to at most this L2 norm
@@ -69,7 +69,8 @@ void VisitFields(Params& p, Visitor&& v) {
   v("beta", p.beta, "actor learning rate");
   v("value_min", p.value_min, "value of a silent critic (decoded 0)");
   v("value_max", p.value_max, "value of a critic spike at or before value_one_ms (decoded 1)");
-  v("value_one_ms", p.value_one_ms, "decoded value = min(1, exp(-(t - value_one_ms)/tau_v))");
+  v("value_one_ms", p.value_one_ms,
+    "decoded value = min(1, exp(-(t - value_one_ms)/tau_v)); a clipped critic still moves later when delta < 0");
   v("policy_temperature_ms", p.policy_temperature_ms, "policy ~ exp(-t_a/T) over the actors that fired");
   v("entropy_bonus", p.entropy_bonus, "weight of the policy-entropy gradient");
   v("latency_weight", p.latency_weight,

@@ -6,15 +6,16 @@ add_executable(snn_test
   snn/network_test.cc
   snn/gradients_test.cc
   snn/allocation_test.cc
+  snn/hidden_actor_critic_test.cc
 )
 target_link_libraries(snn_test PRIVATE spikefly_snn GTest::gtest_main spikefly_options)
 gtest_discover_tests(snn_test DISCOVERY_TIMEOUT 60)
 # The gradient and reference checks again, on the double-precision build.
-add_executable(snn_f64_test snn/gradients_test.cc snn/network_test.cc)
+add_executable(snn_f64_test snn/gradients_test.cc snn/network_test.cc snn/hidden_actor_critic_test.cc)
 target_link_libraries(snn_f64_test PRIVATE spikefly_snn_f64 GTest::gtest_main spikefly_options)
 gtest_discover_tests(snn_f64_test TEST_PREFIX f64. DISCOVERY_TIMEOUT 60)
 
-add_executable(engine_test engine/gridworld_trainer_test.cc)
+add_executable(engine_test engine/gridworld_trainer_test.cc engine/ball_trainer_test.cc)
 target_link_libraries(engine_test PRIVATE spikefly_engine GTest::gtest_main spikefly_options)
 gtest_discover_tests(engine_test DISCOVERY_TIMEOUT 60)
 
@@ -47,6 +48,8 @@ add_test(NAME cli.neuron COMMAND ${CMAKE_COMMAND}
          -DSPIKEFLY=$<TARGET_FILE:spikefly> -P ${CMAKE_CURRENT_SOURCE_DIR}/cli/neuron_cli_test.cmake)
 add_test(NAME cli.train_gridworld COMMAND ${CMAKE_COMMAND} -DSPIKEFLY=$<TARGET_FILE:spikefly>
          -DWORKDIR=${CMAKE_CURRENT_BINARY_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/cli/train_cli_test.cmake)
+add_test(NAME cli.ball COMMAND ${CMAKE_COMMAND} -DSPIKEFLY=$<TARGET_FILE:spikefly>
+         -DWORKDIR=${CMAKE_CURRENT_BINARY_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/cli/ball_cli_test.cmake)
 add_test(NAME cli.physics COMMAND ${CMAKE_COMMAND}
          -DSPIKEFLY=$<TARGET_FILE:spikefly> -DOUT=${CMAKE_CURRENT_BINARY_DIR}/cli_physics_out
          -P ${CMAKE_CURRENT_SOURCE_DIR}/cli/physics_cli_test.cmake)
@@ -55,6 +58,7 @@ add_test(NAME cli.physics COMMAND ${CMAKE_COMMAND}
 add_executable(spikefly_bench
   bench/snn_bench.cc
   bench/physics_bench.cc
+  bench/ball_bench.cc
 )
 target_link_libraries(spikefly_bench PRIVATE spikefly_snn benchmark::benchmark spikefly_options)
-target_link_libraries(spikefly_bench PRIVATE spikefly_scenarios)
+target_link_libraries(spikefly_bench PRIVATE spikefly_scenarios spikefly_engine)

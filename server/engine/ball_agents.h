@@ -38,14 +38,14 @@ namespace spikefly::engine {
 // tanh hidden (n_hidden per head) -> 3 logits (softmax policy) / 1 value.
 struct MlpParams {
   int n_hidden = 256;          // hidden units per head, as the spiking agent
-  double alpha = 0.01;         // critic learning rate
-  double beta = 0.01;          // actor learning rate
+  double alpha = 0.004;        // critic learning rate (the linear value sums 256 units: keep alpha * 256 < 2)
+  double beta = 0.03;          // actor learning rate
   double init_in_std = 0.1;    // input -> hidden weights ~ N(0, std)
   double init_out_std = 0.05;  // hidden -> output weights ~ N(0, std)
   double entropy_bonus = 0.0;  // weight of the policy-entropy gradient
   int sparse_input = 0;        // 1: the forward pass sums only the columns of event pixels
                                // (exact; 0 = the conventional dense matrix-vector product)
-  double max_grad_norm = 0.0;  // > 0: a batch's update is scaled down to at most this L2 norm
+  double max_grad_norm = 1.0;  // > 0: a batch's update is scaled down to at most this L2 norm
 };
 
 template <class Params, class Visitor>

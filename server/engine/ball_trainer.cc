@@ -17,6 +17,7 @@ namespace {
 constexpr std::uint64_t kInitStream = 0;
 constexpr std::uint64_t kTrainStream = 1;
 constexpr std::uint64_t kEvalStream = 2;
+constexpr std::uint64_t kValidationStream = 3;
 constexpr std::uint64_t kPolicySalt = 0x5bd1e995ull;
 constexpr int kHistBins = 128;  // decision-time histogram: 1 ms bins, the last one open
 
@@ -86,6 +87,10 @@ void Validate(const BallTrainingParams& p) {
           "must be in [1, 1000000] (got " + std::to_string(p.eval_episodes) + ")");
   Require(p.eval_every >= 0, "eval_every", "must be >= 0 (got " + std::to_string(p.eval_every) + ")");
   Require(p.raster_every >= 0, "raster_every", "must be >= 0 (got " + std::to_string(p.raster_every) + ")");
+  Require(p.validate_every >= 0, "validate_every", "must be >= 0 (got " + std::to_string(p.validate_every) + ")");
+  Require(p.validation_episodes >= 1 && p.validation_episodes <= 1000000, "validation_episodes",
+          "must be in [1, 1000000] (got " + std::to_string(p.validation_episodes) + ")");
+  Require(p.keep_best == 0 || p.keep_best == 1, "keep_best", "must be 0 or 1 (got " + std::to_string(p.keep_best) + ")");
 }
 
 BallConfig BallDefaults(const std::string& agent) {
@@ -209,12 +214,12 @@ BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker
     const auto t0 = Clock::now();
     const bool decided = worker.Tick(frame_ready, events);
     if (decided) {
+      const int ms = worker.window_ms();  // before Finish runs the window on
       const BallDecision& d = worker.Finish(learning);
       compute_s += std::chrono::duration<double>(Clock::now() - t0).count();
       int next = d.greedy;
       if (learning) next = Sample(d.policy, rng);
       else if (next < 0) next = action;  // no actor spiked: the action holds
-      const int ms = worker.window_ms();
       r.decision_ms_sum += ms;
       ++r.decision_hist[static_cast<std::size_t>(std::min(ms, kHistBins - 1))];
       ++r.decisions;
@@ -353,6 +358,27 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
     eval_ms = e.mean_decision_ms;
     last_eval_ = e.ToJson();
   }
+  const auto t_validate = std::chrono::steady_clock::now();
+  double validation = -1;
+  if (tp.validate_every > 0 && (batches_ % tp.validate_every == 0 || episodes_done_ >= episodes_)) {
+    const BallEvaluation v = EvaluateStream(seed_, kValidationStream, tp.validation_episodes);
+    validation = v.success_rate;
+    // The latest of the best: ties go to the later weights, so early
+    // stopping only guards against a late collapse.
+    const double score = v.success_rate;
+    if (score >= best_score_) {
+      best_score_ = score;
+      best_batch_ = batches_;
+      best_ = agent_->Tensors();
+    }
+  }
+  if (tp.keep_best && episodes_done_ >= episodes_ && !best_.empty() && best_batch_ != batches_) {
+    WeightsExport w;
+    w.tensors = best_;
+    agent_->LoadTensors(w);
+  }
+  // Validation (early stopping) is part of training; the learning-curve evaluation is not.
+  wall_s_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t_validate).count();
   nlohmann::json row = {{"batch", batches_},
                         {"episodes", episodes_done_},
                         {"return", train.mean_return},
@@ -365,6 +391,8 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
                         {"update_norm", norm},
                         {"eval_success_rate", eval_success},
                         {"eval_mean_decision_ms", eval_ms},
+                        {"validation_success_rate", validation},
+                        {"best_batch", best_batch_},
                         {"wall_s", wall_s_}};
   sink.Publish({"iteration", row});
   if (!raster.is_null()) {
@@ -377,9 +405,13 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
 }
 
 BallEvaluation BallTrainer::EvaluateAgent(std::uint64_t seed, int episodes) const {
+  return EvaluateStream(seed, kEvalStream, episodes);
+}
+
+BallEvaluation BallTrainer::EvaluateStream(std::uint64_t seed, std::uint64_t stream, int episodes) const {
   std::vector<BallEpisodeResult> results(static_cast<std::size_t>(episodes));
   pool_.Run(episodes, [&](int task, int worker) {
-    const std::uint64_t s = SeedFor(seed, kEvalStream, static_cast<std::uint64_t>(task));
+    const std::uint64_t s = SeedFor(seed, stream, static_cast<std::uint64_t>(task));
     results[static_cast<std::size_t>(task)] =
         RunBallEpisode(*agent_, *workers_[static_cast<std::size_t>(worker)], *envs_[static_cast<std::size_t>(worker)], s,
                        config_.training.discount_horizon_ms, config_.training.lambda, nullptr);
@@ -397,6 +429,7 @@ nlohmann::json BallTrainer::Summary() const {
   s["episodes"] = episodes_done_;
   s["threads"] = pool_.size();
   s["wall_s"] = wall_s_;
+  s["best_batch"] = best_batch_;
   return s;
 }
 
@@ -431,7 +464,13 @@ void BallTrainer::ImportWeights(const WeightsExport& w) { agent_->LoadTensors(w)
 
 std::string BallTrainer::SaveCheckpoint() const {
   nlohmann::json j = {{"episodes_done", episodes_done_}, {"batches", batches_}, {"wall_s", wall_s_},
-                      {"weights", WeightsToJson(ExportWeights())}};
+                      {"weights", WeightsToJson(ExportWeights())}, {"best_batch", best_batch_}};
+  if (!best_.empty()) {
+    WeightsExport b;
+    b.tensors = best_;
+    j["best"] = WeightsToJson(b);
+    j["best_score"] = best_score_;
+  }
   return j.dump();
 }
 
@@ -443,6 +482,13 @@ void BallTrainer::LoadCheckpoint(std::string_view bytes) {
   episodes_done_ = j["episodes_done"].get<std::int64_t>();
   batches_ = j.value("batches", std::int64_t{0});
   wall_s_ = j.value("wall_s", 0.0);
+  best_batch_ = j.value("best_batch", std::int64_t{0});
+  best_.clear();
+  best_score_ = -1e300;
+  if (j.contains("best")) {
+    best_ = WeightsFromJson(j["best"]).tensors;
+    best_score_ = j.value("best_score", -1e300);
+  }
 }
 
 }  // namespace spikefly::engine

@@ -41,12 +41,16 @@ struct BallTrainingParams {
   double lambda = 0.9;                // TD(lambda) over decisions (0 = TD(0) between consecutive ones)
   int decision_slots = 64;            // decisions kept per episode for the lambda-advantages; the
                                       // lambda-return is truncated every decision_slots - 1 decisions
-  double rate_end_scale = 1.0;        // learning rates decay geometrically to this fraction by the end
-  double temperature_start_ms = 0;    // > 0: the spiking policy's temperature anneals geometrically
+  double rate_end_scale = 0.1;        // learning rates decay geometrically to this fraction by the end
+  double temperature_start_ms = 3.0;  // > 0: the spiking policy's temperature anneals geometrically
                                       // from this to snn.policy_temperature_ms over the run
   int eval_episodes = 200;            // held-out throws of an evaluation
   int eval_every = 0;                 // evaluate every N batches into the metrics (0 = never)
   int raster_every = 10;              // publish a spike raster every N batches (0 = never)
+  int validate_every = 25;            // > 0: every N batches, greedy success on validation throws
+                                      // (their own seed stream, never the evaluation's)
+  int validation_episodes = 100;      // throws of a validation
+  int keep_best = 1;                  // 1: the run ends on the weights that validated best (early stopping)
 };
 
 template <class Params, class Visitor>
@@ -64,6 +68,10 @@ void VisitFields(Params& p, Visitor&& v) {
   v("eval_episodes", p.eval_episodes, "held-out throws of an evaluation");
   v("eval_every", p.eval_every, "evaluate on held-out throws every N batches (0 = only at the end)");
   v("raster_every", p.raster_every, "publish a spike raster every N batches (0 = never)");
+  v("validate_every", p.validate_every,
+    "> 0: every N batches, greedy success on validation throws (a seed stream of their own, not the evaluation's)");
+  v("validation_episodes", p.validation_episodes, "throws of a validation");
+  v("keep_best", p.keep_best, "1: the run ends on the weights that validated best (early stopping); 0: the last");
 }
 void Validate(const BallTrainingParams& p);
 
@@ -127,6 +135,8 @@ class BallTrainer final : public Trainer {
 
   // Greedy evaluation on `episodes` held-out throws of `seed`.
   BallEvaluation EvaluateAgent(std::uint64_t seed, int episodes) const;
+  // The same on `episodes` throws of seed stream `stream`.
+  BallEvaluation EvaluateStream(std::uint64_t seed, std::uint64_t stream, int episodes) const;
   void ImportWeights(const WeightsExport& w);
   const BallAgent& agent() const { return *agent_; }
   double wall_s() const { return wall_s_; }
@@ -150,6 +160,10 @@ class BallTrainer final : public Trainer {
   AgentGradient total_;
   mutable std::vector<BallEpisodeResult> results_;
   nlohmann::json last_eval_;
+  // Early stopping: the best validated weights so far.
+  std::vector<Tensor> best_;
+  double best_score_ = -1e300;
+  std::int64_t best_batch_ = 0;
 };
 
 // Runs one episode of `env` from `seed` with a worker of `agent`. With `g`

@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include "snn/gradients.h"
+#include "snn/hidden_actor_critic.h"
 #include "tests/snn/test_util.h"
 
 namespace {
@@ -49,6 +50,40 @@ TEST(AllocationTest, WindowSimulationAndBackwardPassAllocateNothing) {
   }
   EXPECT_EQ(g_allocations - before, 0);
   EXPECT_GT(fired, 0);
+}
+
+// The ball agent's decision loop: windows opened on changing event pixels,
+// stepped to the first actor spike, run on, and their TD updates.
+TEST(AllocationTest, HiddenActorCriticWindowsAndUpdatesAllocateNothing) {
+  LifParams lif;
+  lif.window_ms = 60;
+  HiddenActorCriticParams p;
+  HiddenActorCritic ac(lif, p, 64 * 48);
+  std::mt19937_64 rng(2);
+  ac.InitWeights(rng);
+  HiddenWindow w = ac.MakeWindow();
+  std::vector<Weights> grads = {Weights::Zero(ac.network().layers[0].rows(), ac.network().layers[0].cols()),
+                                Weights::Zero(ac.network().layers[1].rows(), ac.network().layers[1].cols())};
+  std::vector<std::uint8_t> touched(static_cast<std::size_t>(ac.n_inputs()), 0);
+  std::vector<std::int32_t> pixels;
+  pixels.reserve(200);
+  ac.Begin(w, pixels);
+  ac.Finish(w);
+  const HiddenDecision d = ac.Readout(w);
+
+  const long before = g_allocations;
+  int decisions = 0;
+  for (int window = 0; window < 20; ++window) {
+    pixels.clear();
+    for (int k = 0; k < 40 + window; ++k) pixels.push_back((k * 37 + window * 11) % (64 * 48));
+    ac.Begin(w, pixels);
+    while (!ac.ended(w) && ac.FirstActor(w) < 0) ac.Step(w);
+    decisions += ac.FirstActor(w) >= 0 ? 1 : 0;
+    ac.Finish(w);
+    ac.AccumulateUpdate(w, d, 0, 0.1, grads, touched);
+  }
+  EXPECT_EQ(g_allocations - before, 0);
+  EXPECT_GT(decisions, 0);
 }
 
 }  // namespace

@@ -1,0 +1,71 @@
+// Ball training throughput (episodes per second with 1 and 2 worker threads:
+// the engine's scaling) and the compute of one decision, spiking vs
+// conventional, on the same event frame.
+#include <memory>
+#include <random>
+#include <vector>
+
+#include <benchmark/benchmark.h>
+
+#include "server/engine/ball_agents.h"
+#include "server/engine/ball_trainer.h"
+
+namespace spikefly::engine {
+namespace {
+
+class DropSink final : public EventSink {
+ public:
+  void Publish(Event) override {}
+};
+
+// One batch of 16 episodes (physics, network, TD(lambda) updates, reduce,
+// apply) per iteration; arg = worker threads.
+void BM_BallTrainingBatch(benchmark::State& state) {
+  BallConfig c = BallDefaults("snn");
+  c.training.threads = static_cast<int>(state.range(0));
+  c.training.episodes_per_batch = 16;
+  c.training.raster_every = 0;
+  BallTrainer t(1, c, 1'000'000);
+  DropSink sink;
+  t.Advance(sink);  // warm-up
+  for (auto _ : state) benchmark::DoNotOptimize(t.Advance(sink));
+  state.SetItemsProcessed(state.iterations() * 16);
+  state.counters["episodes_per_s"] = benchmark::Counter(static_cast<double>(state.iterations() * 16),
+                                                        benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_BallTrainingBatch)->ArgName("threads")->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
+
+// One greedy decision on a frame of 40 event pixels (the median frame of a
+// throw has 10-60): the spiking window stepped to its first actor spike,
+// or one forward pass of the MLP (dense, as a conventional network runs).
+void BM_BallDecision(benchmark::State& state) {
+  const int n_pixels = 64 * 48;
+  std::unique_ptr<BallAgent> agent;
+  if (state.range(0) == 0) {
+    snn::LifParams lif = BallDefaults("snn").lif;
+    agent = MakeSpikingBallAgent(lif, snn::HiddenActorCriticParams{}, n_pixels);
+  } else {
+    MlpParams p;
+    p.sparse_input = static_cast<int>(state.range(0) == 2);
+    agent = MakeMlpBallAgent(p, n_pixels);
+  }
+  std::mt19937_64 rng(1);
+  agent->InitWeights(rng);
+  auto worker = agent->MakeWorker(2);
+  std::vector<physics::PixelEvent> events;
+  std::uniform_int_distribution<int> pix(0, n_pixels - 1);
+  for (int k = 0; k < 40; ++k) events.push_back({pix(rng), 1});
+  long steps = 0;
+  for (auto _ : state) {
+    worker->Open(events);
+    int ms = 0;
+    while (!worker->Tick(true, events)) ++ms;
+    steps += ms + 1;
+    benchmark::DoNotOptimize(worker->Finish(false).greedy);
+  }
+  state.counters["sim_ms_per_decision"] = static_cast<double>(steps) / static_cast<double>(state.iterations());
+}
+BENCHMARK(BM_BallDecision)->ArgName("agent_snn0_ann1_annsparse2")->Arg(0)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond);
+
+}  // namespace
+}  // namespace spikefly::engine

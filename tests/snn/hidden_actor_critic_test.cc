@@ -1,0 +1,156 @@
+// The hidden-layer actor-critic: its TD update is the exact gradient of
+//   L(W) = alpha * delta * V(W) + beta * delta * log pi(a | W)
+// (delta held fixed) through the hidden layer, checked against central
+// finite differences; the block structure holds; a window allocates nothing.
+#include "snn/hidden_actor_critic.h"
+
+#include <cmath>
+#include <random>
+#include <type_traits>
+
+#include <gtest/gtest.h>
+
+namespace spikefly::snn {
+namespace {
+
+struct Fixture {
+  LifParams lif;
+  HiddenActorCriticParams p;
+  std::vector<std::int32_t> pixels = {0, 2, 3, 5, 7, 8, 10};
+  Fixture() {
+    lif.window_ms = 150;
+    lif.tau_v_ms = 40;
+    p.n_hidden = 5;
+    p.alpha = 0.7;
+    p.beta = 0.3;
+    p.value_one_ms = 0;
+    p.policy_temperature_ms = 6;
+    p.recruit_hidden = 0;
+    p.recruit_output = 0;
+  }
+  // Weights under which every neuron fires inside the window.
+  std::vector<Weights> Weights0(std::mt19937_64& rng) const {
+    std::uniform_real_distribution<double> in(0.2, 0.9), bias(0.5, 1.0), out(0.25, 0.6);
+    Weights w0(2 * p.n_hidden, 12 + 1), w1(p.n_actions + 1, 2 * p.n_hidden);
+    for (int r = 0; r < w0.rows(); ++r)
+      for (int c = 0; c < w0.cols(); ++c) w0(r, c) = static_cast<Scalar>(c < 12 ? in(rng) : bias(rng));
+    for (int r = 0; r < w1.rows(); ++r)
+      for (int c = 0; c < w1.cols(); ++c) w1(r, c) = static_cast<Scalar>(out(rng));
+    return {w0, w1};
+  }
+};
+
+// Runs the window to its end; returns the decision.
+HiddenDecision RunToEnd(const HiddenActorCritic& ac, HiddenWindow& w, std::span<const std::int32_t> pixels) {
+  ac.Begin(w, pixels);
+  ac.Finish(w);
+  return ac.Readout(w);
+}
+
+TEST(HiddenActorCriticTest, UpdateIsTheGradientOfValueAndLogPolicy) {
+  Fixture f;
+  std::mt19937_64 rng(7);
+  HiddenActorCritic ac(f.lif, f.p, 12);
+  ac.SetWeights(f.Weights0(rng));
+  HiddenWindow w = ac.MakeWindow();
+  const HiddenDecision d = RunToEnd(ac, w, f.pixels);
+  ASSERT_EQ(w.net.layers[1].n_fired, f.p.n_actions + 1) << "every output must fire for the check";
+  ASSERT_GT(w.net.layers[0].n_fired, 2 * f.p.n_hidden - 2);
+  const int action = 1;
+  const double delta = 0.8;
+  std::vector<Weights> grads = {Weights::Zero(ac.network().layers[0].rows(), ac.network().layers[0].cols()),
+                                Weights::Zero(ac.network().layers[1].rows(), ac.network().layers[1].cols())};
+  std::vector<std::uint8_t> touched(static_cast<std::size_t>(ac.n_inputs()), 0);
+  ac.AccumulateUpdate(w, d, action, delta, grads, touched);
+
+  auto objective = [&](const HiddenDecision& x) {
+    return f.p.alpha * delta * x.value + f.p.beta * delta * std::log(x.policy[static_cast<std::size_t>(action)]);
+  };
+  constexpr bool kDouble = std::is_same_v<Scalar, double>;
+  const double eps = kDouble ? 1e-6 : 1e-3;
+  const double rel = kDouble ? 1e-4 : 5e-2, abs = kDouble ? 1e-7 : 2e-3;
+  int compared = 0, nonzero = 0;
+  const std::vector<Weights> base = ac.network().layers;
+  HiddenWindow wp = ac.MakeWindow(), wm = ac.MakeWindow();
+  for (std::size_t l = 0; l < base.size(); ++l) {
+    for (int r = 0; r < base[l].rows(); ++r) {
+      for (int c = 0; c < base[l].cols(); ++c) {
+        if (base[l](r, c) == Scalar{0}) {
+          // Held at zero by the block structure: no update.
+          EXPECT_EQ(grads[l](r, c), Scalar{0}) << "layer " << l << " (" << r << "," << c << ")";
+          continue;
+        }
+        std::vector<Weights> plus = base, minus = base;
+        plus[l](r, c) += static_cast<Scalar>(eps);
+        minus[l](r, c) -= static_cast<Scalar>(eps);
+        HiddenActorCritic ap(f.lif, f.p, 12), am(f.lif, f.p, 12);
+        ap.SetWeights(plus);
+        am.SetWeights(minus);
+        const HiddenDecision dp = RunToEnd(ap, wp, f.pixels), dm = RunToEnd(am, wm, f.pixels);
+        bool same = true;
+        for (std::size_t k = 0; k < 2; ++k)
+          same = same && wp.net.layers[k].first_step == w.net.layers[k].first_step &&
+                 wm.net.layers[k].first_step == w.net.layers[k].first_step;
+        if (!same) continue;
+        const double fd = (objective(dp) - objective(dm)) / (2 * eps);
+        const auto an = static_cast<double>(grads[l](r, c));
+        EXPECT_NEAR(an, fd, abs + rel * std::abs(fd)) << "layer " << l << " (" << r << "," << c << ")";
+        ++compared;
+        nonzero += std::abs(fd) > 1e-6 ? 1 : 0;
+      }
+    }
+  }
+  // Both layers, both heads, most entries compared.
+  EXPECT_GT(compared, 100);
+  EXPECT_GT(nonzero, 50);
+  // Touched columns: the driven pixels and the bias.
+  for (const std::int32_t j : f.pixels) EXPECT_EQ(touched[static_cast<std::size_t>(j)], 1);
+  EXPECT_EQ(touched[12], 1);
+  EXPECT_EQ(touched[1], 0);
+}
+
+TEST(HiddenActorCriticTest, FirstActorDecidesAndBlocksHold) {
+  Fixture f;
+  std::mt19937_64 rng(3);
+  HiddenActorCritic ac(f.lif, f.p, 12);
+  ac.SetWeights(f.Weights0(rng));
+  const Weights& w1 = ac.network().layers[1];
+  EXPECT_EQ(w1.topRightCorner(f.p.n_actions, f.p.n_hidden).norm(), Scalar{0});
+  EXPECT_EQ(w1.bottomLeftCorner(1, f.p.n_hidden).norm(), Scalar{0});
+  HiddenWindow w = ac.MakeWindow();
+  ac.Begin(w, f.pixels);
+  int decided_at = -1;
+  while (!ac.ended(w)) {
+    const int step = ac.Step(w);
+    if (ac.FirstActor(w) >= 0) {
+      decided_at = step;
+      break;
+    }
+  }
+  ASSERT_GE(decided_at, 2);  // two layers: an output needs at least two steps
+  const HiddenDecision early = ac.Readout(w);
+  EXPECT_EQ(early.decision_step, decided_at);
+  ac.Finish(w);
+  const HiddenDecision full = ac.Readout(w);
+  EXPECT_EQ(full.action, early.action);  // running on does not change the decision
+  double total = 0;
+  for (const double p : full.policy) total += p;
+  EXPECT_NEAR(total, 1.0, 1e-12);
+}
+
+TEST(HiddenActorCriticTest, RejectsBadParametersNamingTheField) {
+  HiddenActorCriticParams p;
+  p.n_hidden = 0;
+  try {
+    Validate(p);
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("n_hidden: ", 0), 0u) << e.what();
+  }
+  p = {};
+  p.value_max = p.value_min;
+  EXPECT_THROW(Validate(p), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace spikefly::snn
