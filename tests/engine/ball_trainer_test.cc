@@ -4,6 +4,7 @@
 #include "server/engine/ball_trainer.h"
 
 #include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -28,6 +29,7 @@ BallConfig SmallRun(const std::string& agent, int threads) {
   c.training.threads = threads;
   c.training.episodes_per_batch = 8;
   c.training.eval_episodes = 40;
+  c.training.validation_episodes = 20;
   return c;
 }
 
@@ -59,16 +61,31 @@ TEST(BallTrainerTest, SameSeedSameWeightsWithOneAndTwoThreads) {
 TEST(BallTrainerTest, SpikingAgentLearnsToDodgeInAShortRun) {
   BallConfig c = SmallRun("snn", 2);
   c.training.episodes_per_batch = 16;
-  BallTrainer untrained(1, c, 0), t(1, c, 160);
+  BallTrainer t(1, c, 480);
   NullSink sink;
-  Train(t, sink);
-  EXPECT_EQ(sink.episodes, 160);
+  std::vector<double> success, ret;
+  while (!t.finished()) {
+    const nlohmann::json row = t.Advance(sink);
+    success.push_back(row["success_rate"].get<double>());
+    ret.push_back(row["return"].get<double>());
+  }
+  EXPECT_EQ(sink.episodes, 480);
   EXPECT_GT(sink.rasters, 0);
-  const BallEvaluation before = untrained.EvaluateAgent(5, 60), after = t.EvaluateAgent(5, 60);
-  const double hover = HoverSuccess(c, 60);
+  // The exploring (sampled) policy learns: its success over the last five
+  // batches against the first five.
+  auto mean = [](const std::vector<double>& x, std::size_t from, std::size_t n) {
+    double s = 0;
+    for (std::size_t i = from; i < from + n; ++i) s += x[i];
+    return s / static_cast<double>(n);
+  };
+  const std::size_t n = success.size();
+  EXPECT_GT(mean(success, n - 5, 5), mean(success, 0, 5) + 0.3);
+  EXPECT_GT(mean(ret, n - 5, 5), mean(ret, 0, 5) + 0.3);
+  // The greedy policy on held-out throws, against hovering on the same throws.
+  const BallEvaluation after = t.EvaluateAgent(5, 40);
+  const double hover = HoverSuccess(c, 40);
   EXPECT_LT(hover, 0.1);
-  EXPECT_GT(after.success_rate, hover + 0.6) << "before " << before.success_rate;
-  EXPECT_GT(after.success_rate, before.success_rate + 0.3);
+  EXPECT_GT(after.success_rate, hover + 0.6);
   EXPECT_GT(after.mean_decision_ms, 2.0);
   EXPECT_LE(after.mean_decision_ms, c.lif.window_ms + 1);
 }

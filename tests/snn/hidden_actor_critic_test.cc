@@ -30,7 +30,7 @@ struct Fixture {
   }
   // Weights under which every neuron fires inside the window.
   std::vector<Weights> Weights0(std::mt19937_64& rng) const {
-    std::uniform_real_distribution<double> in(0.2, 0.9), bias(0.5, 1.0), out(0.25, 0.6);
+    std::uniform_real_distribution<double> in(0.2, 0.9), bias(0.5, 1.0), out(0.6, 1.0);
     Weights w0(2 * p.n_hidden, 12 + 1), w1(p.n_actions + 1, 2 * p.n_hidden);
     for (int r = 0; r < w0.rows(); ++r)
       for (int c = 0; c < w0.cols(); ++c) w0(r, c) = static_cast<Scalar>(c < 12 ? in(rng) : bias(rng));
