@@ -18,7 +18,7 @@ build: deps $(BUILD)/build.ninja
 
 # Until `spikefly serve` lands: train the gridworld agent into a local data directory.
 run: build
-	$(BUILD)/server/spikefly train gridworld --seed 1 --out runs/gridworld-seed1
+	$(BUILD)/server/spikefly serve --data runs
 
 test: build
 	ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS)

@@ -16,6 +16,7 @@ int main(int argc, char** argv) {
   spikefly::cli::AddTrainCommands(app);
   spikefly::cli::AddBallCommands(app);
   spikefly::cli::AddPhysicsCommands(app);
+  spikefly::cli::AddServeCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -62,3 +62,39 @@ add_executable(spikefly_bench
 )
 target_link_libraries(spikefly_bench PRIVATE spikefly_snn benchmark::benchmark spikefly_options)
 target_link_libraries(spikefly_bench PRIVATE spikefly_scenarios spikefly_engine)
+
+# The server: storage and formats without sockets, then the real server over
+# real sockets (Beast client in http_client.cc only).
+add_executable(server_unit_test
+  server/safetensors_test.cc
+  server/run_store_test.cc
+)
+target_link_libraries(server_unit_test PRIVATE spikefly_runs GTest::gtest_main spikefly_options)
+gtest_discover_tests(server_unit_test DISCOVERY_TIMEOUT 60)
+
+add_library(spikefly_test_http_client STATIC server/http_client.cc)
+target_include_directories(spikefly_test_http_client PUBLIC ${SPIKEFLY_ROOT})
+target_link_libraries(spikefly_test_http_client PUBLIC nlohmann_json::nlohmann_json PRIVATE Boost::headers spikefly_options)
+set_source_files_properties(server/http_client.cc PROPERTIES COMPILE_OPTIONS -Wno-null-dereference)
+
+add_executable(server_test server/server_test.cc)
+target_link_libraries(server_test PRIVATE spikefly_http spikefly_test_http_client GTest::gtest_main spikefly_options)
+gtest_discover_tests(server_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+
+add_executable(gridworld_server_test server/gridworld_server_test.cc)
+target_link_libraries(gridworld_server_test PRIVATE spikefly_http spikefly_engine spikefly_test_http_client
+                      GTest::gtest_main spikefly_options)
+gtest_discover_tests(gridworld_server_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+
+# The real binary as a subprocess: kill -9, restart, resume; SIGTERM.
+add_executable(serve_process_test server/serve_process_test.cc)
+target_link_libraries(serve_process_test PRIVATE spikefly_runs spikefly_test_http_client GTest::gtest_main spikefly_options)
+target_compile_definitions(serve_process_test PRIVATE SPIKEFLY_BIN="$<TARGET_FILE:spikefly>")
+add_dependencies(serve_process_test spikefly)
+gtest_discover_tests(serve_process_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+
+# Server measurements (throughput with stream clients, request latency under
+# load, a stalled client's memory): build/tests/server_bench.
+add_executable(server_bench bench/server_bench.cc)
+target_link_libraries(server_bench PRIVATE spikefly_http spikefly_engine Boost::headers spikefly_options)
+set_source_files_properties(bench/server_bench.cc PROPERTIES COMPILE_OPTIONS -Wno-null-dereference)

@@ -18,6 +18,9 @@ void AddTrainCommands(CLI::App& app);
 // `spikefly train|eval ball|window`, under the parents AddTrainCommands made.
 void AddBallCommands(CLI::App& app);
 
+// `spikefly serve`: the HTTP/WebSocket training server.
+void AddServeCommand(CLI::App& app);
+
 }  // namespace spikefly::cli
 
 #endif  // SPIKEFLY_SERVER_CLI_COMMANDS_H_
