@@ -57,7 +57,14 @@ TEST(GridworldServer, BadConfigIs422NamingTheFieldAndCreatesNothing) {
   ExpectField(s.Post(runs, Gridworld(1, -1)), 422, "invalid_config", "budget.iterations");
   ExpectField(s.Post(runs, {{"scenario", "gridworld"}, {"budget", {{"episodes", 3}}}}), 422, "invalid_config",
               "budget.episodes");
-  ExpectField(s.Post(runs, {{"scenario", "ball"}}), 422, "unknown_scenario", "scenario");
+  ExpectField(s.Post(runs, {{"scenario", "no_such_scenario"}}), 422, "unknown_scenario", "scenario");
+  // The Bullet scenarios check their configs the same way.
+  ExpectField(s.Post(runs, {{"scenario", "ball"}, {"config", {{"snn", {{"n_hidden", 0}}}}}}), 422, "invalid_config",
+              "config.snn.n_hidden");
+  ExpectField(s.Post(runs, {{"scenario", "ball"}, {"budget", {{"iterations", 3}}}}), 422, "invalid_config",
+              "budget.iterations");
+  ExpectField(s.Post(runs, {{"scenario", "window"}, {"config", {{"placements", 0}}}}), 422, "invalid_config",
+              "config.placements");
   EXPECT_EQ(s.Get(runs).Json(), json::array());
   EXPECT_EQ(s.Get("/healthz").status, 200);
 }
