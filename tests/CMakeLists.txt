@@ -6,6 +6,7 @@ add_executable(snn_test
   snn/network_test.cc
   snn/gradients_test.cc
   snn/allocation_test.cc
+  allocation_counter.cc
   snn/hidden_actor_critic_test.cc
 )
 target_link_libraries(snn_test PRIVATE spikefly_snn GTest::gtest_main spikefly_options)
@@ -28,6 +29,7 @@ add_executable(physics_test
   physics/events_test.cc
   physics/window_perception_test.cc
   physics/allocation_test.cc
+  allocation_counter.cc
 )
 # The allocation test hooks Bullet's allocator, so this one links Bullet too.
 target_link_libraries(physics_test PRIVATE spikefly_physics PkgConfig::BULLET GTest::gtest_main spikefly_options)
@@ -39,6 +41,7 @@ add_executable(scenarios_test
   scenarios/ball_avoidance_test.cc
   scenarios/window_crossing_test.cc
   scenarios/allocation_test.cc
+  allocation_counter.cc
 )
 target_link_libraries(scenarios_test PRIVATE spikefly_scenarios Threads::Threads GTest::gtest_main spikefly_options)
 gtest_discover_tests(scenarios_test DISCOVERY_TIMEOUT 60)

@@ -9,29 +9,23 @@
 #include <LinearMath/btAlignedAllocator.h>
 #include <gtest/gtest.h>
 
+#include "tests/allocation_counter.h"
+
 #include "physics/camera.h"
 #include "physics/events.h"
 #include "physics/world.h"
 
 namespace {
-thread_local long g_allocations = 0;
 thread_local long g_bullet_allocations = 0;
 
 void* CountedAlloc(std::size_t n) {
-  ++g_allocations;
+  spikefly::CountAllocation();
   ++g_bullet_allocations;
   return std::malloc(n);
 }
 void PlainFree(void* p) { std::free(p); }
 }  // namespace
 
-void* operator new(std::size_t n) {
-  ++g_allocations;
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
 
 namespace spikefly::physics {
 namespace {
@@ -57,7 +51,7 @@ TEST(AllocationTest, PhysicsStepsAndCameraFramesAllocateNothing) {
   cam.Render(scene, world.camera_W(), b, cache);
   big.Render(scene, world.camera_W(), c);
 
-  const long before = g_allocations;
+  const long before = spikefly::HeapAllocations();
   const long bullet_before = g_bullet_allocations;
   int steps_allocating = 0;
   for (int n = 0; n < 3000; ++n) {
@@ -73,7 +67,7 @@ TEST(AllocationTest, PhysicsStepsAndCameraFramesAllocateNothing) {
     }
   }
   const long bullet = g_bullet_allocations - bullet_before;
-  const long ours = g_allocations - before - bullet;
+  const long ours = spikefly::HeapAllocations() - before - bullet;
   btAlignedAllocSetCustom(std::malloc, PlainFree);
   EXPECT_TRUE(world.contacts_ever().uav_ball) << "the counted steps should include a contact";
   EXPECT_EQ(ours, 0);
@@ -89,9 +83,9 @@ TEST(AllocationTest, BulletStepsWithoutNewPairsAllocateNothing) {
   world.AddUav(UavParams{}, {0, 0, 1.5});
   world.AddBall(BallParams{}, {3.0, 0.0, 20.0}, {0.0, 0.0, 5.0});  // far above everything
   for (int n = 0; n < 10; ++n) world.Step();
-  const long before = g_allocations;
+  const long before = spikefly::HeapAllocations();
   for (int n = 0; n < 1000; ++n) world.Step();
-  const long during = g_allocations - before;
+  const long during = spikefly::HeapAllocations() - before;
   btAlignedAllocSetCustom(std::malloc, PlainFree);
   EXPECT_EQ(during, 0);
 }

@@ -6,20 +6,12 @@
 
 #include <gtest/gtest.h>
 
+#include "tests/allocation_counter.h"
+
 #include "scenarios/ball_avoidance.h"
 #include "scenarios/ball_policies.h"
 
-namespace {
-thread_local long g_allocations = 0;
-}
 
-void* operator new(std::size_t n) {
-  ++g_allocations;
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
 
 namespace spikefly::scenarios {
 namespace {
@@ -33,7 +25,7 @@ TEST(AllocationTest, BallEpisodeStepsAllocateNothing) {
     BallInfo info;
     info.uav = env.world().uav();
     info.ball = env.world().ball();
-    const long before = g_allocations;
+    const long before = spikefly::HeapAllocations();
     int steps = 0, frames = 0;
     BallStep s;
     do {
@@ -43,7 +35,7 @@ TEST(AllocationTest, BallEpisodeStepsAllocateNothing) {
       ++steps;
       frames += obs.frame_ready;
     } while (!s.terminated && !s.truncated);
-    EXPECT_EQ(g_allocations - before, 0) << steps << " steps, " << frames << " frames";
+    EXPECT_EQ(spikefly::HeapAllocations() - before, 0) << steps << " steps, " << frames << " frames";
     EXPECT_GT(frames, 20);
   }
 }

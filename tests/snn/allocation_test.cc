@@ -6,24 +6,24 @@
 
 #include <gtest/gtest.h>
 
+#include "tests/allocation_counter.h"
+
 #include "snn/gradients.h"
 #include "snn/hidden_actor_critic.h"
 #include "tests/snn/test_util.h"
 
-namespace {
-thread_local long g_allocations = 0;
-}
 
-void* operator new(std::size_t n) {
-  ++g_allocations;
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
 
 namespace spikefly::snn {
 namespace {
+
+// The counter itself: without it linked in, the tests below would pass vacuously.
+TEST(AllocationTest, TheCounterSeesOperatorNew) {
+  const long before = HeapAllocations();
+  void* p = ::operator new(64);  // a call, not a new-expression: cannot be elided
+  ::operator delete(p);
+  EXPECT_EQ(HeapAllocations() - before, 1);
+}
 
 TEST(AllocationTest, WindowSimulationAndBackwardPassAllocateNothing) {
   const LifModel model(LifParams{});
@@ -36,7 +36,7 @@ TEST(AllocationTest, WindowSimulationAndBackwardPassAllocateNothing) {
   Eigen::VectorXd c = Eigen::VectorXd::Ones(4);
   for (int i = 0; i < 300; i += 3) s.input.driven[static_cast<std::size_t>(i)] = 1;
 
-  const long before = g_allocations;
+  const long before = spikefly::HeapAllocations();
   int fired = 0;
   for (int window = 0; window < 20; ++window) {
     ResetWindow(s);
@@ -48,7 +48,7 @@ TEST(AllocationTest, WindowSimulationAndBackwardPassAllocateNothing) {
     AccumulateSpikeTimeGradient(model, net, s, c, grads);
     fired += s.layers.back().n_fired;
   }
-  EXPECT_EQ(g_allocations - before, 0);
+  EXPECT_EQ(spikefly::HeapAllocations() - before, 0);
   EXPECT_GT(fired, 0);
 }
 
@@ -71,7 +71,7 @@ TEST(AllocationTest, HiddenActorCriticWindowsAndUpdatesAllocateNothing) {
   ac.Finish(w);
   const HiddenDecision d = ac.Readout(w);
 
-  const long before = g_allocations;
+  const long before = spikefly::HeapAllocations();
   int decisions = 0;
   for (int window = 0; window < 20; ++window) {
     pixels.clear();
@@ -82,7 +82,7 @@ TEST(AllocationTest, HiddenActorCriticWindowsAndUpdatesAllocateNothing) {
     ac.Finish(w);
     ac.AccumulateUpdate(w, d, 0, 0.1, grads, touched);
   }
-  EXPECT_EQ(g_allocations - before, 0);
+  EXPECT_EQ(spikefly::HeapAllocations() - before, 0);
   EXPECT_GT(decisions, 0);
 }
 
