@@ -15,6 +15,11 @@ if [ ! -x "$chromium" ]; then
   echo "SKIPPED: no chromium at $chromium (scripts/install-deps.sh installs it; SPIKEFLY_CHROMIUM= to point elsewhere)"
   exit 77
 fi
+# npm trusts the system's CA store (where a machine's own CAs, e.g. of an
+# egress proxy, are installed), not only the roots bundled with Node.js.
+if [ -z "${npm_config_cafile:-}" ] && [ -r /etc/ssl/certs/ca-certificates.crt ]; then
+  export npm_config_cafile=/etc/ssl/certs/ca-certificates.crt
+fi
 mkdir -p "$work"
 cp "$here/package.json" "$here/package-lock.json" "$here/dashboard_test.mjs" "$work/"
 if ! cmp -s "$here/package-lock.json" "$work/node_modules/.spikefly-lock" 2>/dev/null; then
