@@ -7,14 +7,12 @@
 #include <stdexcept>
 #include <string>
 
+#include "physics/param_checks.h"
+
 namespace spikefly::scenarios {
 namespace {
 
-[[noreturn]] void Reject(const std::string& field, double value, const std::string& why) {
-  std::ostringstream msg;
-  msg << field << ": " << why << " (got " << value << ")";
-  throw std::invalid_argument(msg.str());
-}
+using physics::check::Reject;
 
 void RequireCell(const char* field, int value, int size) {
   if (value < -1 || value >= size) {

@@ -8,15 +8,13 @@
 #include <stdexcept>
 
 #include "snn/gradients.h"
+#include "snn/param_checks.h"
 
 namespace spikefly::snn {
 namespace {
 
-[[noreturn]] void Reject(const char* field, double value, const std::string& why) {
-  std::ostringstream msg;
-  msg << field << ": " << why << " (got " << value << ")";
-  throw std::invalid_argument(msg.str());
-}
+using check::NonNegative;
+using check::Reject;
 
 void RequireRange(const char* lo_name, double lo, const char* hi_name, double hi) {
   if (!std::isfinite(lo)) Reject(lo_name, lo, "must be finite");
@@ -28,8 +26,8 @@ void RequireRange(const char* lo_name, double lo, const char* hi_name, double hi
 void Validate(const ActorCriticParams& p) {
   if (p.n_critic < 1 || p.n_critic > 1000) Reject("n_critic", p.n_critic, "must be in [1, 1000]");
   if (!(p.gamma >= 0.0 && p.gamma <= 1.0)) Reject("gamma", p.gamma, "must be in [0, 1]");
-  if (!(p.alpha >= 0.0 && std::isfinite(p.alpha))) Reject("alpha", p.alpha, "must be >= 0");
-  if (!(p.beta >= 0.0 && std::isfinite(p.beta))) Reject("beta", p.beta, "must be >= 0");
+  NonNegative("alpha", p.alpha);
+  NonNegative("beta", p.beta);
   RequireRange("critic_w_min", p.critic_w_min, "critic_w_max", p.critic_w_max);
   RequireRange("actor_w_min", p.actor_w_min, "actor_w_max", p.actor_w_max);
   RequireRange("critic_init_min", p.critic_init_min, "critic_init_max", p.critic_init_max);
@@ -37,13 +35,11 @@ void Validate(const ActorCriticParams& p) {
   if (!(p.critic_w_max > 0.0)) Reject("critic_w_max", p.critic_w_max, "must be > 0");
   if (!(p.value_one_ms >= 0.0 && std::isfinite(p.value_one_ms)))
     Reject("value_one_ms", p.value_one_ms, "must be >= 0 (0 = the reference decoding)");
-  if (!(p.recruit >= 0.0 && std::isfinite(p.recruit))) Reject("recruit", p.recruit, "must be >= 0");
+  NonNegative("recruit", p.recruit);
   if (!(p.policy_temperature_ms >= 0.0 && std::isfinite(p.policy_temperature_ms)))
     Reject("policy_temperature_ms", p.policy_temperature_ms, "must be >= 0 (0 = use tau_v_ms)");
-  if (!(p.entropy_bonus >= 0.0 && std::isfinite(p.entropy_bonus)))
-    Reject("entropy_bonus", p.entropy_bonus, "must be >= 0");
-  if (!(p.uniform_prior >= 0.0 && std::isfinite(p.uniform_prior)))
-    Reject("uniform_prior", p.uniform_prior, "must be >= 0");
+  NonNegative("entropy_bonus", p.entropy_bonus);
+  NonNegative("uniform_prior", p.uniform_prior);
 }
 
 ActorCritic::ActorCritic(const LifParams& lif, const ActorCriticParams& params, int n_inputs, int n_actions)
@@ -200,8 +196,8 @@ double ActorCritic::temperature_ms() const {
 }
 
 void ActorCritic::SetSchedule(double rate_scale, double temperature_ms) {
-  if (!(rate_scale >= 0.0 && std::isfinite(rate_scale))) Reject("rate_scale", rate_scale, "must be >= 0");
-  if (!(temperature_ms >= 0.0 && std::isfinite(temperature_ms))) Reject("temperature_ms", temperature_ms, "must be >= 0");
+  NonNegative("rate_scale", rate_scale);
+  NonNegative("temperature_ms", temperature_ms);
   rate_scale_ = rate_scale;
   temperature_override_ms_ = temperature_ms;
 }

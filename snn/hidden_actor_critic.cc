@@ -8,23 +8,14 @@
 #include <stdexcept>
 
 #include "snn/gradients.h"
+#include "snn/param_checks.h"
 
 namespace spikefly::snn {
 namespace {
 
-[[noreturn]] void Reject(const char* field, double value, const std::string& why) {
-  std::ostringstream msg;
-  msg << field << ": " << why << " (got " << value << ")";
-  throw std::invalid_argument(msg.str());
-}
-
-void NonNegative(const char* field, double x) {
-  if (!(x >= 0.0 && std::isfinite(x))) Reject(field, x, "must be finite and >= 0");
-}
-
-void Positive(const char* field, double x) {
-  if (!(x > 0.0 && std::isfinite(x))) Reject(field, x, "must be finite and > 0");
-}
+using check::NonNegative;
+using check::Positive;
+using check::Reject;
 
 }  // namespace
 

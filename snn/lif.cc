@@ -5,18 +5,13 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "snn/param_checks.h"
+
 namespace spikefly::snn {
 namespace {
 
-[[noreturn]] void Reject(const char* field, double value, const std::string& why) {
-  std::ostringstream msg;
-  msg << field << ": " << why << " (got " << value << ")";
-  throw std::invalid_argument(msg.str());
-}
-
-void RequirePositive(const char* field, double value) {
-  if (!std::isfinite(value) || value <= 0.0) Reject(field, value, "must be a finite number > 0");
-}
+using check::Positive;
+using check::Reject;
 
 // Steps from a reset to the next spike of a neuron driven at i_dc, by the
 // same recurrence the simulation runs, so the two can never disagree.
@@ -32,22 +27,22 @@ int GridInterspikeSteps(const LifParams& p, double dc_decay) {
 }  // namespace
 
 void Validate(const LifParams& p) {
-  RequirePositive("dt_ms", p.dt_ms);
-  RequirePositive("tau0_ms", p.tau0_ms);
-  RequirePositive("theta", p.theta);
+  Positive("dt_ms", p.dt_ms);
+  Positive("tau0_ms", p.tau0_ms);
+  Positive("theta", p.theta);
   if (!std::isfinite(p.v_reset) || p.v_reset >= 0.0)
     Reject("v_reset", p.v_reset, "must be a finite number < 0");
-  RequirePositive("tau_r_ms", p.tau_r_ms);
+  Positive("tau_r_ms", p.tau_r_ms);
   if (!std::isfinite(p.i_dc) || p.i_dc <= p.theta) {
     std::ostringstream why;
     why << "must exceed theta = " << p.theta << ", else a driven input never fires";
     Reject("i_dc", p.i_dc, why.str());
   }
-  RequirePositive("window_ms", p.window_ms);
+  Positive("window_ms", p.window_ms);
   if (p.window_ms < p.dt_ms) Reject("window_ms", p.window_ms, "must be at least one step (dt_ms)");
   if (p.window_ms / p.dt_ms > 1e7) Reject("window_ms", p.window_ms, "must be at most 1e7 steps");
-  RequirePositive("tau_v_ms", p.tau_v_ms);
-  RequirePositive("min_slope_per_ms", p.min_slope_per_ms);
+  Positive("tau_v_ms", p.tau_v_ms);
+  Positive("min_slope_per_ms", p.min_slope_per_ms);
 
   // Rising period against the interspike interval on the step grid.
   const double tau1 = p.tau0_ms / 4.0;

@@ -2,11 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
-#include <sstream>
 #include <stdexcept>
 
 #include "server/engine/config_json.h"
 #include "server/engine/weights_json.h"
+#include "snn/param_checks.h"
 
 namespace spikefly::engine {
 namespace {
@@ -14,11 +14,8 @@ namespace {
 using snn::Scalar;
 using snn::Weights;
 
-[[noreturn]] void Reject(const char* field, double value, const std::string& why) {
-  std::ostringstream msg;
-  msg << field << ": " << why << " (got " << value << ")";
-  throw std::invalid_argument(msg.str());
-}
+using snn::check::NonNegative;
+using snn::check::Reject;
 
 Tensor ToTensor(const std::string& name, const Weights& m) {
   Tensor t{name, {m.rows(), m.cols()}, {}};
@@ -343,13 +340,13 @@ nlohmann::json MlpWorker::Raster() const {
 
 void Validate(const MlpParams& p) {
   if (p.n_hidden < 1 || p.n_hidden > 100000) Reject("n_hidden", p.n_hidden, "must be in [1, 100000]");
-  if (!(p.alpha >= 0.0 && std::isfinite(p.alpha))) Reject("alpha", p.alpha, "must be >= 0");
-  if (!(p.beta >= 0.0 && std::isfinite(p.beta))) Reject("beta", p.beta, "must be >= 0");
-  if (!(p.init_in_std >= 0.0 && std::isfinite(p.init_in_std))) Reject("init_in_std", p.init_in_std, "must be >= 0");
-  if (!(p.init_out_std >= 0.0 && std::isfinite(p.init_out_std))) Reject("init_out_std", p.init_out_std, "must be >= 0");
-  if (!(p.entropy_bonus >= 0.0 && std::isfinite(p.entropy_bonus))) Reject("entropy_bonus", p.entropy_bonus, "must be >= 0");
+  NonNegative("alpha", p.alpha);
+  NonNegative("beta", p.beta);
+  NonNegative("init_in_std", p.init_in_std);
+  NonNegative("init_out_std", p.init_out_std);
+  NonNegative("entropy_bonus", p.entropy_bonus);
   if (p.sparse_input != 0 && p.sparse_input != 1) Reject("sparse_input", p.sparse_input, "must be 0 or 1");
-  if (!(p.max_grad_norm >= 0.0 && std::isfinite(p.max_grad_norm))) Reject("max_grad_norm", p.max_grad_norm, "must be >= 0");
+  NonNegative("max_grad_norm", p.max_grad_norm);
 }
 
 void AgentGradient::Clear() {

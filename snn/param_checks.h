@@ -1,0 +1,34 @@
+// Helpers that the snn parameter Validate functions (and the engine's, which
+// may include snn) share: each throws std::invalid_argument whose message
+// starts with "<field>: " and quotes the bad value. physics/param_checks.h is
+// the same for the libraries below physics (snn may not include physics).
+#ifndef SPIKEFLY_SNN_PARAM_CHECKS_H_
+#define SPIKEFLY_SNN_PARAM_CHECKS_H_
+
+#include <cmath>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+
+namespace spikefly::snn::check {
+
+// Throws "<field>: <why> (got <value>)".
+[[noreturn]] inline void Reject(const char* field, double value, const std::string& why) {
+  std::ostringstream msg;
+  msg << field << ": " << why << " (got " << value << ")";
+  throw std::invalid_argument(msg.str());
+}
+
+// Requires a finite value > 0.
+inline void Positive(const char* field, double value) {
+  if (!std::isfinite(value) || value <= 0.0) Reject(field, value, "must be a finite number > 0");
+}
+
+// Requires a finite value >= 0.
+inline void NonNegative(const char* field, double value) {
+  if (!std::isfinite(value) || value < 0.0) Reject(field, value, "must be a finite number >= 0");
+}
+
+}  // namespace spikefly::snn::check
+
+#endif  // SPIKEFLY_SNN_PARAM_CHECKS_H_
