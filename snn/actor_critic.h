@@ -32,7 +32,16 @@ struct ActorCriticParams {
   double critic_init_max = 0.18;
   double actor_init_min = 0.20;      // initial actor weights ~ U(min, max)
   double actor_init_max = 0.30;
-  double recruit = 0.01;             // weight push per visit for a silent neuron
+  // Silent neurons have no gradient; the authors' stand-ins (net3-3-3.py):
+  double silent_critic_slope = 2.5;  // dv/dW of a silent critic neuron, times alpha * delta_c
+  double silent_actor_slope = 1.0;   // dlog pi/dW of a silent actor that was the chosen move
+                                     // (all allowed actors silent, move drawn uniformly), times
+                                     // beta * delta
+  bool per_neuron_td = true;         // each critic neuron learns from its own TD error
+                                     // r + gamma v_c(s') - v_c(s) (the authors'); false: the mean's
+  double recruit = 0;                // spikefly's alternative for silent neurons: this push per visit
+                                     // to every silent critic and allowed actor neuron, whatever the
+                                     // TD error (0 = off, the authors' rules alone)
   // --- beyond the reference ---
   double value_one_ms = 0;           // > 0: value = min(1, exp(-(t* - value_one_ms)/tau_v)),
                                      // so a spike at value_one_ms or earlier is worth 1.0
@@ -57,7 +66,14 @@ void VisitFields(Params& p, Visitor&& v) {
   v("critic_init_max", p.critic_init_max, "initial critic weights ~ U(min, max)");
   v("actor_init_min", p.actor_init_min, "initial actor weights ~ U(min, max)");
   v("actor_init_max", p.actor_init_max, "initial actor weights ~ U(min, max)");
-  v("recruit", p.recruit, "weight push per visit for a silent neuron");
+  v("silent_critic_slope", p.silent_critic_slope,
+    "stand-in dv/dW of a silent critic neuron (times alpha * its TD error), as the authors");
+  v("silent_actor_slope", p.silent_actor_slope,
+    "stand-in dlog pi/dW of a silent actor neuron that was the chosen move (times beta * TD error)");
+  v("per_neuron_td", p.per_neuron_td,
+    "each critic neuron learns from its own TD error r + gamma v_c(s') - v_c(s); false: from the mean's");
+  v("recruit", p.recruit,
+    "push per visit to every silent critic and allowed actor neuron, whatever the TD error (0 = off, the authors')");
   v("value_one_ms", p.value_one_ms,
     "> 0: value = min(1, exp(-(t* - value_one_ms)/tau_v)); 0: exp(-t*/tau_v) as the reference");
   v("policy_temperature_ms", p.policy_temperature_ms,
@@ -70,12 +86,15 @@ void VisitFields(Params& p, Visitor&& v) {
 // Throws std::invalid_argument "<field>: ..." for unusable parameters.
 void Validate(const ActorCriticParams& p);
 
-// What one decision window gives: values, policy and first spikes.
+// What one decision window gives: values, policy and first spikes. Made
+// once by ActorCritic::MakeDecision and refilled by every Decide.
 struct Decision {
   double value = 0.0;               // critic: mean decoded value
+  std::vector<double> values;       // (n_critic) each critic neuron's decoded value
   std::vector<double> policy;       // (n_actions) pi(a|s); 0 for disallowed actions
   std::vector<double> first_ms;     // (n_outputs) interpolated first spikes, -1 = silent
   int decision_step = -1;           // grid step of the first allowed actor spike, -1 if none
+  Eigen::VectorXd dloss_dt;         // (n_outputs) scratch of AccumulateUpdate
 };
 
 // The model: parameters, neuron model and the weights, (n_critic +
@@ -100,24 +119,37 @@ class ActorCritic {
   double DecodeValue(double t_ms) const;
 
   // Runs one window with `driven` inputs on; `allowed[a]` masks actions.
-  // Uses (and leaves its spikes in) `state`, made by MakeState().
-  Decision Decide(NetworkState& state, std::span<const int> driven,
-                  std::span<const std::uint8_t> allowed) const;
+  // Uses (and leaves its spikes in) `state`, made by MakeState(), and writes
+  // the result into `out`, made by MakeDecision(): allocates nothing.
+  void Decide(NetworkState& state, std::span<const int> driven, std::span<const std::uint8_t> allowed,
+              Decision& out) const;
   NetworkState MakeState() const { return MakeNetworkState(model_, net_); }
+  Decision MakeDecision() const;
+
+  // Fills `deltas` (n_critic) with the TD errors of the transition from
+  // decision `d` with `reward` to decision `next` (nullptr: terminal, value
+  // 0): delta_c = r + gamma v_c(s') - v_c(s) with per_neuron_td, else every
+  // entry is the mean's r + gamma V(s') - V(s).
+  void TdErrors(const Decision& d, double reward, const Decision* next, std::span<double> deltas) const;
 
   // Adds to `update` (shaped like weights()) the TD(0) actor-critic update
-  // for the decision just made in `state`:
-  //   critic: alpha * delta * dv_c/dW,
-  //   actor:  beta * (delta * dlog pi(a)/dtheta + entropy_bonus * dH/dtheta
-  //                   + uniform_prior * d(sum_a u_a log pi_a)/dtheta),
-  // plus the recruit push for silent critic and allowed actor neurons.
+  // for the decision `d` just made in `state`, with each critic neuron's TD
+  // error `critic_deltas` (n_critic, from TdErrors) and the actor's
+  // delta = their mean:
+  //   critic c: alpha * delta_c * dv_c/dW  (silent: dv_c/dW := silent_critic_slope),
+  //   actor:    beta * (delta * dlog pi(a)/dtheta + entropy_bonus * dH/dtheta
+  //                     + uniform_prior * d(sum_a u_a log pi_a)/dtheta);
+  //             when every allowed actor was silent, only the chosen one moves,
+  //             by beta * delta * silent_actor_slope;
+  //   plus `recruit` on every silent critic and allowed actor neuron.
   // With `action_deltas` (the TD error each action would have had, where the
   // task can tell) the actor step is the expectation over the policy,
   //   beta * sum_a pi_a delta_a dlog pi_a/dtheta
   // (all-action / expected policy gradient): no sampling noise, so equally
   // good actions are not driven apart. The critic step stays the sampled one.
-  void AccumulateUpdate(NetworkState& state, const Decision& d, std::span<const std::uint8_t> allowed,
-                        int action, double delta, std::vector<Weights>& update,
+  // Uses d's scratch; allocates nothing.
+  void AccumulateUpdate(NetworkState& state, Decision& d, std::span<const std::uint8_t> allowed, int action,
+                        std::span<const double> critic_deltas, std::vector<Weights>& update,
                         std::span<const double> action_deltas = {}) const;
 
   // A training schedule: learning rates alpha, beta scaled by rate_scale,

@@ -29,6 +29,12 @@ inline void NonNegative(const char* field, double value) {
   if (!std::isfinite(value) || value < 0.0) Reject(field, value, "must be a finite number >= 0");
 }
 
+// Requires finite bounds with lo <= hi; names the field at fault.
+inline void RequireRange(const char* lo_name, double lo, const char* hi_name, double hi) {
+  if (!std::isfinite(lo)) Reject(lo_name, lo, "must be finite");
+  if (!std::isfinite(hi) || hi < lo) Reject(hi_name, hi, std::string("must be finite and >= ") + lo_name);
+}
+
 }  // namespace spikefly::snn::check
 
 #endif  // SPIKEFLY_SNN_PARAM_CHECKS_H_

@@ -8,11 +8,13 @@ add_executable(snn_test
   snn/allocation_test.cc
   allocation_counter.cc
   snn/hidden_actor_critic_test.cc
+  snn/actor_critic_test.cc
 )
 target_link_libraries(snn_test PRIVATE spikefly_snn GTest::gtest_main spikefly_options)
 gtest_discover_tests(snn_test DISCOVERY_TIMEOUT 60)
 # The gradient and reference checks again, on the double-precision build.
-add_executable(snn_f64_test snn/gradients_test.cc snn/network_test.cc snn/hidden_actor_critic_test.cc)
+add_executable(snn_f64_test snn/gradients_test.cc snn/network_test.cc snn/hidden_actor_critic_test.cc
+               snn/actor_critic_test.cc)
 target_link_libraries(snn_f64_test PRIVATE spikefly_snn_f64 GTest::gtest_main spikefly_options)
 gtest_discover_tests(snn_f64_test TEST_PREFIX f64. DISCOVERY_TIMEOUT 60)
 

@@ -59,6 +59,14 @@ std::pair<std::uint64_t, std::uint64_t> ParseSeedRange(const std::string& text) 
   throw std::invalid_argument("seeds: expected A-B with A <= B (got \"" + text + "\")");
 }
 
+// Median, min and max of numbers.
+nlohmann::json MedianRange(std::vector<double> xs) {
+  std::sort(xs.begin(), xs.end());
+  const std::size_t n = xs.size();
+  const double median = n % 2 ? xs[n / 2] : 0.5 * (xs[n / 2 - 1] + xs[n / 2]);
+  return {{"median", median}, {"min", xs.front()}, {"max", xs.back()}};
+}
+
 // Median, min and max over the runs of every numeric summary field.
 nlohmann::json AggregateSummaries(const std::vector<nlohmann::json>& rows) {
   nlohmann::json out = {{"seeds", rows.size()}};
@@ -66,10 +74,7 @@ nlohmann::json AggregateSummaries(const std::vector<nlohmann::json>& rows) {
     if (!value.is_number() || key == "seed") continue;
     std::vector<double> xs;
     for (const auto& r : rows) xs.push_back(r[key].get<double>());
-    std::sort(xs.begin(), xs.end());
-    const std::size_t n = xs.size();
-    const double median = n % 2 ? xs[n / 2] : 0.5 * (xs[n / 2 - 1] + xs[n / 2]);
-    out[key] = {{"median", median}, {"min", xs.front()}, {"max", xs.back()}};
+    out[key] = MedianRange(std::move(xs));
   }
   return out;
 }
@@ -160,11 +165,12 @@ void AddGridworld(CLI::App* train, CLI::App* eval) {
                                      "episodic: episodes from random starts, online updates")
       ->check(CLI::IsMember({"sweep", "episodic"}))
       ->capture_default_str();
-  cmd->add_option("--out", o->out, "Write metrics.csv and final.json (values, policy, weights) here");
+  cmd->add_option("--out", o->out,
+                  "Write metrics.csv and final.json (values, policy, weights) here; with --seeds, one "
+                  "folder per seed plus curve.csv (per-iteration median/min/max over the seeds) and summary.json");
   cmd->add_option("--seeds", o->seeds,
                   "Train once per seed A-B instead (e.g. 1-10): one summary line per seed, then the "
-                  "medians, minima and maxima over the seeds (the README's results table)")
-      ->excludes("--out");
+                  "medians, minima and maxima over the seeds at 1/4, 1/2 and all of the budget (docs/results.md)");
   AddParamFlags(cmd, o->config.lif, "Neuron parameters (lif)");
   AddParamFlags(cmd, o->config.agent, "Actor-critic parameters (agent)");
   AddParamFlags(cmd, o->config.gridworld, "Gridworld parameters", {"dest_row", "dest_col", "start_row", "start_col"});
@@ -196,14 +202,51 @@ void AddGridworld(CLI::App* train, CLI::App* eval) {
     }
     const auto range = ParseSeedRange(o->seeds);
     std::vector<nlohmann::json> rows;
+    std::vector<std::vector<nlohmann::json>> curves;  // per seed, per iteration
     for (std::uint64_t seed = range.first; seed <= range.second; ++seed) {
       auto trainer = engine::MakeTrainer("gridworld", seed, overrides, budget);
       DropSink sink;
-      while (!trainer->finished()) trainer->Advance(sink);
+      std::string csv;
+      curves.emplace_back();
+      while (!trainer->finished()) {
+        curves.back().push_back(trainer->Advance(sink));
+        if (csv.empty()) csv = CsvRow(curves.back().back(), true);
+        csv += CsvRow(curves.back().back(), false);
+      }
       rows.push_back(trainer->Summary());
       std::printf("%s\n", rows.back().dump().c_str());
+      if (!o->out.empty()) {
+        const auto dir = std::filesystem::path(o->out) / ("seed_" + std::to_string(seed));
+        std::filesystem::create_directories(dir);
+        WriteFile(dir / "metrics.csv", csv);
+      }
     }
-    std::printf("%s\n", AggregateSummaries(rows).dump().c_str());
+    // The learning curve over the seeds, and its value at 1/4, 1/2 and all of the budget.
+    const std::vector<std::string> keys = {"sigma_v", "sigma_v_paper", "latency_sampled", "latency"};
+    const std::size_t n_it = curves.front().size();
+    std::string curve = "iteration";
+    for (const auto& k : keys) curve += "," + k + "_median," + k + "_min," + k + "_max";
+    curve += "\n";
+    nlohmann::json at = nlohmann::json::object();
+    for (std::size_t i = 0; i < n_it; ++i) {
+      curve += std::to_string(i + 1);
+      nlohmann::json point;
+      for (const auto& k : keys) {
+        std::vector<double> xs;
+        for (const auto& run : curves) xs.push_back(run[i][k].get<double>());
+        point[k] = MedianRange(std::move(xs));
+        curve += "," + point[k]["median"].dump() + "," + point[k]["min"].dump() + "," + point[k]["max"].dump();
+      }
+      curve += "\n";
+      if (i + 1 == n_it / 4 || i + 1 == n_it / 2 || i + 1 == n_it) at[std::to_string(i + 1)] = point;
+    }
+    nlohmann::json aggregate = AggregateSummaries(rows);
+    aggregate["at_iteration"] = at;
+    std::printf("%s\n", aggregate.dump().c_str());
+    if (!o->out.empty()) {
+      WriteFile(std::filesystem::path(o->out) / "curve.csv", curve);
+      WriteFile(std::filesystem::path(o->out) / "summary.json", aggregate.dump(1) + "\n");
+    }
   });
 
   auto weights = std::make_shared<std::string>();

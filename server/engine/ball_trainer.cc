@@ -8,6 +8,7 @@
 
 #include "scenarios/ball_policies.h"
 #include "server/engine/config_json.h"
+#include "server/engine/schedule.h"
 #include "server/engine/seeding.h"
 #include "server/engine/weights_json.h"
 
@@ -316,8 +317,7 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
   const std::int64_t first = episodes_done_;
   const double progress = episodes_ > 1 ? static_cast<double>(first) / static_cast<double>(episodes_) : 1.0;
   if (tp.temperature_start_ms > 0)
-    agent_->SetTemperature(tp.temperature_start_ms *
-                           std::pow(config_.snn.policy_temperature_ms / tp.temperature_start_ms, progress));
+    agent_->SetTemperature(GeometricAnneal(tp.temperature_start_ms, config_.snn.policy_temperature_ms, progress, 1.0));
   pool_.Run(n, [&](int task, int worker) {
     AgentGradient& g = grads_[static_cast<std::size_t>(task)];
     g.Clear();

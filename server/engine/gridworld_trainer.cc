@@ -7,14 +7,17 @@
 #include <stdexcept>
 
 #include "server/engine/config_json.h"
+#include "server/engine/schedule.h"
 #include "server/engine/seeding.h"
 #include "server/engine/weights_json.h"
 #include "snn/gradients.h"
+#include "snn/param_checks.h"
 
 namespace spikefly::engine {
 namespace {
 
 constexpr std::uint64_t kTrainStream = 1;
+constexpr std::uint64_t kLatencyStream = 2;
 constexpr const char* kWeightsName = "output.weight";
 
 int SampleAction(const std::vector<double>& policy, std::mt19937_64& rng) {
@@ -37,21 +40,27 @@ int Argmax(const std::array<double, 4>& p) {
 }  // namespace
 
 void Validate(const GridworldTrainingParams& p) {
-  if (p.sweep != 0 && p.sweep != 1) throw std::invalid_argument("sweep: must be 0 or 1 (got " + std::to_string(p.sweep) + ")");
+  using snn::check::Reject;
+  if (p.sweep != 0 && p.sweep != 1) Reject("sweep", p.sweep, "must be 0 or 1");
   if (p.episodes_per_iteration < 1 || p.episodes_per_iteration > 100000)
-    throw std::invalid_argument("episodes_per_iteration: must be in [1, 100000] (got " +
-                                std::to_string(p.episodes_per_iteration) + ")");
-  if (!(p.rate_end_scale > 0.0 && p.rate_end_scale <= 1.0))
-    throw std::invalid_argument("rate_end_scale: must be in (0, 1] (got " + std::to_string(p.rate_end_scale) + ")");
-  if (!(p.temperature_start_ms >= 0.0 && std::isfinite(p.temperature_start_ms)))
-    throw std::invalid_argument("temperature_start_ms: must be >= 0 (got " + std::to_string(p.temperature_start_ms) + ")");
-  if (p.raster_every < 0) throw std::invalid_argument("raster_every: must be >= 0 (got " + std::to_string(p.raster_every) + ")");
+    Reject("episodes_per_iteration", p.episodes_per_iteration, "must be in [1, 100000]");
+  if (p.anneal_iterations < 0) Reject("anneal_iterations", p.anneal_iterations, "must be >= 0 (0 = stationary)");
+  if (!(p.rate_end_scale > 0.0 && p.rate_end_scale <= 1.0)) Reject("rate_end_scale", p.rate_end_scale, "must be in (0, 1]");
+  snn::check::NonNegative("temperature_start_ms", p.temperature_start_ms);
+  if (p.raster_every < 0) Reject("raster_every", p.raster_every, "must be >= 0");
 }
 
 GridworldConfig GridworldPreset(const std::string& method) {
   GridworldConfig c;
   c.method = method;
-  if (method == "reference") return c;
+  if (method == "reference") {
+    // The authors' map: destination the centre, latency checked from (0, 4).
+    c.gridworld.dest_row = 2;
+    c.gridworld.dest_col = 2;
+    c.gridworld.start_row = 0;
+    c.gridworld.start_col = 4;
+    return c;
+  }
   if (method != "spikefly")
     throw std::invalid_argument("method: unknown method \"" + method + "\" (known: spikefly, reference)");
   c.lif.tau_v_ms = 500;
@@ -60,9 +69,16 @@ GridworldConfig GridworldPreset(const std::string& method) {
   c.agent.beta = 0.3;
   c.agent.policy_temperature_ms = 40;
   c.agent.uniform_prior = 0.005;
+  // Silent neurons: a constant push up instead of the authors' stand-ins,
+  // and the critic neurons on their mean's TD error.
+  c.agent.recruit = 0.01;
+  c.agent.silent_critic_slope = 0;
+  c.agent.silent_actor_slope = 0;
+  c.agent.per_neuron_td = false;
   c.training.expected_actor = true;
   c.training.temperature_start_ms = 500;
   c.training.rate_end_scale = 0.1;
+  c.training.anneal_iterations = 2000;
   return c;
 }
 
@@ -123,13 +139,14 @@ GridworldMetrics EvaluateGridworld(const snn::ActorCritic& agent, const scenario
   m.policy.assign(static_cast<std::size_t>(n), {0, 0, 0, 0});
   m.arrows.assign(static_cast<std::size_t>(n), {0, 0});
   snn::NetworkState st = agent.MakeState();
+  snn::Decision d = agent.MakeDecision();
   double se = 0, se_paper = 0, mass = 0, decision_ms = 0;
   int decisions = 0;
   for (int s = 0; s < n; ++s) {
     if (s == env.destination()) continue;
     const auto allowed = env.Allowed(s);
     const int input[1] = {s};
-    const snn::Decision d = agent.Decide(st, input, allowed);
+    agent.Decide(st, input, allowed, d);
     const auto u = static_cast<std::size_t>(s);
     m.values[u] = d.value;
     for (int a = 0; a < 4; ++a) {
@@ -204,6 +221,28 @@ GridworldMetrics EvaluateGridworld(const snn::ActorCritic& agent, const scenario
   return m;
 }
 
+int SampledLatency(const GridworldMetrics& m, const scenarios::Gridworld& env, std::mt19937_64& rng) {
+  const int start = env.State(env.params().start_row, env.params().start_col);
+  const int cap = 4 * env.n_states();
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  int s = start, moves = 0;
+  while (s != env.destination() && moves < cap) {
+    const auto& p = m.policy[static_cast<std::size_t>(s)];
+    double x = u(rng);
+    int a = -1;
+    for (int b = 0; b < scenarios::kNumMoves && x >= 0.0; ++b) {
+      if (p[static_cast<std::size_t>(b)] <= 0.0) continue;
+      a = b;
+      x -= p[static_cast<std::size_t>(b)];
+    }
+    if (a < 0) break;
+    s = env.Next(s, a);
+    ++moves;
+  }
+  if (s != env.destination()) moves = cap;
+  return moves - env.Distance(start);
+}
+
 GridworldTrainer::GridworldTrainer(std::uint64_t seed, const GridworldConfig& config, std::int64_t iterations)
     : seed_(seed),
       config_(config),
@@ -217,6 +256,9 @@ GridworldTrainer::GridworldTrainer(std::uint64_t seed, const GridworldConfig& co
   agent_.InitWeights(rng);
   st_ = agent_.MakeState();
   st_next_ = agent_.MakeState();
+  d_ = agent_.MakeDecision();
+  d_next_ = agent_.MakeDecision();
+  critic_deltas_.assign(static_cast<std::size_t>(config_.agent.n_critic), 0.0);
   update_ = snn::ZeroGradients(agent_.network());
 }
 
@@ -230,17 +272,17 @@ nlohmann::json GridworldTrainer::config() const {
 GridworldTrainer::Transition GridworldTrainer::Learn(int state, std::mt19937_64& rng) {
   const auto allowed = env_.Allowed(state);
   const int input[1] = {state};
-  const snn::Decision d = agent_.Decide(st_, input, allowed);
+  snn::Decision& d = d_;
+  agent_.Decide(st_, input, allowed, d);
   const int action = SampleAction(d.policy, rng);
   env_.Reset(state);
   const scenarios::GridStep step = env_.Step(action);
-  double v_next = 0.0;
   if (!step.terminated) {
     const int next_input[1] = {step.observation.state};
-    v_next = agent_.Decide(st_next_, next_input, step.observation.allowed).value;
+    agent_.Decide(st_next_, next_input, step.observation.allowed, d_next_);
   }
+  agent_.TdErrors(d, step.reward, step.terminated ? nullptr : &d_next_, critic_deltas_);
   const double gamma = agent_.params().gamma;
-  const double delta = step.reward + gamma * v_next - d.value;
   if (config_.training.sweep && config_.training.expected_actor) {
     // Every move's TD error, from this sweep's snapshot of the values.
     std::array<double, scenarios::kNumMoves> deltas{};
@@ -251,9 +293,9 @@ GridworldTrainer::Transition GridworldTrainer::Learn(int state, std::mt19937_64&
                                                 ? env_.params().goal_reward - d.value
                                                 : gamma * sweep_values_[static_cast<std::size_t>(s2)] - d.value;
     }
-    agent_.AccumulateUpdate(st_, d, allowed, action, delta, update_, deltas);
+    agent_.AccumulateUpdate(st_, d, allowed, action, critic_deltas_, update_, deltas);
   } else {
-    agent_.AccumulateUpdate(st_, d, allowed, action, delta, update_);
+    agent_.AccumulateUpdate(st_, d, allowed, action, critic_deltas_, update_);
   }
   return {step.observation.state, step.reward, step.terminated};
 }
@@ -261,11 +303,13 @@ GridworldTrainer::Transition GridworldTrainer::Learn(int state, std::mt19937_64&
 void GridworldTrainer::Sweep(std::mt19937_64& rng) {
   for (snn::Weights& u : update_) u.setZero();
   if (config_.training.expected_actor) {
-    sweep_values_.assign(static_cast<std::size_t>(env_.n_states()), 0.0);
+    sweep_values_.resize(static_cast<std::size_t>(env_.n_states()));
+    std::fill(sweep_values_.begin(), sweep_values_.end(), 0.0);
     for (int s = 0; s < env_.n_states(); ++s) {
       if (s == env_.destination()) continue;
       const int input[1] = {s};
-      sweep_values_[static_cast<std::size_t>(s)] = agent_.Decide(st_next_, input, env_.Allowed(s)).value;
+      agent_.Decide(st_next_, input, env_.Allowed(s), d_next_);
+      sweep_values_[static_cast<std::size_t>(s)] = d_next_.value;
     }
   }
   for (int s = 0; s < env_.n_states(); ++s)
@@ -288,26 +332,41 @@ void GridworldTrainer::Episodes(std::mt19937_64& rng) {
   }
 }
 
-nlohmann::json GridworldTrainer::Advance(EventSink& sink) {
-  const auto t0 = std::chrono::steady_clock::now();
+void GridworldTrainer::TrainIteration() {
   std::mt19937_64 rng(SeedFor(seed_, kTrainStream, static_cast<std::uint64_t>(iteration_)));
-  // Schedules: geometric from the start value to the end value over the run.
-  const double progress = iterations_ > 1 ? static_cast<double>(iteration_) / static_cast<double>(iterations_ - 1) : 1.0;
+  // Schedules in iterations, whatever the budget: a longer run does the
+  // same first anneal_iterations, then holds the end values.
   const GridworldTrainingParams& tp = config_.training;
-  const double t_end = agent_.params().policy_temperature_ms > 0 ? agent_.params().policy_temperature_ms
-                                                                   : config_.lif.tau_v_ms;
-  const double temperature = tp.temperature_start_ms > 0 ? tp.temperature_start_ms * std::pow(t_end / tp.temperature_start_ms, progress) : 0.0;
-  agent_.SetSchedule(std::pow(tp.rate_end_scale, progress), temperature);
+  const auto done = static_cast<double>(iteration_);
+  const double span = tp.anneal_iterations;
+  const double temperature =
+      tp.temperature_start_ms > 0 ? GeometricAnneal(tp.temperature_start_ms, agent_.params().policy_temperature_ms > 0
+                                                                                 ? agent_.params().policy_temperature_ms
+                                                                                 : config_.lif.tau_v_ms,
+                                                    done, span)
+                                  : 0.0;
+  agent_.SetSchedule(GeometricAnneal(1.0, tp.rate_end_scale, done, span), temperature);
   if (config_.training.sweep) Sweep(rng);
   else Episodes(rng);
   ++iteration_;
+}
 
+nlohmann::json GridworldTrainer::Advance(EventSink& sink) {
+  const auto t0 = std::chrono::steady_clock::now();
+  TrainIteration();
   const GridworldMetrics m = EvaluateGridworld(agent_, env_);
-  nlohmann::json row = {{"iteration", iteration_},     {"sigma_v", m.sigma_v},
+  std::mt19937_64 latency_rng(SeedFor(seed_, kLatencyStream, static_cast<std::uint64_t>(iteration_)));
+  latency_sampled_ = SampledLatency(m, env_, latency_rng);
+  nlohmann::json row = {{"iteration", iteration_},
+                        {"sigma_v", m.sigma_v},
                         {"sigma_v_paper", m.sigma_v_paper},
-          {"sigma_v_pi", m.sigma_v_pi}, {"sigma_v_pi", m.sigma_v_pi}, {"latency", m.latency},
-                        {"optimal_states", m.optimal_states}, {"optimal_mass", m.optimal_mass},
-                        {"abandoned_ties", m.abandoned_ties}, {"mean_decision_ms", m.mean_decision_ms}};
+                        {"sigma_v_pi", m.sigma_v_pi},
+                        {"latency", m.latency},
+                        {"latency_sampled", latency_sampled_},
+                        {"optimal_states", m.optimal_states},
+                        {"optimal_mass", m.optimal_mass},
+                        {"abandoned_ties", m.abandoned_ties},
+                        {"mean_decision_ms", m.mean_decision_ms}};
   sink.Publish({"iteration", row});
   sink.Publish({"value_map", m.ToJson(env_)});
   const int every = config_.training.raster_every;
@@ -315,7 +374,7 @@ nlohmann::json GridworldTrainer::Advance(EventSink& sink) {
     // The start state's decision: input and output spikes, time on x.
     const int start = env_.State(env_.params().start_row, env_.params().start_col);
     const int input[1] = {start};
-    agent_.Decide(st_, input, env_.Allowed(start));
+    agent_.Decide(st_, input, env_.Allowed(start), d_);
     nlohmann::json spikes = nlohmann::json::array();
     for (const snn::Spike& sp : st_.input.spikes) spikes.push_back({0, sp.neuron, sp.time_ms});
     for (const snn::Spike& sp : st_.layers[0].spikes) spikes.push_back({1, sp.neuron, sp.time_ms});
@@ -342,6 +401,7 @@ nlohmann::json GridworldTrainer::Summary() const {
           {"sigma_v_paper", m.sigma_v_paper},
           {"sigma_v_pi", m.sigma_v_pi},
           {"latency_final", m.latency},
+          {"latency_sampled", latency_sampled_},
           {"optimal_states", m.optimal_states},
           {"optimal_mass", m.optimal_mass},
           {"tie_states", m.tie_states},

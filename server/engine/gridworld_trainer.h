@@ -8,6 +8,7 @@
 #include <array>
 #include <cstdint>
 #include <memory>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -24,9 +25,11 @@ struct GridworldTrainingParams {
   bool expected_actor = false;  // sweep mode: actor step over every move's TD error
   int episodes_per_iteration = 24;  // episodic mode: episodes per iteration
   int raster_every = 10;     // publish the spike raster of the start state every N iterations
-  double rate_end_scale = 1.0;   // learning rates decay geometrically to this fraction by the last iteration
+  int anneal_iterations = 0;     // schedules run over this many iterations, then stay at their
+                                 // end values, whatever the budget (0: stationary)
+  double rate_end_scale = 1.0;   // learning rates decay geometrically to this fraction by anneal_iterations
   double temperature_start_ms = 0;  // > 0: policy temperature anneals geometrically from this
-                                    // to agent.policy_temperature_ms over the run
+                                    // to agent.policy_temperature_ms by anneal_iterations
 };
 
 template <class Params, class Visitor>
@@ -37,9 +40,12 @@ void VisitFields(Params& p, Visitor&& v) {
     "sweep mode: the actor steps along the expectation over every move's TD error (all-action policy gradient)");
   v("episodes_per_iteration", p.episodes_per_iteration, "episodic mode: episodes per iteration");
   v("raster_every", p.raster_every, "publish a spike raster every N iterations (0 = never)");
-  v("rate_end_scale", p.rate_end_scale, "learning rates decay geometrically to this fraction by the end");
+  v("anneal_iterations", p.anneal_iterations,
+    "the schedules below run over this many iterations, then hold their end values, whatever the budget "
+    "(0 = stationary)");
+  v("rate_end_scale", p.rate_end_scale, "learning rates decay geometrically to this fraction by anneal_iterations");
   v("temperature_start_ms", p.temperature_start_ms,
-    "> 0: the policy temperature anneals geometrically from this to agent.policy_temperature_ms");
+    "> 0: the policy temperature anneals geometrically from this to agent.policy_temperature_ms by anneal_iterations");
 }
 void Validate(const GridworldTrainingParams& p);
 
@@ -53,16 +59,19 @@ struct GridworldConfig {
 };
 nlohmann::json ToJson(const GridworldConfig& c);
 
-// The two presets. "reference": the paper's method with Table 1 as given
-// (sampled TD actor-critic, value exp(-t/tau_v), policy ~ exp(-t/tau_v)).
-// "spikefly": what reaches the targets (README, results table):
+// The two presets. "reference": the authors' algorithm (their net3-3-3.py,
+// DESIGN.md §2-3): Table 1, sampled TD actor-critic, value exp(-t/tau_v),
+// policy ~ exp(-t/tau_v), each critic neuron on its own TD error, their
+// stand-ins for silent neurons, synchronous sweeps over every non-goal
+// state, destination the centre and latency from S = (0, 4).
+// "spikefly": what reaches the targets (docs/results.md):
 //   value decoded as min(1, exp(-(t - 100 ms)/500 ms)), so 1.0 and the
 //     far states' 0.48 both fall inside the window where t(w) is steep;
 //   policy readout exp(-t/T), T annealed 500 -> 40 ms, so the policy can
 //     become near-greedy (its TD fixed point is then gamma^(d-1));
 //   the actor steps along every move's TD error (sweep mode) plus a pull
 //     towards the uniform policy, so equally good moves stay alive;
-//   learning rates decaying to 1/10 over 2000 sweeps (0.2 s).
+//   schedules defined in sweeps (anneal_iterations), not by the budget.
 GridworldConfig GridworldPreset(const std::string& method);
 // Sweeps a preset trains for unless the budget says otherwise.
 std::int64_t GridworldDefaultIterations(const std::string& method);
@@ -91,6 +100,12 @@ struct GridworldMetrics {
 // Evaluates an agent on every state of env (no learning).
 GridworldMetrics EvaluateGridworld(const snn::ActorCritic& agent, const scenarios::Gridworld& env);
 
+// The authors' latency check: moves from the start to the destination
+// sampling the policy of `m`, minus d(S, D) ("moves - 4" from (0, 4) to the
+// centre); a walk that has not arrived after 4 * n_states moves counts as
+// that many.
+int SampledLatency(const GridworldMetrics& m, const scenarios::Gridworld& env, std::mt19937_64& rng);
+
 class GridworldTrainer final : public Trainer {
  public:
   GridworldTrainer(std::uint64_t seed, const GridworldConfig& config, std::int64_t iterations);
@@ -105,6 +120,10 @@ class GridworldTrainer final : public Trainer {
   void LoadCheckpoint(std::string_view bytes) override;
   WeightsExport ExportWeights() const override;
   nlohmann::json Evaluate(std::uint64_t seed) const override;
+
+  // One iteration of training (a sweep or a batch of episodes) without the
+  // metrics: what Advance does before it evaluates. Allocates nothing.
+  void TrainIteration();
 
   const snn::ActorCritic& agent() const { return agent_; }
   const scenarios::Gridworld& env() const { return env_; }
@@ -131,7 +150,10 @@ class GridworldTrainer final : public Trainer {
   double wall_s_ = 0;
   snn::ActorCritic agent_;
   scenarios::Gridworld env_;
+  int latency_sampled_ = 0;  // the last iteration's sampled latency
   snn::NetworkState st_, st_next_;
+  snn::Decision d_, d_next_;
+  std::vector<double> critic_deltas_;  // (n_critic) TD errors of the transition being learnt
   std::vector<snn::Weights> update_;
 };
 

@@ -66,6 +66,7 @@ nlohmann::json EvaluateWindow(const snn::ActorCritic& agent, const scenarios::Gr
                               const scenarios::WindowCrossingParams& p, std::uint64_t seed, int placements) {
   scenarios::WindowCrossing env(p);
   snn::NetworkState st = agent.MakeState();
+  snn::Decision d = agent.MakeDecision();
   int success = 0, optimal = 0, lost = 0, decisions = 0, wrong_state = 0, looks = 0, moves_total = 0;
   double decision_ms = 0;
   for (int e = 0; e < placements; ++e) {
@@ -82,7 +83,7 @@ nlohmann::json EvaluateWindow(const snn::ActorCritic& agent, const scenarios::Gr
         const int s = obs.state.index();
         const auto allowed = grid.Allowed(s);
         const int input[1] = {s};
-        const snn::Decision d = agent.Decide(st, input, allowed);
+        agent.Decide(st, input, allowed, d);
         // The greedy move: the first allowed actor to spike (the policy's mode).
         action = 0;
         for (int a = 1; a < scenarios::kNumMoves; ++a)

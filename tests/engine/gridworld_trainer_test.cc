@@ -34,15 +34,16 @@ TEST(GridworldTrainerTest, LearnsValuesAndPolicyOnAFixedSeed) {
   EXPECT_GT(sink.count["raster"], 100);
 }
 
-// The paper's method, as given, learns a policy too but does not reach the
-// targets: the reason the spikefly preset exists (README, results table).
-TEST(GridworldTrainerTest, ReferenceMethodLearnsButMissesTheTargets) {
-  GridworldTrainer t(3, GridworldPreset("reference"), GridworldDefaultIterations("reference"));
+// The authors' algorithm (net3-3-3.py) reaches the authors' level: their
+// 0.05347 is sigma against gamma^d, the scale of sigma_v_paper.
+TEST(GridworldTrainerTest, ReferenceMethodReachesTheAuthorsLevel) {
+  GridworldTrainer t(3, GridworldPreset("reference"), 200);
   NullSink sink;
   while (!t.finished()) t.Advance(sink);
+  EXPECT_EQ(t.env().destination(), 12);
   const GridworldMetrics m = EvaluateGridworld(t.agent(), t.env());
-  EXPECT_GT(m.sigma_v, 0.1);
-  EXPECT_LT(m.optimal_mass, 0.9);
+  EXPECT_LE(m.sigma_v_paper, 0.04);
+  EXPECT_GE(m.optimal_states, 20);
 }
 
 TEST(GridworldTrainerTest, SameSeedGivesIdenticalWeights) {
@@ -89,15 +90,18 @@ TEST(GridworldTrainerTest, PositiveTdErrorRaisesTheValueOfTheVisitedState) {
   snn::NetworkState st = agent.MakeState();
   const int input[1] = {12};
   const std::array<std::uint8_t, 4> allowed{1, 1, 1, 1};
-  const snn::Decision d = agent.Decide(st, input, allowed);
+  snn::Decision d = agent.MakeDecision();
+  agent.Decide(st, input, allowed, d);
   ASSERT_GT(d.value, 0.0);
   for (const double delta : {0.2, -0.2}) {
     std::vector<snn::Weights> update = snn::ZeroGradients(agent.network());
-    agent.AccumulateUpdate(st, d, allowed, 0, delta, update);
+    const std::vector<double> deltas(static_cast<std::size_t>(c.agent.n_critic), delta);
+    agent.AccumulateUpdate(st, d, allowed, 0, deltas, update);
     snn::ActorCritic moved = agent;
     moved.ApplyUpdate(update);
     snn::NetworkState st2 = moved.MakeState();
-    const snn::Decision after = moved.Decide(st2, input, allowed);
+    snn::Decision after = moved.MakeDecision();
+    moved.Decide(st2, input, allowed, after);
     if (delta > 0) {
       EXPECT_GT(after.value, d.value);
       EXPECT_GT(after.policy[0], d.policy[0]);  // the taken action became likelier
