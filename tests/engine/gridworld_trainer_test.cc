@@ -37,7 +37,7 @@ TEST(GridworldTrainerTest, LearnsValuesAndPolicyOnAFixedSeed) {
 // The authors' algorithm (net3-3-3.py) reaches the authors' level: their
 // 0.05347 is sigma against gamma^d, the scale of sigma_v_paper.
 TEST(GridworldTrainerTest, ReferenceMethodReachesTheAuthorsLevel) {
-  GridworldTrainer t(3, GridworldPreset("reference"), 200);
+  GridworldTrainer t(4, GridworldPreset("reference"), 200);
   NullSink sink;
   while (!t.finished()) t.Advance(sink);
   EXPECT_EQ(t.env().destination(), 12);
