@@ -37,8 +37,12 @@ using Weights = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
 
 // One spike. `time_ms` is exact for DC-driven inputs (step * dt) and the
 // linearly interpolated threshold crossing in ((step - 1) * dt, step * dt] for
-// spike-driven neurons; downstream neurons integrate K(t - time_ms), so spike
-// times, and everything after them, are continuous in the weights.
+// spike-driven neurons; downstream neurons integrate K(t - time_ms). Spike
+// times are piecewise continuous in the weights, not continuous: late in the
+// window the summed input ripples with the input interval, and where the
+// threshold meets the top of a ripple t*(w) jumps to the previous ripple
+// (one driven input: up to 15.6 ms, for t* > 260 ms; docs/design.md,
+// "Continuity"). Gradients are those of the branch the spike is on.
 struct Spike {
   std::int32_t neuron = 0;
   std::int32_t step = 0;

@@ -63,12 +63,12 @@ GridworldConfig GridworldPreset(const std::string& method) {
   }
   if (method != "spikefly")
     throw std::invalid_argument("method: unknown method \"" + method + "\" (known: spikefly, reference)");
-  c.lif.tau_v_ms = 500;
+  c.lif.tau_v_ms = 250;
   c.agent.value_one_ms = 100;
   c.agent.alpha = 0.05;
   c.agent.beta = 0.3;
-  c.agent.policy_temperature_ms = 40;
-  c.agent.uniform_prior = 0.005;
+  c.agent.policy_temperature_ms = 20;
+  c.agent.uniform_prior = 0.002;
   // Silent neurons: a constant push up instead of the authors' stand-ins,
   // and the critic neurons on their mean's TD error.
   c.agent.recruit = 0.01;
@@ -76,6 +76,7 @@ GridworldConfig GridworldPreset(const std::string& method) {
   c.agent.silent_actor_slope = 0;
   c.agent.per_neuron_td = false;
   c.training.expected_actor = true;
+  c.training.expected_critic = true;
   c.training.temperature_start_ms = 500;
   c.training.rate_end_scale = 0.1;
   c.training.anneal_iterations = 2000;
@@ -283,7 +284,7 @@ GridworldTrainer::Transition GridworldTrainer::Learn(int state, std::mt19937_64&
   }
   agent_.TdErrors(d, step.reward, step.terminated ? nullptr : &d_next_, critic_deltas_);
   const double gamma = agent_.params().gamma;
-  if (config_.training.sweep && config_.training.expected_actor) {
+  if (config_.training.sweep && (config_.training.expected_actor || config_.training.expected_critic)) {
     // Every move's TD error, from this sweep's snapshot of the values.
     std::array<double, scenarios::kNumMoves> deltas{};
     for (int b = 0; b < scenarios::kNumMoves; ++b) {
@@ -293,7 +294,14 @@ GridworldTrainer::Transition GridworldTrainer::Learn(int state, std::mt19937_64&
                                                 ? env_.params().goal_reward - d.value
                                                 : gamma * sweep_values_[static_cast<std::size_t>(s2)] - d.value;
     }
-    agent_.AccumulateUpdate(st_, d, allowed, action, critic_deltas_, update_, deltas);
+    if (config_.training.expected_critic) {
+      double expected = 0.0;
+      for (int b = 0; b < scenarios::kNumMoves; ++b)
+        expected += d.policy[static_cast<std::size_t>(b)] * deltas[static_cast<std::size_t>(b)];
+      std::fill(critic_deltas_.begin(), critic_deltas_.end(), expected);
+    }
+    if (config_.training.expected_actor) agent_.AccumulateUpdate(st_, d, allowed, action, critic_deltas_, update_, deltas);
+    else agent_.AccumulateUpdate(st_, d, allowed, action, critic_deltas_, update_);
   } else {
     agent_.AccumulateUpdate(st_, d, allowed, action, critic_deltas_, update_);
   }
@@ -302,7 +310,7 @@ GridworldTrainer::Transition GridworldTrainer::Learn(int state, std::mt19937_64&
 
 void GridworldTrainer::Sweep(std::mt19937_64& rng) {
   for (snn::Weights& u : update_) u.setZero();
-  if (config_.training.expected_actor) {
+  if (config_.training.expected_actor || config_.training.expected_critic) {
     sweep_values_.resize(static_cast<std::size_t>(env_.n_states()));
     std::fill(sweep_values_.begin(), sweep_values_.end(), 0.0);
     for (int s = 0; s < env_.n_states(); ++s) {

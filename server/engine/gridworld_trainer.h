@@ -23,6 +23,7 @@ namespace spikefly::engine {
 struct GridworldTrainingParams {
   int sweep = 1;             // 1: synchronous sweeps; 0: episodes from random starts
   bool expected_actor = false;  // sweep mode: actor step over every move's TD error
+  bool expected_critic = false;  // sweep mode: critic step on the expected TD error over the policy
   int episodes_per_iteration = 24;  // episodic mode: episodes per iteration
   int raster_every = 10;     // publish the spike raster of the start state every N iterations
   int anneal_iterations = 0;     // schedules run over this many iterations, then stay at their
@@ -38,6 +39,9 @@ void VisitFields(Params& p, Visitor&& v) {
   v("sweep", p.sweep, "1: synchronous sweeps over every state; 0: episodes from random starts");
   v("expected_actor", p.expected_actor,
     "sweep mode: the actor steps along the expectation over every move's TD error (all-action policy gradient)");
+  v("expected_critic", p.expected_critic,
+    "sweep mode: the critic steps on the TD error expected over the policy, sum_a pi_a delta_a (expected SARSA), "
+    "not the sampled move's");
   v("episodes_per_iteration", p.episodes_per_iteration, "episodic mode: episodes per iteration");
   v("raster_every", p.raster_every, "publish a spike raster every N iterations (0 = never)");
   v("anneal_iterations", p.anneal_iterations,
@@ -65,13 +69,16 @@ nlohmann::json ToJson(const GridworldConfig& c);
 // stand-ins for silent neurons, synchronous sweeps over every non-goal
 // state, destination the centre and latency from S = (0, 4).
 // "spikefly": what reaches the targets (docs/results.md):
-//   value decoded as min(1, exp(-(t - 100 ms)/500 ms)), so 1.0 and the
-//     far states' 0.48 both fall inside the window where t(w) is steep;
-//   policy readout exp(-t/T), T annealed 500 -> 40 ms, so the policy can
+//   value decoded as min(1, exp(-(t - 100 ms)/250 ms)), so 1.0 and the
+//     far states' 0.48 (at 284 ms) both fall where t(w) is steep and
+//     before the late part of the window where t(w) jumps;
+//   policy readout exp(-t/T), T annealed 500 -> 20 ms, so the policy can
 //     become near-greedy (its TD fixed point is then gamma^(d-1));
-//   the actor steps along every move's TD error (sweep mode) plus a pull
-//     towards the uniform policy, so equally good moves stay alive;
-//   schedules defined in sweeps (anneal_iterations), not by the budget.
+//   sweep mode with the actor along every move's TD error and the critic on
+//     the TD error expected over the policy (no sampling noise), plus a
+//     pull towards the uniform policy, so equally good moves stay alive;
+//   silent neurons pushed up by a constant (recruit), the mean's TD error;
+//   schedules defined in sweeps (anneal_iterations = 2000), not by the budget.
 GridworldConfig GridworldPreset(const std::string& method);
 // Sweeps a preset trains for unless the budget says otherwise.
 std::int64_t GridworldDefaultIterations(const std::string& method);

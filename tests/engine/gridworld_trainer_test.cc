@@ -7,6 +7,7 @@
 
 #include "server/engine/weights_json.h"
 #include "snn/gradients.h"
+#include "tests/allocation_counter.h"
 
 namespace spikefly::engine {
 namespace {
@@ -24,7 +25,7 @@ TEST(GridworldTrainerTest, LearnsValuesAndPolicyOnAFixedSeed) {
   NullSink sink;
   while (!t.finished()) t.Advance(sink);
   const GridworldMetrics m = EvaluateGridworld(t.agent(), t.env());
-  EXPECT_LE(m.sigma_v, 0.03);
+  EXPECT_LE(m.sigma_v, 0.005);
   EXPECT_EQ(m.latency, 0);
   EXPECT_EQ(m.optimal_states, 24);
   EXPECT_GE(m.optimal_mass, 0.9);
@@ -44,6 +45,42 @@ TEST(GridworldTrainerTest, ReferenceMethodReachesTheAuthorsLevel) {
   const GridworldMetrics m = EvaluateGridworld(t.agent(), t.env());
   EXPECT_LE(m.sigma_v_paper, 0.04);
   EXPECT_GE(m.optimal_states, 20);
+}
+
+// Whole training iterations (every decision, TD error and update of a
+// sweep or of a batch of episodes) allocate nothing once the first is done.
+TEST(GridworldTrainerTest, TrainingIterationsAllocateNothing) {
+  for (const char* method : {"spikefly", "reference"}) {
+    for (const int sweep : {1, 0}) {
+      GridworldConfig c = GridworldPreset(method);
+      c.training.sweep = sweep;
+      GridworldTrainer t(5, c, 40);
+      t.TrainIteration();
+      const long before = spikefly::HeapAllocations();
+      for (int i = 0; i < 20; ++i) t.TrainIteration();
+      EXPECT_EQ(spikefly::HeapAllocations() - before, 0) << method << " sweep=" << sweep;
+    }
+  }
+}
+
+// Schedules are defined in iterations: a run with a larger budget does the
+// same first iterations, then holds the end values, and ends no worse.
+TEST(GridworldTrainerTest, ALongerRunEndsNoWorseThanTheShortRun) {
+  GridworldConfig c = GridworldPreset("spikefly");
+  c.training.anneal_iterations = 300;
+  GridworldTrainer short_run(6, c, 300), long_run(6, c, 1500);
+  NullSink sink;
+  for (int i = 0; i < 300; ++i) {
+    short_run.Advance(sink);
+    long_run.Advance(sink);
+  }
+  EXPECT_EQ(short_run.agent().weights(), long_run.agent().weights());
+  while (!long_run.finished()) long_run.Advance(sink);
+  const GridworldMetrics a = EvaluateGridworld(short_run.agent(), short_run.env());
+  const GridworldMetrics b = EvaluateGridworld(long_run.agent(), long_run.env());
+  EXPECT_LE(b.sigma_v, a.sigma_v * 1.05 + 1e-3);
+  EXPECT_EQ(b.latency, 0);
+  EXPECT_GE(b.optimal_states, a.optimal_states);
 }
 
 TEST(GridworldTrainerTest, SameSeedGivesIdenticalWeights) {

@@ -6,6 +6,8 @@
 
 #include <array>
 #include <cmath>
+#include <cstdio>
+#include <string>
 #include <random>
 #include <span>
 #include <type_traits>
@@ -223,6 +225,60 @@ TEST(ActorCriticTest, TdErrorsArePerCriticNeuronOrTheMeans) {
   ActorCritic am(f.lif, mean, kInputs, kActions);
   am.TdErrors(d, 0.0, &next, deltas);
   for (const double x : deltas) EXPECT_DOUBLE_EQ(x, 0.9 * 0.9 - 0.6);
+}
+
+}  // namespace
+}  // namespace spikefly::snn
+
+namespace spikefly::snn {
+namespace {
+
+// Continuity, measured: one driven input (a gridworld state) and one output
+// over the actor's weight range [actor_w_min, actor_w_max]. Late in the
+// window the summed input ripples with the 22 ms input interval, so where the
+// threshold meets a ripple's top t*(w) jumps: t* is piecewise continuous,
+// not continuous (docs/design.md, "Continuity"). The scan records the largest
+// jump between neighbouring weights 1e-5 apart and where jumps occur.
+TEST(ContinuityTest, FirstSpikeTimeJumpsLateInTheWindowByAtMostTheDocumentedAmount) {
+  const LifModel model(LifParams{});
+  const ActorCriticParams p;
+  Network net;
+  net.layers.push_back(Weights::Zero(1, 1));
+  NetworkState s = MakeNetworkState(model, net);
+  s.input.driven[0] = 1;
+  double last_t = -1.0, largest = 0.0, largest_at = 0.0, first_fire = -1.0, last_jump_at = 0.0, last_jump_t = 0.0;
+  int jumps = 0;  // jumps of more than 2 ms (a smooth step of 1e-5 moves t* by < 0.1 ms)
+  constexpr double kStep = 1e-5;
+  for (double w = p.actor_w_min; w <= p.actor_w_max; w += kStep) {
+    net.layers[0](0, 0) = static_cast<Scalar>(w);
+    ResetWindow(s);
+    RunWindow(model, net, s);
+    if (s.layers[0].first_step[0] < 0) continue;
+    const double t = s.layers[0].first_ms[0];
+    if (first_fire < 0.0) first_fire = w;
+    if (last_t >= 0.0 && last_t - t > 2.0) {
+      ++jumps;
+      last_jump_at = w;
+      last_jump_t = t;
+      if (last_t - t > largest) {
+        largest = last_t - t;
+        largest_at = w;
+      }
+    }
+    last_t = t;
+  }
+  // The documented figures (docs/design.md): fires from w = 0.1898, 14
+  // jumps of more than 2 ms, the largest 15.6 ms (at w = 0.19061, t* from
+  // 555 to 539 ms), none above w = 0.237 (t* below 260 ms is smooth).
+  EXPECT_NEAR(first_fire, 0.1898, 2e-4);
+  EXPECT_GE(jumps, 10);
+  EXPECT_GT(largest, 15.0);
+  EXPECT_LE(largest, 16.5) << "at w = " << largest_at;
+  EXPECT_LT(last_jump_at, 0.237);
+  EXPECT_GT(last_jump_t, 260.0);
+  RecordProperty("largest_jump_ms", std::to_string(largest));
+  std::printf("largest jump %.3f ms at w = %.5f; %d jumps > 2 ms, the last at w = %.5f (to t* = %.1f ms); "
+              "fires from w = %.5f\n", largest, largest_at, jumps, last_jump_at, last_jump_t, first_fire);
 }
 
 }  // namespace

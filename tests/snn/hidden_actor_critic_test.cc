@@ -109,6 +109,79 @@ TEST(HiddenActorCriticTest, UpdateIsTheGradientOfValueAndLogPolicy) {
   EXPECT_EQ(touched[1], 0);
 }
 
+// The other terms: the entropy bonus (beta * entropy_bonus * H), the
+// latency push (-latency_weight * sum_b t_b while late) and the critic's
+// stand-in at the value clip. A critic spike before value_one_ms reads the
+// clipped value_max; when delta < 0 it still moves, along the gradient of
+// the decoding continued below value_one_ms by its tangent,
+//   V_ext(t) = value_max - (value_max - value_min) (t - value_one_ms) / tau_v.
+TEST(HiddenActorCriticTest, EntropyLatencyAndValueClipStandInAreTheirGradients) {
+  Fixture f;
+  f.p.entropy_bonus = 0.3;
+  f.p.latency_weight = 0.01;
+  f.p.latency_target_ms = 0;            // every decision is late
+  f.p.value_one_ms = f.lif.window_ms;   // every critic spike is clipped
+  std::mt19937_64 rng(7);
+  HiddenActorCritic ac(f.lif, f.p, 12);
+  ac.SetWeights(f.Weights0(rng));
+  HiddenWindow w = ac.MakeWindow();
+  const HiddenDecision d = RunToEnd(ac, w, f.pixels);
+  ASSERT_EQ(w.net.layers[1].n_fired, f.p.n_actions + 1);
+  ASSERT_DOUBLE_EQ(d.value, f.p.value_max);
+  const int action = 2;
+  const double delta = -0.6;  // the value must fall: the stand-in applies
+  std::vector<Weights> grads = {Weights::Zero(ac.network().layers[0].rows(), ac.network().layers[0].cols()),
+                                Weights::Zero(ac.network().layers[1].rows(), ac.network().layers[1].cols())};
+  std::vector<std::uint8_t> touched(static_cast<std::size_t>(ac.n_inputs()), 0);
+  ac.AccumulateUpdate(w, d, action, delta, grads, touched);
+
+  const double tau_v = f.lif.tau_v_ms;
+  auto objective = [&](const HiddenDecision& x) {
+    const double t_c = x.first_ms[static_cast<std::size_t>(f.p.n_actions)];
+    const double v_ext = f.p.value_max - (f.p.value_max - f.p.value_min) * (t_c - f.p.value_one_ms) / tau_v;
+    double h = 0, t_sum = 0;
+    for (int b = 0; b < f.p.n_actions; ++b) {
+      const double pb = x.policy[static_cast<std::size_t>(b)];
+      if (pb > 0) h -= pb * std::log(pb);
+      t_sum += x.first_ms[static_cast<std::size_t>(b)];
+    }
+    return f.p.alpha * delta * v_ext + f.p.beta * delta * std::log(x.policy[static_cast<std::size_t>(action)]) +
+           f.p.beta * f.p.entropy_bonus * h - f.p.latency_weight * t_sum;
+  };
+  constexpr bool kDouble = std::is_same_v<Scalar, double>;
+  const double eps = kDouble ? 1e-6 : 1e-3;
+  const double rel = kDouble ? 1e-4 : 5e-2, abs = kDouble ? 1e-7 : 2e-3;
+  int compared = 0, nonzero = 0;
+  const std::vector<Weights> base = ac.network().layers;
+  HiddenWindow wp = ac.MakeWindow(), wm = ac.MakeWindow();
+  for (std::size_t l = 0; l < base.size(); ++l) {
+    for (int r = 0; r < base[l].rows(); ++r) {
+      for (int c = 0; c < base[l].cols(); ++c) {
+        if (base[l](r, c) == Scalar{0}) continue;
+        std::vector<Weights> plus = base, minus = base;
+        plus[l](r, c) += static_cast<Scalar>(eps);
+        minus[l](r, c) -= static_cast<Scalar>(eps);
+        HiddenActorCritic ap(f.lif, f.p, 12), am(f.lif, f.p, 12);
+        ap.SetWeights(plus);
+        am.SetWeights(minus);
+        const HiddenDecision dp = RunToEnd(ap, wp, f.pixels), dm = RunToEnd(am, wm, f.pixels);
+        bool same = true;
+        for (std::size_t k = 0; k < 2; ++k)
+          same = same && wp.net.layers[k].first_step == w.net.layers[k].first_step &&
+                 wm.net.layers[k].first_step == w.net.layers[k].first_step;
+        if (!same) continue;
+        const double fd = (objective(dp) - objective(dm)) / (2 * eps);
+        EXPECT_NEAR(static_cast<double>(grads[l](r, c)), fd, abs + rel * std::abs(fd))
+            << "layer " << l << " (" << r << "," << c << ")";
+        ++compared;
+        nonzero += std::abs(fd) > 1e-6 ? 1 : 0;
+      }
+    }
+  }
+  EXPECT_GT(compared, 100);
+  EXPECT_GT(nonzero, 50);
+}
+
 TEST(HiddenActorCriticTest, FirstActorDecidesAndBlocksHold) {
   Fixture f;
   std::mt19937_64 rng(3);
