@@ -17,7 +17,8 @@ add_library(spikefly_safetensors engine/safetensors.cc)
 target_include_directories(spikefly_safetensors PUBLIC ${SPIKEFLY_ROOT})
 target_link_libraries(spikefly_safetensors PUBLIC nlohmann_json::nlohmann_json PRIVATE spikefly_options)
 
-# The HTTP/WebSocket server (server/http/CMakeLists.txt).
+# Runs without HTTP (server/runs), then the HTTP/WebSocket server (server/http).
+add_subdirectory(runs)
 add_subdirectory(http)
 
 # The spikefly binary: CLI subcommands and the server.

@@ -12,11 +12,25 @@
 
 namespace spikefly::snn::check {
 
+// What Reject throws: std::invalid_argument "<field>: <why>", with the
+// field and the reason kept apart for callers that report the field.
+class FieldError : public std::invalid_argument {
+ public:
+  FieldError(const std::string& field, const std::string& why)
+      : std::invalid_argument(field + ": " + why), field_(field), why_(why) {}
+  const std::string& field() const { return field_; }
+  const std::string& why() const { return why_; }
+
+ private:
+  std::string field_;
+  std::string why_;
+};
+
 // Throws "<field>: <why> (got <value>)".
 [[noreturn]] inline void Reject(const char* field, double value, const std::string& why) {
   std::ostringstream msg;
-  msg << field << ": " << why << " (got " << value << ")";
-  throw std::invalid_argument(msg.str());
+  msg << why << " (got " << value << ")";
+  throw FieldError(field, msg.str());
 }
 
 // Requires a finite value > 0.

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <memory>
 #include <stdexcept>
 #include <string>
 #include <thread>
@@ -13,7 +14,7 @@
 #include "server/cli/commands.h"
 #include "server/engine/trainer.h"
 #include "server/http/api.h"
-#include "server/http/run_manager.h"
+#include "server/runs/run_manager.h"
 #include "server/http/server.h"
 
 #ifndef SPIKEFLY_DEFAULT_WEB_DIR
@@ -45,7 +46,13 @@ void RunServe(const ServeFlags& flags) {
   if (const char* token = std::getenv("SPIKEFLY_TOKEN")) api_options.token = token;
 
   server::EngineHooks hooks{&engine::Scenarios, &engine::MakeTrainer};
-  server::RunManager manager(flags.runs, hooks);
+  std::unique_ptr<server::RunManager> owned;
+  try {
+    owned = std::make_unique<server::RunManager>(flags.runs, hooks, &server::RunJson);
+  } catch (const server::DataDirLocked& e) {
+    throw std::invalid_argument(std::string("data: ") + e.what());  // exit 2 with the message
+  }
+  server::RunManager& manager = *owned;
   server::ServerStats stats;
   server::Api api(manager, stats, api_options);
   server::Server http(api, stats, flags.server);

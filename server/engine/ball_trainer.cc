@@ -22,7 +22,7 @@ constexpr std::uint64_t kPolicySalt = 0x5bd1e995ull;
 constexpr int kHistBins = 128;  // decision-time histogram: 1 ms bins, the last one open
 
 void Require(bool ok, const std::string& field, const std::string& why) {
-  if (!ok) throw std::invalid_argument(field + ": " + why);
+  if (!ok) throw ConfigError(field, why);
 }
 
 int Sample(const std::vector<double>& p, std::mt19937_64& rng) {
@@ -113,7 +113,7 @@ nlohmann::json ToJson(const BallConfig& c) {
 }
 
 BallConfig BallConfigFromJson(const nlohmann::json& overrides) {
-  if (!overrides.is_null() && !overrides.is_object()) throw std::invalid_argument("config: must be a JSON object");
+  if (!overrides.is_null() && !overrides.is_object()) throw ConfigError("", "must be a JSON object");
   std::string agent = "snn";
   if (overrides.contains("agent")) {
     Require(overrides["agent"].is_string(), "agent", "must be a string (snn, ann)");
@@ -138,18 +138,14 @@ BallConfig BallConfigFromJson(const nlohmann::json& overrides) {
         Require(found, "scenario." + group, "unknown group (known: world, uav, ball, camera, events, episode, reward)");
       }
     } else {
-      throw std::invalid_argument("config." + key + ": unknown section (known: agent, lif, snn, ann, scenario, training)");
+      throw ConfigError(key, "unknown section (known: agent, lif, snn, ann, scenario, training)");
     }
   }
   ValidateAs(c.lif, "lif");
   ValidateAs(c.snn, "snn");
   ValidateAs(c.ann, "ann");
   ValidateAs(c.training, "training");
-  try {
-    scenarios::Validate(c.scenario);
-  } catch (const std::invalid_argument& e) {
-    throw std::invalid_argument(std::string("scenario.") + e.what());
-  }
+  WithinField("scenario", [&] { scenarios::Validate(c.scenario); });
   return c;
 }
 

@@ -37,15 +37,15 @@ int Argmax(const std::array<double, 4>& p) {
 }  // namespace
 
 void Validate(const GridworldTrainingParams& p) {
-  if (p.sweep != 0 && p.sweep != 1) throw std::invalid_argument("sweep: must be 0 or 1 (got " + std::to_string(p.sweep) + ")");
+  if (p.sweep != 0 && p.sweep != 1) throw ConfigError("sweep", "must be 0 or 1 (got " + std::to_string(p.sweep) + ")");
   if (p.episodes_per_iteration < 1 || p.episodes_per_iteration > 100000)
-    throw std::invalid_argument("episodes_per_iteration: must be in [1, 100000] (got " +
-                                std::to_string(p.episodes_per_iteration) + ")");
+    throw ConfigError("episodes_per_iteration",
+                      "must be in [1, 100000] (got " + std::to_string(p.episodes_per_iteration) + ")");
   if (!(p.rate_end_scale > 0.0 && p.rate_end_scale <= 1.0))
-    throw std::invalid_argument("rate_end_scale: must be in (0, 1] (got " + std::to_string(p.rate_end_scale) + ")");
+    throw ConfigError("rate_end_scale", "must be in (0, 1] (got " + std::to_string(p.rate_end_scale) + ")");
   if (!(p.temperature_start_ms >= 0.0 && std::isfinite(p.temperature_start_ms)))
-    throw std::invalid_argument("temperature_start_ms: must be >= 0 (got " + std::to_string(p.temperature_start_ms) + ")");
-  if (p.raster_every < 0) throw std::invalid_argument("raster_every: must be >= 0 (got " + std::to_string(p.raster_every) + ")");
+    throw ConfigError("temperature_start_ms", "must be >= 0 (got " + std::to_string(p.temperature_start_ms) + ")");
+  if (p.raster_every < 0) throw ConfigError("raster_every", "must be >= 0 (got " + std::to_string(p.raster_every) + ")");
 }
 
 GridworldConfig GridworldPreset(const std::string& method) {
@@ -53,7 +53,7 @@ GridworldConfig GridworldPreset(const std::string& method) {
   c.method = method;
   if (method == "reference") return c;
   if (method != "spikefly")
-    throw std::invalid_argument("method: unknown method \"" + method + "\" (known: spikefly, reference)");
+    throw ConfigError("method", "unknown method \"" + method + "\" (known: spikefly, reference)");
   c.lif.tau_v_ms = 500;
   c.agent.value_one_ms = 100;
   c.agent.alpha = 0.05;
@@ -74,10 +74,10 @@ nlohmann::json ToJson(const GridworldConfig& c) {
 }
 
 GridworldConfig GridworldConfigFromJson(const nlohmann::json& overrides) {
-  if (!overrides.is_null() && !overrides.is_object()) throw std::invalid_argument("config: must be a JSON object");
+  if (!overrides.is_null() && !overrides.is_object()) throw ConfigError("", "must be a JSON object");
   std::string method = "spikefly";
   if (overrides.contains("method")) {
-    if (!overrides["method"].is_string()) throw std::invalid_argument("method: must be a string (spikefly, reference)");
+    if (!overrides["method"].is_string()) throw ConfigError("method", "must be a string (spikefly, reference)");
     method = overrides["method"].get<std::string>();
   }
   GridworldConfig c = GridworldPreset(method);
@@ -87,7 +87,7 @@ GridworldConfig GridworldConfigFromJson(const nlohmann::json& overrides) {
     else if (key == "agent") UpdateFromJson(value, c.agent, "agent");
     else if (key == "gridworld") UpdateFromJson(value, c.gridworld, "gridworld");
     else if (key == "training") UpdateFromJson(value, c.training, "training");
-    else throw std::invalid_argument("config." + key + ": unknown section (known: method, lif, agent, gridworld, training)");
+    else throw ConfigError(key, "unknown section (known: method, lif, agent, gridworld, training)");
   }
   ValidateAs(c.lif, "lif");
   ValidateAs(c.agent, "agent");
@@ -210,8 +210,9 @@ GridworldTrainer::GridworldTrainer(std::uint64_t seed, const GridworldConfig& co
       iterations_(iterations),
       agent_(config.lif, config.agent, config.gridworld.rows * config.gridworld.cols, scenarios::kNumMoves),
       env_(scenarios::ResolveDestination(config.gridworld, seed)) {
-  if (iterations < 0 || iterations > 10'000'000)
-    throw std::invalid_argument("iterations: must be in [0, 10000000] (got " + std::to_string(iterations) + ")");
+  if (iterations < 0 || iterations > kGridworldMaxIterations)
+    throw ConfigError("iterations", "must be in [0, " + std::to_string(kGridworldMaxIterations) + "] (got " +
+                                        std::to_string(iterations) + ")");
   config_.gridworld = env_.params();
   std::mt19937_64 rng(SeedFor(seed, 0, 0));
   agent_.InitWeights(rng);

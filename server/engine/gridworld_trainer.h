@@ -66,6 +66,8 @@ nlohmann::json ToJson(const GridworldConfig& c);
 GridworldConfig GridworldPreset(const std::string& method);
 // Sweeps a preset trains for unless the budget says otherwise.
 std::int64_t GridworldDefaultIterations(const std::string& method);
+// The largest iteration budget a gridworld (or window) run accepts.
+inline constexpr std::int64_t kGridworldMaxIterations = 10'000'000;
 // A preset ("method", default "spikefly") overridden by the sections of
 // `overrides` ({"method": ..., "lif": {...}, "agent": {...}, ...}); validated.
 GridworldConfig GridworldConfigFromJson(const nlohmann::json& overrides);

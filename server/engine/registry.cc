@@ -2,6 +2,7 @@
 #include <stdexcept>
 
 #include "server/engine/ball_trainer.h"
+#include "server/engine/config_error.h"
 #include "server/engine/config_json.h"
 #include "server/engine/gridworld_trainer.h"
 #include "server/engine/trainer.h"
@@ -10,21 +11,48 @@
 namespace spikefly::engine {
 namespace {
 
-// The budget's one field `name` (iterations or episodes), or fallback.
-std::int64_t BudgetField(const nlohmann::json& budget, const char* name, std::int64_t fallback) {
+// BallTrainer's own limit on its episode budget.
+constexpr std::int64_t kBallMaxEpisodes = 100'000'000;
+
+// The budget's one field `name` (iterations or episodes) in [0, max], or
+// fallback. Errors name "budget.<field>".
+std::int64_t BudgetField(const nlohmann::json& budget, const char* name, std::int64_t fallback, std::int64_t max) {
   if (budget.is_null()) return fallback;
-  if (!budget.is_object()) throw std::invalid_argument("budget: must be a JSON object");
+  if (!budget.is_object()) throw ConfigError("budget", "must be a JSON object");
   for (const auto& [key, value] : budget.items())
-    if (key != name) throw std::invalid_argument("budget." + key + ": unknown field (known: " + name + ")");
+    if (key != name) throw ConfigError("budget." + key, std::string("unknown field (known: ") + name + ")");
   if (!budget.contains(name)) return fallback;
   const auto& it = budget[name];
-  if (!it.is_number_integer() || it.get<std::int64_t>() < 0)
-    throw std::invalid_argument(std::string("budget.") + name + ": must be a non-negative integer (got " + it.dump() + ")");
+  const std::string field = std::string("budget.") + name;
+  const std::string range = "must be an integer in [0, " + std::to_string(max) + "] (got " + it.dump() + ")";
+  if (!it.is_number_integer()) throw ConfigError(field, range);
+  if (it.is_number_unsigned() ? it.get<std::uint64_t>() > static_cast<std::uint64_t>(max)
+                              : it.get<std::int64_t>() < 0 || it.get<std::int64_t>() > max)
+    throw ConfigError(field, range);
   return it.get<std::int64_t>();
 }
 
 std::int64_t BudgetIterations(const nlohmann::json& budget, std::int64_t fallback) {
-  return BudgetField(budget, "iterations", fallback);
+  return BudgetField(budget, "iterations", fallback, kGridworldMaxIterations);
+}
+
+// Parses the config overrides; errors name "config.<field>".
+template <class Config, class Parse>
+Config ParseConfig(const nlohmann::json& config, Parse parse) {
+  Config c;
+  WithinField("config", [&] { c = parse(config); });
+  return c;
+}
+
+// Starts a trainer from exported weights; errors name "init_weights".
+template <class T>
+void Import(T& trainer, const WeightsExport* init) {
+  if (init == nullptr) return;
+  try {
+    trainer.ImportWeights(*init);
+  } catch (const std::invalid_argument& e) {
+    throw ConfigError("init_weights", e.what());
+  }
 }
 
 }  // namespace
@@ -49,24 +77,26 @@ std::vector<ScenarioInfo> Scenarios() {
 std::unique_ptr<Trainer> MakeTrainer(const std::string& scenario, std::uint64_t seed, const nlohmann::json& config,
                                      const nlohmann::json& budget, const WeightsExport* init) {
   if (scenario == "gridworld") {
-    const GridworldConfig c = GridworldConfigFromJson(config);
+    const auto c = ParseConfig<GridworldConfig>(config, GridworldConfigFromJson);
     auto t = std::make_unique<GridworldTrainer>(seed, c, BudgetIterations(budget, GridworldDefaultIterations(c.method)));
-    if (init) t->ImportWeights(*init);
+    Import(*t, init);
     return t;
   }
   if (scenario == "ball") {
-    const BallConfig c = BallConfigFromJson(config);
-    auto t = std::make_unique<BallTrainer>(seed, c, BudgetField(budget, "episodes", BallDefaultEpisodes(c.agent)));
-    if (init) t->ImportWeights(*init);
+    const auto c = ParseConfig<BallConfig>(config, BallConfigFromJson);
+    auto t = std::make_unique<BallTrainer>(seed, c,
+                                           BudgetField(budget, "episodes", BallDefaultEpisodes(c.agent), kBallMaxEpisodes));
+    Import(*t, init);
     return t;
   }
   if (scenario == "window") {
-    const WindowConfig c = WindowConfigFromJson(config);
-    auto t = std::make_unique<WindowTrainer>(seed, c, BudgetIterations(budget, GridworldDefaultIterations(c.gridworld.method)));
-    if (init) t->ImportWeights(*init);
+    const auto c = ParseConfig<WindowConfig>(config, WindowConfigFromJson);
+    auto t = std::make_unique<WindowTrainer>(seed, c,
+                                             BudgetIterations(budget, GridworldDefaultIterations(c.gridworld.method)));
+    Import(*t, init);
     return t;
   }
-  throw std::invalid_argument("scenario: unknown scenario \"" + scenario + "\" (known: gridworld, ball, window)");
+  throw ConfigError("scenario", "unknown scenario \"" + scenario + "\" (known: gridworld, ball, window)");
 }
 
 }  // namespace spikefly::engine

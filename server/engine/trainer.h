@@ -89,9 +89,11 @@ struct ScenarioInfo {
 // Every scenario the engine can train.
 std::vector<ScenarioInfo> Scenarios();
 
-// Creates a run. `config` holds overrides of default_config (unknown fields
-// and bad values throw std::invalid_argument "field: reason"); `budget`
+// Creates a run. `config` holds overrides of default_config, `budget`
 // overrides default_budget; `init` optionally starts from exported weights.
+// Unknown fields and bad values throw engine::ConfigError (config_error.h)
+// whose field is a path in these arguments: "config.lif.tau0_ms",
+// "budget.episodes", "init_weights" or "scenario".
 std::unique_ptr<Trainer> MakeTrainer(const std::string& scenario, std::uint64_t seed,
                                      const nlohmann::json& config, const nlohmann::json& budget,
                                      const WeightsExport* init = nullptr);

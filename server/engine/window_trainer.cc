@@ -12,10 +12,12 @@ constexpr std::uint64_t kEvalStream = 2;
 
 GridworldConfig CentreGridworld(const nlohmann::json& overrides) {
   nlohmann::json o = overrides.is_null() ? nlohmann::json::object() : overrides;
-  if (!o.is_object()) throw std::invalid_argument("gridworld: must be a JSON object");
+  if (!o.is_object()) throw ConfigError("gridworld", "must be a JSON object");
   o["gridworld"]["dest_row"] = 2;
   o["gridworld"]["dest_col"] = 2;
-  return GridworldConfigFromJson(o);
+  GridworldConfig c;
+  WithinField("gridworld", [&] { c = GridworldConfigFromJson(o); });
+  return c;
 }
 
 }  // namespace
@@ -27,18 +29,19 @@ nlohmann::json ToJson(const WindowConfig& c) {
 }
 
 WindowConfig WindowConfigFromJson(const nlohmann::json& overrides) {
-  if (!overrides.is_null() && !overrides.is_object()) throw std::invalid_argument("config: must be a JSON object");
+  if (!overrides.is_null() && !overrides.is_object()) throw ConfigError("", "must be a JSON object");
   WindowConfig c;
   c.gridworld = CentreGridworld(overrides.is_object() && overrides.contains("gridworld") ? overrides["gridworld"]
                                                                                          : nlohmann::json::object());
   for (const auto& [key, value] : overrides.items()) {
     if (key == "gridworld") continue;
     if (key == "placements") {
-      if (!value.is_number_integer() || value.get<int>() < 1 || value.get<int>() > 1000000)
-        throw std::invalid_argument("placements: must be an integer in [1, 1000000] (got " + value.dump() + ")");
+      if (!value.is_number_integer() || (value.is_number_unsigned() && value.get<std::uint64_t>() > 1000000) ||
+          value.get<std::int64_t>() < 1 || value.get<std::int64_t>() > 1000000)
+        throw ConfigError("placements", "must be an integer in [1, 1000000] (got " + value.dump() + ")");
       c.placements = value.get<int>();
     } else if (key == "scenario") {
-      if (!value.is_object()) throw std::invalid_argument("scenario: must be a JSON object of groups");
+      if (!value.is_object()) throw ConfigError("scenario", "must be a JSON object of groups");
       for (const auto& [group, fields] : value.items()) {
         bool found = false;
         VisitGroups(c.scenario, [&](const char* name, auto& sub) {
@@ -47,18 +50,13 @@ WindowConfig WindowConfigFromJson(const nlohmann::json& overrides) {
           UpdateFromJson(fields, sub, std::string("scenario.") + name);
         });
         if (!found)
-          throw std::invalid_argument("scenario." + group +
-                                      ": unknown group (known: world, uav, wall, camera, perception, episode)");
+          throw ConfigError("scenario." + group, "unknown group (known: world, uav, wall, camera, perception, episode)");
       }
     } else {
-      throw std::invalid_argument("config." + key + ": unknown section (known: gridworld, scenario, placements)");
+      throw ConfigError(key, "unknown section (known: gridworld, scenario, placements)");
     }
   }
-  try {
-    scenarios::Validate(c.scenario);
-  } catch (const std::invalid_argument& e) {
-    throw std::invalid_argument(std::string("scenario.") + e.what());
-  }
+  WithinField("scenario", [&] { scenarios::Validate(c.scenario); });
   return c;
 }
 

@@ -9,6 +9,7 @@
 #include "server/engine/safetensors.h"
 #include "server/engine/weights_json.h"
 #include "server/http/problem.h"
+#include "server/runs/run_error.h"
 
 namespace spikefly::server {
 namespace {
@@ -178,6 +179,97 @@ HttpResponse Problem(int status, const std::string& code, const std::string& det
   return r;
 }
 
+HttpResponse Problem(const RunError& e) {
+  struct Mapping {
+    RunErrorKind kind;
+    int status;
+    const char* code;
+  };
+  static constexpr Mapping kMap[] = {
+      {RunErrorKind::kRunNotFound, 404, "run_not_found"},
+      {RunErrorKind::kRunNotActive, 409, "run_not_active"},
+      {RunErrorKind::kRunNotResumable, 409, "run_not_resumable"},
+      {RunErrorKind::kTooManyRuns, 429, "too_many_runs"},
+      {RunErrorKind::kUnknownScenario, 422, "unknown_scenario"},
+      {RunErrorKind::kUnknownRun, 422, "unknown_run"},
+      {RunErrorKind::kInvalidConfig, 422, "invalid_config"},
+      {RunErrorKind::kCheckpointUnusable, 409, "checkpoint_unusable"},
+  };
+  for (const Mapping& m : kMap)
+    if (m.kind == e.kind()) return Problem(m.status, m.code, e.what(), e.field());
+  return Problem(500, "internal_error", "internal error");
+}
+
+json RunJson(const RunView& view) {
+  json j = RunViewJson(view);
+  const std::string base = std::string(kApi) + "/runs/" + view.id;
+  j["links"] = {{"self", base}, {"stream", base + "/stream"}, {"metrics", base + "/metrics"}, {"weights", base + "/weights"}};
+  return j;
+}
+
+namespace {
+
+// An unexpected exception: logged here, answered without its text (which
+// may carry a server path).
+HttpResponse InternalError(const std::exception& e) {
+  std::fprintf(stderr, "spikefly: internal error: %s\n", e.what());
+  return Problem(500, "internal_error", "internal error; see the server's log");
+}
+
+HttpResponse NoContent() {
+  HttpResponse r;
+  r.status = 204;
+  r.content_type.clear();
+  return r;
+}
+
+}  // namespace
+
+// One request being routed: the request, the path's {parameters} in order,
+// the query, and its responder until a handler defers.
+struct Api::Call {
+  const HttpRequest& request;
+  std::string path;
+  std::vector<std::pair<std::string, std::string>> query;
+  std::vector<std::string> params;
+  Responder* done = nullptr;
+  bool deferred = false;
+
+  const std::string& param(std::size_t i) const { return params.at(i); }
+};
+
+// One endpoint: a method (GET also answers HEAD), a path pattern whose
+// {name} segments match one segment each, and its handler.
+struct Api::Route {
+  const char* method;
+  const char* pattern;
+  HttpResponse (Api::*handler)(Call&);
+};
+
+const std::vector<Api::Route>& Api::Routes() {
+  static const std::vector<Route> kRoutes = {
+      // Health and metrics answer both at the root (probes, Prometheus) and under the API.
+      {"GET", "/healthz", &Api::Health},
+      {"GET", "/api/v1/healthz", &Api::Health},
+      {"GET", "/metrics", &Api::PrometheusText},
+      {"GET", "/api/v1/metrics", &Api::PrometheusText},
+      {"GET", "/api/v1/openapi.json", &Api::OpenApi},
+      {"GET", "/api/v1/scenarios", &Api::ListScenarios},
+      {"GET", "/api/v1/scenarios/{name}", &Api::GetScenario},
+      {"GET", "/api/v1/runs", &Api::ListRuns},
+      {"POST", "/api/v1/runs", &Api::CreateRun},
+      {"GET", "/api/v1/runs/{id}", &Api::GetRun},
+      {"DELETE", "/api/v1/runs/{id}", &Api::DeleteRun},
+      {"POST", "/api/v1/runs/{id}/stop", &Api::StopRun},
+      {"POST", "/api/v1/runs/{id}/resume", &Api::ResumeRun},
+      {"POST", "/api/v1/runs/{id}/evaluate", &Api::EvaluateRun},
+      {"GET", "/api/v1/runs/{id}/metrics", &Api::RunMetrics},
+      {"GET", "/api/v1/runs/{id}/weights", &Api::RunWeights},
+      {"GET", "/api/v1/runs/{id}/stream", &Api::RunStreamOverHttp},
+  };
+  return kRoutes;
+}
+
 Api::Api(RunManager& manager, ServerStats& stats, ApiOptions options)
     : manager_(manager), stats_(stats), options_(std::move(options)) {}
 
@@ -193,39 +285,42 @@ std::optional<std::string> Api::StreamRunId(std::string_view target) {
 std::optional<HttpResponse> Api::CheckStream(const std::string& run_id) const {
   try {
     manager_.Get(run_id);
-  } catch (const ApiError& e) {
-    return Problem(e.status(), e.code(), e.what(), e.field());
+  } catch (const RunError& e) {
+    return Problem(e);
   }
   return std::nullopt;
 }
 
-void Api::Defer(Responder& done, bool& deferred, std::function<HttpResponse()> work) {
-  deferred = true;
-  auto shared = std::make_shared<Responder>(std::move(done));
+HttpResponse Api::Defer(Call& call, std::function<HttpResponse()> work) {
+  call.deferred = true;
+  auto shared = std::make_shared<Responder>(std::move(*call.done));
   const bool queued = manager_.Submit([shared, work = std::move(work)] {
     HttpResponse r;
     try {
       r = work();
+    } catch (const RunError& e) {
+      r = Problem(e);
     } catch (const ApiError& e) {
       r = Problem(e.status(), e.code(), e.what(), e.field());
     } catch (const std::exception& e) {
-      r = Problem(500, "internal_error", e.what());
+      r = InternalError(e);
     }
     (*shared)(std::move(r));
   });
   if (!queued) (*shared)(Problem(503, "shutting_down", "the server is shutting down"));
+  return {};
 }
 
 void Api::Handle(const HttpRequest& request, Responder done) {
   HttpResponse r;
-  bool deferred = false;
+  Call call{request, {}, {}, {}, &done};
   try {
     const std::string_view target = request.target;
     const auto qpos = target.find('?');
     const auto path = Decode(target.substr(0, qpos), false);
     if (!path || path->empty() || path->front() != '/')
       throw ApiError(400, "bad_target", "the request target is not a valid path", "path");
-    std::vector<std::pair<std::string, std::string>> query;
+    call.path = *path;
     if (qpos != std::string_view::npos) {
       std::string_view q = target.substr(qpos + 1);
       while (!q.empty()) {
@@ -235,113 +330,139 @@ void Api::Handle(const HttpRequest& request, Responder done) {
         const auto k = Decode(kv.substr(0, eq), true);
         const auto v = Decode(eq == std::string_view::npos ? std::string_view{} : kv.substr(eq + 1), true);
         if (!k || !v) throw ApiError(400, "bad_query", "malformed query string", "query");
-        query.emplace_back(*k, *v);
+        call.query.emplace_back(*k, *v);
         q = amp == std::string_view::npos ? std::string_view{} : q.substr(amp + 1);
       }
     }
-    r = Route(request, *path, query, done, deferred);
+    r = Dispatch(call);
   } catch (const ApiError& e) {
     r = Problem(e.status(), e.code(), e.what(), e.field());
+  } catch (const RunError& e) {
+    r = Problem(e);
   } catch (const std::exception& e) {
-    r = Problem(500, "internal_error", e.what());
+    r = InternalError(e);
   }
-  if (!deferred) done(std::move(r));
+  if (!call.deferred) done(std::move(r));
 }
 
-HttpResponse Api::Route(const HttpRequest& req, const std::string& path,
-                        const std::vector<std::pair<std::string, std::string>>& query, Responder& done,
-                        bool& deferred) {
-  const std::string& m = req.method;
-  const bool get = m == "GET" || m == "HEAD";
-  // Health and metrics answer both at the root (probes, Prometheus) and under the API.
-  if (path == "/healthz" || path == std::string(kApi) + "/healthz") {
-    if (!get) return MethodNotAllowed("GET, HEAD");
-    return Json(200, {{"status", "ok"}});
-  }
-  if (path == "/metrics" || path == std::string(kApi) + "/metrics") {
-    if (!get) return MethodNotAllowed("GET, HEAD");
-    return PrometheusText();
-  }
-  if (!path.starts_with(std::string(kApi) + "/") && path != kApi) return Static(req, path);
-
-  const auto parts = Split(path.substr(kApi.size()));
-  if ((m == "POST" || m == "DELETE" || m == "PUT" || m == "PATCH") && !options_.token.empty() &&
-      req.authorization != "Bearer " + options_.token) {
+HttpResponse Api::Dispatch(Call& call) {
+  const HttpRequest& req = call.request;
+  const std::string method = req.method == "HEAD" ? "GET" : req.method;
+  const bool under_api = call.path == kApi || call.path.starts_with(std::string(kApi) + "/");
+  const bool mutating = method == "POST" || method == "DELETE" || method == "PUT" || method == "PATCH";
+  if (under_api && mutating && !options_.token.empty() && req.authorization != "Bearer " + options_.token) {
     HttpResponse r = Problem(401, "unauthorized", "this endpoint needs 'Authorization: Bearer <token>'",
                              "Authorization");
     r.headers.emplace_back("WWW-Authenticate", "Bearer");
     return r;
   }
-  if (parts.size() == 1 && parts[0] == "openapi.json") {
-    if (!get) return MethodNotAllowed("GET, HEAD");
-    HttpResponse r;
-    r.body = OpenApiDocument();
-    return r;
-  }
-  if (!parts.empty() && parts[0] == "scenarios") {
-    if (!get) return MethodNotAllowed("GET, HEAD");
-    json list = json::array();
-    for (const auto& s : manager_.scenarios()) {
-      json j{{"name", s.name},
-             {"description", s.description},
-             {"default_config", s.default_config},
-             {"default_budget", s.default_budget}};
-      if (parts.size() == 2 && parts[1] == s.name) return Json(200, j);
-      list.push_back(std::move(j));
+  const auto parts = Split(call.path);
+  std::string allow;
+  for (const Route& route : Routes()) {
+    const auto pattern = Split(route.pattern);
+    if (pattern.size() != parts.size()) continue;
+    std::vector<std::string> params;
+    bool match = true;
+    for (std::size_t i = 0; i < parts.size() && match; ++i) {
+      if (pattern[i].front() == '{') params.push_back(parts[i]);
+      else match = pattern[i] == parts[i];
     }
-    if (parts.size() == 1) return Json(200, list);
-    throw ApiError(404, "scenario_not_found", "no scenario named '" + (parts.size() > 1 ? parts[1] : "") + "'",
-                   "scenario");
+    if (!match) continue;
+    if (method == route.method) {
+      call.params = std::move(params);
+      return (this->*route.handler)(call);
+    }
+    allow += allow.empty() ? "" : ", ";
+    allow += std::string_view(route.method) == "GET" ? "GET, HEAD" : route.method;
   }
-  if (parts.empty() || parts[0] != "runs")
-    throw ApiError(404, "not_found", "no endpoint " + path, "path");
+  if (!allow.empty()) return MethodNotAllowed(allow);
+  if (under_api) throw ApiError(404, "not_found", "no endpoint " + call.path, "path");
+  return Static(req, call.path);
+}
 
-  if (parts.size() == 1) {
-    if (get) return Json(200, manager_.List());
-    if (m == "POST") return CreateRun(req, done, deferred);
-    return MethodNotAllowed("GET, HEAD, POST");
-  }
-  const std::string id = parts[1];
-  if (parts.size() == 2) {
-    if (get) return Json(200, manager_.Get(id));
-    if (m == "DELETE") {
-      manager_.Delete(id);
-      HttpResponse r;
-      r.status = 204;
-      r.content_type.clear();
-      return r;
-    }
-    return MethodNotAllowed("GET, HEAD, DELETE");
-  }
-  if (parts.size() != 3) throw ApiError(404, "not_found", "no endpoint " + path, "path");
-  const std::string& what = parts[2];
-  if (what == "stop") {
-    if (m != "POST") return MethodNotAllowed("POST");
-    return Json(202, manager_.Stop(id));
-  }
-  if (what == "resume") {
-    if (m != "POST") return MethodNotAllowed("POST");
-    manager_.Get(id);  // 404 now rather than from the worker
-    Defer(done, deferred, [this, id] { return Json(202, manager_.Resume(id)); });
-    return {};
-  }
-  if (what == "evaluate") {
-    if (m != "POST") return MethodNotAllowed("POST");
-    RequireJsonContent(req);
-    const json body = ParseBody(req.body, options_.max_json_depth);
-    if (!body.is_object()) throw ApiError(400, "invalid_type", "the body must be a JSON object", "body");
-    for (const auto& [k, v] : body.items())
-      if (k != "seed") throw ApiError(400, "unknown_field", "unknown field '" + k + "'", k);
-    const json run = manager_.Get(id);
-    const std::uint64_t seed = SeedField(body, "seed", run["seed"].get<std::uint64_t>() + 1000003u);
-    Defer(done, deferred, [this, id, seed] { return Json(200, manager_.Evaluate(id, seed)); });
-    return {};
-  }
-  if (what == "metrics") {
-    if (!get) return MethodNotAllowed("GET, HEAD");
-    const std::string format = QueryValue(query, "format", "jsonl");
-    if (format != "jsonl" && format != "csv")
-      throw ApiError(400, "invalid_value", "format must be jsonl or csv", "format");
+HttpResponse Api::Health(Call&) { return Json(200, {{"status", "ok"}}); }
+
+HttpResponse Api::OpenApi(Call&) {
+  HttpResponse r;
+  r.body = OpenApiDocument();
+  return r;
+}
+
+namespace {
+json ScenarioJson(const engine::ScenarioInfo& s) {
+  return {{"name", s.name},
+          {"description", s.description},
+          {"default_config", s.default_config},
+          {"default_budget", s.default_budget}};
+}
+}  // namespace
+
+HttpResponse Api::ListScenarios(Call&) {
+  json list = json::array();
+  for (const auto& s : manager_.scenarios()) list.push_back(ScenarioJson(s));
+  return Json(200, list);
+}
+
+HttpResponse Api::GetScenario(Call& call) {
+  for (const auto& s : manager_.scenarios())
+    if (s.name == call.param(0)) return Json(200, ScenarioJson(s));
+  throw ApiError(404, "scenario_not_found", "no scenario named '" + call.param(0) + "'", "scenario");
+}
+
+HttpResponse Api::ListRuns(Call&) {
+  json list = json::array();
+  for (const RunView& v : manager_.List()) list.push_back(RunJson(v));
+  return Json(200, list);
+}
+
+HttpResponse Api::GetRun(Call& call) {
+  const RunDetail d = manager_.Get(call.param(0));
+  json j = RunJson(d.view);
+  j["config"] = d.config;
+  j["request"] = {{"config", d.request_config}, {"budget", d.request_budget}};
+  return Json(200, j);
+}
+
+HttpResponse Api::DeleteRun(Call& call) {
+  const std::string id = call.param(0);
+  manager_.Get(id);  // 404 now rather than from the worker
+  return Defer(call, [this, id] {
+    manager_.Delete(id);
+    return NoContent();
+  });
+}
+
+HttpResponse Api::StopRun(Call& call) {
+  const std::string id = call.param(0);
+  manager_.Get(id);
+  return Defer(call, [this, id] { return Json(202, RunJson(manager_.Stop(id))); });
+}
+
+HttpResponse Api::ResumeRun(Call& call) {
+  const std::string id = call.param(0);
+  manager_.Get(id);
+  return Defer(call, [this, id] { return Json(202, RunJson(manager_.Resume(id))); });
+}
+
+HttpResponse Api::EvaluateRun(Call& call) {
+  const std::string id = call.param(0);
+  RequireJsonContent(call.request);
+  const json body = ParseBody(call.request.body, options_.max_json_depth);
+  if (!body.is_object()) throw ApiError(400, "invalid_type", "the body must be a JSON object", "body");
+  for (const auto& [k, v] : body.items())
+    if (k != "seed") throw ApiError(400, "unknown_field", "unknown field '" + k + "'", k);
+  const RunDetail run = manager_.Get(id);
+  const std::uint64_t seed = SeedField(body, "seed", run.view.seed + 1000003u);
+  return Defer(call, [this, id, seed] { return Json(200, manager_.Evaluate(id, seed)); });
+}
+
+HttpResponse Api::RunMetrics(Call& call) {
+  const std::string id = call.param(0);
+  const std::string format = QueryValue(call.query, "format", "jsonl");
+  if (format != "jsonl" && format != "csv")
+    throw ApiError(400, "invalid_value", "format must be jsonl or csv", "format");
+  manager_.Get(id);
+  return Defer(call, [this, id, format] {
     HttpResponse r;
     if (format == "csv") {
       r.content_type = "text/csv; charset=utf-8";
@@ -351,34 +472,35 @@ HttpResponse Api::Route(const HttpRequest& req, const std::string& path,
       r.body = manager_.MetricsJsonl(id);
     }
     return r;
-  }
-  if (what == "weights") {
-    if (!get) return MethodNotAllowed("GET, HEAD");
-    const std::string format = QueryValue(query, "format", "safetensors");
-    if (format != "safetensors" && format != "json")
-      throw ApiError(400, "invalid_value", "format must be safetensors or json", "format");
-    manager_.Get(id);
-    Defer(done, deferred, [this, id, format] {
-      const engine::WeightsExport w = manager_.Weights(id);
-      HttpResponse r;
-      if (format == "json") {
-        r.body = engine::WeightsToJson(w).dump(-1, ' ', false, json::error_handler_t::replace);
-      } else {
-        r.content_type = "application/octet-stream";
-        r.body = engine::WriteSafetensors(w);
-        r.headers.emplace_back("Content-Disposition", "attachment; filename=\"" + id + ".safetensors\"");
-      }
-      return r;
-    });
-    return {};
-  }
-  if (what == "stream") {
-    return Problem(426, "upgrade_required", "open this endpoint as a WebSocket");
-  }
-  throw ApiError(404, "not_found", "no endpoint " + path, "path");
+  });
 }
 
-HttpResponse Api::CreateRun(const HttpRequest& req, Responder& done, bool& deferred) {
+HttpResponse Api::RunWeights(Call& call) {
+  const std::string id = call.param(0);
+  const std::string format = QueryValue(call.query, "format", "safetensors");
+  if (format != "safetensors" && format != "json")
+    throw ApiError(400, "invalid_value", "format must be safetensors or json", "format");
+  manager_.Get(id);
+  return Defer(call, [this, id, format] {
+    const engine::WeightsExport w = manager_.Weights(id);
+    HttpResponse r;
+    if (format == "json") {
+      r.body = engine::WeightsToJson(w).dump(-1, ' ', false, json::error_handler_t::replace);
+    } else {
+      r.content_type = "application/octet-stream";
+      r.body = engine::WriteSafetensors(w);
+      r.headers.emplace_back("Content-Disposition", "attachment; filename=\"" + id + ".safetensors\"");
+    }
+    return r;
+  });
+}
+
+HttpResponse Api::RunStreamOverHttp(Call&) {
+  return Problem(426, "upgrade_required", "open this endpoint as a WebSocket");
+}
+
+HttpResponse Api::CreateRun(Call& call) {
+  const HttpRequest& req = call.request;
   RequireJsonContent(req);
   const json body = ParseBody(req.body, options_.max_json_depth);
   if (!body.is_object()) throw ApiError(400, "invalid_type", "the body must be a JSON object", "body");
@@ -401,12 +523,12 @@ HttpResponse Api::CreateRun(const HttpRequest& req, Responder& done, bool& defer
     }
   }
   if (c.scenario.empty()) throw ApiError(400, "missing_field", "scenario is required", "scenario");
-  Defer(done, deferred, [this, c] {
-    HttpResponse r = Json(201, manager_.Create(c));
-    r.headers.emplace_back("Location", std::string(kApi) + "/runs/" + json::parse(r.body)["id"].get<std::string>());
+  return Defer(call, [this, c] {
+    const RunView v = manager_.Create(c);
+    HttpResponse r = Json(201, RunJson(v));
+    r.headers.emplace_back("Location", std::string(kApi) + "/runs/" + v.id);
     return r;
   });
-  return {};
 }
 
 HttpResponse Api::Static(const HttpRequest& req, const std::string& path) const {
@@ -434,7 +556,7 @@ HttpResponse Api::Static(const HttpRequest& req, const std::string& path) const 
   return r;
 }
 
-HttpResponse Api::PrometheusText() {
+HttpResponse Api::PrometheusText(Call&) {
   const ManagerStats s = manager_.Stats();
   {
     std::lock_guard lock(rate_mu_);

@@ -1,8 +1,10 @@
 // The REST API and the static files, as plain functions of a request: no
 // Beast here, so the routing and the error mapping are testable without a
-// socket and only server.cc compiles Beast. Handlers that touch a trainer
-// run on the training workers (RunManager::Submit) and answer through the
-// responder from there; the others answer at once on the calling thread.
+// socket and only server.cc compiles Beast. One table (kRoutes in api.cc)
+// lists every endpoint. Handlers that touch a trainer or a file run on the
+// training workers (RunManager::Submit) and answer through the responder
+// from there; the others answer at once on the calling thread. The HTTP
+// status codes, the problem codes and the /api/v1 links live here only.
 #ifndef SPIKEFLY_SERVER_HTTP_API_H_
 #define SPIKEFLY_SERVER_HTTP_API_H_
 
@@ -18,7 +20,8 @@
 #include <utility>
 #include <vector>
 
-#include "server/http/run_manager.h"
+#include "server/runs/run_error.h"
+#include "server/runs/run_manager.h"
 
 namespace spikefly::server {
 
@@ -54,6 +57,12 @@ using Responder = std::function<void(HttpResponse)>;
 // A problem+json response (RFC 9457) with a stable code and the field.
 HttpResponse Problem(int status, const std::string& code, const std::string& detail,
                      const std::string& field = {});
+// The problem for a run error: its HTTP status and stable code.
+HttpResponse Problem(const RunError& e);
+
+// The API's run resource: the run's view plus its links (/api/v1/runs/{id},
+// .../stream, .../metrics, .../weights). The RunRenderer of stream messages.
+nlohmann::json RunJson(const RunView& view);
 
 struct ApiOptions {
   std::filesystem::path web_dir;  // static files; empty: none
@@ -65,6 +74,8 @@ class Api {
  public:
   Api(RunManager& manager, ServerStats& stats, ApiOptions options);
 
+  // Answers `request` through `done`, exactly once, possibly later and from
+  // a training thread.
   void Handle(const HttpRequest& request, Responder done);
 
   // The run id if `target` is a stream endpoint (/api/v1/runs/{id}/stream).
@@ -75,13 +86,30 @@ class Api {
   RunManager& manager() { return manager_; }
 
  private:
-  HttpResponse Route(const HttpRequest& request, const std::string& path,
-                     const std::vector<std::pair<std::string, std::string>>& query, Responder& done,
-                     bool& deferred);
-  HttpResponse CreateRun(const HttpRequest& request, Responder& done, bool& deferred);
+  struct Call;   // one request being routed
+  struct Route;  // one row of the router table
+  static const std::vector<Route>& Routes();
+  HttpResponse Dispatch(Call& call);
+  // Answers from a training thread: work() runs there and its response (or
+  // the problem it throws) goes to the requester.
+  HttpResponse Defer(Call& call, std::function<HttpResponse()> work);
+
+  HttpResponse Health(Call& call);
+  HttpResponse PrometheusText(Call& call);
+  HttpResponse OpenApi(Call& call);
+  HttpResponse ListScenarios(Call& call);
+  HttpResponse GetScenario(Call& call);
+  HttpResponse ListRuns(Call& call);
+  HttpResponse CreateRun(Call& call);
+  HttpResponse GetRun(Call& call);
+  HttpResponse DeleteRun(Call& call);
+  HttpResponse StopRun(Call& call);
+  HttpResponse ResumeRun(Call& call);
+  HttpResponse EvaluateRun(Call& call);
+  HttpResponse RunMetrics(Call& call);
+  HttpResponse RunWeights(Call& call);
+  HttpResponse RunStreamOverHttp(Call& call);
   HttpResponse Static(const HttpRequest& request, const std::string& path) const;
-  HttpResponse PrometheusText();
-  void Defer(Responder& done, bool& deferred, std::function<HttpResponse()> work);
 
   RunManager& manager_;
   ServerStats& stats_;

@@ -116,7 +116,22 @@ class WsSession : public Session, public StreamClient, public std::enable_shared
     net::post(ws_.get_executor(), [self = shared_from_this()] { self->Abort(); });
   }
 
+  void Finish(const std::string& reason) override {
+    net::post(ws_.get_executor(), [self = shared_from_this(), reason] {
+      self->finish_reason_ = reason;
+      if (self->open_ && !self->writing_ && self->queue_.empty()) self->DoFinish();
+    });
+  }
+
  private:
+  // A normal close (1000) once everything queued is written.
+  void DoFinish() {
+    if (finishing_ || closed_.exchange(true)) return;
+    finishing_ = true;
+    ws_.async_close(websocket::close_reason(websocket::close_code::normal, *finish_reason_),
+                    [self = shared_from_this()](beast::error_code) { self->Fail(); });
+  }
+
   void OnAccept(beast::error_code ec) {
     if (ec) return Fail();
     open_ = true;
@@ -128,6 +143,7 @@ class WsSession : public Session, public StreamClient, public std::enable_shared
       return;
     }
     if (!queue_.empty() && !writing_) DoWrite();
+    else if (finish_reason_) DoFinish();
     DoRead();
   }
 
@@ -148,6 +164,7 @@ class WsSession : public Session, public StreamClient, public std::enable_shared
       self->Sent();
       if (self->closed_) return self->Drop();
       if (!self->queue_.empty()) self->DoWrite();
+      else if (self->finish_reason_) self->DoFinish();
     });
   }
 
@@ -196,6 +213,8 @@ class WsSession : public Session, public StreamClient, public std::enable_shared
   bool open_ = false;     // handshake done
   bool writing_ = false;  // an async_write is in flight
   bool unsubscribed_ = false;
+  bool finishing_ = false;                   // async_close started
+  std::optional<std::string> finish_reason_;  // close normally once the queue is empty
 };
 
 // One HTTP connection: reads a request (with limits and a timeout), hands

@@ -24,7 +24,7 @@
 
 #include "server/engine/trainer.h"
 #include "server/http/api.h"
-#include "server/http/run_manager.h"
+#include "server/runs/run_manager.h"
 #include "server/http/server.h"
 
 namespace {
@@ -51,8 +51,8 @@ struct Bench {
     sv::ServerOptions so;
     so.port = 0;
     so.ws_queue_limit_bytes = ws_limit;
-    manager = std::make_unique<sv::RunManager>(ro, sv::EngineHooks{&spikefly::engine::Scenarios,
-                                                                   &spikefly::engine::MakeTrainer});
+    manager = std::make_unique<sv::RunManager>(
+        ro, sv::EngineHooks{&spikefly::engine::Scenarios, &spikefly::engine::MakeTrainer}, &sv::RunJson);
     api = std::make_unique<sv::Api>(*manager, stats, sv::ApiOptions{});
     server = std::make_unique<sv::Server>(*api, stats, so);
     server->Start();
@@ -63,12 +63,11 @@ struct Bench {
     std::filesystem::remove_all(dir);
   }
   std::string Create(std::uint64_t seed, std::int64_t iterations) {
-    const json r = manager->Create({"gridworld", seed, json::object(), {{"iterations", iterations}}, ""});
-    return r["id"];
+    return manager->Create({"gridworld", seed, json::object(), {{"iterations", iterations}}, ""}).id;
   }
   bool AllDone(const std::vector<std::string>& ids) {
     for (const auto& id : ids)
-      if (manager->Get(id)["status"] != "succeeded") return false;
+      if (manager->Get(id).view.status != sv::RunStatus::kSucceeded) return false;
     return true;
   }
   std::filesystem::path dir;
@@ -136,7 +135,7 @@ double Throughput(int workers, int clients, std::int64_t warm, std::int64_t span
   if (clients > 0) readers = std::make_unique<Readers>(b.server->port(), ids, clients);
   auto units = [&] {
     std::int64_t n = 0;
-    for (const auto& id : ids) n += b.manager->Get(id)["progress"]["units_done"].get<std::int64_t>();
+    for (const auto& id : ids) n += b.manager->Get(id).view.units_done;
     return n;
   };
   while (units() < warm) std::this_thread::sleep_for(std::chrono::microseconds(200));
@@ -203,7 +202,7 @@ int main(int argc, char** argv) {
       ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
       if (res.result_int() != 200) std::printf("unexpected status %u\n", res.result_int());
     }
-    const bool saturated = b.manager->Get(ids[0])["status"] == "running";
+    const bool saturated = b.manager->Get(ids[0]).view.status == sv::RunStatus::kRunning;
     std::sort(ms.begin(), ms.end());
     std::printf("GET /runs/{id} while training (%s): p50 %.3f ms, p99 %.3f ms, max %.3f ms (%zu requests)\n",
                 saturated ? "workers busy throughout" : "RUN ENDED EARLY", ms[ms.size() / 2],
@@ -234,7 +233,7 @@ int main(int argc, char** argv) {
     std::printf("stalled client: queue limit %zu B, peak queued %lld B, dropped %lld, RSS %ld -> peak %ld kB, "
                 "run at %lld iterations\n",
                 limit, static_cast<long long>(peak), static_cast<long long>(b.stats.ws_dropped_total.load()), rss0,
-                peak_rss, static_cast<long long>(b.manager->Get(id)["progress"]["units_done"].get<std::int64_t>()));
+                peak_rss, static_cast<long long>(b.manager->Get(id).view.units_done));
   }
   return 0;
 }

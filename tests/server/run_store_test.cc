@@ -1,4 +1,4 @@
-#include "server/http/run_store.h"
+#include "server/runs/run_store.h"
 
 #include <fstream>
 

@@ -16,7 +16,7 @@
 
 #include <gtest/gtest.h>
 
-#include "server/http/run_store.h"
+#include "server/runs/run_store.h"
 #include "tests/server/http_client.h"
 #include "tests/server/test_server.h"
 
@@ -120,7 +120,7 @@ void ExpectNoCorruptFile(const std::filesystem::path& data, const std::string& i
   const auto dir = data / id;
   EXPECT_TRUE(json::parse(*server::ReadFile(dir / "run.json"), nullptr, false).is_object());
   EXPECT_TRUE(json::parse(*server::ReadFile(dir / "status.json"), nullptr, false).is_object());
-  server::RunStore store(data);
+  server::RunStore store(data, server::RunStore::Lock::kNone);  // the server may hold the lock
   EXPECT_NO_THROW(EXPECT_TRUE(store.ReadCheckpoint(id).has_value()));
   for (const auto& e : std::filesystem::directory_iterator(dir))
     EXPECT_NE(e.path().extension(), ".tmp") << "a temp file was left: " << e.path();

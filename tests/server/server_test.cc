@@ -130,7 +130,8 @@ TEST(Server, BadInputGetsItsStatusAndChangesNothing) {
   const std::string garbage = RawExchange(s.port, "NOT HTTP AT ALL\r\n\r\n", 5);
   EXPECT_NE(garbage.find("400"), std::string::npos) << garbage;
   EXPECT_EQ(s.Get(runs).Json(), json::array()) << "nothing was created";
-  EXPECT_TRUE(std::filesystem::is_empty(s.data_dir));
+  for (const auto& e : std::filesystem::directory_iterator(s.data_dir))
+    EXPECT_EQ(e.path().filename(), ".lock") << "no run folder was left: " << e.path();
 
   // Too many runs at once: 429, and the first two are untouched.
   const Response a = s.Post(runs, CreateBody(50, 1000));

@@ -16,7 +16,7 @@
 #include <gtest/gtest.h>
 
 #include "server/http/api.h"
-#include "server/http/run_manager.h"
+#include "server/runs/run_manager.h"
 #include "server/http/server.h"
 #include "tests/server/http_client.h"
 
@@ -38,7 +38,7 @@ struct TestServer {
     if (runs.data_dir == "runs") runs.data_dir = FreshDir("data");
     data_dir = runs.data_dir;
     net.port = 0;
-    manager = std::make_unique<server::RunManager>(runs, std::move(hooks));
+    manager = std::make_unique<server::RunManager>(runs, std::move(hooks), &server::RunJson);
     api = std::make_unique<server::Api>(*manager, stats, api_options);
     http = std::make_unique<server::Server>(*api, stats, net);
     http->Start();

@@ -11,8 +11,9 @@
 #include <string>
 #include <thread>
 
+#include "server/engine/config_error.h"
 #include "server/engine/trainer.h"
-#include "server/http/run_manager.h"
+#include "server/runs/run_manager.h"
 
 namespace spikefly::testing {
 
@@ -22,14 +23,14 @@ class MechanismTrainer : public engine::Trainer {
     for (const auto& [k, v] : config.items()) {
       if (k == "unit_ms") unit_ms_ = v.get<double>();
       else if (k == "event_bytes") event_bytes_ = v.get<int>();
-      else throw std::invalid_argument(k + ": unknown field");
+      else throw engine::ConfigError("config." + k, "unknown field");
     }
-    if (unit_ms_ < 0) throw std::invalid_argument("unit_ms: must be >= 0");
+    if (unit_ms_ < 0) throw engine::ConfigError("config.unit_ms", "must be >= 0");
     for (const auto& [k, v] : budget.items()) {
       if (k == "units") total_ = v.get<std::int64_t>();
-      else throw std::invalid_argument("budget." + k + ": unknown field");
+      else throw engine::ConfigError("budget." + k, "unknown field");
     }
-    if (total_ < 1) throw std::invalid_argument("budget.units: must be >= 1");
+    if (total_ < 1) throw engine::ConfigError("budget.units", "must be >= 1");
   }
   std::string scenario() const override { return "mechanism"; }
   nlohmann::json config() const override {
@@ -70,7 +71,7 @@ inline server::EngineHooks MechanismEngine() {
   };
   h.make_trainer = [](const std::string& scenario, std::uint64_t seed, const nlohmann::json& config,
                       const nlohmann::json& budget, const engine::WeightsExport*) -> std::unique_ptr<engine::Trainer> {
-    if (scenario != "mechanism") throw std::invalid_argument("scenario: unknown");
+    if (scenario != "mechanism") throw engine::ConfigError("scenario", "unknown");
     return std::make_unique<MechanismTrainer>(seed, config, budget);
   };
   return h;

@@ -1,6 +1,7 @@
-#include "server/http/run_store.h"
+#include "server/runs/run_store.h"
 
 #include <fcntl.h>
+#include <sys/file.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -15,9 +16,19 @@ namespace fs = std::filesystem;
 namespace {
 
 constexpr char kCheckpointMagic[8] = {'S', 'F', 'C', 'K', 'P', 'T', '0', '1'};
+constexpr std::string_view kTombstonePrefix = ".deleted-";
 
+// Names the file without the server's path (messages reach API clients).
 [[noreturn]] void ThrowErrno(const std::string& what, const fs::path& path) {
-  throw std::runtime_error(what + " " + path.string() + ": " + std::strerror(errno));
+  throw std::runtime_error(what + " " + path.filename().string() + ": " + std::strerror(errno));
+}
+
+void SyncDir(const fs::path& dir) {
+  const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dfd >= 0) {
+    ::fsync(dfd);
+    ::close(dfd);
+  }
 }
 
 std::uint64_t Fnv1a(std::string_view s) {
@@ -67,11 +78,7 @@ void WriteFileAtomic(const fs::path& path, std::string_view bytes) {
   ::close(fd);
   if (::rename(tmp.c_str(), path.c_str()) != 0) ThrowErrno("cannot rename to", path);
   // The rename itself is durable only once the folder is synced.
-  const int dfd = ::open(path.parent_path().c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (dfd >= 0) {
-    ::fsync(dfd);
-    ::close(dfd);
-  }
+  SyncDir(path.parent_path());
 }
 
 std::optional<std::string> ReadFile(const fs::path& path) {
@@ -112,7 +119,35 @@ RunRecord RunRecordFromJson(const nlohmann::json& j) {
   return r;
 }
 
-RunStore::RunStore(fs::path dir) : dir_(std::move(dir)) { fs::create_directories(dir_); }
+RunStore::RunStore(fs::path dir, Lock lock_mode) : dir_(std::move(dir)) {
+  fs::create_directories(dir_);
+  if (lock_mode == Lock::kNone) return;
+  const fs::path lock = dir_ / ".lock";
+  lock_fd_ = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (lock_fd_ < 0) throw std::runtime_error("cannot open " + lock.string() + ": " + std::strerror(errno));
+  if (::flock(lock_fd_, LOCK_EX | LOCK_NB) != 0) {
+    const int err = errno;
+    char pid[32] = {0};
+    const ssize_t n = ::pread(lock_fd_, pid, sizeof pid - 1, 0);
+    ::close(lock_fd_);
+    lock_fd_ = -1;
+    if (err == EWOULDBLOCK) {
+      std::string holder = n > 0 ? std::string(pid, static_cast<std::size_t>(n)) : std::string("?");
+      while (!holder.empty() && (holder.back() == '\n' || holder.back() == ' ')) holder.pop_back();
+      throw DataDirLocked("data directory " + dir_.string() + " is in use by another spikefly serve (pid " + holder +
+                          "); stop it or choose another --data");
+    }
+    throw std::runtime_error("cannot lock " + lock.string() + ": " + std::strerror(err));
+  }
+  const std::string pid = std::to_string(::getpid()) + "\n";
+  if (::ftruncate(lock_fd_, 0) == 0) {
+    [[maybe_unused]] const ssize_t w = ::pwrite(lock_fd_, pid.data(), pid.size(), 0);
+  }
+}
+
+RunStore::~RunStore() {
+  if (lock_fd_ >= 0) ::close(lock_fd_);  // releases the flock
+}
 
 void RunStore::Create(const RunRecord& record, const std::string* init_safetensors) {
   const fs::path d = RunDir(record.id);
@@ -169,6 +204,15 @@ std::vector<nlohmann::json> RunStore::ReadMetrics(const std::string& id, std::in
   return rows;
 }
 
+std::string RunStore::ReadMetricsText(const std::string& id) const {
+  std::string text = ReadFile(RunDir(id) / "metrics.jsonl").value_or("");
+  const auto nl = text.rfind('\n');
+  text.resize(nl == std::string::npos ? 0 : nl + 1);  // no torn last line
+  return text;
+}
+
+MetricsLog RunStore::OpenMetricsLog(const std::string& id) const { return MetricsLog(RunDir(id) / "metrics.jsonl"); }
+
 void RunStore::TruncateMetrics(const std::string& id, std::int64_t units) {
   std::string text;
   for (const auto& row : ReadMetrics(id, units)) text += row.dump() + "\n";
@@ -178,9 +222,14 @@ void RunStore::TruncateMetrics(const std::string& id, std::int64_t units) {
 std::vector<StoredRun> RunStore::LoadAll() const {
   std::vector<StoredRun> runs;
   std::error_code ec;
+  std::vector<fs::path> tombstones;
+  for (const auto& entry : fs::directory_iterator(dir_, ec))
+    if (entry.path().filename().string().starts_with(kTombstonePrefix)) tombstones.push_back(entry.path());
+  for (const auto& t : tombstones) fs::remove_all(t, ec);
   for (const auto& entry : fs::directory_iterator(dir_, ec)) {
     if (!entry.is_directory()) continue;
     const std::string id = entry.path().filename().string();
+    if (id.starts_with(".")) continue;
     try {
       const auto run_json = ReadFile(entry.path() / "run.json");
       if (!run_json) continue;  // a folder that is not (or not yet) a run
@@ -202,6 +251,20 @@ std::vector<StoredRun> RunStore::LoadAll() const {
 void RunStore::Remove(const std::string& id) {
   std::error_code ec;
   fs::remove_all(RunDir(id), ec);
+}
+
+void RunStore::Tombstone(const std::string& id) {
+  const fs::path from = RunDir(id);
+  const fs::path to = dir_ / (std::string(kTombstonePrefix) + id);
+  std::error_code ec;
+  fs::remove_all(to, ec);
+  if (::rename(from.c_str(), to.c_str()) != 0 && errno != ENOENT) ThrowErrno("cannot remove run folder", from);
+  SyncDir(dir_);
+}
+
+void RunStore::RemoveTombstone(const std::string& id) {
+  std::error_code ec;
+  fs::remove_all(dir_ / (std::string(kTombstonePrefix) + id), ec);
 }
 
 MetricsLog::MetricsLog(const fs::path& path) {

@@ -4,9 +4,13 @@
 //   metrics.jsonl    one metrics row per unit, append-only, {"unit": n, ...}
 //   checkpoint.bin   the trainer's state (atomic: temp file, fsync, rename)
 //   init.safetensors the weights a run started from, if any
+// and at the top: .lock (held with flock by the one server using the folder)
+// and .deleted-<id> (a run being removed; finished at start-up).
 // Knows nothing of HTTP or trainers; every call is synchronous file I/O.
-#ifndef SPIKEFLY_SERVER_HTTP_RUN_STORE_H_
-#define SPIKEFLY_SERVER_HTTP_RUN_STORE_H_
+// Error messages name files by their name in the run folder, never by a
+// server path.
+#ifndef SPIKEFLY_SERVER_RUNS_RUN_STORE_H_
+#define SPIKEFLY_SERVER_RUNS_RUN_STORE_H_
 
 #include <cstdint>
 #include <cstdio>
@@ -59,10 +63,29 @@ struct StoredRun {
   std::optional<std::int64_t> checkpoint_units;
 };
 
+// Another process holds the data directory.
+class DataDirLocked : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+class MetricsLog;
+
 // The data directory.
 class RunStore {
  public:
-  explicit RunStore(std::filesystem::path dir);
+  // Whether the store takes the data directory's lock: a server does
+  // (kExclusive); readers and writers of single run folders (tests, tools)
+  // need not.
+  enum class Lock { kExclusive, kNone };
+
+  // Creates the folder if needed and, with kExclusive, takes an exclusive
+  // lock on it (flock on .lock, released when the store is destroyed or the
+  // process dies). Throws DataDirLocked if another process holds it.
+  explicit RunStore(std::filesystem::path dir, Lock lock = Lock::kExclusive);
+  ~RunStore();
+  RunStore(const RunStore&) = delete;
+  RunStore& operator=(const RunStore&) = delete;
 
   const std::filesystem::path& dir() const { return dir_; }
   std::filesystem::path RunDir(const std::string& id) const { return dir_ / id; }
@@ -79,17 +102,30 @@ class RunStore {
   // Complete metrics rows with unit <= max_unit (a torn last line is skipped).
   std::vector<nlohmann::json> ReadMetrics(const std::string& id,
                                           std::int64_t max_unit = INT64_MAX) const;
+  // The complete lines of metrics.jsonl as they are (no torn last line).
+  std::string ReadMetricsText(const std::string& id) const;
   // Drops rows past `units` (written after the last checkpoint) before a resume.
   void TruncateMetrics(const std::string& id, std::int64_t units);
+  // metrics.jsonl opened for appending.
+  MetricsLog OpenMetricsLog(const std::string& id) const;
 
   // Every run folder with a readable run.json; unreadable ones are skipped
-  // with a message on stderr.
+  // with a message on stderr. Removes the tombstones of unfinished deletions
+  // first.
   std::vector<StoredRun> LoadAll() const;
 
+  // Removes a run's folder at once (a run that never became visible).
   void Remove(const std::string& id);
+  // Deletes a run durably: renames its folder to .deleted-<id> and fsyncs
+  // the data directory, so a crash after this never brings it back. Throws
+  // std::runtime_error if the rename fails.
+  void Tombstone(const std::string& id);
+  // Removes the tombstone's files (slow for big runs; may run later).
+  void RemoveTombstone(const std::string& id);
 
  private:
   std::filesystem::path dir_;
+  int lock_fd_ = -1;
 };
 
 // An open metrics.jsonl. Append buffers one line; Flush hands the buffer to
@@ -117,4 +153,4 @@ class MetricsLog {
 
 }  // namespace spikefly::server
 
-#endif  // SPIKEFLY_SERVER_HTTP_RUN_STORE_H_
+#endif  // SPIKEFLY_SERVER_RUNS_RUN_STORE_H_

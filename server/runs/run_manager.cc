@@ -1,0 +1,550 @@
+#include "server/runs/run_manager.h"
+
+#include <algorithm>
+#include <ctime>
+#include <iostream>
+#include <optional>
+#include <stdexcept>
+#include <utility>
+
+#include "server/engine/config_error.h"
+#include "server/engine/safetensors.h"
+
+namespace spikefly::server {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+using nlohmann::json;
+
+std::string NowIso() {
+  const std::time_t t = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return buf;
+}
+
+std::string Dump(const json& j) { return j.dump(-1, ' ', false, json::error_handler_t::replace); }
+
+StreamOptions StreamOptionsOf(const RunManagerOptions& o) {
+  StreamOptions s;
+  s.events_per_s = o.stream_events_per_s;
+  s.event_burst = o.stream_event_burst;
+  s.metrics_batch_s = o.metrics_batch_s;
+  s.metrics_batch_rows = o.metrics_batch_rows;
+  s.curve_points = o.curve_points;
+  return s;
+}
+
+// Forwards a trainer's events to the run's stream (rate-limited there).
+class StreamSink : public engine::EventSink {
+ public:
+  explicit StreamSink(RunStream& stream) : stream_(stream) {}
+  void Publish(engine::Event event) override { stream_.Publish(std::move(event)); }
+
+ private:
+  RunStream& stream_;
+};
+
+}  // namespace
+
+RunManager::RunManager(RunManagerOptions options, EngineHooks engine, RunRenderer render)
+    : options_(std::move(options)),
+      engine_(std::move(engine)),
+      render_(render ? std::move(render) : RunRenderer(RunViewJson)),
+      stream_options_(StreamOptionsOf(options_)),
+      store_(options_.data_dir),
+      registry_(options_.max_active_runs),
+      scheduler_(options_.workers) {
+  scenarios_ = engine_.scenarios();
+  for (StoredRun& s : store_.LoadAll()) Load(std::move(s));
+}
+
+RunManager::~RunManager() { Shutdown(std::chrono::seconds(10)); }
+
+void RunManager::Load(StoredRun s) {
+  auto run = std::make_shared<Run>(std::move(s.record), stream_options_, counters_);
+  const json& st = s.status;
+  RunStatus status = RunStatus::kInterrupted;
+  if (st.contains("status") && st["status"].is_string())
+    status = StatusFromString(st["status"].get<std::string>()).value_or(RunStatus::kInterrupted);
+  std::unique_lock lock(run->mu);
+  run->units_total = st.value("units_total", std::int64_t{0});
+  run->checkpoint_units = s.checkpoint_units.value_or(-1);
+  run->units_done = std::max<std::int64_t>(0, run->checkpoint_units);
+  run->summary = st.value("summary", json(nullptr));
+  run->error = st.value("error", "");
+  run->updated_at = st.value("updated_at", "");
+  const auto rows = store_.ReadMetrics(run->record.id, run->units_done);
+  run->stream.ResetCurve(rows);
+  if (!rows.empty()) run->latest = rows.back();
+  run->status = status;
+  if (IsActive(status)) {
+    // The server went away while this run trained: it resumes from its last checkpoint.
+    Transition(*run, lock, RunStatus::kInterrupted);
+  } else {
+    lock.unlock();
+  }
+  registry_.Add(std::move(run));
+}
+
+bool RunManager::Submit(std::function<void()> job) { return scheduler_.Submit(std::move(job)); }
+
+void RunManager::Ready(const std::shared_ptr<Run>& run) {
+  scheduler_.Ready([this, run] { Step(run); });
+}
+
+// --- training one unit ---
+
+void RunManager::Step(const std::shared_ptr<Run>& run) {
+  std::lock_guard tl(run->trainer_mu);
+  if (!BeginUnit(*run)) return;
+  json row = nullptr;
+  if (!TrainUnit(*run, row)) return;
+  EndUnit(run, std::move(row));
+}
+
+// Restores the trainer if needed and marks a queued run running. False if
+// there is nothing to train (deleted, no longer active, or it failed).
+bool RunManager::BeginUnit(Run& run) {
+  {
+    std::lock_guard lock(run.mu);
+    if (run.deleted || !IsActive(run.status)) return false;
+  }
+  try {
+    EnsureTrainer(run);
+  } catch (const std::exception& e) {
+    Fail(run, std::string("cannot restore the run: ") + e.what());
+    return false;
+  }
+  std::unique_lock lock(run.mu);
+  if (!run.stop_requested && run.status == RunStatus::kQueued) Transition(run, lock, RunStatus::kRunning);
+  return true;
+}
+
+// Advances the trainer by one unit (unless a stop is asked or it is done)
+// and appends the unit's row to metrics.jsonl. False if the run failed or
+// was deleted meanwhile.
+bool RunManager::TrainUnit(Run& run, json& row) {
+  engine::Trainer& trainer = *run.trainer;
+  {
+    std::lock_guard lock(run.mu);
+    if (run.stop_requested || trainer.finished()) return true;
+  }
+  StreamSink sink(run.stream);
+  json out;
+  try {
+    out = trainer.Advance(sink);
+  } catch (const std::exception& e) {
+    Fail(run, std::string("training failed: ") + e.what());
+    return false;
+  }
+  row = json{{"unit", trainer.units_done()}};
+  if (out.is_object())
+    for (auto& [k, v] : out.items()) row[k] = std::move(v);
+  units_total_.fetch_add(1, std::memory_order_relaxed);
+  {
+    std::lock_guard lock(run.mu);
+    if (run.deleted) return false;
+  }
+  run.log.Append(row);
+  if (Clock::now() - run.last_log_flush >= std::chrono::duration<double>(options_.metrics_flush_s)) {
+    run.log.Flush();
+    run.last_log_flush = Clock::now();
+  }
+  return true;
+}
+
+// Checkpoints when due (always on finish or stop), publishes the unit's
+// progress and either ends the run or queues its next unit.
+void RunManager::EndUnit(const std::shared_ptr<Run>& run, json row) {
+  engine::Trainer& trainer = *run->trainer;
+  const bool finished = trainer.finished();
+  bool stop = false;
+  {
+    std::lock_guard lock(run->mu);
+    stop = run->stop_requested;
+  }
+  json summary = nullptr;
+  try {
+    if (finished || stop || CheckpointDue(*run)) Checkpoint(*run);
+    if (finished) summary = trainer.Summary();
+  } catch (const std::exception& e) {
+    Fail(*run, std::string("cannot checkpoint: ") + e.what());
+    return;
+  }
+  if (!row.is_null()) run->stream.AddRow(row);
+  std::unique_lock lock(run->mu);
+  run->units_done = trainer.units_done();
+  run->units_total = trainer.units_total();
+  const double elapsed = std::chrono::duration<double>(Clock::now() - run->rate_start).count();
+  if (elapsed > 0) run->units_per_s = static_cast<double>(run->units_done - run->rate_units_start) / elapsed;
+  if (!row.is_null()) run->latest = std::move(row);
+  if (finished || stop) {
+    run->stream.FlushRows();
+    run->units_per_s = 0.0;
+    if (finished) run->summary = std::move(summary);
+    Transition(*run, lock, finished ? RunStatus::kSucceeded : RunStatus::kStopped);
+    return;
+  }
+  lock.unlock();
+  Ready(run);
+}
+
+std::unique_ptr<engine::Trainer> RunManager::MakeTrainer(const RunRecord& r, const engine::WeightsExport* init) const {
+  try {
+    return engine_.make_trainer(r.scenario, r.seed, r.config, r.budget, init);
+  } catch (const engine::ConfigError& e) {
+    if (e.field() == "scenario") throw RunError(RunErrorKind::kUnknownScenario, e.what(), e.field());
+    throw RunError(RunErrorKind::kInvalidConfig, e.what(), e.field());
+  } catch (const std::invalid_argument& e) {
+    throw RunError(RunErrorKind::kInvalidConfig, e.what(), "config");  // an engine without field errors
+  } catch (const nlohmann::json::exception& e) {
+    throw RunError(RunErrorKind::kInvalidConfig, e.what(), "config");
+  }
+}
+
+void RunManager::EnsureTrainer(Run& run) {
+  if (run.trainer) return;
+  std::optional<engine::WeightsExport> init;
+  if (!run.record.init_weights.empty()) {
+    const auto bytes = store_.ReadInitWeights(run.record.id);
+    if (!bytes) throw std::runtime_error("init.safetensors of run " + run.record.id + " is missing");
+    init = engine::ReadSafetensors(*bytes);
+  }
+  auto trainer = MakeTrainer(run.record, init ? &*init : nullptr);
+  if (const auto ckpt = store_.ReadCheckpoint(run.record.id)) {
+    trainer->LoadCheckpoint(ckpt->bytes);
+    if (trainer->units_done() != ckpt->units_done)
+      throw std::runtime_error("checkpoint of run " + run.record.id + " does not restore its unit count");
+  }
+  run.trainer = std::move(trainer);
+  if (!run.log.is_open()) run.log = store_.OpenMetricsLog(run.record.id);
+}
+
+void RunManager::RestoreOrThrow(Run& run) {
+  {
+    std::lock_guard lock(run.mu);
+    if (run.deleted) throw RunError(RunErrorKind::kRunNotFound, "no run with id '" + run.record.id + "'", "id");
+  }
+  try {
+    EnsureTrainer(run);
+  } catch (const std::exception& e) {
+    throw RunError(RunErrorKind::kCheckpointUnusable, std::string("cannot restore the run: ") + e.what());
+  }
+}
+
+bool RunManager::CheckpointDue(const Run& run) const {
+  // A bounded share of training time: if a checkpoint takes w seconds, wait
+  // at least w (1 - s) / s between them (s = 5 %: 19 w).
+  const double share = std::clamp(options_.checkpoint_max_share, 1e-6, 1.0);
+  const double interval = std::max(options_.checkpoint_interval_s, run.checkpoint_write_s * (1.0 - share) / share);
+  return Clock::now() - run.last_checkpoint >= std::chrono::duration<double>(interval);
+}
+
+void RunManager::Checkpoint(Run& run) {
+  const auto t0 = Clock::now();
+  run.log.Flush();  // the rows this checkpoint covers reach the file first
+  run.last_log_flush = t0;
+  const server::Checkpoint c{run.trainer->units_done(), run.trainer->SaveCheckpoint()};
+  store_.WriteCheckpoint(run.record.id, c);
+  run.last_checkpoint = Clock::now();
+  run.checkpoint_write_s = std::chrono::duration<double>(run.last_checkpoint - t0).count();
+  checkpoints_total_.fetch_add(1, std::memory_order_relaxed);
+  checkpoint_ns_total_.fetch_add(std::chrono::duration_cast<std::chrono::nanoseconds>(run.last_checkpoint - t0).count(),
+                                 std::memory_order_relaxed);
+  std::lock_guard lock(run.mu);
+  run.checkpoint_units = c.units_done;
+}
+
+void RunManager::Transition(Run& run, std::unique_lock<std::mutex>& lock, RunStatus status, std::string error) {
+  if (status == RunStatus::kRunning && run.status != RunStatus::kRunning) {
+    run.rate_start = Clock::now();
+    run.rate_units_start = run.units_done;
+  }
+  run.status = status;
+  run.error = std::move(error);
+  run.updated_at = NowIso();
+  const std::uint64_t seq = ++run.status_seq;
+  const json st{{"status", ToString(run.status)},
+                {"units_done", run.units_done},
+                {"units_total", run.units_total},
+                {"checkpoint_units", run.checkpoint_units},
+                {"error", run.error},
+                {"summary", run.summary},
+                {"updated_at", run.updated_at}};
+  run.stream.FlushRows();
+  run.stream.Broadcast({{"type", "status"}, {"run", render_(run.ViewLocked())}});
+  lock.unlock();
+  std::lock_guard file_lock(run.status_file_mu);
+  if (run.files_gone || seq <= run.status_written) return;
+  try {
+    store_.WriteStatus(run.record.id, st);
+    run.status_written = seq;
+  } catch (const std::exception& e) {
+    std::cerr << "spikefly: " << e.what() << "\n";
+  }
+}
+
+void RunManager::Fail(Run& run, const std::string& error) {
+  std::unique_lock lock(run.mu);
+  if (run.deleted) return;
+  run.units_per_s = 0.0;
+  Transition(run, lock, RunStatus::kFailed, error);
+}
+
+// --- requests ---
+
+RunView RunManager::Create(const CreateRequest& req) {
+  const auto sc = std::find_if(scenarios_.begin(), scenarios_.end(),
+                               [&](const engine::ScenarioInfo& s) { return s.name == req.scenario; });
+  if (sc == scenarios_.end())
+    throw RunError(RunErrorKind::kUnknownScenario, "no scenario named '" + req.scenario + "'", "scenario");
+  registry_.CheckRoom();
+  std::optional<engine::WeightsExport> init;
+  std::string init_bytes;
+  if (!req.init_weights.empty()) {
+    try {
+      init = Weights(req.init_weights);
+    } catch (const RunError& e) {
+      if (e.kind() == RunErrorKind::kRunNotFound) throw RunError(RunErrorKind::kUnknownRun, e.what(), "init_weights");
+      throw;
+    }
+    init_bytes = engine::WriteSafetensors(*init);
+  }
+  RunRecord r;
+  r.scenario = req.scenario;
+  r.seed = req.seed;
+  r.config = req.config;
+  r.budget = req.budget;
+  r.init_weights = req.init_weights;
+  auto trainer = MakeTrainer(r, init ? &*init : nullptr);
+  r.resolved_config = trainer->config();
+  r.config_hash = ConfigHash(r.resolved_config);
+  r.created_at = NowIso();
+  r.id = registry_.NewId();
+  store_.Create(r, init ? &init_bytes : nullptr);
+  auto run = std::make_shared<Run>(std::move(r), stream_options_, counters_);
+  const std::string& id = run->record.id;
+  try {
+    std::lock_guard tl(run->trainer_mu);
+    run->trainer = std::move(trainer);
+    run->log = store_.OpenMetricsLog(id);
+    Checkpoint(*run);  // so that a crash before the first periodic checkpoint still resumes
+  } catch (...) {
+    store_.Remove(id);
+    throw;
+  }
+  RunView view;
+  {
+    std::unique_lock lock(run->mu);
+    run->units_done = run->trainer->units_done();
+    run->units_total = run->trainer->units_total();
+    Transition(*run, lock, RunStatus::kQueued);
+    lock.lock();
+    view = run->ViewLocked();
+  }
+  try {
+    registry_.AddActive(run);
+  } catch (const RunError&) {
+    store_.Remove(id);
+    throw;
+  }
+  Ready(run);
+  return view;
+}
+
+RunView RunManager::Resume(const std::string& id) {
+  const auto run = registry_.Find(id);
+  std::lock_guard tl(run->trainer_mu);
+  {
+    std::lock_guard lock(run->mu);
+    if (run->deleted) throw RunError(RunErrorKind::kRunNotFound, "no run with id '" + id + "'", "id");
+    if (IsActive(run->status) || run->status == RunStatus::kSucceeded)
+      throw RunError(RunErrorKind::kRunNotResumable,
+                     "run " + id + " is " + std::string(ToString(run->status)) +
+                         "; only stopped, interrupted or failed runs resume",
+                     "status");
+  }
+  registry_.CheckRoom();
+  // Always continue from the checkpoint, dropping metric rows written after it.
+  run->trainer.reset();
+  run->log.Close();
+  std::int64_t units = 0;
+  try {
+    const auto ckpt = store_.ReadCheckpoint(id);
+    units = ckpt ? ckpt->units_done : 0;
+    store_.TruncateMetrics(id, units);
+    EnsureTrainer(*run);
+  } catch (const std::exception& e) {
+    Fail(*run, std::string("cannot restore the run: ") + e.what());
+    throw RunError(RunErrorKind::kCheckpointUnusable, std::string("cannot resume: ") + e.what());
+  }
+  const auto rows = store_.ReadMetrics(id, units);
+  run->stream.ResetCurve(rows);
+  RunView view;
+  {
+    std::unique_lock lock(run->mu);
+    run->latest = rows.empty() ? json(nullptr) : rows.back();
+    run->units_done = run->trainer->units_done();
+    run->units_total = run->trainer->units_total();
+    run->checkpoint_units = units;
+    run->stop_requested = false;
+    run->summary = nullptr;
+    Transition(*run, lock, RunStatus::kQueued);
+    lock.lock();
+    view = run->ViewLocked();
+  }
+  Ready(run);
+  return view;
+}
+
+RunView RunManager::Stop(const std::string& id) {
+  const auto run = registry_.Find(id);
+  std::unique_lock lock(run->mu);
+  if (run->status == RunStatus::kQueued || run->status == RunStatus::kRunning) {
+    run->stop_requested = true;
+    Transition(*run, lock, RunStatus::kStopping);
+    lock.lock();
+  } else if (run->status != RunStatus::kStopping) {
+    throw RunError(RunErrorKind::kRunNotActive,
+                   "run " + id + " is " + std::string(ToString(run->status)) + " and cannot be stopped", "status");
+  }
+  return run->ViewLocked();
+}
+
+void RunManager::Delete(const std::string& id) {
+  const auto run = registry_.Remove(id);
+  if (!run) throw RunError(RunErrorKind::kRunNotFound, "no run with id '" + id + "'", "id");
+  {
+    std::lock_guard lock(run->mu);
+    run->deleted = true;
+    run->stop_requested = true;
+  }
+  run->stream.Close({{"type", "deleted"}, {"run", id}}, "run deleted");
+  std::lock_guard tl(run->trainer_mu);  // no unit of this run is in flight after this
+  run->log.Close();
+  run->trainer.reset();
+  {
+    std::lock_guard file_lock(run->status_file_mu);
+    run->files_gone = true;
+  }
+  store_.Tombstone(id);
+  scheduler_.Submit([this, id] { store_.RemoveTombstone(id); });
+}
+
+engine::WeightsExport RunManager::Weights(const std::string& id) {
+  const auto run = registry_.Find(id);
+  std::lock_guard tl(run->trainer_mu);
+  RestoreOrThrow(*run);
+  return run->trainer->ExportWeights();
+}
+
+json RunManager::Evaluate(const std::string& id, std::uint64_t seed) {
+  const auto run = registry_.Find(id);
+  std::lock_guard tl(run->trainer_mu);
+  RestoreOrThrow(*run);
+  json result = run->trainer->Evaluate(seed);
+  return {{"run", id}, {"seed", seed}, {"units_done", run->trainer->units_done()}, {"result", std::move(result)}};
+}
+
+std::vector<json> RunManager::Metrics(const std::string& id) const {
+  const auto run = registry_.Find(id);
+  std::int64_t units = 0;
+  {
+    std::lock_guard lock(run->mu);
+    units = run->units_done;
+  }
+  return store_.ReadMetrics(id, units);
+}
+
+std::string RunManager::MetricsJsonl(const std::string& id) const {
+  const auto run = registry_.Find(id);
+  bool cut = false;
+  {
+    std::lock_guard lock(run->mu);
+    cut = run->status == RunStatus::kInterrupted;
+  }
+  std::string text;
+  if (!cut) return store_.ReadMetricsText(id);
+  for (const json& row : Metrics(id)) text += row.dump() + "\n";
+  return text;
+}
+
+std::vector<RunView> RunManager::List() const {
+  std::vector<RunView> out;
+  for (const auto& run : registry_.All()) {
+    std::lock_guard lock(run->mu);
+    out.push_back(run->ViewLocked());
+  }
+  return out;
+}
+
+RunDetail RunManager::Get(const std::string& id) const {
+  const auto run = registry_.Find(id);
+  RunDetail d;
+  {
+    std::lock_guard lock(run->mu);
+    d.view = run->ViewLocked();
+  }
+  d.config = run->record.resolved_config;
+  d.request_config = run->record.config;
+  d.request_budget = run->record.budget;
+  return d;
+}
+
+void RunManager::Subscribe(const std::string& id, std::shared_ptr<StreamClient> client) {
+  const auto run = registry_.Find(id);
+  // Under mu, so no status change falls between the snapshot and the stream.
+  std::lock_guard lock(run->mu);
+  run->stream.Subscribe(std::move(client), Dump(render_(run->ViewLocked())), run->config_text);
+}
+
+void RunManager::Unsubscribe(const std::string& id, const StreamClient* client) {
+  if (const auto run = registry_.TryFind(id)) run->stream.Unsubscribe(client);
+}
+
+ManagerStats RunManager::Stats() const {
+  ManagerStats s;
+  for (const RunStatus st : kAllStatuses) s.runs_by_status[std::string(ToString(st))] = 0;
+  for (const auto& run : registry_.All()) {
+    {
+      std::lock_guard lock(run->mu);
+      ++s.runs_by_status[std::string(ToString(run->status))];
+      if (run->status == RunStatus::kRunning) s.units_per_s += run->units_per_s;
+    }
+    s.stream_clients += static_cast<std::int64_t>(run->stream.clients());
+  }
+  s.units_total = units_total_.load();
+  s.events_total = counters_.events_total.load();
+  s.events_dropped_total = counters_.events_dropped.load();
+  s.episodes_total = counters_.episodes_total.load();
+  s.checkpoints_total = checkpoints_total_.load();
+  s.checkpoint_seconds_total = static_cast<double>(checkpoint_ns_total_.load()) * 1e-9;
+  return s;
+}
+
+bool RunManager::Shutdown(std::chrono::milliseconds deadline) {
+  const bool clean = scheduler_.Shutdown(deadline);
+  for (const auto& run : registry_.All()) {
+    std::unique_lock tl(run->trainer_mu, std::try_to_lock);
+    {
+      std::lock_guard lock(run->mu);
+      if (!IsActive(run->status)) continue;
+    }
+    try {
+      if (tl.owns_lock() && run->trainer && run->trainer->units_done() > run->checkpoint_units) Checkpoint(*run);
+    } catch (const std::exception& e) {
+      std::cerr << "spikefly: " << e.what() << "\n";
+    }
+    if (tl.owns_lock()) run->log.Flush();
+    std::unique_lock lock(run->mu);
+    if (tl.owns_lock() && run->trainer) run->units_done = run->trainer->units_done();
+    run->units_per_s = 0.0;
+    Transition(*run, lock, RunStatus::kInterrupted, "the server shut down; resume to continue");
+  }
+  return clean;
+}
+
+}  // namespace spikefly::server
