@@ -62,7 +62,7 @@ GridworldConfig GridworldPreset(const std::string& method) {
     return c;
   }
   if (method != "spikefly")
-    throw std::invalid_argument("method: unknown method \"" + method + "\" (known: spikefly, reference)");
+    throw ConfigError("method", "unknown method \"" + method + "\" (known: spikefly, reference)");
   c.lif.tau_v_ms = 250;
   c.agent.value_one_ms = 100;
   c.agent.alpha = 0.05;
@@ -91,10 +91,10 @@ nlohmann::json ToJson(const GridworldConfig& c) {
 }
 
 GridworldConfig GridworldConfigFromJson(const nlohmann::json& overrides) {
-  if (!overrides.is_null() && !overrides.is_object()) throw std::invalid_argument("config: must be a JSON object");
+  if (!overrides.is_null() && !overrides.is_object()) throw ConfigError("", "must be a JSON object");
   std::string method = "spikefly";
   if (overrides.contains("method")) {
-    if (!overrides["method"].is_string()) throw std::invalid_argument("method: must be a string (spikefly, reference)");
+    if (!overrides["method"].is_string()) throw ConfigError("method", "must be a string (spikefly, reference)");
     method = overrides["method"].get<std::string>();
   }
   GridworldConfig c = GridworldPreset(method);
@@ -104,7 +104,7 @@ GridworldConfig GridworldConfigFromJson(const nlohmann::json& overrides) {
     else if (key == "agent") UpdateFromJson(value, c.agent, "agent");
     else if (key == "gridworld") UpdateFromJson(value, c.gridworld, "gridworld");
     else if (key == "training") UpdateFromJson(value, c.training, "training");
-    else throw std::invalid_argument("config." + key + ": unknown section (known: method, lif, agent, gridworld, training)");
+    else throw ConfigError(key, "unknown section (known: method, lif, agent, gridworld, training)");
   }
   ValidateAs(c.lif, "lif");
   ValidateAs(c.agent, "agent");
@@ -250,8 +250,9 @@ GridworldTrainer::GridworldTrainer(std::uint64_t seed, const GridworldConfig& co
       iterations_(iterations),
       agent_(config.lif, config.agent, config.gridworld.rows * config.gridworld.cols, scenarios::kNumMoves),
       env_(scenarios::ResolveDestination(config.gridworld, seed)) {
-  if (iterations < 0 || iterations > 10'000'000)
-    throw std::invalid_argument("iterations: must be in [0, 10000000] (got " + std::to_string(iterations) + ")");
+  if (iterations < 0 || iterations > kGridworldMaxIterations)
+    throw ConfigError("iterations", "must be in [0, " + std::to_string(kGridworldMaxIterations) + "] (got " +
+                                        std::to_string(iterations) + ")");
   config_.gridworld = env_.params();
   std::mt19937_64 rng(SeedFor(seed, 0, 0));
   agent_.InitWeights(rng);
