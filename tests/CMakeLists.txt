@@ -102,6 +102,14 @@ add_executable(server_bench bench/server_bench.cc)
 target_link_libraries(server_bench PRIVATE spikefly_http spikefly_engine Boost::headers spikefly_options)
 set_source_files_properties(bench/server_bench.cc PROPERTIES COMPILE_OPTIONS -Wno-null-dereference)
 
+# The dashboard's pure modules (run-state reducer, decimation, palette) in
+# node, without a browser; node comes with scripts/install-deps.sh.
+find_program(SPIKEFLY_NODE node)
+if(SPIKEFLY_NODE)
+  add_test(NAME web.state COMMAND ${SPIKEFLY_NODE} --test ${CMAKE_CURRENT_SOURCE_DIR}/web/state_test.mjs)
+  set_tests_properties(web.state PROPERTIES TIMEOUT 60)
+endif()
+
 # The dashboard in a real browser (chromium + playwright-core) against a real
 # `spikefly serve`; skipped (code 77) only when chromium is not installed.
 add_test(NAME web.dashboard

@@ -1,11 +1,14 @@
-// Canvas drawing for the dashboard: line charts, the spike raster, the
-// gridworld value map with probability arrows, histograms, event frames and
-// episode paths. Every function takes a canvas and plain data and redraws it
-// completely at the canvas' CSS size times the device pixel ratio.
+// Canvas drawing for the dashboard: line charts (several runs, smoothing,
+// log axes, best-so-far, hover), the spike raster, the gridworld value map
+// with probability arrows, histograms, event frames, flight paths and the
+// parallel-coordinates plot. Every function takes a canvas and plain data
+// and redraws it completely at the canvas' CSS size times the device pixel
+// ratio; none keeps state between calls.
+import { ema, bestIndex, decimate, ticks, logTicks, LAYER_COLORS } from './series.js';
 
 const FONT = '11px system-ui, sans-serif';
-const INK = '#222';
 const GRID = '#e4e4e4';
+const AXIS_INK = '#444';
 
 // Sizes the backing store to the element's CSS box; returns a context whose
 // units are CSS pixels, plus the width and height.
@@ -21,18 +24,8 @@ function prepare(canvas) {
   ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
   ctx.clearRect(0, 0, w, h);
   ctx.font = FONT;
+  ctx.setLineDash([]);
   return { ctx, w, h };
-}
-
-// "Nice" tick values covering [lo, hi].
-function ticks(lo, hi, count) {
-  if (!(hi > lo)) return [lo];
-  const raw = (hi - lo) / Math.max(1, count);
-  const mag = Math.pow(10, Math.floor(Math.log10(raw)));
-  const step = [1, 2, 5, 10].map(m => m * mag).find(s => s >= raw) || 10 * mag;
-  const out = [];
-  for (let v = Math.ceil(lo / step) * step; v <= hi + step * 1e-9; v += step) out.push(Math.abs(v) < step * 1e-9 ? 0 : v);
-  return out;
 }
 
 export function formatNumber(v) {
@@ -44,67 +37,193 @@ export function formatNumber(v) {
   return v.toPrecision(a >= 100 ? 5 : 3).replace(/\.?0+$/, '');
 }
 
-// An x-axis label centred on x, kept inside the canvas at the right edge.
-function xLabel(ctx, text, x, y, right) {
+// A label centred on x, kept inside [left, right].
+function xLabel(ctx, text, x, y, right, left = 0) {
   const half = ctx.measureText(text).width / 2;
   ctx.textAlign = 'center';
-  ctx.fillText(text, Math.min(x, right - half), y);
+  ctx.fillText(text, Math.max(left + half, Math.min(x, right - half)), y);
 }
 
 function message(ctx, w, h, text) {
-  ctx.fillStyle = '#888';
+  ctx.fillStyle = '#595959';
   ctx.textAlign = 'center';
   ctx.textBaseline = 'middle';
   ctx.fillText(text, w / 2, h / 2);
 }
 
-// A line chart of ys against xs (equal lengths; null/NaN ys are gaps).
-export function drawLine(canvas, xs, ys, { color = '#1f6fb2' } = {}) {
+// Lines of several runs on one chart.
+//   series: [{label, color, dash, xs, ys}] (xs ascending; NaN ys are gaps)
+//   opts: {smooth (EMA weight 0..0.99), logX, logY, best ('max'|'min'|null),
+//          refs: [{label, y, color}], xTitle, hoverX (data x or null), empty}
+// Returns {hover: [{label, color, x, y}]} and leaves on the canvas the
+// figures a test reads: data-points, data-drawn, data-decimated, data-ms.
+export function drawChart(canvas, series, opts = {}) {
+  const t0 = performance.now();
   const { ctx, w, h } = prepare(canvas);
-  const pts = [];
-  for (let i = 0; i < xs.length; ++i) if (Number.isFinite(ys[i]) && Number.isFinite(xs[i])) pts.push([xs[i], ys[i]]);
-  canvas.dataset.points = String(pts.length);
-  if (!pts.length) return message(ctx, w, h, 'no data yet');
-  let [x0, x1] = [pts[0][0], pts[pts.length - 1][0]];
-  let y0 = Infinity, y1 = -Infinity;
-  for (const [, y] of pts) { y0 = Math.min(y0, y); y1 = Math.max(y1, y); }
+  const { smooth = 0, logX = false, logY = false, best = null, refs = [], xTitle = '', hoverX = null } = opts;
+  const fx = logX ? Math.log10 : x => x;
+  const fy = logY ? Math.log10 : y => y;
+  const okX = x => Number.isFinite(x) && (!logX || x > 0);
+  const okY = y => Number.isFinite(y) && (!logY || y > 0);
+  let x0 = Infinity, x1 = -Infinity, y0 = Infinity, y1 = -Infinity, points = 0;
+  for (const s of series) for (let i = 0; i < s.xs.length; ++i) {
+    if (!okX(s.xs[i]) || !okY(s.ys[i])) continue;
+    ++points;
+    const X = fx(s.xs[i]), Y = fy(s.ys[i]);
+    if (X < x0) x0 = X; if (X > x1) x1 = X;
+    if (Y < y0) y0 = Y; if (Y > y1) y1 = Y;
+  }
+  canvas.dataset.points = String(points);
+  if (!points) {
+    canvas.dataset.drawn = '0';
+    message(ctx, w, h, opts.empty || 'no data yet');
+    return { hover: [] };
+  }
+  for (const r of refs) if (okY(r.y)) { y0 = Math.min(y0, fy(r.y)); y1 = Math.max(y1, fy(r.y)); }
   if (x1 <= x0) x1 = x0 + 1;
   if (y1 <= y0) { const d = Math.abs(y0) * 0.1 || 1; y0 -= d; y1 += d; }
   const pad = (y1 - y0) * 0.05; y0 -= pad; y1 += pad;
-  const L = 44, R = 8, T = 6, B = 18;
-  const X = x => L + (x - x0) / (x1 - x0) * (w - L - R);
-  const Y = y => T + (1 - (y - y0) / (y1 - y0)) * (h - T - B);
-  ctx.strokeStyle = GRID; ctx.fillStyle = '#555'; ctx.lineWidth = 1;
+  const L = 46, R = 10, T = 8, B = xTitle ? 30 : 18;
+  const pw = w - L - R, ph = h - T - B;
+  const PX = X => L + (X - x0) / (x1 - x0) * pw;  // on transformed values
+  const PY = Y => T + (1 - (Y - y0) / (y1 - y0)) * ph;
+
+  // Axes: grid, ticks (powers of ten on a log axis), the x title.
+  ctx.strokeStyle = GRID; ctx.fillStyle = AXIS_INK; ctx.lineWidth = 1;
   ctx.textAlign = 'right'; ctx.textBaseline = 'middle';
-  for (const t of ticks(y0, y1, Math.max(2, Math.floor((h - T - B) / 28)))) {
-    ctx.beginPath(); ctx.moveTo(L, Y(t)); ctx.lineTo(w - R, Y(t)); ctx.stroke();
-    ctx.fillText(formatNumber(t), L - 4, Y(t));
+  const yt = logY ? logTicks(10 ** y0, 10 ** y1).map(Math.log10) : ticks(y0, y1, Math.max(2, Math.floor(ph / 28)));
+  for (const t of yt) {
+    ctx.beginPath(); ctx.moveTo(L, PY(t)); ctx.lineTo(w - R, PY(t)); ctx.stroke();
+    ctx.fillText(formatNumber(logY ? 10 ** t : t), L - 4, PY(t));
   }
   ctx.textBaseline = 'top';
-  for (const t of ticks(x0, x1, Math.max(2, Math.floor((w - L - R) / 70)))) xLabel(ctx, formatNumber(t), X(t), h - B + 4, w - R);
-  ctx.strokeStyle = color; ctx.lineWidth = 1.5; ctx.beginPath();
-  let gap = true;
-  for (let i = 0; i < xs.length; ++i) {
-    if (!Number.isFinite(ys[i])) { gap = true; continue; }
-    if (gap) ctx.moveTo(X(xs[i]), Y(ys[i])); else ctx.lineTo(X(xs[i]), Y(ys[i]));
-    gap = false;
+  const xt = logX ? logTicks(10 ** x0, 10 ** x1).map(Math.log10) : ticks(x0, x1, Math.max(2, Math.floor(pw / 70)));
+  for (const t of xt) {
+    ctx.beginPath(); ctx.moveTo(PX(t), T); ctx.lineTo(PX(t), T + ph); ctx.stroke();
+    xLabel(ctx, formatNumber(logX ? 10 ** t : t), PX(t), T + ph + 3, w - R, L);
   }
-  ctx.stroke();
-  if (pts.length === 1) { ctx.fillStyle = color; ctx.fillRect(X(pts[0][0]) - 2, Y(pts[0][1]) - 2, 4, 4); }
+  if (xTitle) { ctx.fillStyle = '#595959'; xLabel(ctx, xTitle, L + pw / 2, h - 13, w, 0); }
+
+  for (const r of refs) {
+    if (!okY(r.y)) continue;
+    ctx.strokeStyle = r.color || '#555'; ctx.setLineDash([5, 4]); ctx.lineWidth = 1.2;
+    ctx.beginPath(); ctx.moveTo(L, PY(fy(r.y))); ctx.lineTo(w - R, PY(fy(r.y))); ctx.stroke();
+    ctx.setLineDash([]);
+    ctx.fillStyle = r.color || '#555'; ctx.textAlign = 'left'; ctx.textBaseline = 'bottom';
+    ctx.fillText(r.label, L + 3, PY(fy(r.y)) - 1);
+  }
+
+  // One polyline through the kept indices; NaN or off-axis values break it.
+  let drawn = 0, decimated = false;
+  const line = (px, py, idx) => {
+    ctx.beginPath();
+    let gap = true;
+    const n = idx ? idx.length : px.length;
+    for (let k = 0; k < n; ++k) {
+      const i = idx ? idx[k] : k;
+      if (!Number.isFinite(py[i]) || !Number.isFinite(px[i])) { gap = true; continue; }
+      if (gap) ctx.moveTo(px[i], py[i]); else ctx.lineTo(px[i], py[i]);
+      gap = false;
+      ++drawn;
+    }
+    ctx.stroke();
+  };
+  const project = (xs, ys) => {
+    const n = xs.length, px = new Float64Array(n), py = new Float64Array(n);
+    for (let i = 0; i < n; ++i) {
+      px[i] = okX(xs[i]) ? PX(fx(xs[i])) : NaN;
+      py[i] = okY(ys[i]) ? PY(fy(ys[i])) : NaN;
+    }
+    return { px, py };
+  };
+  const bests = [];
+  for (const s of series) {
+    const raw = project(s.xs, s.ys);
+    const rawIdx = decimate(raw.px, raw.py, pw);
+    decimated ||= rawIdx !== null;
+    ctx.setLineDash(s.dash || []);
+    if (smooth > 0) {
+      // The raw curve stays as a faint envelope under the smoothed one.
+      ctx.globalAlpha = 0.22; ctx.strokeStyle = s.color; ctx.lineWidth = 1;
+      line(raw.px, raw.py, rawIdx);
+      ctx.globalAlpha = 1;
+      const sm = project(s.xs, ema(s.ys, smooth));
+      ctx.lineWidth = 1.8;
+      line(sm.px, sm.py, decimate(sm.px, sm.py, pw));
+    } else {
+      ctx.strokeStyle = s.color; ctx.lineWidth = 1.5;
+      line(raw.px, raw.py, rawIdx);
+    }
+    ctx.setLineDash([]);
+    let finite = 0, only = -1;
+    for (let i = 0; i < raw.px.length && finite < 2; ++i) if (Number.isFinite(raw.px[i]) && Number.isFinite(raw.py[i])) { ++finite; only = i; }
+    if (finite === 1) { ctx.fillStyle = s.color; ctx.fillRect(raw.px[only] - 2, raw.py[only] - 2, 4, 4); }
+    if (best) {
+      const b = bestIndex(s.ys.map((y, i) => (okX(s.xs[i]) && okY(y) ? y : NaN)), best);
+      if (b >= 0) {
+        ctx.strokeStyle = s.color; ctx.fillStyle = '#fff'; ctx.lineWidth = 2;
+        ctx.beginPath(); ctx.arc(raw.px[b], raw.py[b], 4, 0, 2 * Math.PI); ctx.fill(); ctx.stroke();
+        bests.push({ label: s.label, x: s.xs[b], y: s.ys[b] });
+      }
+    }
+  }
+  canvas.dataset.drawn = String(drawn);
+  canvas.dataset.decimated = String(decimated);
+  canvas.dataset.best = JSON.stringify(bests);
+
+  // Hover: a vertical rule and, per run, the value at the nearest x.
+  const hover = [];
+  if (hoverX !== null && okX(hoverX)) {
+    const hx = PX(fx(hoverX));
+    ctx.strokeStyle = '#333'; ctx.lineWidth = 1; ctx.setLineDash([3, 3]);
+    ctx.beginPath(); ctx.moveTo(hx, T); ctx.lineTo(hx, T + ph); ctx.stroke(); ctx.setLineDash([]);
+    const sm = smooth > 0;
+    for (const s of series) {
+      const i = nearest(s.xs, hoverX);
+      if (i < 0) continue;
+      const ys = sm ? ema(s.ys, smooth) : s.ys;
+      hover.push({ label: s.label, color: s.color, x: s.xs[i], y: s.ys[i], smoothed: sm ? ys[i] : undefined });
+      if (okY(ys[i])) { ctx.fillStyle = s.color; ctx.beginPath(); ctx.arc(PX(fx(s.xs[i])), PY(fy(ys[i])), 3, 0, 2 * Math.PI); ctx.fill(); }
+    }
+  }
+  // The inverse map for the view's mouse handler.
+  canvas.chartGeometry = { L, pw, x0, x1, logX };
+  canvas.dataset.ms = (performance.now() - t0).toFixed(2);
+  return { hover };
 }
 
-const LAYER_COLORS = { input: '#4a6fa5', hidden: '#8e5ab5', output: '#2e8b57', critic: '#d2691e' };
+// The data x under a mouse x (CSS pixels from the canvas' left), or null.
+export function chartXAt(canvas, mx) {
+  const g = canvas.chartGeometry;
+  if (!g || mx < g.L || mx > g.L + g.pw) return null;
+  const X = g.x0 + (mx - g.L) / g.pw * (g.x1 - g.x0);
+  return g.logX ? 10 ** X : X;
+}
 
-// Spike raster: one band per layer (first layer at the bottom), neurons on y,
-// time in ms on x. In the output layer the first critic_neurons rows are the
-// critic (orange), the rest the actor (green).
-export function drawRaster(canvas, r) {
+// Index of the x closest to v in ascending xs, or -1.
+function nearest(xs, v) {
+  let lo = 0, hi = xs.length - 1;
+  if (hi < 0) return -1;
+  while (lo < hi) {
+    const mid = (lo + hi) >> 1;
+    if (xs[mid] < v) lo = mid + 1; else hi = mid;
+  }
+  return lo > 0 && Math.abs(xs[lo - 1] - v) <= Math.abs(xs[lo] - v) ? lo - 1 : lo;
+}
+
+// Spike raster: one band per layer (first layer at the bottom), neurons on y
+// (0 at the bottom of each band), time in ms on x. In the output layer the
+// first critic_neurons rows are the critic, the rest the actor. Large layers
+// (an event camera's thousands of inputs) get marks at least 2 px tall, so a
+// sparse band still shows where it spiked. `actions` names the actor's
+// neurons when known; the first actor spike is the decision.
+export function drawRaster(canvas, r, { actions = null } = {}) {
   const { ctx, w, h } = prepare(canvas);
   if (!r || !Array.isArray(r.spikes)) { canvas.dataset.spikes = '0'; return message(ctx, w, h, 'no raster yet'); }
   const layers = r.layers || [];
   const sizes = r.layer_sizes || layers.map(() => 1);
   const n = sizes.length;
-  const L = 58, R = 8, T = 6, B = 18, gapPx = 6;
+  const L = 78, R = 12, T = 8, B = 32, gapPx = 8;
   const plotH = h - T - B - gapPx * (n - 1);
   const weights = sizes.map(s => 1 + Math.log2(1 + s));
   const total = weights.reduce((a, b) => a + b, 0);
@@ -118,38 +237,62 @@ export function drawRaster(canvas, r) {
   let tMax = r.window_ms || 0;
   for (const s of r.spikes) tMax = Math.max(tMax, s[2]);
   if (!(tMax > 0)) tMax = 1;
-  const X = t => L + t / tMax * (w - L - R);
-  ctx.textBaseline = 'middle'; ctx.textAlign = 'right';
+  const pw = w - L - R;
+  const X = t => L + t / tMax * pw;
   for (let i = 0; i < n; ++i) {
-    ctx.fillStyle = '#f6f6f6';
-    ctx.fillRect(L, bands[i].top, w - L - R, bands[i].height);
-    ctx.fillStyle = '#444';
-    ctx.fillText(`${layers[i] || 'layer ' + i}`, L - 4, bands[i].top + bands[i].height / 2 - 6);
-    ctx.fillStyle = '#888';
-    ctx.fillText(`${sizes[i]}`, L - 4, bands[i].top + bands[i].height / 2 + 7);
+    const b = bands[i];
+    ctx.fillStyle = '#fff';
+    ctx.fillRect(L, b.top, pw, b.height);
+    ctx.strokeStyle = '#ccc'; ctx.strokeRect(L + 0.5, b.top + 0.5, pw - 1, b.height - 1);
+    ctx.fillStyle = '#222'; ctx.textAlign = 'right'; ctx.textBaseline = 'middle';
+    ctx.fillText(`${layers[i] || 'layer ' + i}`, L - 22, b.top + b.height / 2);
+    // Neuron axis: 0 at the bottom, the last index at the top.
+    ctx.fillStyle = '#595959'; ctx.textAlign = 'right';
+    ctx.textBaseline = 'bottom'; ctx.fillText('0', L - 3, b.top + b.height);
+    ctx.textBaseline = 'top'; ctx.fillText(String(sizes[i] - 1), L - 3, b.top);
   }
-  ctx.strokeStyle = GRID; ctx.fillStyle = '#555'; ctx.textAlign = 'center'; ctx.textBaseline = 'top';
-  for (const t of ticks(0, tMax, Math.max(2, Math.floor((w - L - R) / 70)))) {
+  ctx.save();
+  ctx.translate(10, T + (h - T - B) / 2); ctx.rotate(-Math.PI / 2);
+  ctx.fillStyle = '#595959'; ctx.textAlign = 'center'; ctx.textBaseline = 'middle';
+  ctx.fillText('neuron (per layer)', 0, 0);
+  ctx.restore();
+  ctx.strokeStyle = GRID; ctx.fillStyle = AXIS_INK; ctx.textBaseline = 'top';
+  for (const t of ticks(0, tMax, Math.max(2, Math.floor(pw / 70)))) {
     ctx.beginPath(); ctx.moveTo(X(t), T); ctx.lineTo(X(t), h - B); ctx.stroke();
-    ctx.fillText(`${formatNumber(t)}`, X(t), h - B + 4);
+    xLabel(ctx, formatNumber(t), X(t), h - B + 3, w - 2, L);
   }
-  ctx.textAlign = 'right';
-  ctx.fillText('ms', w - R, h - B + 4);
+  ctx.fillStyle = '#595959';
+  xLabel(ctx, 'time in the decision window (ms)', L + pw / 2, h - 14, w, 0);
   const critic = r.critic_neurons || 0;
-  let count = 0;
+  let count = 0, first = null;
   for (const [layer, neuron, t] of r.spikes) {
     const band = bands[layer];
     if (!band) continue;
     const rowH = band.height / Math.max(1, sizes[layer]);
-    const yy = band.top + band.height - (neuron + 1) * rowH;
+    const mark = Math.max(2, rowH - (rowH > 4 ? 1 : 0));
+    const yy = Math.min(band.top + band.height - mark, band.top + band.height - (neuron + 1) * rowH);
     const name = layers[layer] || '';
-    const last = layer === n - 1 && n > 1;
-    ctx.fillStyle = last ? (neuron < critic ? LAYER_COLORS.critic : LAYER_COLORS.output)
-                         : (LAYER_COLORS[name] || LAYER_COLORS.hidden);
-    ctx.fillRect(X(t) - 1, yy, 2, Math.max(1.5, rowH - (rowH > 4 ? 1 : 0)));
+    const out = layer === n - 1 && n > 1;
+    const isActor = out && neuron >= critic;
+    ctx.fillStyle = out ? (isActor ? LAYER_COLORS.actor : LAYER_COLORS.critic) : (LAYER_COLORS[name] || LAYER_COLORS.hidden);
+    ctx.fillRect(X(t) - 1, yy, 2.5, mark);
+    if (isActor && (!first || t < first.t)) first = { t, neuron: neuron - critic, y: yy + mark / 2 };
     ++count;
   }
   canvas.dataset.spikes = String(count);
+  if (first) {
+    const name = actions && actions[first.neuron] !== undefined ? actions[first.neuron] : `actor neuron ${first.neuron}`;
+    ctx.strokeStyle = LAYER_COLORS.actor; ctx.lineWidth = 1.5;
+    ctx.beginPath(); ctx.arc(X(first.t), first.y, 5, 0, 2 * Math.PI); ctx.stroke();
+    ctx.fillStyle = '#222'; ctx.textBaseline = 'middle';
+    const label = `action: ${name} at ${formatNumber(first.t)} ms`;
+    const tw = ctx.measureText(label).width;
+    ctx.textAlign = X(first.t) + 10 + tw > w - R ? 'right' : 'left';
+    ctx.fillText(label, ctx.textAlign === 'right' ? X(first.t) - 9 : X(first.t) + 9, first.y);
+    canvas.dataset.action = name;
+  } else {
+    canvas.dataset.action = '';
+  }
 }
 
 // Viridis-like colour for v in [0, 1].
@@ -220,73 +363,192 @@ export function drawValueMap(canvas, m, start) {
   canvas.dataset.cells = String(rows * cols);
 }
 
-// Histogram of values, bins over [min, max].
-export function drawHistogram(canvas, values, { bins = 30, color = '#6a5acd', unit = '' } = {}) {
+// Histogram of values, bins over [min, max], with count ticks on y.
+export function drawHistogram(canvas, values, { bins = 30, color = '#332288', xTitle = '', empty = 'no decisions yet' } = {}) {
   const { ctx, w, h } = prepare(canvas);
   const v = values.filter(Number.isFinite);
   canvas.dataset.count = String(v.length);
-  if (!v.length) return message(ctx, w, h, 'no decisions yet');
-  let lo = Math.min(...v), hi = Math.max(...v);
+  if (!v.length) return message(ctx, w, h, empty);
+  let lo = Infinity, hi = -Infinity;
+  for (const x of v) { if (x < lo) lo = x; if (x > hi) hi = x; }
   if (hi <= lo) { lo -= 1; hi += 1; }
   const counts = new Array(bins).fill(0);
   for (const x of v) counts[Math.min(bins - 1, Math.floor((x - lo) / (hi - lo) * bins))]++;
   const top = Math.max(...counts);
-  const L = 36, R = 8, T = 6, B = 18;
-  const bw = (w - L - R) / bins;
+  const L = 46, R = 10, T = 8, B = 30;
+  const pw = w - L - R, ph = h - T - B;
+  const bw = pw / bins;
+  const yt = ticks(0, top, Math.max(2, Math.floor(ph / 26))).filter(t => Number.isInteger(t));
+  ctx.strokeStyle = GRID; ctx.fillStyle = AXIS_INK; ctx.textAlign = 'right'; ctx.textBaseline = 'middle';
+  for (const t of yt) {
+    const yy = T + ph - t / top * ph;
+    ctx.beginPath(); ctx.moveTo(L, yy); ctx.lineTo(w - R, yy); ctx.stroke();
+    ctx.fillText(String(t), L - 4, yy);
+  }
+  ctx.save();
+  ctx.translate(9, T + ph / 2); ctx.rotate(-Math.PI / 2);
+  ctx.fillStyle = '#595959'; ctx.textAlign = 'center'; ctx.fillText('count', 0, 0);
+  ctx.restore();
   ctx.fillStyle = color;
   counts.forEach((c, i) => {
-    const bh = c / top * (h - T - B);
-    ctx.fillRect(L + i * bw + 0.5, h - B - bh, Math.max(1, bw - 1), bh);
+    const bh = c / top * ph;
+    ctx.fillRect(L + i * bw + 0.5, T + ph - bh, Math.max(1, bw - 1), bh);
   });
-  ctx.fillStyle = '#555'; ctx.textAlign = 'center'; ctx.textBaseline = 'top';
-  for (const t of ticks(lo, hi, Math.max(2, Math.floor((w - L - R) / 70))))
-    xLabel(ctx, formatNumber(t) + unit, L + (t - lo) / (hi - lo) * (w - L - R), h - B + 4, w - R);
-  ctx.textAlign = 'right'; ctx.textBaseline = 'middle';
-  ctx.fillText(String(top), L - 4, T + 4);
-  ctx.fillText('0', L - 4, h - B);
+  ctx.fillStyle = AXIS_INK; ctx.textBaseline = 'top';
+  for (const t of ticks(lo, hi, Math.max(2, Math.floor(pw / 70))))
+    xLabel(ctx, formatNumber(t), L + (t - lo) / (hi - lo) * pw, T + ph + 3, w - R, L);
+  if (xTitle) { ctx.fillStyle = '#595959'; xLabel(ctx, xTitle, L + pw / 2, h - 13, w, 0); }
+  canvas.dataset.yticks = String(yt.length);
 }
+
+// Event-camera polarity colours (ON, OFF) on the dark frame.
+export const POLARITY = { on: '#ffffff', off: '#ff8c1a' };
 
 // The input layer's spikes of a sampled decision as an event frame: neuron i
 // is pixel (i mod width, i div width) of channel i div (width*height)
-// (ON green, OFF magenta when there are two channels).
+// (channel 0 ON, channel 1 OFF); other inputs (a bias) are not pixels.
 export function drawEventFrame(canvas, r) {
   const { ctx, w, h } = prepare(canvas);
   const fw = r && r.frame && r.frame.width, fh = r && r.frame && r.frame.height;
-  if (!fw || !fh) return message(ctx, w, h, 'no event frame');
-  const scale = Math.max(1, Math.floor(Math.min(w / fw, h / fh)));
-  const ox = Math.floor((w - fw * scale) / 2), oy = Math.floor((h - fh * scale) / 2);
+  if (!fw || !fh) { canvas.dataset.events = '0'; return message(ctx, w, h, 'no event frame'); }
+  const scale = Math.min(w / fw, h / fh);
+  const ox = (w - fw * scale) / 2, oy = (h - fh * scale) / 2;
   ctx.fillStyle = '#111'; ctx.fillRect(ox, oy, fw * scale, fh * scale);
-  for (const [layer, neuron] of r.spikes) {
-    if (layer !== 0) continue;
+  let n = 0;
+  for (const [layer, neuron] of r.spikes || []) {
+    if (layer !== 0 || neuron >= 2 * fw * fh) continue;
     const ch = Math.floor(neuron / (fw * fh)), px = neuron % (fw * fh);
-    ctx.fillStyle = ch === 0 ? '#5f5' : '#f5f';
-    ctx.fillRect(ox + (px % fw) * scale, oy + Math.floor(px / fw) * scale, scale, scale);
+    ctx.fillStyle = ch === 0 ? POLARITY.on : POLARITY.off;
+    ctx.fillRect(ox + (px % fw) * scale, oy + Math.floor(px / fw) * scale, Math.ceil(scale), Math.ceil(scale));
+    ++n;
   }
+  canvas.dataset.events = String(n);
 }
 
-// Top view (x, y) of the paths in an episode: every key of `paths` holds a
-// list of points [x, y, ...].
-export function drawPaths(canvas, paths) {
+// Two orthogonal projections of 3D paths: `axes` [a, b] picks the coordinates
+// (0 x, 1 y, 2 z) drawn right and up. paths: [{label, color, points: [[x,y,z],...]}];
+// marks: [{label, color, p: [x,y,z]}] (current positions); rects: [{color,
+// a: [lo, hi], b: [lo, hi]}] (a window in this projection).
+export function drawProjection(canvas, paths, { axes = [0, 1], names = ['x', 'y'], marks = [], rects = [] } = {}) {
   const { ctx, w, h } = prepare(canvas);
-  const names = Object.keys(paths);
-  if (!names.length) return message(ctx, w, h, 'no paths');
-  let x0 = Infinity, x1 = -Infinity, y0 = Infinity, y1 = -Infinity;
-  for (const n of names) for (const p of paths[n]) {
-    x0 = Math.min(x0, p[0]); x1 = Math.max(x1, p[0]); y0 = Math.min(y0, p[1]); y1 = Math.max(y1, p[1]);
+  const [ia, ib] = axes;
+  let a0 = Infinity, a1 = -Infinity, b0 = Infinity, b1 = -Infinity;
+  const grow = (a, b) => { a0 = Math.min(a0, a); a1 = Math.max(a1, a); b0 = Math.min(b0, b); b1 = Math.max(b1, b); };
+  for (const p of paths) for (const q of p.points) grow(q[ia], q[ib]);
+  for (const r of rects) { grow(r.a[0], r.b[0]); grow(r.a[1], r.b[1]); }
+  if (!Number.isFinite(a0)) { canvas.dataset.paths = '0'; return message(ctx, w, h, 'no path'); }
+  const L = 34, R = 8, T = 8, B = 26;
+  const span = Math.max(a1 - a0, b1 - b0, 0.5) * 1.1;
+  const s = Math.min((w - L - R) / span, (h - T - B) / span);
+  const ca = (a0 + a1) / 2, cb = (b0 + b1) / 2;
+  const PX = a => L + (w - L - R) / 2 + (a - ca) * s;
+  const PY = b => T + (h - T - B) / 2 - (b - cb) * s;
+  ctx.strokeStyle = GRID; ctx.fillStyle = AXIS_INK; ctx.lineWidth = 1;
+  const lo = ca - (w - L - R) / 2 / s, hi = ca + (w - L - R) / 2 / s;
+  ctx.textBaseline = 'top';
+  for (const t of ticks(lo, hi, Math.max(2, Math.floor((w - L - R) / 60)))) {
+    ctx.beginPath(); ctx.moveTo(PX(t), T); ctx.lineTo(PX(t), h - B); ctx.stroke();
+    xLabel(ctx, formatNumber(t), PX(t), h - B + 2, w - R, L);
   }
-  const span = Math.max(x1 - x0, y1 - y0, 1e-6) * 1.1;
-  const s = Math.min(w, h - 14) / span;
-  const cx = (x0 + x1) / 2, cy = (y0 + y1) / 2;
-  const colors = ['#1f6fb2', '#d2691e', '#2e8b57', '#8e5ab5'];
-  names.forEach((n, k) => {
-    ctx.strokeStyle = colors[k % colors.length]; ctx.fillStyle = ctx.strokeStyle; ctx.lineWidth = 2;
+  const blo = cb - (h - T - B) / 2 / s, bhi = cb + (h - T - B) / 2 / s;
+  ctx.textAlign = 'right'; ctx.textBaseline = 'middle';
+  for (const t of ticks(blo, bhi, Math.max(2, Math.floor((h - T - B) / 30)))) {
+    ctx.beginPath(); ctx.moveTo(L, PY(t)); ctx.lineTo(w - R, PY(t)); ctx.stroke();
+    ctx.fillText(formatNumber(t), L - 3, PY(t));
+  }
+  ctx.fillStyle = '#595959';
+  xLabel(ctx, `${names[0]} (m) →   ↑ ${names[1]} (m)`, L + (w - L - R) / 2, h - 12, w, 0);
+  for (const r of rects) {
+    ctx.strokeStyle = r.color; ctx.lineWidth = 2;
+    ctx.strokeRect(PX(r.a[0]), PY(r.b[1]), (r.a[1] - r.a[0]) * s, (r.b[1] - r.b[0]) * s);
+  }
+  for (const p of paths) {
+    ctx.strokeStyle = p.color; ctx.lineWidth = 2; ctx.setLineDash(p.dash || []);
     ctx.beginPath();
-    paths[n].forEach((p, i) => {
-      const X = w / 2 + (p[0] - cx) * s, Y = (h - 14) / 2 - (p[1] - cy) * s;
-      if (i) ctx.lineTo(X, Y); else ctx.moveTo(X, Y);
+    p.points.forEach((q, i) => (i ? ctx.lineTo(PX(q[ia]), PY(q[ib])) : ctx.moveTo(PX(q[ia]), PY(q[ib]))));
+    ctx.stroke();
+    ctx.setLineDash([]);
+  }
+  for (const m of marks) {
+    ctx.fillStyle = m.color; ctx.beginPath(); ctx.arc(PX(m.p[ia]), PY(m.p[ib]), 5, 0, 2 * Math.PI); ctx.fill();
+  }
+  canvas.dataset.paths = String(paths.length);
+  canvas.dataset.marks = JSON.stringify(marks.map(m => [Math.round(PX(m.p[ia])), Math.round(PY(m.p[ib]))]));
+}
+
+// A camera image (PNG, base64) with the detected window's corners [[u,v]x4]
+// outlined; draws asynchronously once the image decodes.
+export function drawCamera(canvas, camera, detected) {
+  const { ctx, w, h } = prepare(canvas);
+  if (!camera || !camera.png_base64) { canvas.dataset.image = '0'; return message(ctx, w, h, 'no camera image yet'); }
+  const img = new Image();
+  img.onload = () => {
+    const p = prepare(canvas);
+    const scale = Math.min(p.w / camera.width, p.h / camera.height);
+    const ox = (p.w - camera.width * scale) / 2, oy = (p.h - camera.height * scale) / 2;
+    p.ctx.imageSmoothingEnabled = false;
+    p.ctx.drawImage(img, ox, oy, camera.width * scale, camera.height * scale);
+    if (Array.isArray(detected) && detected.length >= 3) {
+      p.ctx.strokeStyle = '#d55e00'; p.ctx.lineWidth = 2.5;
+      p.ctx.beginPath();
+      detected.forEach(([u, v], i) => (i ? p.ctx.lineTo(ox + u * scale, oy + v * scale) : p.ctx.moveTo(ox + u * scale, oy + v * scale)));
+      p.ctx.closePath(); p.ctx.stroke();
+    }
+    canvas.dataset.image = '1';
+  };
+  img.src = `data:image/png;base64,${camera.png_base64}`;
+}
+
+// Parallel coordinates: one vertical axis per field (numbers scaled to their
+// range, strings spread evenly), one line per row, coloured by `metric`
+// (dark = low, orange = high). rows: [{values: {field: v}}].
+export function drawParallel(canvas, rows, fields, metric) {
+  const { ctx, w, h } = prepare(canvas);
+  const axes = [...fields, metric].filter(Boolean);
+  if (!rows.length || axes.length < 2) { canvas.dataset.lines = '0'; return message(ctx, w, h, 'no finished runs yet'); }
+  const L = 30, R = 30, T = 22, B = 26;
+  const scales = axes.map(f => {
+    const vs = rows.map(r => r.values[f]).filter(v => v !== undefined && v !== null);
+    if (vs.every(v => typeof v === 'number')) {
+      let lo = Math.min(...vs), hi = Math.max(...vs);
+      if (!(hi > lo)) { lo -= 1; hi += 1; }
+      return { f, map: v => (v - lo) / (hi - lo), lo, hi };
+    }
+    const cats = [...new Set(vs.map(String))].sort();
+    return { f, map: v => (cats.length > 1 ? cats.indexOf(String(v)) / (cats.length - 1) : 0.5), cats };
+  });
+  const AX = i => L + i * (w - L - R) / (axes.length - 1);
+  const AY = u => T + (1 - u) * (h - T - B);
+  const m = scales[scales.length - 1];
+  let lines = 0;
+  for (const r of rows) {
+    const mv = r.values[metric];
+    const u = typeof mv === 'number' && m.lo !== undefined ? m.map(mv) : 0.5;
+    ctx.strokeStyle = `rgb(${Math.round(51 + u * (213 - 51))},${Math.round(34 + u * (94 - 34))},${Math.round(136 - u * 136)})`;
+    ctx.lineWidth = 2; ctx.beginPath();
+    let started = false;
+    scales.forEach((s, i) => {
+      const v = r.values[s.f];
+      if (v === undefined || v === null) { started = false; return; }
+      const x = AX(i), y = AY(s.map(v));
+      if (started) ctx.lineTo(x, y); else ctx.moveTo(x, y);
+      started = true;
     });
     ctx.stroke();
-    ctx.textAlign = 'left'; ctx.textBaseline = 'bottom';
-    ctx.fillText(n, 4 + k * 60, h);
+    ++lines;
+  }
+  ctx.strokeStyle = '#333'; ctx.lineWidth = 1; ctx.fillStyle = '#222';
+  scales.forEach((s, i) => {
+    const x = AX(i);
+    ctx.beginPath(); ctx.moveTo(x, T); ctx.lineTo(x, h - B); ctx.stroke();
+    ctx.textBaseline = 'bottom'; xLabel(ctx, s.f, x, T - 4, w, 0);
+    ctx.textBaseline = 'top';
+    const hiTxt = s.cats ? s.cats[s.cats.length - 1] : formatNumber(s.hi);
+    const loTxt = s.cats ? s.cats[0] : formatNumber(s.lo);
+    xLabel(ctx, loTxt, x, h - B + 3, w, 0);
+    ctx.textBaseline = 'top'; ctx.fillStyle = '#595959';
+    ctx.fillText(hiTxt, Math.min(x + 3, w - ctx.measureText(hiTxt).width), T);
+    ctx.fillStyle = '#222';
   });
+  canvas.dataset.lines = String(lines);
 }
