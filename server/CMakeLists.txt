@@ -2,6 +2,7 @@
 add_library(spikefly_engine
   engine/ball_agents.cc
   engine/ball_trainer.cc
+  engine/episode_record.cc
   engine/gridworld_trainer.cc
   engine/registry.cc
   engine/thread_pool.cc

@@ -8,6 +8,7 @@
 
 #include "scenarios/ball_policies.h"
 #include "server/engine/config_json.h"
+#include "server/engine/episode_record.h"
 #include "server/engine/seeding.h"
 #include "server/engine/weights_json.h"
 
@@ -363,6 +364,7 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
   if (tp.validate_every > 0 && (batches_ % tp.validate_every == 0 || episodes_done_ >= episodes_)) {
     const BallEvaluation v = EvaluateStream(seed_, kValidationStream, tp.validation_episodes);
     validation = v.success_rate;
+    sink.Publish({"episode_record", RecordBallEpisode(*agent_, config_.scenario, SeedFor(seed_, kValidationStream, 0))});
     // The latest of the best: ties go to the later weights, so early
     // stopping only guards against a late collapse.
     const double score = v.success_rate;

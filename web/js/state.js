@@ -321,7 +321,7 @@ export function fieldUnit(path) {
 // ------------------------------------------------------------------ runs list
 
 // The main result of a run: its summary's (or latest row's) first known metric.
-const RESULT_KEYS = ['validation_score', 'success_rate', 'eval_success_rate', 'mean_return', 'return', 'latency'];
+const RESULT_KEYS = ['validation_score', 'validation_success_rate', 'success_rate', 'eval_success_rate', 'latency_final', 'mean_return', 'return', 'latency'];
 export function runResult(run) {
   const src = (run.summary && typeof run.summary === 'object' ? run.summary : null) || run.latest_metrics || {};
   for (const k of RESULT_KEYS) {

@@ -516,7 +516,7 @@ export class CompareView {
     // Config diff: only the fields that differ (seed included).
     const seeds = runs.map(r => r.run && r.run.seed);
     const rows = diff.slice();
-    if (new Set(seeds).size > 1) rows.unshift({ path: 'seed', values: seeds });
+    if (new Set(seeds).size > 1 && !rows.some(d => d.path === 'seed')) rows.unshift({ path: 'seed', values: seeds });
     const head = el('tr', {}, el('th', { scope: 'col', text: 'field' }), ...runs.map((r, i) => el('th', { scope: 'col' },
       el('span', { class: 'sw', style: `background:${colorOf(i)}` }), r.id)));
     $('#compare-diff thead').replaceChildren(head);
