@@ -84,6 +84,12 @@ struct ScenarioInfo {
   std::string description;
   nlohmann::json default_config;  // every parameter struct, with defaults
   nlohmann::json default_budget;  // e.g. {"iterations": 200}
+  // The fields a form offers first (paths into default_config, e.g. "snn.alpha").
+  std::vector<std::string> key_fields;
+  // The allowed values of string fields, {path: [values]}.
+  nlohmann::json choices;
+  // Every field's one-line description (from its VisitFields comment), {path: text}.
+  nlohmann::json field_help;
 };
 
 // Every scenario the engine can train.

@@ -285,7 +285,10 @@ HttpResponse Api::Route(const HttpRequest& req, const std::string& path,
       json j{{"name", s.name},
              {"description", s.description},
              {"default_config", s.default_config},
-             {"default_budget", s.default_budget}};
+             {"default_budget", s.default_budget},
+             {"key_fields", s.key_fields},
+             {"choices", s.choices},
+             {"field_help", s.field_help}};
       if (parts.size() == 2 && parts[1] == s.name) return Json(200, j);
       list.push_back(std::move(j));
     }

@@ -263,7 +263,13 @@ export function drawRaster(canvas, r, { actions = null } = {}) {
   }
   ctx.fillStyle = '#595959';
   xLabel(ctx, 'time in the decision window (ms)', L + pw / 2, h - 14, w, 0);
+  // The critic's output neurons: the first critic_neurons (gridworld), or
+  // the one named "critic" in `outputs` (ball); the rest are the actor.
   const critic = r.critic_neurons || 0;
+  const outNames = Array.isArray(r.outputs) ? r.outputs : null;
+  const isCritic = neuron => (outNames ? outNames[neuron] === 'critic' : neuron < critic);
+  const actorIndex = neuron => (outNames ? neuron : neuron - critic);
+  if (outNames && !actions) actions = outNames;
   let count = 0, first = null;
   for (const [layer, neuron, t] of r.spikes) {
     const band = bands[layer];
@@ -273,10 +279,10 @@ export function drawRaster(canvas, r, { actions = null } = {}) {
     const yy = Math.min(band.top + band.height - mark, band.top + band.height - (neuron + 1) * rowH);
     const name = layers[layer] || '';
     const out = layer === n - 1 && n > 1;
-    const isActor = out && neuron >= critic;
+    const isActor = out && !isCritic(neuron);
     ctx.fillStyle = out ? (isActor ? LAYER_COLORS.actor : LAYER_COLORS.critic) : (LAYER_COLORS[name] || LAYER_COLORS.hidden);
     ctx.fillRect(X(t) - 1, yy, 2.5, mark);
-    if (isActor && (!first || t < first.t)) first = { t, neuron: neuron - critic, y: yy + mark / 2 };
+    if (isActor && (!first || t < first.t)) first = { t, neuron: actorIndex(neuron), y: yy + mark / 2 };
     ++count;
   }
   canvas.dataset.spikes = String(count);
@@ -415,12 +421,19 @@ export function drawEventFrame(canvas, r) {
   const ox = (w - fw * scale) / 2, oy = (h - fh * scale) / 2;
   ctx.fillStyle = '#111'; ctx.fillRect(ox, oy, fw * scale, fh * scale);
   let n = 0;
-  for (const [layer, neuron] of r.spikes || []) {
-    if (layer !== 0 || neuron >= 2 * fw * fh) continue;
-    const ch = Math.floor(neuron / (fw * fh)), px = neuron % (fw * fh);
-    ctx.fillStyle = ch === 0 ? POLARITY.on : POLARITY.off;
+  const dot = (px, on) => {
+    ctx.fillStyle = on ? POLARITY.on : POLARITY.off;
     ctx.fillRect(ox + (px % fw) * scale, oy + Math.floor(px / fw) * scale, Math.ceil(scale), Math.ceil(scale));
     ++n;
+  };
+  if (Array.isArray(r.events)) {
+    // Recorded events: pixel + 1 for ON, -(pixel + 1) for OFF.
+    for (const e of r.events) dot(Math.abs(e) - 1, e > 0);
+  } else {
+    for (const [layer, neuron] of r.spikes || []) {
+      if (layer !== 0 || neuron >= 2 * fw * fh) continue;
+      dot(neuron % (fw * fh), Math.floor(neuron / (fw * fh)) === 0);
+    }
   }
   canvas.dataset.events = String(n);
 }

@@ -329,8 +329,6 @@ export class RunForm {
 
 // ------------------------------------------------------------------ run view
 
-// Names of the actor's actions by scenario (the raster's action label).
-const ACTIONS = { gridworld: ['up', 'down', 'left', 'right'], window: ['up', 'down', 'left', 'right'], ball: ['left', 'stay', 'right'] };
 
 export class RunView {
   constructor() {
@@ -365,7 +363,7 @@ export class RunView {
     if (run && run !== last.run) this.header(s, unit);
     if (s.config !== last.config) setText($('#run-config'), s.config ? JSON.stringify(s.config, null, 2) : '');
     if (s.rows !== last.rows || s.latest !== last.latest || s.columns !== last.columns || unit !== last.unit) this.curves(s, unit);
-    if (s.raster !== last.raster || s.config !== last.config) this.raster(s);
+    if (s.raster !== last.raster || s.config !== last.config || (s.valueMap && !last.valueMap)) this.raster(s);
     if (s.valueMap !== last.valueMap) this.valueMap(s);
     if (s.episodeDecisionsMs !== last.ed || s.rasterDecisionsMs !== last.rd) this.histogram(s);
     if (s.episode !== last.episode || s.raster !== last.raster) this.episode(s);
@@ -425,8 +423,8 @@ export class RunView {
   }
 
   raster(s) {
-    const scen = s.run ? s.run.scenario : '';
-    drawRaster($('#raster'), s.raster, { actions: ACTIONS[scen] || null });
+    // The gridworld names its actions in the value map; a ball raster names its outputs.
+    drawRaster($('#raster'), s.raster, { actions: (s.valueMap && s.valueMap.actions) || null });
     const r = s.raster || {};
     const at = r.iteration !== undefined ? `iteration ${r.iteration}` : r.batch !== undefined ? `batch ${r.batch}` : '';
     setText($('#raster-info'), at ? `(${at}${r.state !== undefined ? `, state ${r.state}` : ''}, ${(r.spikes || []).length} spikes)` : '');

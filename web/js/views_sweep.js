@@ -193,7 +193,7 @@ export class ReplayView {
       const list = await api.listEpisodes(id);
       if (this.id !== id) return;
       if (!list.length) { setText($('#replay-note'), 'this run has recorded no episode yet (one is kept per validation)'); return; }
-      $('#replay-episode').replaceChildren(...list.map(e => el('option', { value: e.n, text: `#${e.n}: batch ${e.batch}, ${e.success ? 'dodged' : 'hit'} (${formatNumber(e.bytes / 1024)} KiB)` })));
+      $('#replay-episode').replaceChildren(...list.map(e => el('option', { value: e.n, text: `#${e.n}: after ${e.unit} episodes, ${e.success ? 'dodged' : 'hit'} (${formatNumber(e.bytes / 1024)} KiB)` })));
       const pick = n !== null && list.some(e => e.n === n) ? n : list[list.length - 1].n;
       $('#replay-episode').value = String(pick);
       await this.load(pick);
@@ -211,7 +211,7 @@ export class ReplayView {
     const scrub = $('#replay-scrub');
     scrub.max = String(ep.t_ms.length - 1);
     scrub.value = '0';
-    setText($('#replay-note'), `episode ${ep.episode} after batch ${ep.batch}: ${ep.success ? 'dodged' : 'hit'}, return ${formatNumber(ep.return)}, ` +
+    setText($('#replay-note'), `greedy validation episode (seed ${ep.seed}) after ${ep.unit} training episodes: ${ep.success ? 'dodged' : 'hit'}, return ${formatNumber(ep.return)}, ` +
       `${ep.decisions.length} decisions, ${ep.t_ms.length} samples every ${formatNumber(ep.sample_ms)} ms`);
     this.seek(0);
   }
@@ -238,11 +238,16 @@ export class ReplayView {
     drawProjection($('#replay-side'), paths, { axes: [0, 2], names: ['x', 'z'], marks });
     const k = this.decisionAt(t);
     const d = k >= 0 ? ep.decisions[k] : null;
-    const raster = d ? { ...d.raster, frame: ep.frame } : null;
-    drawEventFrame($('#replay-frame'), raster);
-    drawRaster($('#replay-raster'), raster, { actions: ep.actions || null });
-    setText($('#replay-frame-info'), d ? `(decision ${k + 1} at ${formatNumber(d.t_ms)} ms)` : '(before the first decision)');
-    setText($('#replay-decision'), d ? `(action ${ep.actions ? ep.actions[d.action] : d.action}, decided after ${formatNumber(d.decision_ms)} ms)` : '');
+    drawEventFrame($('#replay-frame'), d ? { frame: ep.frame, events: d.events } : null);
+    // The raster of the latest decision that kept one (a bounded number do).
+    let kr = k;
+    while (kr >= 0 && !ep.decisions[kr].raster) --kr;
+    const dr = kr >= 0 ? ep.decisions[kr] : null;
+    drawRaster($('#replay-raster'), dr ? dr.raster : null);
+    const name = a => (ep.actions ? ep.actions[a] : a);
+    setText($('#replay-frame-info'), d ? `(the events that opened decision ${k + 1}'s window, ${d.events.length} events)` : '(before the first decision)');
+    setText($('#replay-decision'), d ? `(decision ${k + 1} at ${formatNumber(d.t_ms)} ms: ${name(d.action)}, after ${formatNumber(d.decision_ms)} ms` +
+      `${dr ? `; raster of decision ${kr + 1}${kr === k ? '' : ' (the latest kept)'}: ${name(dr.action)}` : ''})` : '');
     setText($('#replay-time'), `t = ${formatNumber(t)} ms of ${formatNumber(ep.t_ms[ep.t_ms.length - 1])} ms`);
     $('#replay-view').dataset.index = String(this.i);
     $('#replay-view').dataset.decision = String(k);
