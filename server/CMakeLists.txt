@@ -5,6 +5,7 @@ add_library(spikefly_engine
   engine/episode_record.cc
   engine/gridworld_trainer.cc
   engine/registry.cc
+  engine/sweep.cc
   engine/thread_pool.cc
   engine/window_trainer.cc
   engine/weights_json.cc
