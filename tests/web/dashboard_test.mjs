@@ -336,7 +336,7 @@ async function main() {
   check(await dataNum(page, '#sweep-parallel', 'lines') === 4 && await inkedPixels(page, '#sweep-parallel') > 2000, 'the parallel-coordinates plot is painted (4 lines)');
   const sweepId = decodeURIComponent((await page.evaluate(() => location.hash)).replace('#/sweeps/', ''));
   const sw = await getJson(`sweeps/${encodeURIComponent(sweepId)}`);
-  check(sw.runs.length === 4 && JSON.stringify(sw.grid) === JSON.stringify({ 'agent.gamma': [0.8, 0.9] }) && JSON.stringify(sw.seeds) === '[1,2]',
+  check(sw.runs.length === 4 && JSON.stringify(sw.grid) === JSON.stringify([{ field: 'agent.gamma', values: [0.8, 0.9] }]) && JSON.stringify(sw.seeds) === '[1,2]',
     'the server has the sweep (4 runs, the grid and seeds)');
   await page.screenshot({ path: join(OUT, 'sweep.png'), fullPage: false });
 

@@ -189,6 +189,7 @@ test('sweep table: varied fields and summary metrics, sortable', () => {
   assert.deepEqual(t.metrics, ['success_rate']);
   assert.deepEqual(sortRows(t.rows, 'success_rate', true).map(r => r.run), ['b', 'a', 'c']);
   assert.deepEqual(sortRows(t.rows, 'success_rate', false).map(r => r.run), ['a', 'b', 'c']);
+  assert.deepEqual(sweepTable({ ...sw, grid: [{ field: 'snn.alpha', values: [0.1, 0.2] }] }).fields, ['snn.alpha', 'seed']);
 });
 
 test('smoothing: EMA is debiased and skips gaps; best-so-far', () => {

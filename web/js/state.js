@@ -360,7 +360,8 @@ export function filterSortRuns(runs, { scenario = '', status = '', text = '', so
 // A sweep's results table: one row per run, the varied fields and the
 // summary metrics as columns. `sweep` as GET /sweeps/{id}.
 export function sweepTable(sweep) {
-  const fields = Object.keys(sweep.grid || {});
+  // The grid as the record keeps it ([{field, values}]) or as a request ({field: values}).
+  const fields = Array.isArray(sweep.grid) ? sweep.grid.map(a => a.field) : Object.keys(sweep.grid || {});
   if ((sweep.seeds || []).length > 1) fields.push('seed');
   const metrics = new Set();
   for (const r of sweep.table || []) for (const [k, v] of Object.entries(r.summary || {})) if (typeof v === 'number' && !Number.isNaN(plotValue(k, v))) metrics.add(k);
