@@ -85,7 +85,7 @@ add_executable(server_test server/server_test.cc)
 target_link_libraries(server_test PRIVATE spikefly_http spikefly_test_http_client GTest::gtest_main spikefly_options)
 gtest_discover_tests(server_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
 
-add_executable(gridworld_server_test server/gridworld_server_test.cc)
+add_executable(gridworld_server_test server/gridworld_server_test.cc server/sweep_server_test.cc)
 target_link_libraries(gridworld_server_test PRIVATE spikefly_http spikefly_engine spikefly_test_http_client
                       GTest::gtest_main spikefly_options)
 gtest_discover_tests(gridworld_server_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)

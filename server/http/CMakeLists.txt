@@ -9,6 +9,7 @@ configure_file(openapi.cc.in ${CMAKE_CURRENT_BINARY_DIR}/openapi.cc @ONLY)
 
 add_library(spikefly_api
   api.cc
+  metrics_export.cc
   ${CMAKE_CURRENT_BINARY_DIR}/openapi.cc
 )
 target_include_directories(spikefly_api PUBLIC ${SPIKEFLY_ROOT})

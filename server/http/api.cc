@@ -111,24 +111,6 @@ std::uint64_t SeedField(const json& body, const char* name, std::uint64_t fallba
   return v.get<std::uint64_t>();
 }
 
-std::string CsvField(const json& v) {
-  if (v.is_null()) return "";
-  if (v.is_string()) {
-    std::string s = v.get<std::string>();
-    if (s.find_first_of(",\"\n") == std::string::npos) return s;
-    std::string q = "\"";
-    for (const char c : s) q += c == '"' ? std::string("\"\"") : std::string(1, c);
-    return q + "\"";
-  }
-  if (v.is_number_float()) {
-    char buf[32];
-    std::snprintf(buf, sizeof buf, "%.9g", v.get<double>());
-    return buf;
-  }
-  if (v.is_primitive()) return v.dump();
-  return CsvField(json(v.dump()));
-}
-
 std::string ToCsv(const std::vector<json>& rows) {
   // Columns: "unit" first, then every other key in order of first appearance.
   std::vector<std::string> cols{"unit"};
@@ -194,6 +176,9 @@ HttpResponse Problem(const RunError& e) {
       {RunErrorKind::kUnknownRun, 422, "unknown_run"},
       {RunErrorKind::kInvalidConfig, 422, "invalid_config"},
       {RunErrorKind::kCheckpointUnusable, 409, "checkpoint_unusable"},
+      {RunErrorKind::kEpisodeNotFound, 404, "episode_not_found"},
+      {RunErrorKind::kSweepNotFound, 404, "sweep_not_found"},
+      {RunErrorKind::kInvalidSweep, 422, "invalid_sweep"},
   };
   for (const Mapping& m : kMap)
     if (m.kind == e.kind()) return Problem(m.status, m.code, e.what(), e.field());
@@ -258,6 +243,7 @@ const std::vector<Api::Route>& Api::Routes() {
       {"GET", "/api/v1/scenarios/{name}", &Api::GetScenario},
       {"GET", "/api/v1/runs", &Api::ListRuns},
       {"POST", "/api/v1/runs", &Api::CreateRun},
+      {"GET", "/api/v1/runs/metrics", &Api::BulkMetrics},
       {"GET", "/api/v1/runs/{id}", &Api::GetRun},
       {"DELETE", "/api/v1/runs/{id}", &Api::DeleteRun},
       {"POST", "/api/v1/runs/{id}/stop", &Api::StopRun},
@@ -266,12 +252,18 @@ const std::vector<Api::Route>& Api::Routes() {
       {"GET", "/api/v1/runs/{id}/metrics", &Api::RunMetrics},
       {"GET", "/api/v1/runs/{id}/weights", &Api::RunWeights},
       {"GET", "/api/v1/runs/{id}/stream", &Api::RunStreamOverHttp},
+      {"GET", "/api/v1/runs/{id}/episodes", &Api::RunEpisodes},
+      {"GET", "/api/v1/runs/{id}/episodes/{n}", &Api::RunEpisode},
+      {"GET", "/api/v1/sweeps", &Api::ListSweeps},
+      {"POST", "/api/v1/sweeps", &Api::CreateSweep},
+      {"GET", "/api/v1/sweeps/{id}", &Api::GetSweep},
+      {"DELETE", "/api/v1/sweeps/{id}", &Api::DeleteSweep},
   };
   return kRoutes;
 }
 
 Api::Api(RunManager& manager, ServerStats& stats, ApiOptions options)
-    : manager_(manager), stats_(stats), options_(std::move(options)) {}
+    : manager_(manager), stats_(stats), options_(std::move(options)), sweeps_(manager) {}
 
 std::optional<std::string> Api::StreamRunId(std::string_view target) {
   const auto path = Decode(target.substr(0, target.find('?')), false);
@@ -393,7 +385,10 @@ json ScenarioJson(const engine::ScenarioInfo& s) {
   return {{"name", s.name},
           {"description", s.description},
           {"default_config", s.default_config},
-          {"default_budget", s.default_budget}};
+          {"default_budget", s.default_budget},
+          {"key_fields", s.key_fields},
+          {"choices", s.choices},
+          {"field_help", s.field_help}};
 }
 }  // namespace
 
@@ -527,6 +522,86 @@ HttpResponse Api::CreateRun(Call& call) {
     const RunView v = manager_.Create(c);
     HttpResponse r = Json(201, RunJson(v));
     r.headers.emplace_back("Location", std::string(kApi) + "/runs/" + v.id);
+    return r;
+  });
+}
+
+// Every row of several runs, streamed a chunk at a time off the network
+// thread: ?ids=a,b,c&format=csv|jsonl.
+HttpResponse Api::BulkMetrics(Call& call) {
+  const std::string format = QueryValue(call.query, "format", "csv");
+  if (format != "jsonl" && format != "csv")
+    throw ApiError(400, "invalid_value", "format must be jsonl or csv", "format");
+  std::vector<ExportRun> runs;
+  const std::string ids = QueryValue(call.query, "ids", "");
+  for (std::size_t start = 0; start <= ids.size();) {
+    const std::size_t end = std::min(ids.find(',', start), ids.size());
+    const std::string id = ids.substr(start, end - start);
+    start = end + 1;
+    if (id.empty()) continue;
+    try {
+      const RunManager::MetricsFile f = manager_.MetricsFileOf(id);
+      runs.push_back({id, f.path, f.unit_limit});
+    } catch (const RunError& e) {
+      throw RunError(e.kind(), e.what(), "ids");
+    }
+  }
+  if (runs.empty()) throw ApiError(400, "missing_field", "ids: the run ids, comma separated", "ids");
+  HttpResponse r;
+  r.content_type = format == "csv" ? "text/csv; charset=utf-8" : "application/x-ndjson";
+  r.headers.emplace_back("Content-Disposition", "attachment; filename=\"runs.metrics." + format + "\"");
+  r.source = MetricsExport(std::move(runs), format == "csv");
+  r.off_network = [this](std::function<void()> job) {
+    if (!manager_.Submit(job)) job();  // shutting down: the last chunks are read here
+  };
+  return r;
+}
+
+HttpResponse Api::RunEpisodes(Call& call) {
+  const std::string id = call.param(0);
+  manager_.Get(id);
+  return Defer(call, [this, id] { return Json(200, manager_.Episodes(id)); });
+}
+
+HttpResponse Api::RunEpisode(Call& call) {
+  const std::string id = call.param(0);
+  const std::string& text = call.param(1);
+  std::int64_t n = -1;
+  if (!text.empty() && text.size() < 12 && std::all_of(text.begin(), text.end(), [](char c) { return c >= '0' && c <= '9'; }))
+    n = std::stoll(text);
+  if (n < 0) throw ApiError(404, "episode_not_found", "episode numbers are non-negative integers", "n");
+  manager_.Get(id);
+  return Defer(call, [this, id, n] {
+    HttpResponse r;
+    r.body = manager_.EpisodeText(id, n);
+    return r;
+  });
+}
+
+HttpResponse Api::ListSweeps(Call&) { return Json(200, sweeps_.List()); }
+
+HttpResponse Api::CreateSweep(Call& call) {
+  RequireJsonContent(call.request);
+  const json body = ParseBody(call.request.body, options_.max_json_depth);
+  if (!body.is_object()) throw ApiError(400, "invalid_type", "the body must be a JSON object", "body");
+  return Defer(call, [this, body] {
+    const json sweep = sweeps_.Create(body);
+    HttpResponse r = Json(201, sweep);
+    r.headers.emplace_back("Location", std::string(kApi) + "/sweeps/" + sweep["id"].get<std::string>());
+    return r;
+  });
+}
+
+HttpResponse Api::GetSweep(Call& call) { return Json(200, sweeps_.Get(call.param(0))); }
+
+HttpResponse Api::DeleteSweep(Call& call) {
+  const std::string id = call.param(0);
+  sweeps_.Get(id);  // 404 now rather than from the worker
+  return Defer(call, [this, id] {
+    sweeps_.Delete(id);
+    HttpResponse r;
+    r.status = 204;
+    r.content_type.clear();
     return r;
   });
 }

@@ -13,6 +13,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <memory>
 #include <mutex>
 #include <optional>
 #include <string>
@@ -21,7 +22,9 @@
 #include <vector>
 
 #include "server/runs/run_error.h"
+#include "server/http/metrics_export.h"
 #include "server/runs/run_manager.h"
+#include "server/runs/sweeps.h"
 
 namespace spikefly::server {
 
@@ -49,6 +52,10 @@ struct HttpResponse {
   std::string content_type = "application/json";
   std::string body;
   std::vector<std::pair<std::string, std::string>> headers;  // extra headers (Location, Allow, ...)
+  // A streamed body (chunked transfer), read a chunk at a time by jobs given
+  // to `off_network` (never on a network thread); `body` is then unused.
+  std::shared_ptr<BodySource> source;
+  std::function<void(std::function<void()>)> off_network;
 };
 
 // Called exactly once, possibly from a training thread.
@@ -109,11 +116,19 @@ class Api {
   HttpResponse RunMetrics(Call& call);
   HttpResponse RunWeights(Call& call);
   HttpResponse RunStreamOverHttp(Call& call);
+  HttpResponse BulkMetrics(Call& call);
+  HttpResponse RunEpisodes(Call& call);
+  HttpResponse RunEpisode(Call& call);
+  HttpResponse ListSweeps(Call& call);
+  HttpResponse CreateSweep(Call& call);
+  HttpResponse GetSweep(Call& call);
+  HttpResponse DeleteSweep(Call& call);
   HttpResponse Static(const HttpRequest& request, const std::string& path) const;
 
   RunManager& manager_;
   ServerStats& stats_;
   ApiOptions options_;
+  SweepService sweeps_;
   std::mutex rate_mu_;  // guards the last /metrics sample (episodes/s between scrapes)
   std::chrono::steady_clock::time_point last_scrape_{};
   std::int64_t last_episodes_ = 0;

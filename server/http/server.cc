@@ -317,6 +317,7 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
     srv_.stats.requests_total.fetch_add(1);
     if (r.status >= 500) srv_.stats.server_errors_total.fetch_add(1);
     else if (r.status >= 400) srv_.stats.client_errors_total.fetch_add(1);
+    if (r.source && !head_) return WriteChunked(std::move(r), keep_alive);
     auto res = std::make_shared<http::response<http::string_body>>(static_cast<http::status>(r.status), version_);
     res->set(http::field::server, kServerName);
     if (!r.content_type.empty()) res->set(http::field::content_type, r.content_type);
@@ -329,6 +330,57 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
     stream_.expires_after(Ms(srv_.options.request_timeout_s));
     http::async_write(stream_, *res, [self = shared_from_this(), keep_alive](beast::error_code ec, std::size_t) {
       self->res_.reset();
+      if (ec || !keep_alive) return self->DoClose();
+      self->DoRead();
+    });
+  }
+
+  // A streamed body: the header, then one chunk at a time. Each chunk is
+  // read by an off-network job (the disk is never read on this thread) and
+  // written before the next is read, so at most one chunk is in memory.
+  void WriteChunked(HttpResponse r, bool keep_alive) {
+    auto res = std::make_shared<http::response<http::empty_body>>(static_cast<http::status>(r.status), version_);
+    res->set(http::field::server, kServerName);
+    if (!r.content_type.empty()) res->set(http::field::content_type, r.content_type);
+    for (const auto& [k, v] : r.headers) res->set(k, v);
+    res->keep_alive(keep_alive);
+    res->chunked(true);
+    auto sr = std::make_shared<http::response_serializer<http::empty_body>>(*res);
+    stream_.expires_after(Ms(srv_.options.request_timeout_s));
+    http::async_write_header(stream_, *sr, [self = shared_from_this(), res, sr, source = r.source, off = r.off_network,
+                                            keep_alive](beast::error_code ec, std::size_t) {
+      if (ec) return self->DoClose();
+      self->NextChunk(source, off, keep_alive);
+    });
+  }
+
+  void NextChunk(std::shared_ptr<BodySource> source, std::function<void(std::function<void()>)> off, bool keep_alive) {
+    off([self = shared_from_this(), source, off, keep_alive] {
+      auto chunk = std::make_shared<std::string>();
+      bool more = false, failed = false;
+      try {
+        more = source->Next(*chunk);
+      } catch (const std::exception&) {
+        failed = true;  // the status line is out: all that is left is to cut the body short
+      }
+      net::post(self->stream_.get_executor(), [self, source, off, keep_alive, chunk, more, failed] {
+        if (failed) return self->DoClose();
+        auto after = [self, source, off, keep_alive, more](beast::error_code ec, std::size_t) {
+          if (ec) return self->DoClose();
+          if (more) return self->NextChunk(source, off, keep_alive);
+          self->WriteLastChunk(keep_alive);
+        };
+        if (chunk->empty()) return after({}, 0);
+        self->stream_.expires_after(Ms(self->srv_.options.request_timeout_s));
+        net::async_write(self->stream_, http::make_chunk(net::buffer(*chunk)),
+                         [chunk, after](beast::error_code ec, std::size_t n) { after(ec, n); });
+      });
+    });
+  }
+
+  void WriteLastChunk(bool keep_alive) {
+    auto last = std::make_shared<http::chunk_last<http::chunk_crlf>>(http::make_chunk_last());
+    net::async_write(stream_, *last, [self = shared_from_this(), last, keep_alive](beast::error_code ec, std::size_t) {
       if (ec || !keep_alive) return self->DoClose();
       self->DoRead();
     });

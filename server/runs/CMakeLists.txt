@@ -1,6 +1,6 @@
 # Runs without HTTP: the data directory (store), the registry of runs, the
 # training threads (scheduler), each run's stream fan-out, and the run
-# manager that joins them. No Beast, no status codes.
+# manager that joins them; sweeps (grids of runs) on top of it. No Beast, no status codes.
 add_library(spikefly_runs
   run_error.h
   run_view.cc
@@ -9,6 +9,7 @@ add_library(spikefly_runs
   run_stream.cc
   scheduler.cc
   run_manager.cc
+  sweeps.cc
 )
 target_include_directories(spikefly_runs PUBLIC ${SPIKEFLY_ROOT})
 target_link_libraries(spikefly_runs PUBLIC spikefly_engine spikefly_safetensors nlohmann_json::nlohmann_json

@@ -19,6 +19,9 @@ enum class RunErrorKind {
   kUnknownRun,           // create: init_weights names no run
   kInvalidConfig,        // create: the engine refused the config or budget
   kCheckpointUnusable,   // the stored state cannot be restored
+  kEpisodeNotFound,      // the run keeps no episode record with this number
+  kSweepNotFound,        // no sweep with this id
+  kInvalidSweep,         // create sweep: the request or one of its points is refused
 };
 
 class RunError : public std::runtime_error {

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <ctime>
+#include <filesystem>
 #include <iostream>
 #include <optional>
 #include <stdexcept>
@@ -37,14 +38,20 @@ StreamOptions StreamOptionsOf(const RunManagerOptions& o) {
   return s;
 }
 
-// Forwards a trainer's events to the run's stream (rate-limited there).
+// Forwards a trainer's events to the run's stream (rate-limited there);
+// episode records (replays) go to the run's folder instead.
 class StreamSink : public engine::EventSink {
  public:
-  explicit StreamSink(RunStream& stream) : stream_(stream) {}
-  void Publish(engine::Event event) override { stream_.Publish(std::move(event)); }
+  StreamSink(RunStream& stream, std::function<void(nlohmann::json)> keep_record)
+      : stream_(stream), keep_record_(std::move(keep_record)) {}
+  void Publish(engine::Event event) override {
+    if (event.type == "episode_record") return keep_record_(std::move(event.data));
+    stream_.Publish(std::move(event));
+  }
 
  private:
   RunStream& stream_;
+  std::function<void(nlohmann::json)> keep_record_;
 };
 
 }  // namespace
@@ -78,6 +85,8 @@ void RunManager::Load(StoredRun s) {
   run->updated_at = st.value("updated_at", "");
   const auto rows = store_.ReadMetrics(run->record.id, run->units_done);
   run->stream.ResetCurve(rows);
+  if (const auto views = ReadFile(store_.RunDir(run->record.id) / "views.json"))
+    run->stream.RestoreViews(json::parse(*views, nullptr, false));
   if (!rows.empty()) run->latest = rows.back();
   run->status = status;
   if (IsActive(status)) {
@@ -132,7 +141,7 @@ bool RunManager::TrainUnit(Run& run, json& row) {
     std::lock_guard lock(run.mu);
     if (run.stop_requested || trainer.finished()) return true;
   }
-  StreamSink sink(run.stream);
+  StreamSink sink(run.stream, [this, &run](json record) { KeepEpisodeRecord(run, std::move(record)); });
   json out;
   try {
     out = trainer.Advance(sink);
@@ -254,8 +263,92 @@ void RunManager::Checkpoint(Run& run) {
   checkpoints_total_.fetch_add(1, std::memory_order_relaxed);
   checkpoint_ns_total_.fetch_add(std::chrono::duration_cast<std::chrono::nanoseconds>(run.last_checkpoint - t0).count(),
                                  std::memory_order_relaxed);
+  // The rich views go with the checkpoint, so a reopened run shows them.
+  if (run.stream.TakeViewsChanged()) {
+    try {
+      WriteFileAtomic(store_.RunDir(run.record.id) / "views.json", Dump(run.stream.Views()));
+    } catch (const std::exception& e) {
+      std::cerr << "spikefly: " << e.what() << "\n";
+    }
+  }
   std::lock_guard lock(run.mu);
   run.checkpoint_units = c.units_done;
+}
+
+void RunManager::KeepEpisodeRecord(Run& run, json record) {
+  const auto dir = store_.RunDir(run.record.id) / "episodes";
+  std::error_code ec;
+  if (run.next_episode_record < 0) {
+    run.next_episode_record = 0;
+    for (const auto& e : std::filesystem::directory_iterator(dir, ec)) {
+      try {
+        run.next_episode_record = std::max<std::int64_t>(run.next_episode_record, std::stoll(e.path().stem().string()) + 1);
+      } catch (const std::exception&) {
+      }
+    }
+  }
+  const std::int64_t n = run.next_episode_record++;
+  record["n"] = n;
+  record["unit"] = run.trainer->units_done();
+  try {
+    std::filesystem::create_directories(dir);
+    WriteFileAtomic(dir / (std::to_string(n) + ".json"), Dump(record));
+    if (n >= options_.episode_records) std::filesystem::remove(dir / (std::to_string(n - options_.episode_records) + ".json"), ec);
+  } catch (const std::exception& e) {
+    std::cerr << "spikefly: " << e.what() << "\n";
+  }
+}
+
+json RunManager::Episodes(const std::string& id) const {
+  registry_.Find(id);
+  const auto dir = store_.RunDir(id) / "episodes";
+  std::vector<std::int64_t> ns;
+  std::error_code ec;
+  for (const auto& e : std::filesystem::directory_iterator(dir, ec)) {
+    if (e.path().extension() != ".json") continue;
+    try {
+      ns.push_back(std::stoll(e.path().stem().string()));
+    } catch (const std::exception&) {
+    }
+  }
+  std::sort(ns.begin(), ns.end());
+  json out = json::array();
+  for (const std::int64_t n : ns) {
+    const auto text = ReadFile(dir / (std::to_string(n) + ".json"));
+    if (!text) continue;
+    const json r = json::parse(*text, nullptr, false);
+    if (!r.is_object()) continue;
+    out.push_back({{"n", n},
+                   {"unit", r.value("unit", std::int64_t{0})},
+                   {"success", r.value("success", false)},
+                   {"return", r.value("return", 0.0)},
+                   {"duration_ms", r.value("duration_ms", 0.0)},
+                   {"decisions", r.contains("decisions") ? r["decisions"].size() : 0},
+                   {"bytes", text->size()}});
+  }
+  return out;
+}
+
+std::string RunManager::EpisodeText(const std::string& id, std::int64_t n) const {
+  registry_.Find(id);
+  const auto text = ReadFile(store_.RunDir(id) / "episodes" / (std::to_string(n) + ".json"));
+  if (!text) throw RunError(RunErrorKind::kEpisodeNotFound, "run " + id + " keeps no episode record " + std::to_string(n), "n");
+  return *text;
+}
+
+RunManager::MetricsFile RunManager::MetricsFileOf(const std::string& id) const {
+  const auto run = registry_.Find(id);
+  std::lock_guard lock(run->mu);
+  return {store_.RunDir(id) / "metrics.jsonl", run->status == RunStatus::kInterrupted ? run->units_done : -1};
+}
+
+bool RunManager::HasRoom() const {
+  try {
+    registry_.CheckRoom();
+    return true;
+  } catch (const RunError&) {
+    return false;
+  }
 }
 
 void RunManager::Transition(Run& run, std::unique_lock<std::mutex>& lock, RunStatus status, std::string error) {
@@ -319,6 +412,7 @@ RunView RunManager::Create(const CreateRequest& req) {
   r.config = req.config;
   r.budget = req.budget;
   r.init_weights = req.init_weights;
+  r.sweep = req.sweep;
   auto trainer = MakeTrainer(r, init ? &*init : nullptr);
   r.resolved_config = trainer->config();
   r.config_hash = ConfigHash(r.resolved_config);

@@ -55,6 +55,7 @@ struct RunManagerOptions {
   std::size_t metrics_batch_rows = 20;      // at most this many rows per message (evenly thinned, last kept)
   double metrics_flush_s = 0.1;             // metrics.jsonl is flushed at least this often (and before checkpoints)
   std::size_t curve_points = 1000;          // learning-curve rows kept per run for snapshots
+  std::int64_t episode_records = 10;        // replay records kept per run, the newest (~140 KB each)
 };
 
 // Counters for /metrics.
@@ -102,6 +103,7 @@ class RunManager {
     nlohmann::json config = nlohmann::json::object();
     nlohmann::json budget = nlohmann::json::object();
     std::string init_weights;  // run id or ""
+    std::string sweep;         // the sweep it belongs to, or ""
   };
   // Validates (by making the trainer), stores and queues a run.
   RunView Create(const CreateRequest& request);
@@ -118,6 +120,11 @@ class RunManager {
   std::vector<nlohmann::json> Metrics(const std::string& id) const;
   // The same as JSON lines, straight from the file where possible.
   std::string MetricsJsonl(const std::string& id) const;
+  // The recorded episodes of a run (replay): [{n, unit, success, return,
+  // duration_ms, decisions, bytes}], oldest first.
+  nlohmann::json Episodes(const std::string& id) const;
+  // One record as stored (JSON text); RunError kRunNotFound (field "n") if none.
+  std::string EpisodeText(const std::string& id, std::int64_t n) const;
 
   // --- fast ---
   std::vector<RunView> List() const;
@@ -126,6 +133,16 @@ class RunManager {
   void Subscribe(const std::string& id, std::shared_ptr<StreamClient> client);
   void Unsubscribe(const std::string& id, const StreamClient* client);
   ManagerStats Stats() const;
+  // Where a run's rows are, for a streamed export: its metrics.jsonl and
+  // the rows its progress covers.
+  struct MetricsFile {
+    std::filesystem::path path;
+    std::int64_t unit_limit = -1;  // rows with unit < this; -1: every complete row
+  };
+  MetricsFile MetricsFileOf(const std::string& id) const;
+  // Whether one more run may be queued now (the active-run limit).
+  bool HasRoom() const;
+  const RunManagerOptions& options() const { return options_; }
 
   // Stops the workers after their current unit, checkpoints every active run
   // and marks it interrupted. Returns false if a unit did not end by the
@@ -148,6 +165,9 @@ class RunManager {
   // stream, then writes status.json outside the lock.
   void Transition(Run& run, std::unique_lock<std::mutex>& lock, RunStatus status, std::string error = {});
   void Fail(Run& run, const std::string& error);     // trainer_mu held, mu not
+  // Writes a replay record into <run>/episodes/<n>.json, keeping the newest
+  // options.episode_records (trainer_mu held).
+  void KeepEpisodeRecord(Run& run, nlohmann::json record);
 
   RunManagerOptions options_;
   EngineHooks engine_;

@@ -32,6 +32,8 @@ RunView Run::ViewLocked() const {
   v.latest = latest;
   v.summary = summary;
   v.error = error;
+  v.sweep = record.sweep;
+  v.request_config = record.config;
   return v;
 }
 

@@ -65,6 +65,7 @@ struct Run {
   std::chrono::steady_clock::time_point last_checkpoint{};
   std::chrono::steady_clock::time_point last_log_flush{};
   double checkpoint_write_s = 0.0;  // how long the last checkpoint took to save and write
+  std::int64_t next_episode_record = -1;  // number of the next replay record (-1: not looked up yet)
 };
 
 // Run ids are folder names: letters, digits, '-' and '_' only, at most 64.

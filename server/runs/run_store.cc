@@ -102,7 +102,8 @@ nlohmann::json ToJson(const RunRecord& r) {
           {"resolved_config", r.resolved_config},
           {"config_hash", r.config_hash},
           {"init_weights", r.init_weights.empty() ? nlohmann::json(nullptr) : nlohmann::json(r.init_weights)},
-          {"created_at", r.created_at}};
+          {"created_at", r.created_at},
+          {"sweep", r.sweep.empty() ? nlohmann::json(nullptr) : nlohmann::json(r.sweep)}};
 }
 
 RunRecord RunRecordFromJson(const nlohmann::json& j) {
@@ -116,6 +117,7 @@ RunRecord RunRecordFromJson(const nlohmann::json& j) {
   r.config_hash = j.value("config_hash", "");
   if (j.contains("init_weights") && j["init_weights"].is_string()) r.init_weights = j["init_weights"];
   r.created_at = j.value("created_at", "");
+  if (j.contains("sweep") && j["sweep"].is_string()) r.sweep = j["sweep"];
   return r;
 }
 

@@ -46,6 +46,7 @@ struct RunRecord {
   std::string config_hash;                           // ConfigHash(resolved_config)
   std::string init_weights;                          // id of the run it started from, or ""
   std::string created_at;                            // ISO 8601 UTC
+  std::string sweep;                                 // id of the sweep it belongs to, or ""
 };
 nlohmann::json ToJson(const RunRecord& r);
 RunRecord RunRecordFromJson(const nlohmann::json& j);

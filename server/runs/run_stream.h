@@ -1,7 +1,9 @@
 // The fan-out of one run's live stream: its subscribers, the rate limit of
 // trainer events (a token bucket per event type), the batching of metric
 // rows into one message every metrics_batch_s, and the learning curve kept
-// (thinned, bounded) for the snapshot a new subscriber gets first. Called
+// (thinned, bounded) for the snapshot a new subscriber gets first, with the
+// latest rich views (raster, episode, decision, the decision-time histogram)
+// so a reopened or resumed run shows them at once. Called
 // from training threads and network threads; never blocks on a socket and
 // takes only its own lock, so a trainer's Publish never waits on the run's
 // state or on a disk.
@@ -12,6 +14,7 @@
 #include <chrono>
 #include <cstddef>
 #include <cstdint>
+#include <deque>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -56,11 +59,20 @@ class RunStream {
  public:
   RunStream(std::string run_id, const StreamOptions& options, StreamCounters& counters);
 
-  // A trainer event: rate-limited per type, then sent to every subscriber.
+  // A trainer event: kept as the latest view of its kind, rate-limited per
+  // type, then sent to every subscriber.
   void Publish(engine::Event event);
   // A metrics row of a finished unit: kept in the curve, and batched for the
   // subscribers (sent once metrics_batch_s has passed since the last batch).
+  // The batches carry the rows that go on the curve (every curve_stride-th
+  // unit) and the newest row: a live curve is the curve a reload gets.
   void AddRow(const nlohmann::json& row);
+  // The kept views {"raster", "episode", "decision", "decision_ms": [..]}
+  // (null when none), for views.json; and setting them back from it.
+  nlohmann::json Views() const;
+  void RestoreViews(const nlohmann::json& views);
+  // Whether the views changed since the last call (then they are worth a write).
+  bool TakeViewsChanged();
   // Sends the batched rows now (before a status change).
   void FlushRows();
   // Sends one message to every subscriber.
@@ -85,7 +97,9 @@ class RunStream {
   };
   void BroadcastLocked(const nlohmann::json& message);
   void FlushRowsLocked();
-  void AddCurveRowLocked(const nlohmann::json& row);
+  bool AddCurveRowLocked(const nlohmann::json& row);  // true if the row is on the curve
+  void KeepViewLocked(const engine::Event& event);
+  nlohmann::json ViewsLocked() const;
 
   const std::string run_id_;
   const StreamOptions& options_;
@@ -94,7 +108,15 @@ class RunStream {
   bool closed_ = false;
   std::vector<std::shared_ptr<StreamClient>> clients_;
   std::map<std::string, Bucket> buckets_;
-  std::vector<nlohmann::json> pending_rows_;  // rows not yet streamed
+  std::vector<nlohmann::json> pending_rows_;  // curve rows not yet streamed
+  nlohmann::json pending_latest_ = nullptr;   // the newest row, when not on the curve
+  // The latest views, and the decision times of the latest episodes.
+  nlohmann::json last_raster_ = nullptr;
+  nlohmann::json last_episode_ = nullptr;
+  nlohmann::json last_decision_ = nullptr;
+  nlohmann::json last_value_map_ = nullptr;
+  std::deque<double> decision_ms_;
+  bool views_changed_ = false;
   std::chrono::steady_clock::time_point last_batch_{};
   // Every curve_stride_-th metrics row as (unit, JSON text), bounded by
   // curve_points; kept serialised so a snapshot is a concatenation.

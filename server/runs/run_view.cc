@@ -47,7 +47,9 @@ nlohmann::json RunViewJson(const RunView& v) {
           {"eta_s", eta},
           {"latest_metrics", v.latest},
           {"summary", v.summary},
-          {"error", v.error.empty() ? json(nullptr) : json(v.error)}};
+          {"error", v.error.empty() ? json(nullptr) : json(v.error)},
+          {"sweep", v.sweep.empty() ? json(nullptr) : json(v.sweep)},
+          {"request", {{"config", v.request_config}}}};
 }
 
 }  // namespace spikefly::server

@@ -39,6 +39,8 @@ struct RunView {
   nlohmann::json latest = nullptr;   // the last metrics row
   nlohmann::json summary = nullptr;  // the trainer's summary once succeeded
   std::string error;             // why it failed or was interrupted, or ""
+  std::string sweep;             // the sweep it belongs to, or ""
+  nlohmann::json request_config = nlohmann::json::object();  // the config overrides asked for
 };
 
 // The view as JSON, the shape of the API's run resource minus its links.

@@ -136,8 +136,9 @@ export class SweepView {
     const counts = {};
     for (const r of t.rows) counts[r.status] = (counts[r.status] || 0) + 1;
     setText($('#sweep-status'), `${sw.scenario}, ${t.rows.length} runs (${Object.entries(counts).map(([k, v]) => `${v} ${k}`).join(', ')}); status ${sw.status}`);
-    $('#sweep-compare').href = compareHash(sw.runs || []);
-    $('#sweep-csv').href = api.urls.bulkMetrics(sw.runs || [], 'csv');
+    const runs = (sw.runs || []).filter(Boolean);
+    $('#sweep-compare').href = compareHash(runs);
+    $('#sweep-csv').href = api.urls.bulkMetrics(runs, 'csv');
     $('#sweep-csv').download = `${sw.id}.metrics.csv`;
     const sel = $('#sweep-metric');
     const want = sel.value || t.metrics.find(m => /validation_score|success_rate|return|latency/.test(m)) || t.metrics[0] || '';
