@@ -87,7 +87,8 @@ void RunStream::Subscribe(std::shared_ptr<StreamClient> client, const std::strin
   text += run_json;
   text += R"(,"config":)";
   text += config_json;
-  for (const auto& [key, value] : ViewsLocked().items()) {
+  const json views = ViewsLocked();  // named: items() refers to it
+  for (const auto& [key, value] : views.items()) {
     if (value.is_null() || (value.is_array() && value.empty())) continue;
     text += ",\"" + key + "\":" + Dump(value);
   }

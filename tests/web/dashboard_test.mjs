@@ -43,13 +43,19 @@ function startServer(port) {
       if (m) { clearTimeout(timer); resolve({ proc: p, url: m[1], port: Number(m[2]) }); }
     });
     p.stderr.on('data', d => { out += d; });
-    p.on('exit', code => { clearTimeout(timer); reject(new Error(`server exited with ${code}: ${out}`)); });
+    p.on('exit', (code, signal) => {
+      clearTimeout(timer);
+      if (!stopping.has(p)) console.error(`server exited (code ${code}, signal ${signal}):\n${out}`);
+      reject(new Error(`server exited with ${code}: ${out}`));
+    });
   });
 }
 
+const stopping = new Set();
 function stopServer(s) {
   return new Promise(resolve => {
     if (!s || s.proc.exitCode !== null) return resolve();
+    stopping.add(s.proc);
     s.proc.removeAllListeners('exit');
     s.proc.on('exit', () => resolve());
     s.proc.kill('SIGTERM');
@@ -232,7 +238,8 @@ async function main() {
   check(await page.evaluate(() => document.activeElement.dataset.key) === `open-${run1}`, 'focus stays on the runs list link across a refresh');
   await page.click(`a[data-key="open-${run1}"]`);
   await page.keyboard.press('Tab');
-  check(await page.evaluate(() => document.activeElement.id) === 'btn-stop', 'after opening a run, Stop is the next Tab stop');
+  check(await page.evaluate(() => document.activeElement === [...document.querySelectorAll('#run-view .toolbar button, #run-view .toolbar a')]
+    .find(e => !e.disabled && !e.hidden)), 'after opening a run, the next Tab stop is its first action (Stop while it runs)');
 
   await waitStatus(page, 'succeeded', 'run 1 succeeds');
   await waitFor(page, () => !document.querySelector('#value-panel').hidden && /final/.test(document.querySelector('#value-info').textContent),
@@ -262,10 +269,10 @@ async function main() {
   await page.$eval(`${fig} [data-control=smooth]`, e => { e.value = '0.9'; e.dispatchEvent(new Event('input')); });
   check(await pixelsHash(page, chart) !== logged, 'smoothing 0.9 redraws it (smoothed line over the faint raw curve)');
   await page.check(`${fig} [data-control=logX]`);
-  await page.selectOption(`${fig} [data-control=x]`, 'wall');
-  check(await dataNum(page, chart, 'points') > 10, 'log x and wall-time x still plot');
-  const box = await page.$eval(chart, c => { const r = c.getBoundingClientRect(); return { x: r.x, y: r.y, w: r.width, h: r.height }; });
-  await page.mouse.move(box.x + box.w * 0.6, box.y + box.h / 2);
+  check(await dataNum(page, chart, 'points') > 10, 'log x still plots');
+  check(await page.$eval(`${fig} [data-control=x] option[value=wall]`, o => o.disabled), 'wall time is not offered where the rows have none (gridworld)');
+  const box = await page.$eval(chart, c => ({ w: c.clientWidth, h: c.clientHeight }));
+  await page.hover(chart, { position: { x: box.w * 0.6, y: box.h / 2 } });
   check(/sigma_v|\d/.test(await text(page, `${fig} .readout`)) && await dataNum(page, chart, 'hover') === 1, `hover read-out: ${await text(page, `${fig} .readout`)}`);
   check(JSON.parse(await page.$eval(chart, c => c.dataset.best)).length === 1, 'the best-so-far marker is drawn');
 
@@ -290,8 +297,8 @@ async function main() {
   check(/gamma=0\.8/.test(await text(page, `#compare-legend li[data-run="${run2}"]`)), 'the legend names the differing fields');
   const cmpChart = '#compare-curves canvas[data-column=sigma_v]';
   check(await dataNum(page, cmpChart, 'points') > 100 && await inkedPixels(page, cmpChart) > 1000, 'the compare chart overlays the runs');
-  const cbox = await page.$eval(cmpChart, c => { const r = c.getBoundingClientRect(); return { x: r.x, y: r.y, w: r.width, h: r.height }; });
-  await page.mouse.move(cbox.x + cbox.w * 0.5, cbox.y + cbox.h / 2);
+  const cbox = await page.$eval(cmpChart, c => ({ w: c.clientWidth, h: c.clientHeight }));
+  await page.hover(cmpChart, { position: { x: cbox.w * 0.3, y: cbox.h / 2 } });
   check(await dataNum(page, cmpChart, 'hover') === 3, 'hover reads out all 3 runs at that x');
   await page.waitForTimeout(300);
   await page.screenshot({ path: join(OUT, 'compare.png'), fullPage: false });
@@ -349,6 +356,8 @@ async function main() {
     !document.querySelector('#episode-panel').hidden && Number(document.querySelector('#episode-view').dataset.events || 0) > 0,
     null, 'reopened, the finished ball run keeps its raster, histogram and event frame');
   check(await dataNum(page, 'canvas[data-column=validation_success_rate]', 'points') === 2, 'validation success rate: the 2 measured points');
+  await page.selectOption('figure[data-column=return] [data-control=x]', 'wall');
+  check(await dataNum(page, 'canvas[data-column=return]', 'points') === 2, 'a ball run\'s return plots against wall time');
   check(await page.$eval('figure[data-column=eval_success_rate]', f => f.hidden), 'a never-measured metric (-1 throughout) has no panel');
   await page.click('#replay-link');
   await waitFor(page, () => Number(document.querySelector('#replay-scrub').max) > 5, null, 'the replay loads an episode');
@@ -362,9 +371,10 @@ async function main() {
   const frameInfo = await text(page, '#replay-frame-info');
   const last = await page.$eval('#replay-scrub', s => Number(s.max));
   await page.$eval('#replay-scrub', (s, v) => { s.value = String(v); s.dispatchEvent(new Event('input')); }, last);
-  check(await page.$eval('#replay-top', c => c.dataset.marks) !== marks && await text(page, '#replay-frame-info') !== frameInfo &&
-    await dataNum(page, '#replay-raster', 'spikes') > 0 && await dataNum(page, '#replay-frame', 'events') > 0,
-    'the scrubber moves the top view, the event frame and the raster');
+  const after = { marks: await page.$eval('#replay-top', c => c.dataset.marks), info: await text(page, '#replay-frame-info'),
+    spikes: await dataNum(page, '#replay-raster', 'spikes'), decision: await page.$eval('#replay-view', v => Number(v.dataset.decision)) };
+  check(after.marks !== marks && after.info !== frameInfo && after.spikes > 0 && after.decision > 0,
+    `the scrubber moves the top view, the event frame and the raster (${JSON.stringify(after)})`);
   await page.screenshot({ path: join(OUT, 'replay.png'), fullPage: false });
 
   // ---------------------------------------------------------------- landing

@@ -33,6 +33,7 @@ export class ChartPanel {
     const xBy = el('select', { id: `${id}-x`, 'data-control': 'x' },
       el('option', { value: 'unit', text: unit }), el('option', { value: 'wall', text: 'wall time (s)' }));
     xBy.addEventListener('change', () => { this.opts.xBy = xBy.value; this.draw(); });
+    this.xBy = xBy;
     this.controls = el('div', { class: 'chart-controls' },
       el('label', { for: `${id}-smooth`, class: 'ctl' }, 'smooth ', smooth, ' ', smoothOut),
       box('logX', 'log x'), box('logY', 'log y'),
@@ -51,6 +52,12 @@ export class ChartPanel {
   // `decimatedNote`: text saying how the stored curve was thinned.
   set(series, { refs = [], latest, note = '' } = {}) {
     this.input = series;
+    // Wall time is offered when the rows carry it (wall_s: ball rows do, gridworld rows do not).
+    const hasWall = series.some(s => s.rows.some(r => Number.isFinite(r.wall_s)));
+    const wallOption = this.xBy.querySelector('option[value=wall]');
+    wallOption.disabled = !hasWall;
+    wallOption.textContent = hasWall ? 'wall time (s)' : 'wall time (not in these rows)';
+    if (!hasWall && this.opts.xBy === 'wall') { this.opts.xBy = 'unit'; this.xBy.value = 'unit'; }
     this.refs = refs;
     this.latest = latest;
     this.noteText = note;

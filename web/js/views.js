@@ -82,6 +82,8 @@ export class RunsList {
       this.updateCompare();
     });
     const link = el('a', { href: `#/runs/${encodeURIComponent(id)}`, text: id, 'data-key': `open-${id}` });
+    // Opening the run already shown: keyboard users still land on its heading.
+    link.addEventListener('click', () => { if (this.current === id) $('#run-title').focus({ preventScroll: true }); });
     const cells = { box, link, scenario: el('td'), seed: el('td', { class: 'num' }), params: el('div', { class: 'params' }),
       status: el('span', { class: 'badge' }), progress: el('progress', { max: 1 }), progressText: el('span', { class: 'muted small' }),
       result: el('td', { class: 'num' }) };
@@ -269,8 +271,12 @@ export class RunForm {
     try { edited = JSON.parse($('#config-json').value); } catch (e) {
       return { error: `config: not valid JSON (${e.message})`, field: 'config' };
     }
-    for (const input of document.querySelectorAll('#key-params [aria-invalid=true]'))
-      return { error: `${input.dataset.field}: ${$(`#${input.id}-help`).textContent}`, field: input.dataset.field };
+    // Every key field is checked again here (not only when it was edited).
+    for (const input of document.querySelectorAll('#key-params [data-path]')) {
+      if (input.type === 'checkbox' || input.tagName === 'SELECT') continue;
+      const r = parseField(input.value, getPath(this.defaults, input.dataset.path));
+      if (r.error) return { error: `${input.dataset.field} ${r.error}`, field: input.dataset.field };
+    }
     const body = { scenario: $('#scenario').value };
     const seed = parseField($('#seed').value, 1, { min: 0, integer: true });
     if (seed.error) return { error: `seed ${seed.error}`, field: 'seed' };
