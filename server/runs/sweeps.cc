@@ -105,7 +105,9 @@ json SweepService::Create(const json& request) {
   auto& kept = sweeps_.emplace(id, std::move(s)).first->second;
   TopUp(kept);
   json out = kept.record;
-  out["status"] = Status(kept, nullptr);
+  const json st = Status(kept, nullptr);
+  out["status"] = st["state"];
+  out["counts"] = st["counts"];
   out["points"] = kept.points.size();
   return out;
 }
