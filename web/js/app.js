@@ -108,6 +108,8 @@ async function runAction(action) {
   try {
     if (action === 'delete') {
       await api.deleteRun(s.id);
+      // Landing must not pick the deleted run from a list fetched before.
+      page.runs = page.runs.filter(r => r.id !== s.id);
       location.hash = '#/';
     } else {
       const seq = s.statusSeq;
