@@ -2,8 +2,10 @@
 add_library(spikefly_engine
   engine/ball_agents.cc
   engine/ball_trainer.cc
+  engine/episode_record.cc
   engine/gridworld_trainer.cc
   engine/registry.cc
+  engine/sweep.cc
   engine/thread_pool.cc
   engine/window_trainer.cc
   engine/weights_json.cc

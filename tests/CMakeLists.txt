@@ -18,7 +18,8 @@ add_executable(snn_f64_test snn/gradients_test.cc snn/network_test.cc snn/hidden
 target_link_libraries(snn_f64_test PRIVATE spikefly_snn_f64 GTest::gtest_main spikefly_options)
 gtest_discover_tests(snn_f64_test TEST_PREFIX f64. DISCOVERY_TIMEOUT 60)
 
-add_executable(engine_test engine/gridworld_trainer_test.cc engine/ball_trainer_test.cc allocation_counter.cc)
+add_executable(engine_test engine/gridworld_trainer_test.cc engine/ball_trainer_test.cc engine/episode_record_test.cc
+               engine/registry_test.cc engine/sweep_test.cc allocation_counter.cc)
 target_link_libraries(engine_test PRIVATE spikefly_engine GTest::gtest_main spikefly_options)
 gtest_discover_tests(engine_test DISCOVERY_TIMEOUT 60)
 
@@ -86,7 +87,7 @@ add_executable(server_test server/server_test.cc)
 target_link_libraries(server_test PRIVATE spikefly_http spikefly_test_http_client GTest::gtest_main spikefly_options)
 gtest_discover_tests(server_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
 
-add_executable(gridworld_server_test server/gridworld_server_test.cc)
+add_executable(gridworld_server_test server/gridworld_server_test.cc server/sweep_server_test.cc)
 target_link_libraries(gridworld_server_test PRIVATE spikefly_http spikefly_engine spikefly_test_http_client
                       GTest::gtest_main spikefly_options)
 gtest_discover_tests(gridworld_server_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
@@ -103,6 +104,14 @@ gtest_discover_tests(serve_process_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 
 add_executable(server_bench bench/server_bench.cc)
 target_link_libraries(server_bench PRIVATE spikefly_http spikefly_engine Boost::headers spikefly_options)
 set_source_files_properties(bench/server_bench.cc PROPERTIES COMPILE_OPTIONS -Wno-null-dereference)
+
+# The dashboard's pure modules (run-state reducer, decimation, palette) in
+# node, without a browser; node comes with scripts/install-deps.sh.
+find_program(SPIKEFLY_NODE node)
+if(SPIKEFLY_NODE)
+  add_test(NAME web.state COMMAND ${SPIKEFLY_NODE} --test ${CMAKE_CURRENT_SOURCE_DIR}/web/state_test.mjs)
+  set_tests_properties(web.state PROPERTIES TIMEOUT 60)
+endif()
 
 # The dashboard in a real browser (chromium + playwright-core) against a real
 # `spikefly serve`; skipped (code 77) only when chromium is not installed.

@@ -14,7 +14,7 @@ namespace {
 // BallTrainer's own limit on its episode budget.
 constexpr std::int64_t kBallMaxEpisodes = 100'000'000;
 
-// The budget's one field `name` (iterations or episodes) in [0, max], or
+// The budget's one field `name` (iterations or episodes) in [1, max], or
 // fallback. Errors name "budget.<field>".
 std::int64_t BudgetField(const nlohmann::json& budget, const char* name, std::int64_t fallback, std::int64_t max) {
   if (budget.is_null()) return fallback;
@@ -24,10 +24,11 @@ std::int64_t BudgetField(const nlohmann::json& budget, const char* name, std::in
   if (!budget.contains(name)) return fallback;
   const auto& it = budget[name];
   const std::string field = std::string("budget.") + name;
-  const std::string range = "must be an integer in [0, " + std::to_string(max) + "] (got " + it.dump() + ")";
+  // A run of nothing would "succeed" with nothing learnt: the smallest budget is one unit.
+  const std::string range = "must be an integer in [1, " + std::to_string(max) + "] (got " + it.dump() + ")";
   if (!it.is_number_integer()) throw ConfigError(field, range);
   if (it.is_number_unsigned() ? it.get<std::uint64_t>() > static_cast<std::uint64_t>(max)
-                              : it.get<std::int64_t>() < 0 || it.get<std::int64_t>() > max)
+                              : it.get<std::int64_t>() < 1 || it.get<std::int64_t>() > max)
     throw ConfigError(field, range);
   return it.get<std::int64_t>();
 }
@@ -55,23 +56,70 @@ void Import(T& trainer, const WeightsExport* init) {
   }
 }
 
+// Describe(p) of every group, its names prefixed: {"lif.tau0_ms": "...", ...}.
+void AddHelp(nlohmann::json& out, const std::string& prefix, const nlohmann::json& described) {
+  for (const auto& [k, v] : described.items()) out[prefix + k] = v;
+}
+
+nlohmann::json GridworldHelp(const GridworldConfig& c, const std::string& prefix) {
+  nlohmann::json h = nlohmann::json::object();
+  h[prefix + "method"] = "the preset the other fields start from (spikefly: this project's recipe; reference: the paper's)";
+  AddHelp(h, prefix + "lif.", Describe(c.lif));
+  AddHelp(h, prefix + "agent.", Describe(c.agent));
+  AddHelp(h, prefix + "gridworld.", Describe(c.gridworld));
+  AddHelp(h, prefix + "training.", Describe(c.training));
+  return h;
+}
+
+nlohmann::json BallHelp(const BallConfig& c) {
+  nlohmann::json h = nlohmann::json::object();
+  h["agent"] = "snn: the spiking hidden-layer actor-critic; ann: the conventional MLP actor-critic";
+  AddHelp(h, "lif.", Describe(c.lif));
+  AddHelp(h, "snn.", Describe(c.snn));
+  AddHelp(h, "ann.", Describe(c.ann));
+  AddHelp(h, "training.", Describe(c.training));
+  VisitGroups(c.scenario, [&](const char* name, const auto& group) { AddHelp(h, std::string("scenario.") + name + ".", Describe(group)); });
+  return h;
+}
+
+nlohmann::json WindowHelp(const WindowConfig& c) {
+  nlohmann::json h = GridworldHelp(c.gridworld, "gridworld.");
+  h["placements"] = "window placements of an evaluation";
+  VisitGroups(c.scenario, [&](const char* name, const auto& group) { AddHelp(h, std::string("scenario.") + name + ".", Describe(group)); });
+  return h;
+}
+
 }  // namespace
 
 std::vector<ScenarioInfo> Scenarios() {
+  const GridworldConfig grid = GridworldPreset("spikefly");
+  const BallConfig ball = BallDefaults("snn");
+  const WindowConfig window = WindowConfigFromJson(nlohmann::json::object());
+  const nlohmann::json methods = {"spikefly", "reference"};
   return {{"gridworld",
            "5x5 gridworld (paper 4.1): reach the destination; spiking actor-critic, one input neuron per state",
-           ToJson(GridworldPreset("spikefly")),
-           {{"iterations", GridworldDefaultIterations("spikefly")}}},
+           ToJson(grid),
+           {{"iterations", GridworldDefaultIterations("spikefly")}},
+           {"method", "agent.gamma", "agent.alpha", "agent.beta", "lif.tau0_ms", "lif.window_ms", "training.episodes_per_iteration"},
+           {{"method", methods}},
+           GridworldHelp(grid, "")},
           {"ball",
            "Ball avoidance (paper 4.3): dodge a thrown basketball seen by an event camera; spiking hidden-layer "
            "actor-critic (agent snn) or a conventional MLP actor-critic (agent ann), parallel Bullet episodes",
-           ToJson(BallDefaults("snn")),
-           {{"episodes", BallDefaultEpisodes("snn")}}},
+           ToJson(ball),
+           {{"episodes", BallDefaultEpisodes("snn")}},
+           {"agent", "snn.alpha", "snn.beta", "snn.n_hidden", "lif.tau0_ms", "training.episodes_per_batch",
+            "training.validate_every", "training.validation_episodes"},
+           {{"agent", {"snn", "ann"}}},
+           BallHelp(ball)},
           {"window",
            "Window crossing (paper 4.2): the gridworld-trained spiking actor (destination the centre) flies the UAV "
            "through a window found by OpenCV edge detection in the camera image",
-           ToJson(WindowConfigFromJson(nlohmann::json::object())),
-           {{"iterations", GridworldDefaultIterations("spikefly")}}}};
+           ToJson(window),
+           {{"iterations", GridworldDefaultIterations("spikefly")}},
+           {"gridworld.method", "gridworld.agent.gamma", "gridworld.agent.alpha", "gridworld.agent.beta", "placements"},
+           {{"gridworld.method", methods}},
+           WindowHelp(window)}};
 }
 
 std::unique_ptr<Trainer> MakeTrainer(const std::string& scenario, std::uint64_t seed, const nlohmann::json& config,
