@@ -27,6 +27,15 @@ void Validate(const BallParams& p) {
   if (!std::isfinite(p.throw_speed_max_mps))
     check::Reject("throw_speed_max_mps", p.throw_speed_max_mps, "must be finite");
   check::NonNegative("aim_noise_m", p.aim_noise_m);
+  check::NonNegative("release_time_min_ms", p.release_time_min_ms);
+  check::Ordered("release_time_max_ms", p.release_time_min_ms, p.release_time_max_ms);
+  if (!std::isfinite(p.release_time_max_ms))
+    check::Reject("release_time_max_ms", p.release_time_max_ms, "must be finite");
+  check::InRange("harmless_fraction", p.harmless_fraction, 0.0, 1.0);
+  check::NonNegative("harmless_miss_min_m", p.harmless_miss_min_m);
+  check::Ordered("harmless_miss_max_m", p.harmless_miss_min_m, p.harmless_miss_max_m);
+  if (!std::isfinite(p.harmless_miss_max_m))
+    check::Reject("harmless_miss_max_m", p.harmless_miss_max_m, "must be finite");
   check::NonNegative("drag_coefficient", p.drag_coefficient);
   check::NonNegative("air_density_kgpm3", p.air_density_kgpm3);
 }
@@ -91,8 +100,19 @@ Throw SampleThrow(const BallParams& p, double gravity_mps2, double dt_s,
   const double s = speed(rng);
   const double ny = noise(rng);
   const double nz = noise(rng);
+  // Drawn after the paper's six, so its throws keep their streams.
+  std::uniform_real_distribution<double> release(p.release_time_min_ms, p.release_time_max_ms);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  std::uniform_real_distribution<double> miss(p.harmless_miss_min_m, p.harmless_miss_max_m);
+  const double release_ms = release(rng);
+  const bool harmless = unit(rng) < p.harmless_fraction;
+  const double side = unit(rng) < 0.5 ? 1.0 : -1.0;
+  const double miss_m = miss(rng);
   out.p0_W = Eigen::Vector3d(target_W.x() + dx, target_W.y() + dy, z);
   out.aim_W = target_W + p.aim_noise_m * Eigen::Vector3d(0.0, ny, nz);
+  if (harmless) out.aim_W.y() += side * miss_m;
+  out.release_ms = release_ms;
+  out.harmless = harmless;
   out.v0_W = AimThrow(p, gravity_mps2, dt_s, out.p0_W, out.aim_W, s);
   return out;
 }

@@ -1,8 +1,12 @@
-// The basketball and how it is thrown (paper §4.3): released 3-5 m in front
-// of the UAV at 3-5 m/s (the horizontal speed; the vertical component follows
-// from aiming, since a ball released at UAV height at 3-5 m/s could not reach
-// 3-5 m against gravity), aimed through the UAV's initial position plus aim
-// noise, under gravity and optional quadratic drag.
+// The basketball and how it is thrown (paper §4.3): it rests in the
+// thrower's hand 3-5 m in front of the UAV (visible, still: no events) until
+// a random release time, then leaves at 3-5 m/s (the horizontal speed; the
+// vertical component follows from aiming), from up to 2.5 m to either side
+// (throws arrive at up to ~40 degrees), aimed through the UAV's initial
+// position plus aim noise, or, for a share of harmless throws, to pass
+// 0.7-1.5 m beside it; under gravity and optional quadratic drag. The
+// paper's easy throws (released at once, from +-1 m, all aimed at the UAV)
+// are the config `paper-easy` (docs/scenarios.md).
 #ifndef SPIKEFLY_PHYSICS_BALL_H_
 #define SPIKEFLY_PHYSICS_BALL_H_
 
@@ -20,12 +24,17 @@ struct BallParams {
   double restitution = 0.7;             // bounce (ground and walls)
   double throw_distance_min_m = 3.0;    // release point ahead of the UAV (along x), at least
   double throw_distance_max_m = 5.0;    // release point ahead of the UAV (along x), at most
-  double throw_lateral_max_m = 1.0;     // release point sideways, uniform in +-this
+  double throw_lateral_max_m = 2.5;     // release point sideways, uniform in +-this
   double release_height_min_m = 1.0;    // release height above the ground, at least
   double release_height_max_m = 2.0;    // release height above the ground, at most
   double throw_speed_min_mps = 3.0;     // horizontal speed of the throw, at least
   double throw_speed_max_mps = 5.0;     // horizontal speed of the throw, at most
   double aim_noise_m = 0.1;             // std dev of the aim point around the target (y and z)
+  double release_time_min_ms = 300.0;   // the ball rests in the hand until a time uniform in
+  double release_time_max_ms = 1500.0;  // [min, max] after the episode's start
+  double harmless_fraction = 0.3;       // share of throws aimed to pass beside the UAV
+  double harmless_miss_min_m = 0.7;     // ... their aim point is this far to one side, at least
+  double harmless_miss_max_m = 1.5;     // ... at most
   bool drag_enabled = true;             // quadratic air drag on the ball
   double drag_coefficient = 0.47;       // of a sphere
   double air_density_kgpm3 = 1.225;     // sea level
@@ -45,6 +54,11 @@ void VisitFields(Params& p, Visitor&& v) {
   v("throw_speed_min_mps", p.throw_speed_min_mps, "horizontal speed of the throw, at least");
   v("throw_speed_max_mps", p.throw_speed_max_mps, "horizontal speed of the throw, at most");
   v("aim_noise_m", p.aim_noise_m, "std dev of the aim point around the target (y and z)");
+  v("release_time_min_ms", p.release_time_min_ms, "the ball rests in the hand until U[min, max] ms, at least");
+  v("release_time_max_ms", p.release_time_max_ms, "the ball rests in the hand until U[min, max] ms, at most");
+  v("harmless_fraction", p.harmless_fraction, "share of throws aimed to pass beside the UAV (harmless)");
+  v("harmless_miss_min_m", p.harmless_miss_min_m, "a harmless throw's aim point this far to one side, at least");
+  v("harmless_miss_max_m", p.harmless_miss_max_m, "a harmless throw's aim point this far to one side, at most");
   v("drag_enabled", p.drag_enabled, "quadratic air drag on the ball");
   v("drag_coefficient", p.drag_coefficient, "drag coefficient of a sphere");
   v("air_density_kgpm3", p.air_density_kgpm3, "air density");
@@ -61,6 +75,8 @@ struct Throw {
   Eigen::Vector3d p0_W = Eigen::Vector3d::Zero();
   Eigen::Vector3d v0_W = Eigen::Vector3d::Zero();
   Eigen::Vector3d aim_W = Eigen::Vector3d::Zero();  // the point it was aimed through
+  double release_ms = 0.0;  // when it leaves the hand (it rests at p0_W until then)
+  bool harmless = false;    // aimed to pass beside the target
 };
 
 // The launch velocity from p0_W that passes through aim_W at the given

@@ -1,5 +1,6 @@
 #include "scenarios/ball_avoidance.h"
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 #include <stdexcept>
@@ -28,6 +29,8 @@ void Validate(const BallAvoidanceParams& p) {
   if (!std::isfinite(p.episode.altitude_m) || p.episode.altitude_m <= 0.5 * p.uav.height_m)
     check::Reject("altitude_m", p.episode.altitude_m, "must keep the UAV above the ground");
   check::Positive("time_limit_ms", p.episode.time_limit_ms);
+  check::NonNegative("after_outcome_ms", p.episode.after_outcome_ms);
+  check::Positive("stay_radius_m", p.episode.stay_radius_m);
   check::NonNegative("survival_reward_per_s", p.reward.survival_reward_per_s);
   check::Positive("distance_decay_m", p.reward.distance_decay_m);
   if (!std::isfinite(p.reward.hit_penalty_factor) || p.reward.hit_penalty_factor < 1.0)
@@ -51,7 +54,8 @@ BallObservation BallAvoidance::Reset(std::uint64_t seed) {
   start_W_ = Eigen::Vector3d(0.0, 0.0, params_.episode.altitude_m);
   world_->AddUav(params_.uav, start_W_);
   throw_ = physics::SampleThrow(params_.ball, params_.world.gravity_mps2, world_->dt_s(), start_W_, rng);
-  world_->AddBall(params_.ball, throw_.p0_W, throw_.v0_W);
+  released_ = throw_.release_ms <= 0.0;
+  world_->AddBall(params_.ball, throw_.p0_W, released_ ? throw_.v0_W : Eigen::Vector3d::Zero());
   // Left/right fly in y; x and altitude are held at the start.
   physics::UavCommand cmd;
   cmd.p_ref_W = start_W_;
@@ -60,6 +64,8 @@ BallObservation BallAvoidance::Reset(std::uint64_t seed) {
 
   done_ = false;
   return_ = 0.0;
+  outcome_ms_ = -1.0;
+  max_distance_m_ = 0.0;
   frame_index_ = 0;
   frame_time_ms_ = 0.0;
   events_.clear();
@@ -100,8 +106,14 @@ BallStep BallAvoidance::Step(BallAction action) {
   world_->SetUavCommand(cmd);
   world_->Step();
 
-  bool frame_ready = false;
   const double now = world_->time_ms();
+  // In the hand the ball is held still (gravity's step undone); it leaves
+  // with the throw's velocity at release_ms.
+  if (!released_) {
+    released_ = now + 1e-9 >= throw_.release_ms;
+    world_->SetBallState(throw_.p0_W, released_ ? throw_.v0_W : Eigen::Vector3d::Zero());
+  }
+  bool frame_ready = false;
   if (now + 1e-9 >= (frame_index_ + 1) * camera_.frame_period_ms()) {
     TakeFrame();
     frame_ready = true;
@@ -116,7 +128,7 @@ BallStep BallAvoidance::Step(BallAction action) {
     out.terminated = true;
   } else {
     out.reward = params_.reward.survival_reward_per_s * world_->dt_s() * RewardBase(info.distance_m);
-    if (info.success) out.terminated = true;
+    if (info.success && now + 1e-9 >= info.outcome_ms + params_.episode.after_outcome_ms) out.terminated = true;
   }
   if (!out.terminated && now + 1e-9 >= params_.episode.time_limit_ms) out.truncated = true;
   return_ += out.reward;
@@ -148,18 +160,26 @@ BallObservation BallAvoidance::Observe(bool frame_ready) const {
   return o;
 }
 
-BallInfo BallAvoidance::MakeInfo() const {
+BallInfo BallAvoidance::MakeInfo() {
   BallInfo info;
   info.uav = world_->uav();
   info.ball = world_->ball();
+  info.released = released_;
+  info.harmless = throw_.harmless;
   info.distance_m = (info.uav.p_W - start_W_).norm();
+  max_distance_m_ = std::max(max_distance_m_, info.distance_m);
+  info.max_distance_m = max_distance_m_;
   const physics::Contacts& c = world_->contacts();
+  const physics::Contacts& ever = world_->contacts_ever();
   info.hit = c.uav_ball;
   // Behind the UAV's rear face and moving away: it cannot come back.
   const double clear = params_.ball.radius_m + 0.5 * params_.uav.span_m;
   info.ball_passed = info.ball.p_W.x() < info.uav.p_W.x() - clear && info.ball.v_W.x() <= 0.0;
-  info.ball_landed = c.ball_ground;
-  info.success = !info.hit && (info.ball_passed || info.ball_landed);
+  info.ball_landed = ever.ball_ground;
+  if (outcome_ms_ < 0.0 && released_ && (info.ball_passed || info.ball_landed)) outcome_ms_ = world_->time_ms();
+  info.ball_passed = info.ball_passed || (outcome_ms_ >= 0.0 && !info.ball_landed);
+  info.outcome_ms = outcome_ms_;
+  info.success = !info.hit && outcome_ms_ >= 0.0;
   info.episode_return = return_;
   return info;
 }

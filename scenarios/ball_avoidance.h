@@ -33,7 +33,9 @@ const char* BallActionName(BallAction a);
 // Episode set-up and limits.
 struct BallEpisodeParams {
   double altitude_m = 1.5;         // UAV start altitude (held by the flight controller)
-  double time_limit_ms = 3000.0;   // the episode is truncated after this
+  double time_limit_ms = 4000.0;   // the episode is truncated after this
+  double after_outcome_ms = 1000.0;  // the episode goes on this long after the ball passed or landed
+  double stay_radius_m = 0.2;      // a UAV that never left this radius "stayed" (stay_rate_harmless)
 };
 
 template <class Params, class Visitor>
@@ -41,6 +43,9 @@ template <class Params, class Visitor>
 void VisitFields(Params& p, Visitor&& v) {
   v("altitude_m", p.altitude_m, "UAV start altitude (held)");
   v("time_limit_ms", p.time_limit_ms, "the episode is truncated after this");
+  v("after_outcome_ms", p.after_outcome_ms,
+    "the episode goes on this long after the ball passed or landed (flying back pays)");
+  v("stay_radius_m", p.stay_radius_m, "a UAV that never left this radius of its start stayed");
 }
 
 // Reward (DESIGN.md §4): each step earns survival_reward_per_s * dt *
@@ -61,12 +66,20 @@ void VisitFields(Params& p, Visitor&& v) {
   v("hit_penalty_factor", p.hit_penalty_factor, "a hit earns -factor * reward so far (>= 1)");
 }
 
+// The ball task's camera: the default one pitched up 20 degrees (not 30), so
+// that a ball resting in the hand 1 m high and 3 m ahead is in view.
+inline physics::CameraParams BallCamera() {
+  physics::CameraParams c;
+  c.pitch_deg = 20.0;
+  return c;
+}
+
 // Everything that configures the scenario, one struct per component.
 struct BallAvoidanceParams {
   physics::WorldParams world;
   physics::UavParams uav;
   physics::BallParams ball;
-  physics::CameraParams camera;  // 64x48, 31 fps by default
+  physics::CameraParams camera = BallCamera();  // 64x48, 31 fps, pitched up 20 degrees
   physics::EventParams events;
   BallEpisodeParams episode;
   BallRewardParams reward;
@@ -101,9 +114,14 @@ struct BallObservation {
 // The true state and the outcome so far (for logging, metrics and the oracle).
 struct BallInfo {
   bool hit = false;          // the ball touched the UAV (terminated)
-  bool ball_passed = false;  // the ball is behind the UAV (success, terminated)
-  bool ball_landed = false;  // the ball touched the ground first (success, terminated)
-  bool success = false;      // passed or landed without a hit
+  bool released = false;     // the ball has left the hand
+  bool harmless = false;     // this throw was aimed to pass beside the UAV
+  bool ball_passed = false;  // the ball has passed behind the UAV (success)
+  bool ball_landed = false;  // the ball touched the ground first (success)
+  bool success = false;      // passed or landed without a hit (the episode ends
+                             // after_outcome_ms later, or with a hit)
+  double outcome_ms = -1.0;  // when it passed or landed (-1: not yet)
+  double max_distance_m = 0.0;  // farthest the UAV has been from its start
   bool non_finite = false;   // the simulation diverged (truncated)
   double distance_m = 0.0;   // UAV from its start
   double episode_return = 0.0;
@@ -123,7 +141,8 @@ class BallAvoidance {
   const BallAvoidanceParams& params() const { return params_; }
   const physics::Camera& camera() const { return camera_; }
 
-  // Starts an episode: a fresh world, a throw drawn from seed, the first frame.
+  // Starts an episode: a fresh world, a throw drawn from seed, the first
+  // frame. The ball rests in the hand until the throw's release_ms.
   BallObservation Reset(std::uint64_t seed);
   // Advances 1 ms holding `action`. Throws std::invalid_argument naming
   // "action" for a value outside the enum, std::logic_error after the
@@ -136,6 +155,8 @@ class BallAvoidance {
   // The newest camera frame (CV_8UC1) and the throw of this episode.
   const cv::Mat& frame() const { return frames_[current_]; }
   const physics::Throw& current_throw() const { return throw_; }
+  // The true state and outcome after the last Reset or Step.
+  const BallInfo& info() const { return last_info_; }
   const Eigen::Vector3d& start_W() const { return start_W_; }
   const physics::World& world() const { return *world_; }
   // Mutable access for tests (e.g. injecting a diverged state).
@@ -147,7 +168,7 @@ class BallAvoidance {
  private:
   BallObservation Observe(bool frame_ready) const;
   void TakeFrame();
-  BallInfo MakeInfo() const;
+  BallInfo MakeInfo();
 
   BallAvoidanceParams params_;
   physics::Camera camera_;
@@ -163,6 +184,9 @@ class BallAvoidance {
   double frame_time_ms_ = 0.0;
   bool done_ = true;
   double return_ = 0.0;
+  bool released_ = false;
+  double outcome_ms_ = -1.0;
+  double max_distance_m_ = 0.0;
   BallInfo last_info_;
 };
 

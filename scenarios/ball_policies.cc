@@ -1,9 +1,15 @@
 #include "scenarios/ball_policies.h"
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
+#include "physics/param_checks.h"
+
 namespace spikefly::scenarios {
+
+namespace check = physics::check;
 
 void RandomPolicy::Reset(std::uint64_t seed) {
   rng_.seed(seed);
@@ -18,43 +24,353 @@ BallAction RandomPolicy::Act(const BallObservation& obs, const BallInfo&) {
   return action_;
 }
 
-OraclePolicy::OraclePolicy(const BallAvoidanceParams& p, double margin_m)
-    : gravity_mps2_(p.world.gravity_mps2),
-      reach_y_m_(p.ball.radius_m + 0.5 * p.uav.span_m + margin_m),
-      reach_z_m_(p.ball.radius_m + 0.5 * p.uav.height_m + margin_m),
-      depth_m_(p.ball.radius_m + 0.5 * p.uav.span_m) {}
+// ---------------------------------------------------------------- the UAV's model
 
-BallAction OraclePolicy::Act(const BallObservation&, const BallInfo& info) {
-  const Eigen::Vector3d& pb = info.ball.p_W;
-  const Eigen::Vector3d& vb = info.ball.v_W;
-  const Eigen::Vector3d& pu = info.uav.p_W;
-  // Ball moving towards the UAV and not yet past its rear face.
-  bool threat = false;
-  double centre_y = pb.y();
-  if (vb.x() < -1e-6 && pb.x() >= pu.x() - depth_m_) {
-    // Sample the passage through the UAV's depth: front face, centre, rear face.
-    for (const double dx : {depth_m_, 0.0, -depth_m_}) {
-      const double t = std::max(0.0, (pu.x() + dx - pb.x()) / vb.x());
-      const double y = pb.y() + vb.y() * t;
-      const double z = pb.z() + vb.z() * t - 0.5 * gravity_mps2_ * t * t;
-      if (dx == 0.0) centre_y = y;
-      if (std::abs(z - pu.z()) < reach_z_m_ && std::abs(y - pu.y()) < reach_y_m_) threat = true;
+UavLateralModel::UavLateralModel(const BallAvoidanceParams& p)
+    : uav_(p.uav),
+      start_W_(0.0, 0.0, p.episode.altitude_m),
+      dt_s_(p.world.dt_ms * 1e-3),
+      dt_ms_(p.world.dt_ms),
+      step_reward_(p.reward.survival_reward_per_s * p.world.dt_ms * 1e-3),
+      decay_m_(p.reward.distance_decay_m) {}
+
+void UavLateralModel::Step(BallAction a, double& y, double& v) const {
+  physics::UavCommand cmd;
+  cmd.p_ref_W = start_W_;
+  cmd.hold_position = {true, false, true};
+  cmd.v_ref_W.y() = a == BallAction::kLeft ? uav_.max_speed_mps : a == BallAction::kRight ? -uav_.max_speed_mps : 0.0;
+  const Eigen::Vector3d acc = physics::ControlAcceleration(uav_, start_W_ + Eigen::Vector3d(0.0, y, 0.0),
+                                                           Eigen::Vector3d(0.0, v, 0.0), cmd);
+  // Semi-implicit Euler, as Bullet integrates.
+  v += dt_s_ * acc.y();
+  y += dt_s_ * v;
+}
+
+BallAction UavLateralModel::Return(double y, double v) const {
+  if (std::abs(y) < settle_m_) return BallAction::kHover;
+  const double toward = y > 0.0 ? -v : v;  // speed towards the start
+  const double stop = toward > 0.0 ? toward * toward / (2.0 * uav_.max_accel_mps2) : 0.0;
+  if (std::abs(y) - stop > settle_m_) return y > 0.0 ? BallAction::kRight : BallAction::kLeft;
+  return BallAction::kHover;
+}
+
+double UavLateralModel::StepReward(double y) const { return step_reward_ * std::exp(-std::abs(y) / decay_m_); }
+
+double DodgeProfile::RewardUpTo(int k, double settled_reward) const {
+  if (k <= 0) return 0.0;
+  const int n = static_cast<int>(y_m.size());
+  if (k <= n) return reward[static_cast<std::size_t>(k)];
+  return reward.back() + (k - n) * settled_reward;
+}
+
+std::vector<DodgeProfile> MakeDodgeProfiles(const UavLateralModel& m, std::span<const int> dodge_ms,
+                                            std::span<const int> hold_ms) {
+  std::vector<DodgeProfile> out;
+  const int dt = static_cast<int>(std::lround(m.dt_ms()));
+  for (const int d : dodge_ms) {
+    for (const int h : hold_ms) {
+      DodgeProfile prof;
+      prof.dodge_ms = d;
+      prof.hold_ms = h;
+      double y = 0.0, v = 0.0;
+      prof.reward.push_back(0.0);
+      for (int k = 0; k < 20000; k += dt) {
+        BallAction a = BallAction::kHover;
+        if (k < d) a = BallAction::kLeft;
+        else if (k >= d + h) a = m.Return(y, v);
+        if (k >= d + h && a == BallAction::kHover && std::abs(v) < 1e-4) break;  // settled
+        m.Step(a, y, v);
+        prof.y_m.push_back(y);
+        prof.reward.push_back(prof.reward.back() + m.StepReward(y));
+      }
+      prof.settled_y_m = y;
+      out.push_back(std::move(prof));
     }
   }
-  if (!threat) {
-    dodge_ = BallAction::kHover;
-    return dodge_;
+  return out;
+}
+
+// ---------------------------------------------------------------- the ball's path
+
+bool BallThreat::Hits(int k_begin, double y) const {
+  for (const Band& b : bands)
+    if (b.k >= k_begin && y > b.lo_m && y < b.hi_m) return true;
+  return false;
+}
+
+BallThreat PredictThreat(const BallAvoidanceParams& p, const Eigen::Vector3d& p_W, const Eigen::Vector3d& v_W,
+                         double now_ms, double margin_m) {
+  BallThreat t;
+  const double dt = p.world.dt_ms * 1e-3;
+  const double g = p.world.gravity_mps2;
+  const Eigen::Vector3d g_W(0.0, 0.0, -g);
+  const double k_per_kg = physics::DragConstant(p.ball) / p.ball.mass_kg;
+  const double hx = 0.5 * p.uav.span_m, hz = 0.5 * p.uav.height_m;
+  const double reach = p.ball.radius_m + margin_m;
+  const double clear = p.ball.radius_m + 0.5 * p.uav.span_m;
+  const double z0 = p.episode.altitude_m;
+  const int remaining = std::max(0, static_cast<int>(std::lround((p.episode.time_limit_ms - now_ms) / p.world.dt_ms)));
+  const int after = static_cast<int>(std::lround(p.episode.after_outcome_ms / p.world.dt_ms));
+  Eigen::Vector3d pos = p_W;
+  Eigen::Vector3d v = v_W - 0.5 * dt * g_W;  // the world's stored (half-step) velocity
+  t.end_k = remaining;
+  for (int k = 0; k < remaining; ++k) {
+    v += dt * (g_W - k_per_kg * v.norm() * v);
+    pos += dt * v;
+    const double ox = std::max(0.0, std::abs(pos.x()) - hx);
+    const double oz = std::max(0.0, std::abs(pos.z() - z0) - hz);
+    const double q = reach * reach - ox * ox - oz * oz;
+    if (q > 0.0) {
+      const double w = hx + std::sqrt(q);
+      t.bands.push_back({k, pos.y() - w, pos.y() + w});
+    }
+    const double vx = (v + 0.5 * dt * g_W).x();
+    const bool passed = pos.x() < -clear && vx <= 0.0;
+    const bool landed = pos.z() <= p.ball.radius_m;
+    if (passed || landed) {
+      t.outcome_k = k;
+      t.end_k = std::min(remaining, k + after + 1);
+      break;
+    }
   }
-  // Away from the crossing (a dead-centre throw: left), and keep to it.
-  if (dodge_ == BallAction::kHover) dodge_ = pu.y() >= centre_y ? BallAction::kLeft : BallAction::kRight;
-  return dodge_;
+  return t;
+}
+
+// ---------------------------------------------------------------- the oracle
+
+void Validate(const BallOracleParams& p) {
+  check::NonNegative("margin_m", p.margin_m);
+  if (p.dodge_step_ms < 1 || p.dodge_step_ms > 1000) check::Reject("dodge_step_ms", p.dodge_step_ms, "must be in [1, 1000]");
+  if (p.dodge_max_ms < p.dodge_step_ms || p.dodge_max_ms > 4000)
+    check::Reject("dodge_max_ms", p.dodge_max_ms, "must be in [dodge_step_ms, 4000]");
+  if (p.start_step_ms < 1 || p.start_step_ms > 1000) check::Reject("start_step_ms", p.start_step_ms, "must be in [1, 1000]");
+  if (p.replan_every_frame != 0 && p.replan_every_frame != 1)
+    check::Reject("replan_every_frame", p.replan_every_frame, "must be 0 or 1");
+}
+
+OraclePolicy::OraclePolicy(const BallAvoidanceParams& p, const BallOracleParams& o) : p_(p), o_(o), model_(p) {
+  Validate(o);
+  std::vector<int> dodges;
+  for (int d = o.dodge_step_ms; d <= o.dodge_max_ms; d += o.dodge_step_ms) dodges.push_back(d);
+  holds_ = {0, 50, 100, 200, 300, 400, 600, 800};
+  profiles_ = MakeDodgeProfiles(model_, dodges, holds_);
+}
+
+void OraclePolicy::Reset(std::uint64_t) {
+  plan_ = Plan{};
+  plan_k_ = 0;
+  released_seen_ = false;
+}
+
+BallAction OraclePolicy::PlanAction(const Plan& plan, int k, double y, double v) const {
+  if (plan.dir == 0) return BallAction::kHover;
+  const BallAction dodge = plan.dir > 0 ? BallAction::kLeft : BallAction::kRight;
+  if (k < plan.start_ms) return BallAction::kHover;
+  if (k < plan.start_ms + plan.dodge_ms) return dodge;
+  if (k < plan.start_ms + plan.dodge_ms + plan.hold_ms) return BallAction::kHover;
+  return model_.Return(y, v);
+}
+
+double OraclePolicy::Simulate(const Plan& plan, double y, double v, const BallThreat& t, bool& hit) const {
+  hit = false;
+  double total = 0.0;
+  std::size_t b = 0;
+  const int last_band = t.bands.empty() ? -1 : t.bands.back().k;
+  const int phases = plan.start_ms + plan.dodge_ms + plan.hold_ms;
+  for (int k = 0; k < t.end_k; ++k) {
+    const BallAction a = PlanAction(plan, k, y, v);
+    if (k > last_band && k >= phases && a == BallAction::kHover && std::abs(v) < 1e-4) {
+      total += (t.end_k - k) * model_.StepReward(y);  // settled: the rest is constant
+      break;
+    }
+    model_.Step(a, y, v);
+    total += model_.StepReward(y);
+    while (b < t.bands.size() && t.bands[b].k < k) ++b;
+    for (std::size_t c = b; c < t.bands.size() && t.bands[c].k == k; ++c)
+      if (y > t.bands[c].lo_m && y < t.bands[c].hi_m) hit = true;
+    if (hit) break;
+  }
+  return total;
+}
+
+void OraclePolicy::Replan(const BallInfo& info, double now_ms) {
+  plan_k_ = 0;
+  const double y = info.uav.p_W.y();
+  const double v = info.uav.v_W.y();
+  const BallThreat t = PredictThreat(p_, info.ball.p_W, info.ball.v_W, now_ms, o_.margin_m);
+  const double r0 = model_.StepReward(0.0);
+  const bool at_rest = std::abs(y) < 1e-3 && std::abs(v) < 1e-3;
+  if (at_rest) {
+    if (!t.Hits(0, y)) {
+      plan_ = Plan{};  // hovering is safe and earns the most
+      return;
+    }
+    // Per profile the latest safe start is the best (it stays longest at the start).
+    const int k0 = t.bands.front().k;
+    double best = -std::numeric_limits<double>::infinity();
+    Plan best_plan{0, t.bands.front().lo_m + t.bands.front().hi_m > 2.0 * y ? -1 : 1, o_.dodge_max_ms, 0};
+    for (const DodgeProfile& prof : profiles_) {
+      const double settled = model_.StepReward(prof.settled_y_m);
+      for (const int dir : {1, -1}) {
+        for (int h = (k0 / o_.start_step_ms) * o_.start_step_ms; h >= 0; h -= o_.start_step_ms) {
+          if (k0 - h > static_cast<int>(prof.y_m.size())) break;  // back at the start before the ball
+          bool hit = false;
+          for (const BallThreat::Band& band : t.bands) {
+            const double off = dir * prof.Offset(band.k - h);
+            if (off > band.lo_m && off < band.hi_m) {
+              hit = true;
+              break;
+            }
+          }
+          if (hit) continue;
+          const double value = h * r0 + prof.RewardUpTo(t.end_k - h, settled);
+          if (value > best) {
+            best = value;
+            best_plan = Plan{h, dir, prof.dodge_ms, prof.hold_ms};
+          }
+          break;
+        }
+      }
+    }
+    plan_ = best_plan;
+    return;
+  }
+  // Off the start or moving: continue, reverse, hold or fly back now.
+  double best = -std::numeric_limits<double>::infinity();
+  Plan best_plan{0, 1, 0, 0};
+  auto consider = [&](const Plan& plan) {
+    bool hit = false;
+    double value = Simulate(plan, y, v, t, hit);
+    if (hit) value -= 1e9;
+    if (value > best) {
+      best = value;
+      best_plan = plan;
+    }
+  };
+  consider(Plan{0, 0, 0, 0});
+  for (const int h : holds_) consider(Plan{0, 1, 0, h});
+  for (const int dir : {1, -1})
+    for (int d = o_.dodge_step_ms; d <= o_.dodge_max_ms; d += o_.dodge_step_ms)
+      for (const int h : holds_) consider(Plan{0, dir, d, h});
+  plan_ = best_plan;
+}
+
+BallAction OraclePolicy::Act(const BallObservation& obs, const BallInfo& info) {
+  if (!info.released) return BallAction::kHover;  // the ball still rests in the hand
+  if (!released_seen_ || (o_.replan_every_frame && obs.frame_ready)) Replan(info, obs.time_ms);
+  released_seen_ = true;
+  return PlanAction(plan_, plan_k_++, info.uav.p_W.y(), info.uav.v_W.y());
+}
+
+// ---------------------------------------------------------------- blind policies
+
+std::string BlindPlan::Name() const {
+  return "hover " + std::to_string(hover_ms) + " ms, " + (dir > 0 ? "left " : "right ") + std::to_string(dodge_ms) +
+         " ms, fly back";
+}
+
+BlindPolicy::BlindPolicy(const BallAvoidanceParams& p, const BlindPlan& plan) : model_(p), plan_(plan) {}
+
+BallAction BlindPolicy::Act(const BallObservation&, const BallInfo& info) {
+  const int k = k_++;
+  if (k < plan_.hover_ms) return BallAction::kHover;
+  if (k < plan_.hover_ms + plan_.dodge_ms) return plan_.dir > 0 ? BallAction::kLeft : BallAction::kRight;
+  return model_.Return(info.uav.p_W.y(), info.uav.v_W.y());
+}
+
+std::string BlindBest::Name() const {
+  if (constant) return BallActionName(constant_action);
+  return plan.Name();
+}
+
+BlindBest SearchBlindBest(const BallAvoidanceParams& p, std::span<const std::uint64_t> seeds, int grid_ms,
+                          int max_hover_ms, int max_dodge_ms) {
+  if (grid_ms < 1) check::Reject("grid_ms", grid_ms, "must be >= 1");
+  BallAvoidance env(p);
+  UavLateralModel model(p);
+  // Each throw: its threat in episode time (steps from the start).
+  struct ThrowThreat {
+    std::vector<BallThreat::Band> bands;
+    int end = 0;
+  };
+  std::vector<ThrowThreat> throws;
+  for (const std::uint64_t s : seeds) {
+    env.Reset(s);
+    const physics::Throw& th = env.current_throw();
+    const int release = static_cast<int>(std::ceil(th.release_ms / p.world.dt_ms - 1e-9));
+    BallThreat t = PredictThreat(p, th.p0_W, th.v0_W, release * p.world.dt_ms, 0.0);
+    ThrowThreat tt;
+    // Step `release + k` of the episode moves the ball to its k-th predicted place.
+    for (BallThreat::Band b : t.bands) {
+      b.k += release;
+      tt.bands.push_back(b);
+    }
+    tt.end = release + t.end_k;
+    throws.push_back(std::move(tt));
+  }
+  const double r0 = model.StepReward(0.0);
+  const int limit = static_cast<int>(std::lround(p.episode.time_limit_ms / p.world.dt_ms));
+  // Mean return of "hover T, then profile" over the throws.
+  auto evaluate = [&](const DodgeProfile* prof, int dir, int hover) {
+    const double settled = prof ? model.StepReward(prof->settled_y_m) : r0;
+    double sum = 0.0;
+    for (const ThrowThreat& t : throws) {
+      int hit_k = -1;
+      for (const BallThreat::Band& b : t.bands) {
+        const double off = prof ? dir * prof->Offset(b.k - hover) : 0.0;
+        if (off > b.lo_m && off < b.hi_m) {
+          hit_k = b.k;
+          break;
+        }
+      }
+      const int upto = hit_k >= 0 ? hit_k + 1 : t.end;
+      double ret = std::min(upto, hover) * r0;
+      if (prof) ret += prof->RewardUpTo(upto - hover, settled);
+      else ret = upto * r0;
+      sum += hit_k >= 0 ? -ret : ret;
+    }
+    return throws.empty() ? 0.0 : sum / static_cast<double>(throws.size());
+  };
+  BlindBest best;
+  best.constant = true;
+  best.constant_action = BallAction::kHover;
+  best.predicted_return = evaluate(nullptr, 0, 0);
+  best.plans_tried = 1;
+  // Constant left / right: a dodge as long as the episode.
+  const int forever[] = {limit}, no_hold[] = {0};
+  const std::vector<DodgeProfile> constant = MakeDodgeProfiles(model, forever, no_hold);
+  for (const int dir : {1, -1}) {
+    const double r = evaluate(&constant.front(), dir, 0);
+    ++best.plans_tried;
+    if (r > best.predicted_return) {
+      best.predicted_return = r;
+      best.constant_action = dir > 0 ? BallAction::kLeft : BallAction::kRight;
+    }
+  }
+  std::vector<int> dodges;
+  for (int d = grid_ms; d <= max_dodge_ms; d += grid_ms) dodges.push_back(d);
+  const std::vector<DodgeProfile> profiles = MakeDodgeProfiles(model, dodges, no_hold);
+  for (const DodgeProfile& prof : profiles)
+    for (const int dir : {1, -1})
+      for (int hover = 0; hover <= max_hover_ms; hover += grid_ms) {
+        const double r = evaluate(&prof, dir, hover);
+        ++best.plans_tried;
+        if (r > best.predicted_return) {
+          best.predicted_return = r;
+          best.constant = false;
+          best.plan = BlindPlan{hover, dir, prof.dodge_ms};
+        }
+      }
+  return best;
 }
 
 std::unique_ptr<BallPolicy> MakeBallPolicy(const std::string& name, const BallAvoidanceParams& p) {
   if (name == "hover") return std::make_unique<HoverPolicy>();
   if (name == "random") return std::make_unique<RandomPolicy>();
+  if (name == "left") return std::make_unique<ConstantPolicy>(BallAction::kLeft);
+  if (name == "right") return std::make_unique<ConstantPolicy>(BallAction::kRight);
   if (name == "oracle") return std::make_unique<OraclePolicy>(p);
-  throw std::invalid_argument("policy: must be hover, random or oracle (got \"" + name + "\")");
+  throw std::invalid_argument("policy: must be hover, random, left, right or oracle (got \"" + name + "\")");
 }
 
 }  // namespace spikefly::scenarios

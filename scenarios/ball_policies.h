@@ -1,13 +1,19 @@
-// Reference policies for ball avoidance: what a learned agent must beat
-// (hover, uniform random) and what shows the task is solvable within the
-// speed limit (an oracle that dodges using the true ball state).
+// Reference policies for ball avoidance, on the same throws as a learned
+// agent: hover, uniform random, constant left / right, the blind family
+// (hover T ms, dodge D ms, fly back; no camera), the best blind policy in
+// hindsight, and a planning oracle that knows the ball's true state. A
+// learned agent is scored between the best blind policy (0) and the oracle
+// (1): score = (R - R_blind_best) / (R_oracle - R_blind_best).
 #ifndef SPIKEFLY_SCENARIOS_BALL_POLICIES_H_
 #define SPIKEFLY_SCENARIOS_BALL_POLICIES_H_
 
 #include <cstdint>
 #include <memory>
 #include <random>
+#include <span>
 #include <string>
+#include <type_traits>
+#include <vector>
 
 #include "scenarios/ball_avoidance.h"
 
@@ -29,6 +35,17 @@ class HoverPolicy final : public BallPolicy {
   BallAction Act(const BallObservation&, const BallInfo&) override { return BallAction::kHover; }
 };
 
+// Always the same action (constant left or right).
+class ConstantPolicy final : public BallPolicy {
+ public:
+  explicit ConstantPolicy(BallAction a) : action_(a) {}
+  void Reset(std::uint64_t) override {}
+  BallAction Act(const BallObservation&, const BallInfo&) override { return action_; }
+
+ private:
+  BallAction action_;
+};
+
 // Draws a uniformly random action at every new camera frame and holds it.
 class RandomPolicy final : public BallPolicy {
  public:
@@ -40,26 +57,163 @@ class RandomPolicy final : public BallPolicy {
   BallAction action_ = BallAction::kHover;
 };
 
-// Knows the ball's true position and velocity: predicts where the ballistic
-// path passes through the UAV's depth and, if it would hit, flies away from
-// the crossing at full speed, keeping that direction until the threat is
-// gone; otherwise hovers.
+// The UAV's lateral flight under the three actions, with its own flight
+// controller (physics::ControlAcceleration) and the world's integrator
+// (semi-implicit Euler): what the oracle plans with and what the blind
+// search simulates. x and altitude are held at the start, so only the
+// offset y from the start and its rate v change.
+class UavLateralModel {
+ public:
+  explicit UavLateralModel(const BallAvoidanceParams& p);
+  // One physics step of `a` from (y, v).
+  void Step(BallAction a, double& y, double& v) const;
+  // "Fly back": the action that returns a UAV at (y, v) to the start and
+  // stops there (towards the start until its stopping distance reaches it,
+  // then hover). Uses the UAV's own state only, no camera.
+  BallAction Return(double y, double v) const;
+  // Reward of one step at offset y (survival * dt * r_base(|y|)).
+  double StepReward(double y) const;
+  double dt_ms() const { return dt_ms_; }
+
+ private:
+  physics::UavParams uav_;
+  Eigen::Vector3d start_W_;
+  double dt_s_, dt_ms_, step_reward_, decay_m_;
+  double settle_m_ = 0.01;  // closer than this to the start: hover
+};
+
+// Plans of the form: hover h ms, dodge (left or right) D ms, hover H ms, fly
+// back; flown from rest at the start, their offsets are tabulated once.
+struct DodgeProfile {
+  int dodge_ms = 0;            // D
+  int hold_ms = 0;             // H
+  std::vector<double> y_m;     // offset (dodging left) at each ms after the dodge starts, until settled
+  std::vector<double> reward;  // prefix sums of the step reward over y_m (size y_m.size() + 1)
+  double settled_y_m = 0.0;    // where it rests afterwards
+  // Offset at ms k after the dodge began (k < 0: still at the start).
+  double Offset(int k) const {
+    if (k < 0) return 0.0;
+    return k < static_cast<int>(y_m.size()) ? y_m[static_cast<std::size_t>(k)] : settled_y_m;
+  }
+  // Reward of ms [0, k) after the dodge began.
+  double RewardUpTo(int k, double settled_reward) const;
+};
+std::vector<DodgeProfile> MakeDodgeProfiles(const UavLateralModel& m, std::span<const int> dodge_ms,
+                                            std::span<const int> hold_ms);
+
+// Where the ball would be hit-close to the UAV: for each ms of the predicted
+// free flight, the band of UAV offsets y that would touch the ball, the
+// time the ball passes or lands (the episode then ends after_outcome_ms
+// later) and the end of the episode.
+struct BallThreat {
+  struct Band {
+    int k = 0;  // ms from the prediction's start
+    double lo_m = 0.0, hi_m = 0.0;  // a UAV offset in (lo, hi) touches the ball
+  };
+  std::vector<Band> bands;
+  int outcome_k = -1;  // ms from the start of the prediction to the pass / landing (-1: beyond the horizon)
+  int end_k = 0;       // the episode's end (ms from the prediction's start)
+  bool Hits(int k_begin, double y) const;
+};
+// Predicts the ball's flight from (p_W, v_W) at time now_ms with the world's
+// integrator and drag (bounces are not predicted: the landing ends it).
+// margin_m widens the bands.
+BallThreat PredictThreat(const BallAvoidanceParams& p, const Eigen::Vector3d& p_W, const Eigen::Vector3d& v_W,
+                         double now_ms, double margin_m);
+
+// Settings of the planning oracle.
+struct BallOracleParams {
+  double margin_m = 0.03;      // safety margin around the UAV's box in its plans
+  int dodge_step_ms = 20;      // grid of the dodge durations D
+  int dodge_max_ms = 600;      // ... up to this
+  int start_step_ms = 5;       // grid of the dodge start h
+  int replan_every_frame = 1;  // 1: replan at every camera frame (and at the release)
+};
+
+template <class Params, class Visitor>
+  requires std::is_same_v<std::remove_const_t<Params>, BallOracleParams>
+void VisitFields(Params& p, Visitor&& v) {
+  v("margin_m", p.margin_m, "safety margin around the UAV's box in the oracle's plans");
+  v("dodge_step_ms", p.dodge_step_ms, "grid of the oracle's dodge durations");
+  v("dodge_max_ms", p.dodge_max_ms, "longest dodge the oracle plans");
+  v("start_step_ms", p.start_step_ms, "grid of the oracle's dodge start times");
+  v("replan_every_frame", p.replan_every_frame, "1: replan at every camera frame (and at release)");
+}
+void Validate(const BallOracleParams& p);
+
+// Knows the true ball state. Until the release it hovers (the ball rests
+// in the hand). From the release on, at every camera frame, it predicts the
+// ball's path and simulates candidate plans with the UAV's own controller
+// model: hover; dodge left or right now or later (on a 5 ms grid), for D ms,
+// hold H ms, then fly back; or, once off the start, continue / reverse /
+// hold / fly back now. It follows the plan of the largest return that
+// misses the ball by margin_m.
 class OraclePolicy final : public BallPolicy {
  public:
-  explicit OraclePolicy(const BallAvoidanceParams& p, double margin_m = 0.1);
-  void Reset(std::uint64_t) override { dodge_ = BallAction::kHover; }
+  explicit OraclePolicy(const BallAvoidanceParams& p, const BallOracleParams& o = {});
+  void Reset(std::uint64_t) override;
   BallAction Act(const BallObservation& obs, const BallInfo& info) override;
 
  private:
-  double gravity_mps2_;
-  double reach_y_m_;  // ball centre closer than this sideways: a hit
-  double reach_z_m_;  // ... vertically
-  double depth_m_;    // half depth of the UAV plus the ball radius
-  BallAction dodge_ = BallAction::kHover;  // the direction chosen for the current threat
+  struct Plan {
+    int start_ms = 0;  // ms from now to the dodge (at rest) / 0 (moving)
+    int dir = 0;       // +1 left, -1 right, 0 hover throughout
+    int dodge_ms = 0, hold_ms = 0;
+  };
+  void Replan(const BallInfo& info, double now_ms);
+  double Simulate(const Plan& plan, double y, double v, const BallThreat& t, bool& hit) const;
+  BallAction PlanAction(const Plan& plan, int k, double y, double v) const;
+
+  BallAvoidanceParams p_;
+  BallOracleParams o_;
+  UavLateralModel model_;
+  std::vector<DodgeProfile> profiles_;
+  std::vector<int> holds_;
+  Plan plan_;
+  int plan_k_ = 0;  // ms since the plan was made
+  bool released_seen_ = false;
 };
 
-// "hover", "random" or "oracle"; throws std::invalid_argument naming
-// "policy" otherwise.
+// Hover T ms, dodge `dir` (+1 left, -1 right) for D ms, fly back; blind: it
+// never reads the camera (its own position only, to fly back). D = 0 with
+// T = -1: hover throughout; T = 0, D huge: constant left / right.
+struct BlindPlan {
+  int hover_ms = 0;  // T
+  int dir = 1;       // +1 left, -1 right
+  int dodge_ms = 0;  // D
+  std::string Name() const;
+};
+class BlindPolicy final : public BallPolicy {
+ public:
+  BlindPolicy(const BallAvoidanceParams& p, const BlindPlan& plan);
+  void Reset(std::uint64_t) override { k_ = 0; }
+  BallAction Act(const BallObservation& obs, const BallInfo& info) override;
+
+ private:
+  UavLateralModel model_;
+  BlindPlan plan_;
+  int k_ = 0;
+};
+
+// The best blind plan in hindsight on the throws of `seeds` (hover T ms,
+// dodge D ms, fly back, T and D on a grid of grid_ms up to max_hover_ms and
+// max_dodge_ms, either side; and constant hover / left / right), found by
+// simulating the UAV alone once per plan against the throws' predicted
+// paths. Returns the plan and its predicted mean return (replay it in the
+// real world for the measured one).
+struct BlindBest {
+  BlindPlan plan;
+  bool constant = false;            // hover / left / right throughout
+  BallAction constant_action = BallAction::kHover;
+  double predicted_return = 0.0;
+  int plans_tried = 0;
+  std::string Name() const;
+};
+BlindBest SearchBlindBest(const BallAvoidanceParams& p, std::span<const std::uint64_t> seeds, int grid_ms = 50,
+                          int max_hover_ms = 2000, int max_dodge_ms = 1500);
+
+// "hover", "random", "left", "right" or "oracle"; throws
+// std::invalid_argument naming "policy" otherwise.
 std::unique_ptr<BallPolicy> MakeBallPolicy(const std::string& name, const BallAvoidanceParams& p);
 
 }  // namespace spikefly::scenarios

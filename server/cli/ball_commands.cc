@@ -9,6 +9,7 @@
 #include <sstream>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -39,14 +40,7 @@ json ReadJson(const std::string& path, const char* field) {
   return j;
 }
 
-// --config: inline JSON, or @FILE.
-json ParseOverrides(const std::string& text) {
-  if (text.empty()) return json::object();
-  if (text[0] == '@') return ReadJson(text.substr(1), "config");
-  json j = json::parse(text, nullptr, false);
-  if (j.is_discarded() || !j.is_object()) throw std::invalid_argument("config: must be a JSON object (or @FILE)");
-  return j;
-}
+json ParseOverrides(const std::string& text) { return ReadConfigArgument(text); }
 
 engine::WeightsExport LoadWeightsFile(const std::string& path) {
   json j = ReadJson(path, "weights");
@@ -151,6 +145,7 @@ void AddBall(CLI::App* train, CLI::App* eval) {
     int threads = 2;
     bool baselines = false;
     bool defaults = false;
+    std::string config;
   };
   auto e = std::make_shared<EvalOptions>();
   CLI::App* ev = eval->add_subcommand("ball", "Evaluate saved ball weights on held-out throws (greedy: first spike)");
@@ -159,7 +154,11 @@ void AddBall(CLI::App* train, CLI::App* eval) {
   ev->add_option("--seed", e->seed, "Seed of the held-out throws")->capture_default_str();
   ev->add_option("--threads", e->threads, "Worker threads")->check(CLI::Range(1, 256))->capture_default_str();
   ev->add_option("--hist", e->hist, "Write the decision-time histogram (CSV decision_ms,count) here");
-  ev->add_flag("--baselines", e->baselines, "Also run hover, random and oracle on the same throws");
+  ev->add_flag("--baselines", e->baselines,
+               "Also run hover, random, left, right, oracle and blind-best on the same throws (with their score)");
+  ev->add_option("--config", e->config,
+                 "Evaluate on other throws: scenario overrides as JSON or @FILE, {\"scenario\": {\"ball\": {...}}} "
+                 "(scenario fields only; docs/scenarios.md: paper-easy)");
   ev->add_flag("--defaults", e->defaults, "Print the complete default configuration and exit");
   ev->callback([e] {
     if (e->defaults) {
@@ -172,6 +171,15 @@ void AddBall(CLI::App* train, CLI::App* eval) {
       throw std::invalid_argument("weights: not ball weights (metadata.scenario = " +
                                   w.metadata.value("scenario", std::string("?")) + ")");
     json config = w.metadata.value("config", json::object());
+    const json other = ParseOverrides(e->config);
+    for (const auto& [key, value] : other.items()) {
+      if (key != "scenario")
+        throw std::invalid_argument("config." + key + ": eval ball --config takes scenario fields only");
+      for (const auto& [group, fields] : value.items()) {
+        if (!fields.is_object()) throw std::invalid_argument("config.scenario." + group + ": must be a JSON object");
+        for (const auto& [field, v] : fields.items()) config["scenario"][group][field] = v;
+      }
+    }
     config["training"]["threads"] = e->threads;
     config["training"]["eval_episodes"] = e->episodes;
     auto trainer = engine::MakeTrainer("ball", w.metadata.value("seed", std::uint64_t{0}), config,
@@ -182,8 +190,15 @@ void AddBall(CLI::App* train, CLI::App* eval) {
     result["seed"] = e->seed;
     if (e->baselines) {
       const engine::BallConfig c = engine::BallConfigFromJson(config);
-      for (const char* p : {"hover", "random", "oracle"})
-        result["baselines"][p] = engine::EvaluateBallPolicy(p, c.scenario, e->seed, e->episodes);
+      const std::vector<std::uint64_t> seeds = engine::BallThrowSeeds(e->seed, engine::kBallEvalStream, e->episodes);
+      engine::BallLevels levels;
+      levels.oracle_return = result["oracle_return"].get<double>();
+      levels.blind_best_return = result["blind_best_return"].get<double>();
+      for (const char* p : {"hover", "random", "left", "right", "oracle", "blind-best"}) {
+        json b = engine::RunBallPolicy(p, c.scenario, seeds, e->threads).ToJson();
+        b["score"] = levels.Score(b["mean_return"].get<double>());
+        result["baselines"][p] = b;
+      }
     }
     std::printf("%s\n", result.dump().c_str());
   });
@@ -266,6 +281,14 @@ CLI::App* Parent(CLI::App& app, const char* name) {
 }
 
 }  // namespace
+
+json ReadConfigArgument(const std::string& text) {
+  if (text.empty()) return json::object();
+  if (text[0] == '@') return ReadJson(text.substr(1), "config");
+  json j = json::parse(text, nullptr, false);
+  if (j.is_discarded() || !j.is_object()) throw std::invalid_argument("config: must be a JSON object (or @FILE)");
+  return j;
+}
 
 void AddBallCommands(CLI::App& app) {
   CLI::App* train = Parent(app, "train");

@@ -4,7 +4,10 @@
 #ifndef SPIKEFLY_SERVER_CLI_COMMANDS_H_
 #define SPIKEFLY_SERVER_CLI_COMMANDS_H_
 
+#include <string>
+
 #include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
 
 namespace spikefly::cli {
 
@@ -17,6 +20,10 @@ void AddPhysicsCommands(CLI::App& app);
 void AddTrainCommands(CLI::App& app);
 // `spikefly train|eval ball|window`, under the parents AddTrainCommands made.
 void AddBallCommands(CLI::App& app);
+
+// A --config argument: inline JSON (an object) or @FILE; "" gives {}.
+// Throws std::invalid_argument naming "config".
+nlohmann::json ReadConfigArgument(const std::string& text);
 
 // `spikefly serve`: the HTTP/WebSocket training server.
 void AddServeCommand(CLI::App& app);

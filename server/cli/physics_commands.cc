@@ -20,6 +20,8 @@
 #include "scenarios/window_crossing.h"
 #include "server/cli/commands.h"
 #include "server/cli/param_flags.h"
+#include "server/engine/ball_trainer.h"
+#include "server/engine/config_json.h"
 
 namespace spikefly::cli {
 namespace {
@@ -207,44 +209,32 @@ void RenderWindow(const scenarios::WindowCrossingParams& params, std::uint64_t s
                            {"moves", info.moves}}.dump().c_str());
 }
 
-json RunBaseline(const scenarios::BallAvoidanceParams& params, const std::string& policy_name,
-                 int episodes, std::uint64_t seed) {
+// A reference policy on the throws `eval ball --seed N` uses, with its
+// score between blind-best (0) and the oracle (1) on the same throws.
+json RunBaseline(scenarios::BallAvoidanceParams params, const std::string& policy_name, int episodes,
+                 std::uint64_t seed, const std::string& config, int threads) {
   if (episodes < 1) throw std::invalid_argument("episodes: must be >= 1 (got " + std::to_string(episodes) + ")");
-  scenarios::BallAvoidance env(params);
-  auto policy = scenarios::MakeBallPolicy(policy_name, params);
-  int successes = 0, hits = 0, truncated = 0;
-  json failed = json::array();  // seeds of the first failed episodes, to render them
-  double sum_return = 0.0, sum_ms = 0.0, sum_max_dev = 0.0;
-  for (int e = 0; e < episodes; ++e) {
-    const std::uint64_t s = EpisodeSeed(seed, static_cast<std::uint64_t>(e));
-    scenarios::BallObservation obs = env.Reset(s);
-    policy->Reset(s ^ 0x5bd1e995ull);
-    scenarios::BallInfo info;
-    info.uav = env.world().uav();
-    info.ball = env.world().ball();
-    scenarios::BallStep step;
-    double max_dev = 0.0;
-    do {
-      step = env.Step(policy->Act(obs, info));
-      obs = step.observation;
-      info = step.info;
-      max_dev = std::max(max_dev, info.distance_m);
-    } while (!step.terminated && !step.truncated);
-    successes += info.success;
-    if (!info.success && failed.size() < 10) failed.push_back(s);
-    hits += info.hit;
-    truncated += step.truncated;
-    sum_return += info.episode_return;
-    sum_ms += obs.time_ms;
-    sum_max_dev += max_dev;
+  if (!config.empty()) {
+    // Scenario overrides as in `train ball --config`: {"scenario": {"ball": {...}}} (or the groups alone).
+    json j = ReadConfigArgument(config);
+    if (!j.contains("scenario")) j = json{{"scenario", j}};
+    engine::BallConfig c = engine::BallDefaults("snn");
+    c.scenario = params;
+    for (const auto& [group, fields] : j["scenario"].items()) {
+      bool found = false;
+      VisitGroups(c.scenario, [&](const char* name, auto& sub) {
+        if (group != name) return;
+        found = true;
+        engine::UpdateFromJson(fields, sub, std::string("scenario.") + name);
+      });
+      if (!found) throw std::invalid_argument("scenario." + group + ": unknown group");
+    }
+    params = c.scenario;
   }
-  const double n = episodes;
-  return {{"scenario", "ball"},       {"policy", policy_name},
-          {"episodes", episodes},     {"seed", seed},
-          {"success_rate", successes / n}, {"hit_rate", hits / n},
-          {"truncated_rate", truncated / n}, {"mean_return", sum_return / n},
-          {"mean_duration_ms", sum_ms / n}, {"mean_max_distance_m", sum_max_dev / n},
-          {"failed_seeds", failed}};
+  scenarios::Validate(params);
+  json j = engine::EvaluateBallPolicy(policy_name, params, seed, episodes, threads);
+  j["scenario"] = "ball";
+  return j;
 }
 
 json RunPerceive(const scenarios::WindowCrossingParams& params, int placements, std::uint64_t seed) {
@@ -307,14 +297,21 @@ void AddPhysicsCommands(CLI::App& app) {
     auto params = std::make_shared<scenarios::BallAvoidanceParams>();
     CLI::App* base = app.add_subcommand("baseline", "Reference policies of a scenario");
     base->require_subcommand(1);
+    auto config = std::make_shared<std::string>();
+    auto threads = std::make_shared<int>(2);
     CLI::App* cmd = base->add_subcommand(
-        "ball", "Run the ball task with a reference policy; prints a JSON summary "
-                "(success_rate, episodes, mean_return, ...)");
-    cmd->add_option("--policy", *policy, "hover, random or oracle")->capture_default_str();
+        "ball", "Run the ball task with a reference policy on the throws of `eval ball --seed N`; prints JSON "
+                "(success_rate, mean_return, score, hit_rate_threatening, stay_rate_harmless, oracle_return, "
+                "blind_best_return, ...)");
+    cmd->add_option("--policy", *policy, "hover, random, left, right, oracle or blind-best")->capture_default_str();
+    cmd->add_option("--config", *config,
+                    "Scenario overrides as JSON or @FILE: {\"scenario\": {\"ball\": {...}, \"episode\": {...}}} "
+                    "(docs/scenarios.md: paper-easy)");
+    cmd->add_option("--threads", *threads, "Worker threads (the result does not depend on it)")->capture_default_str();
     cmd->add_option("--episodes", *episodes, "Number of throws")->capture_default_str();
     cmd->add_option("--seed", *seed, "Run seed (episode i uses a seed derived from it)")->capture_default_str();
     AddGroupFlags(cmd, *params);
-    cmd->callback([=] { std::printf("%s\n", RunBaseline(*params, *policy, *episodes, *seed).dump().c_str()); });
+    cmd->callback([=] { std::printf("%s\n", RunBaseline(*params, *policy, *episodes, *seed, *config, *threads).dump().c_str()); });
   }
   {
     auto seed = std::make_shared<std::uint64_t>(1);

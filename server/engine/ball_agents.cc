@@ -56,16 +56,11 @@ class SpikingWorker final : public BallAgentWorker {
   SpikingWorker(const snn::HiddenActorCritic& ac, int slots)
       : ac_(ac), slots_(static_cast<std::size_t>(slots)), dec_(slots_.size()), out_(slots_.size()) {
     for (auto& s : slots_) s = ac.MakeWindow();
-    pixels_.reserve(static_cast<std::size_t>(ac.n_pixels()));
   }
   int slots() const override { return static_cast<int>(slots_.size()); }
   void Select(int slot) override { cur_ = static_cast<std::size_t>(slot); }
-  void Open(std::span<const physics::PixelEvent> events) override {
-    pixels_.clear();
-    for (const physics::PixelEvent& e : events) pixels_.push_back(e.pixel);
-    ac_.Begin(slots_[cur_], pixels_);
-  }
-  bool Tick(bool, std::span<const physics::PixelEvent>) override {
+  void Open(std::span<const std::int32_t> inputs) override { ac_.Begin(slots_[cur_], inputs); }
+  bool Tick(bool, std::span<const std::int32_t>) override {
     snn::HiddenWindow& w = slots_[cur_];
     ac_.Step(w);
     return ac_.FirstActor(w) >= 0 || ac_.ended(w);
@@ -86,6 +81,7 @@ class SpikingWorker final : public BallAgentWorker {
     ac_.AccumulateUpdate(slots_[k], dec_[k], action, delta, g.blocks, g.touched);
   }
   int window_ms() const override { return slots_[cur_].net.step + 1; }
+  bool decides_on_newest_frame() const override { return false; }
   nlohmann::json Raster() const override {
     const snn::NetworkState& s = slots_[cur_].net;
     const int h = ac_.params().n_hidden;
@@ -108,7 +104,6 @@ class SpikingWorker final : public BallAgentWorker {
   std::vector<snn::HiddenWindow> slots_;
   std::vector<snn::HiddenDecision> dec_;
   std::vector<BallDecision> out_;
-  std::vector<std::int32_t> pixels_;
   std::size_t cur_ = 0;
 };
 
@@ -171,11 +166,12 @@ class MlpWorker final : public BallAgentWorker {
   MlpWorker(const MlpAgent& agent, int slots);
   int slots() const override { return static_cast<int>(slots_.size()); }
   void Select(int slot) override { cur_ = static_cast<std::size_t>(slot); }
-  void Open(std::span<const physics::PixelEvent>) override { ms_ = 0; }
-  bool Tick(bool frame_ready, std::span<const physics::PixelEvent> events) override;
+  void Open(std::span<const std::int32_t>) override { ms_ = 0; }
+  bool Tick(bool frame_ready, std::span<const std::int32_t> inputs) override;
   const BallDecision& Finish(bool) override { return slots_[cur_].d; }
   void Learn(int slot, int action, double delta, AgentGradient& g) override;
   int window_ms() const override { return ms_; }
+  bool decides_on_newest_frame() const override { return true; }
   nlohmann::json Raster() const override;
 
  private:
@@ -265,14 +261,14 @@ MlpWorker::MlpWorker(const MlpAgent& agent, int slots) : agent_(agent), slots_(s
   g_h_ = Eigen::VectorXf::Zero(h2);
 }
 
-bool MlpWorker::Tick(bool frame_ready, std::span<const physics::PixelEvent> events) {
+bool MlpWorker::Tick(bool frame_ready, std::span<const std::int32_t> inputs) {
   ++ms_;
   if (!frame_ready) return false;
   const auto& w = agent_.blocks();
   const int h = agent_.params().n_hidden;
   Slot& s = slots_[cur_];
   s.active.clear();
-  for (const physics::PixelEvent& e : events) s.active.push_back(e.pixel);
+  s.active.assign(inputs.begin(), inputs.end());
   if (agent_.params().sparse_input) {
     z_ = w[1].col(0);
     for (const std::int32_t j : s.active) z_ += w[0].col(j);
@@ -348,6 +344,57 @@ void Validate(const MlpParams& p) {
   NonNegative("entropy_bonus", p.entropy_bonus);
   if (p.sparse_input != 0 && p.sparse_input != 1) Reject("sparse_input", p.sparse_input, "must be 0 or 1");
   NonNegative("max_grad_norm", p.max_grad_norm);
+}
+
+void Validate(const BallInputParams& p) {
+  if (p.frames < 1 || p.frames > 16) Reject("frames", p.frames, "must be in [1, 16]");
+  if (p.polarity != 0 && p.polarity != 1) Reject("polarity", p.polarity, "must be 0 or 1");
+  if (p.odometry_bins < 0 || p.odometry_bins > 1000) Reject("odometry_bins", p.odometry_bins, "must be in [0, 1000]");
+  snn::check::Positive("odometry_range_m", p.odometry_range_m);
+  NonNegative("odometry_speed_mps", p.odometry_speed_mps);
+}
+
+BallInputEncoder::BallInputEncoder(const BallInputParams& p, int n_pixels) : p_(p), n_pixels_(n_pixels) {
+  Validate(p);
+  if (n_pixels < 1) Reject("n_pixels", n_pixels, "must be >= 1");
+  odometry_first_ = n_pixels * p.frames * (p.polarity ? 2 : 1);
+  n_inputs_ = odometry_first_ + (p.odometry_bins > 0 ? p.odometry_bins + 2 : 0);
+  history_.resize(static_cast<std::size_t>(p.frames));
+  for (auto& h : history_) h.reserve(static_cast<std::size_t>(n_pixels));
+  active_.reserve(static_cast<std::size_t>(n_inputs_));
+}
+
+void BallInputEncoder::Reset() {
+  for (auto& h : history_) h.clear();
+  newest_ = 0;
+  stored_ = 0;
+}
+
+void BallInputEncoder::PushFrame(std::span<const physics::PixelEvent> events) {
+  newest_ = (newest_ + 1) % p_.frames;
+  auto& h = history_[static_cast<std::size_t>(newest_)];
+  h.assign(events.begin(), events.end());
+  stored_ = std::min(stored_ + 1, p_.frames);
+}
+
+std::span<const std::int32_t> BallInputEncoder::Encode(double y_m, double v_mps) {
+  active_.clear();
+  const int copies = p_.polarity ? 2 : 1;
+  for (int age = 0; age < stored_; ++age) {
+    const auto& h = history_[static_cast<std::size_t>((newest_ - age + p_.frames) % p_.frames)];
+    for (const physics::PixelEvent& e : h) {
+      const int copy = age * copies + (p_.polarity && e.polarity < 0 ? 1 : 0);
+      active_.push_back(copy * n_pixels_ + e.pixel);
+    }
+  }
+  if (p_.odometry_bins > 0) {
+    const double u = (y_m + p_.odometry_range_m) / (2.0 * p_.odometry_range_m);
+    const int bin = std::clamp(static_cast<int>(std::floor(u * p_.odometry_bins)), 0, p_.odometry_bins - 1);
+    active_.push_back(odometry_first_ + bin);
+    if (v_mps > p_.odometry_speed_mps) active_.push_back(odometry_first_ + p_.odometry_bins);
+    if (v_mps < -p_.odometry_speed_mps) active_.push_back(odometry_first_ + p_.odometry_bins + 1);
+  }
+  return active_;
 }
 
 void AgentGradient::Clear() {

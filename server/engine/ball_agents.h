@@ -13,7 +13,8 @@
 //  * conventional: it needs a fresh frame: a window opens after its previous
 //    decision and closes at the next frame, where one forward pass decides.
 //    Its decision time is therefore the time to the next frame (one frame
-//    period, 32.3 ms at 31 fps; its compute, microseconds, is not added).
+//    period, 32.3 ms at 31 fps); its frame-to-action time is the measured
+//    compute of that forward pass on this CPU.
 #ifndef SPIKEFLY_SERVER_ENGINE_BALL_AGENTS_H_
 #define SPIKEFLY_SERVER_ENGINE_BALL_AGENTS_H_
 
@@ -34,7 +35,59 @@
 
 namespace spikefly::engine {
 
-// The conventional actor-critic: x (pixel had an event: 1, else 0) ->
+// What both agents perceive, as indices of active input neurons (each
+// DC-driven for the spiking agent, 1 for the conventional one):
+//  * the camera's events of the newest `frames` frames, each frame age on its
+//    own copy of the pixel grid (age 0 = the newest), and, with `polarity`,
+//    brightening and darkening events on separate copies: motion and its
+//    direction are then visible within one window;
+//  * with odometry_bins > 0, the UAV's own lateral offset from its start
+//    (one-hot over odometry_bins bins spanning +-odometry_range_m) and the
+//    sign of its lateral velocity (2 neurons, |v| > odometry_speed_mps):
+//    what a flight controller knows, so that it can fly back once the ball
+//    has gone (the blind policies use it too).
+struct BallInputParams {
+  int frames = 1;                  // camera frames on the input, newest first
+  int polarity = 0;                // 1: on and off events on separate neurons
+  int odometry_bins = 0;           // bins of the lateral offset (0 = no odometry input)
+  double odometry_range_m = 1.0;   // the bins span +-this (outer bins open)
+  double odometry_speed_mps = 0.3;  // lateral speed above this drives a direction neuron
+};
+
+template <class Params, class Visitor>
+  requires std::is_same_v<std::remove_const_t<Params>, BallInputParams>
+void VisitFields(Params& p, Visitor&& v) {
+  v("frames", p.frames, "camera frames on the input (newest first), each age on its own neurons");
+  v("polarity", p.polarity, "1: brightening and darkening events on separate neurons");
+  v("odometry_bins", p.odometry_bins, "one-hot bins of the UAV's lateral offset from its start (0 = none)");
+  v("odometry_range_m", p.odometry_range_m, "the odometry bins span +-this (outer bins open)");
+  v("odometry_speed_mps", p.odometry_speed_mps, "lateral speed above this drives a direction neuron");
+}
+void Validate(const BallInputParams& p);
+
+// Turns frames and the UAV's state into active input indices. Sized once;
+// allocates nothing after construction.
+class BallInputEncoder {
+ public:
+  BallInputEncoder(const BallInputParams& p, int n_pixels);
+  int n_inputs() const { return n_inputs_; }
+  int n_pixels() const { return n_pixels_; }
+  // Forgets the frames (a new episode).
+  void Reset();
+  // A new frame's events.
+  void PushFrame(std::span<const physics::PixelEvent> events);
+  // The active inputs now, for a UAV at lateral offset y_m moving at v_mps.
+  std::span<const std::int32_t> Encode(double y_m, double v_mps);
+
+ private:
+  BallInputParams p_;
+  int n_pixels_, n_inputs_, odometry_first_;
+  std::vector<std::vector<physics::PixelEvent>> history_;  // ring of `frames` frames
+  int newest_ = 0, stored_ = 0;
+  std::vector<std::int32_t> active_;
+};
+
+// The conventional actor-critic: x (input active: 1, else 0) ->
 // tanh hidden (n_hidden per head) -> 3 logits (softmax policy) / 1 value.
 struct MlpParams {
   int n_hidden = 256;          // hidden units per head, as the spiking agent
@@ -117,11 +170,12 @@ class BallAgentWorker {
   virtual int slots() const = 0;
   // Makes `slot` the current one (Open, Tick, Finish, window_ms, Raster act on it).
   virtual void Select(int slot) = 0;
-  // Opens a decision window in the current slot on the newest frame's events.
-  virtual void Open(std::span<const physics::PixelEvent> events) = 0;
-  // One millisecond of the open window; `frame_ready` with `events`: a new
+  // Opens a decision window in the current slot on the active inputs (a
+  // BallInputEncoder's: event pixels of the newest frames, odometry).
+  virtual void Open(std::span<const std::int32_t> inputs) = 0;
+  // One millisecond of the open window; `frame_ready` with `inputs`: a new
   // frame arrived at this millisecond. Returns true when the decision is made.
-  virtual bool Tick(bool frame_ready, std::span<const physics::PixelEvent> events) = 0;
+  virtual bool Tick(bool frame_ready, std::span<const std::int32_t> inputs) = 0;
   // Reads the decision of the current slot; with `learning`, completes what
   // the TD update needs first (the spiking window runs on, inputs frozen).
   virtual const BallDecision& Finish(bool learning) = 0;
@@ -130,6 +184,10 @@ class BallAgentWorker {
   virtual void Learn(int slot, int action, double delta, AgentGradient& g) = 0;
   // Milliseconds since the current window opened.
   virtual int window_ms() const = 0;
+  // True when a decision reads the frame that arrived at its own Tick (the
+  // conventional agent's forward pass); false when it reads the events
+  // given at Open (the spiking window, inputs fixed at its opening).
+  virtual bool decides_on_newest_frame() const = 0;
   // Spike raster (or activations) of the current slot, for the live view.
   virtual nlohmann::json Raster() const = 0;
 };

@@ -6,6 +6,7 @@
 #include <random>
 #include <stdexcept>
 
+#include "physics/param_checks.h"
 #include "scenarios/ball_policies.h"
 #include "server/engine/config_json.h"
 #include "server/engine/seeding.h"
@@ -16,14 +17,15 @@ namespace {
 
 constexpr std::uint64_t kInitStream = 0;
 constexpr std::uint64_t kTrainStream = 1;
-constexpr std::uint64_t kEvalStream = 2;
-constexpr std::uint64_t kValidationStream = 3;
+constexpr std::uint64_t kEvalStream = kBallEvalStream;
+constexpr std::uint64_t kValidationStream = kBallValidationStream;
 constexpr std::uint64_t kPolicySalt = 0x5bd1e995ull;
 constexpr int kHistBins = 128;  // decision-time histogram: 1 ms bins, the last one open
 
-void Require(bool ok, const std::string& field, const std::string& why) {
-  if (!ok) throw std::invalid_argument(field + ": " + why);
-}
+using physics::check::InRange;
+using physics::check::NonNegative;
+using physics::check::Positive;
+using physics::check::Reject;
 
 int Sample(const std::vector<double>& p, std::mt19937_64& rng) {
   std::uniform_real_distribution<double> u(0.0, 1.0);
@@ -37,19 +39,28 @@ int Sample(const std::vector<double>& p, std::mt19937_64& rng) {
 }
 
 std::unique_ptr<BallAgent> MakeAgent(const BallConfig& c) {
-  const int n_pixels = c.scenario.camera.width_px * c.scenario.camera.height_px;
-  if (c.agent == "snn") return MakeSpikingBallAgent(c.lif, c.snn, n_pixels);
-  return MakeMlpBallAgent(c.ann, n_pixels);
+  const int n_inputs = BallInputEncoder(c.input, c.scenario.camera.width_px * c.scenario.camera.height_px).n_inputs();
+  if (c.agent == "snn") return MakeSpikingBallAgent(c.lif, c.snn, n_inputs);
+  return MakeMlpBallAgent(c.ann, n_inputs);
 }
 
 BallEvaluation Aggregate(const std::vector<BallEpisodeResult>& results, std::size_t n) {
   BallEvaluation e;
   e.episodes = static_cast<int>(n);
   e.decision_hist.assign(kHistBins, 0);
-  double decisions = 0, ms = 0, us = 0;
+  double decisions = 0, ms = 0, us = 0, f2a = 0;
+  int threatening = 0, harmless = 0;
   for (std::size_t i = 0; i < n; ++i) {
     const BallEpisodeResult& r = results[i];
     e.success_rate += r.success ? 1.0 : 0.0;
+    f2a += r.frame_to_action_ms_sum;
+    if (r.harmless) {
+      ++harmless;
+      e.stay_rate_harmless += r.max_distance_m < r.stay_radius_m ? 1.0 : 0.0;
+    } else {
+      ++threatening;
+      e.hit_rate_threatening += r.hit ? 1.0 : 0.0;
+    }
     e.mean_return += r.episode_return;
     decisions += r.decisions;
     ms += r.decision_ms_sum;
@@ -61,7 +72,10 @@ BallEvaluation Aggregate(const std::vector<BallEpisodeResult>& results, std::siz
     e.mean_return /= static_cast<double>(n);
     e.decisions_per_episode = decisions / static_cast<double>(n);
   }
+  if (harmless > 0) e.stay_rate_harmless /= harmless;
+  if (threatening > 0) e.hit_rate_threatening /= threatening;
   if (decisions > 0) {
+    e.frame_to_action_ms = f2a / decisions;
     e.mean_decision_ms = ms / decisions;
     e.compute_us_per_decision = us / decisions;
   }
@@ -71,30 +85,24 @@ BallEvaluation Aggregate(const std::vector<BallEpisodeResult>& results, std::siz
 }  // namespace
 
 void Validate(const BallTrainingParams& p) {
-  Require(p.episodes_per_batch >= 1 && p.episodes_per_batch <= 4096, "episodes_per_batch",
-          "must be in [1, 4096] (got " + std::to_string(p.episodes_per_batch) + ")");
-  Require(p.threads >= 1 && p.threads <= 256, "threads", "must be in [1, 256] (got " + std::to_string(p.threads) + ")");
-  Require(p.discount_horizon_ms > 0 && std::isfinite(p.discount_horizon_ms), "discount_horizon_ms",
-          "must be > 0 (got " + std::to_string(p.discount_horizon_ms) + ")");
-  Require(p.rate_end_scale > 0 && p.rate_end_scale <= 1, "rate_end_scale",
-          "must be in (0, 1] (got " + std::to_string(p.rate_end_scale) + ")");
-  Require(p.temperature_start_ms >= 0 && std::isfinite(p.temperature_start_ms), "temperature_start_ms",
-          "must be >= 0 (got " + std::to_string(p.temperature_start_ms) + ")");
-  Require(p.lambda >= 0 && p.lambda <= 1, "lambda", "must be in [0, 1] (got " + std::to_string(p.lambda) + ")");
-  Require(p.decision_slots >= 2 && p.decision_slots <= 4096, "decision_slots",
-          "must be in [2, 4096] (got " + std::to_string(p.decision_slots) + ")");
-  Require(p.eval_episodes >= 1 && p.eval_episodes <= 1000000, "eval_episodes",
-          "must be in [1, 1000000] (got " + std::to_string(p.eval_episodes) + ")");
-  Require(p.eval_every >= 0, "eval_every", "must be >= 0 (got " + std::to_string(p.eval_every) + ")");
-  Require(p.raster_every >= 0, "raster_every", "must be >= 0 (got " + std::to_string(p.raster_every) + ")");
-  Require(p.validate_every >= 0, "validate_every", "must be >= 0 (got " + std::to_string(p.validate_every) + ")");
-  Require(p.validation_episodes >= 1 && p.validation_episodes <= 1000000, "validation_episodes",
-          "must be in [1, 1000000] (got " + std::to_string(p.validation_episodes) + ")");
-  Require(p.keep_best == 0 || p.keep_best == 1, "keep_best", "must be 0 or 1 (got " + std::to_string(p.keep_best) + ")");
+  InRange("episodes_per_batch", p.episodes_per_batch, 1, 4096);
+  InRange("threads", p.threads, 1, 256);
+  Positive("discount_horizon_ms", p.discount_horizon_ms);
+  if (!(p.rate_end_scale > 0 && p.rate_end_scale <= 1)) Reject("rate_end_scale", p.rate_end_scale, "must be in (0, 1]");
+  NonNegative("temperature_start_ms", p.temperature_start_ms);
+  InRange("lambda", p.lambda, 0, 1);
+  InRange("decision_slots", p.decision_slots, 2, 4096);
+  InRange("eval_episodes", p.eval_episodes, 1, 1000000);
+  NonNegative("eval_every", p.eval_every);
+  NonNegative("raster_every", p.raster_every);
+  NonNegative("validate_every", p.validate_every);
+  InRange("validation_episodes", p.validation_episodes, 1, 1000000);
+  if (p.keep_best != 0 && p.keep_best != 1) Reject("keep_best", p.keep_best, "must be 0 or 1");
 }
 
 BallConfig BallDefaults(const std::string& agent) {
-  Require(agent == "snn" || agent == "ann", "agent", "must be \"snn\" or \"ann\" (got \"" + agent + "\")");
+  if (agent != "snn" && agent != "ann")
+    throw std::invalid_argument("agent: must be \"snn\" or \"ann\" (got \"" + agent + "\")");
   BallConfig c;
   c.agent = agent;
   // Ball windows are short: decisions in tens of ms, values decoded over them.
@@ -109,14 +117,14 @@ nlohmann::json ToJson(const BallConfig& c) {
   nlohmann::json scenario = nlohmann::json::object();
   VisitGroups(c.scenario, [&](const char* name, const auto& group) { scenario[name] = ToJson(group); });
   return {{"agent", c.agent},        {"lif", ToJson(c.lif)},      {"snn", ToJson(c.snn)},
-          {"ann", ToJson(c.ann)},    {"scenario", scenario},      {"training", ToJson(c.training)}};
+          {"ann", ToJson(c.ann)},    {"input", ToJson(c.input)},  {"scenario", scenario},      {"training", ToJson(c.training)}};
 }
 
 BallConfig BallConfigFromJson(const nlohmann::json& overrides) {
   if (!overrides.is_null() && !overrides.is_object()) throw std::invalid_argument("config: must be a JSON object");
   std::string agent = "snn";
   if (overrides.contains("agent")) {
-    Require(overrides["agent"].is_string(), "agent", "must be a string (snn, ann)");
+    if (!overrides["agent"].is_string()) throw std::invalid_argument("agent: must be a string (snn, ann)");
     agent = overrides["agent"].get<std::string>();
   }
   BallConfig c = BallDefaults(agent);
@@ -125,9 +133,10 @@ BallConfig BallConfigFromJson(const nlohmann::json& overrides) {
     if (key == "lif") UpdateFromJson(value, c.lif, "lif");
     else if (key == "snn") UpdateFromJson(value, c.snn, "snn");
     else if (key == "ann") UpdateFromJson(value, c.ann, "ann");
+    else if (key == "input") UpdateFromJson(value, c.input, "input");
     else if (key == "training") UpdateFromJson(value, c.training, "training");
     else if (key == "scenario") {
-      Require(value.is_object(), "scenario", "must be a JSON object of groups");
+      if (!value.is_object()) throw std::invalid_argument("scenario: must be a JSON object of groups");
       for (const auto& [group, fields] : value.items()) {
         bool found = false;
         VisitGroups(c.scenario, [&](const char* name, auto& sub) {
@@ -135,15 +144,18 @@ BallConfig BallConfigFromJson(const nlohmann::json& overrides) {
           found = true;
           UpdateFromJson(fields, sub, std::string("scenario.") + name);
         });
-        Require(found, "scenario." + group, "unknown group (known: world, uav, ball, camera, events, episode, reward)");
+        if (!found)
+          throw std::invalid_argument("scenario." + group +
+                                      ": unknown group (known: world, uav, ball, camera, events, episode, reward)");
       }
     } else {
-      throw std::invalid_argument("config." + key + ": unknown section (known: agent, lif, snn, ann, scenario, training)");
+      throw std::invalid_argument("config." + key + ": unknown section (known: agent, lif, snn, ann, input, scenario, training)");
     }
   }
   ValidateAs(c.lif, "lif");
   ValidateAs(c.snn, "snn");
   ValidateAs(c.ann, "ann");
+  ValidateAs(c.input, "input");
   ValidateAs(c.training, "training");
   try {
     scenarios::Validate(c.scenario);
@@ -158,13 +170,16 @@ nlohmann::json BallEvaluation::ToJson() const {
           {"success_rate", success_rate},
           {"mean_return", mean_return},
           {"mean_decision_ms", mean_decision_ms},
+          {"frame_to_action_ms", frame_to_action_ms},
+          {"hit_rate_threatening", hit_rate_threatening},
+          {"stay_rate_harmless", stay_rate_harmless},
           {"decisions_per_episode", decisions_per_episode},
           {"compute_us_per_decision", compute_us_per_decision}};
 }
 
-BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker, scenarios::BallAvoidance& env,
-                                 std::uint64_t seed, double discount_horizon_ms, double lambda, AgentGradient* g,
-                                 nlohmann::json* raster) {
+BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker, BallInputEncoder& encoder,
+                                 scenarios::BallAvoidance& env, std::uint64_t seed, double discount_horizon_ms,
+                                 double lambda, AgentGradient* g, nlohmann::json* raster) {
   using Clock = std::chrono::steady_clock;
   (void)agent;
   const bool learning = g != nullptr;
@@ -202,21 +217,36 @@ BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker
   };
 
   scenarios::BallObservation obs = env.Reset(seed);
-  std::span<const physics::PixelEvent> events = obs.events;
+  encoder.Reset();
+  encoder.PushFrame(obs.events);
+  const double y0 = env.start_W().y();
+  double y_now = env.info().uav.p_W.y() - y0, v_now = env.info().uav.v_W.y();
+  // Encoded when read: at a window's opening and (conventional) at a new frame.
+  std::span<const std::int32_t> inputs = encoder.Encode(y_now, v_now);
   bool frame_ready = obs.frame_ready;
+  r.harmless = env.current_throw().harmless;
+  r.stay_radius_m = env.params().episode.stay_radius_m;
+  // Capture time of the newest frame; age of the frame the open window read, at its opening.
+  double frame_ms = obs.frame_time_ms, now_ms = obs.time_ms, window_age_ms = 0.0;
   int action = static_cast<int>(scenarios::BallAction::kHover);
   int slot = 0;
   worker.Select(slot);
-  worker.Open(events);
+  worker.Open(inputs);
   double compute_s = 0.0;
   const int raster_at = 8;  // the decision whose raster is published
   for (;;) {
     const auto t0 = Clock::now();
-    const bool decided = worker.Tick(frame_ready, events);
+    if (frame_ready && worker.decides_on_newest_frame()) inputs = encoder.Encode(y_now, v_now);
+    const bool decided = worker.Tick(frame_ready, inputs);
     if (decided) {
       const int ms = worker.window_ms();  // before Finish runs the window on
       const BallDecision& d = worker.Finish(learning);
-      compute_s += std::chrono::duration<double>(Clock::now() - t0).count();
+      const double tick_s = std::chrono::duration<double>(Clock::now() - t0).count();
+      compute_s += tick_s;
+      // The action takes effect in this step. The conventional agent read
+      // the frame that has just arrived: its delay is its compute; the
+      // spiking window read the frame of its opening.
+      r.frame_to_action_ms_sum += worker.decides_on_newest_frame() ? tick_s * 1e3 : window_age_ms + ms;
       int next = d.greedy;
       if (learning) next = Sample(d.policy, rng);
       else if (next < 0) next = action;  // no actor spiked: the action holds
@@ -233,7 +263,9 @@ BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker
       action = next;
       slot = (slot + 1) % capacity;
       worker.Select(slot);
-      worker.Open(events);  // the next window opens on the newest frame
+      inputs = encoder.Encode(y_now, v_now);
+      worker.Open(inputs);  // the next window opens on the newest frame
+      window_age_ms = now_ms - frame_ms;
     } else {
       compute_s += std::chrono::duration<double>(Clock::now() - t0).count();
     }
@@ -243,10 +275,15 @@ BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker
       p.reward += p.discount * step.reward;
       p.discount *= gamma_ms;
     }
-    events = step.observation.events;
     frame_ready = step.observation.frame_ready;
+    if (frame_ready) encoder.PushFrame(step.observation.events);
+    y_now = step.info.uav.p_W.y() - y0;
+    v_now = step.info.uav.v_W.y();
+    frame_ms = step.observation.frame_time_ms;
+    now_ms = step.observation.time_ms;
     if (step.terminated || step.truncated) {
       if (learning && !chunk.empty()) flush(true);
+      r.max_distance_m = step.info.max_distance_m;
       r.success = step.info.success;
       r.hit = step.info.hit;
       r.episode_return = step.info.episode_return;
@@ -258,41 +295,143 @@ BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker
   return r;
 }
 
-nlohmann::json EvaluateBallPolicy(const std::string& policy_name, const scenarios::BallAvoidanceParams& p,
-                                  std::uint64_t seed, int episodes) {
-  scenarios::BallAvoidance env(p);
-  auto policy = scenarios::MakeBallPolicy(policy_name, p);
-  double success = 0, ret = 0;
-  for (int e = 0; e < episodes; ++e) {
-    const std::uint64_t s = SeedFor(seed, kEvalStream, static_cast<std::uint64_t>(e));
+std::vector<std::uint64_t> BallThrowSeeds(std::uint64_t seed, std::uint64_t stream, int episodes) {
+  std::vector<std::uint64_t> seeds;
+  for (int e = 0; e < episodes; ++e) seeds.push_back(SeedFor(seed, stream, static_cast<std::uint64_t>(e)));
+  return seeds;
+}
+
+nlohmann::json BallPolicyResult::ToJson() const {
+  nlohmann::json j = {{"policy", policy},
+                      {"episodes", episodes},
+                      {"success_rate", success_rate},
+                      {"mean_return", mean_return},
+                      {"hit_rate_threatening", hit_rate_threatening},
+                      {"stay_rate_harmless", stay_rate_harmless},
+                      {"mean_max_distance_m", mean_max_distance_m}};
+  if (!plan.empty()) j["plan"] = plan;
+  return j;
+}
+
+BallPolicyResult RunBallPolicy(const std::string& policy_name, const scenarios::BallAvoidanceParams& p,
+                               std::span<const std::uint64_t> seeds, int threads) {
+  InRange("threads", threads, 1, 256);
+  BallPolicyResult out;
+  out.policy = policy_name;
+  out.episodes = static_cast<int>(seeds.size());
+  // The blind-best plan is searched on these very throws, then flown in the world.
+  scenarios::BlindBest blind;
+  const bool blind_best = policy_name == "blind-best";
+  if (blind_best) {
+    blind = scenarios::SearchBlindBest(p, seeds);
+    out.plan = blind.Name();
+  } else {
+    scenarios::MakeBallPolicy(policy_name, p);  // validates the name
+  }
+  auto make = [&]() -> std::unique_ptr<scenarios::BallPolicy> {
+    if (!blind_best) return scenarios::MakeBallPolicy(policy_name, p);
+    if (blind.constant) return std::make_unique<scenarios::ConstantPolicy>(blind.constant_action);
+    return std::make_unique<scenarios::BlindPolicy>(p, blind.plan);
+  };
+  struct Episode {
+    bool success = false, hit = false, harmless = false;
+    double ret = 0.0, max_distance = 0.0;
+  };
+  std::vector<Episode> episodes(seeds.size());
+  ThreadPool pool(std::min<int>(threads, std::max<int>(1, static_cast<int>(seeds.size()))));
+  std::vector<std::unique_ptr<scenarios::BallAvoidance>> envs;
+  std::vector<std::unique_ptr<scenarios::BallPolicy>> policies;
+  for (int w = 0; w < pool.size(); ++w) {
+    envs.push_back(std::make_unique<scenarios::BallAvoidance>(p));
+    policies.push_back(make());
+  }
+  pool.Run(static_cast<int>(seeds.size()), [&](int task, int worker) {
+    scenarios::BallAvoidance& env = *envs[static_cast<std::size_t>(worker)];
+    scenarios::BallPolicy& policy = *policies[static_cast<std::size_t>(worker)];
+    const std::uint64_t s = seeds[static_cast<std::size_t>(task)];
     scenarios::BallObservation obs = env.Reset(s);
-    policy->Reset(Mix64(s ^ kPolicySalt));
-    scenarios::BallInfo info;
-    info.uav = env.world().uav();
-    info.ball = env.world().ball();
+    policy.Reset(Mix64(s ^ kPolicySalt));
+    scenarios::BallInfo info = env.info();
     scenarios::BallStep step;
     do {
-      step = env.Step(policy->Act(obs, info));
+      step = env.Step(policy.Act(obs, info));
       obs = step.observation;
       info = step.info;
     } while (!step.terminated && !step.truncated);
-    success += info.success ? 1 : 0;
-    ret += info.episode_return;
+    episodes[static_cast<std::size_t>(task)] = {info.success, info.hit, info.harmless, info.episode_return,
+                                                info.max_distance_m};
+  });
+  int harmless = 0, threatening = 0;
+  const double stay = p.episode.stay_radius_m;
+  for (const Episode& e : episodes) {
+    out.success_rate += e.success;
+    out.mean_return += e.ret;
+    out.mean_max_distance_m += e.max_distance;
+    if (e.harmless) {
+      ++harmless;
+      out.stay_rate_harmless += e.max_distance < stay;
+    } else {
+      ++threatening;
+      out.hit_rate_threatening += e.hit;
+    }
   }
-  return {{"policy", policy_name}, {"episodes", episodes}, {"success_rate", success / episodes},
-          {"mean_return", ret / episodes}};
+  const double n = std::max<double>(1.0, static_cast<double>(episodes.size()));
+  out.success_rate /= n;
+  out.mean_return /= n;
+  out.mean_max_distance_m /= n;
+  if (harmless > 0) out.stay_rate_harmless /= harmless;
+  if (threatening > 0) out.hit_rate_threatening /= threatening;
+  return out;
+}
+
+double BallLevels::Score(double mean_return) const {
+  const double span = oracle_return - blind_best_return;
+  return std::abs(span) < 1e-12 ? 0.0 : (mean_return - blind_best_return) / span;
+}
+
+nlohmann::json BallLevels::ToJson() const {
+  return {{"oracle_return", oracle_return},
+          {"oracle_success_rate", oracle_success_rate},
+          {"blind_best_return", blind_best_return},
+          {"blind_best_plan", blind_best_plan}};
+}
+
+BallLevels MeasureBallLevels(const scenarios::BallAvoidanceParams& p, std::span<const std::uint64_t> seeds,
+                             int threads) {
+  BallLevels l;
+  const BallPolicyResult oracle = RunBallPolicy("oracle", p, seeds, threads);
+  const BallPolicyResult blind = RunBallPolicy("blind-best", p, seeds, threads);
+  l.oracle_return = oracle.mean_return;
+  l.oracle_success_rate = oracle.success_rate;
+  l.blind_best_return = blind.mean_return;
+  l.blind_best_plan = blind.plan;
+  return l;
+}
+
+nlohmann::json EvaluateBallPolicy(const std::string& policy_name, const scenarios::BallAvoidanceParams& p,
+                                  std::uint64_t seed, int episodes, int threads) {
+  InRange("episodes", episodes, 1, 1000000);
+  const std::vector<std::uint64_t> seeds = BallThrowSeeds(seed, kEvalStream, episodes);
+  const BallPolicyResult r = RunBallPolicy(policy_name, p, seeds, threads);
+  const BallLevels l = MeasureBallLevels(p, seeds, threads);
+  nlohmann::json j = r.ToJson();
+  j["seed"] = seed;
+  j["score"] = l.Score(r.mean_return);
+  j.update(l.ToJson());
+  return j;
 }
 
 BallTrainer::BallTrainer(std::uint64_t seed, const BallConfig& config, std::int64_t episodes)
     : seed_(seed), config_(config), episodes_(episodes), agent_(MakeAgent(config)), pool_(config.training.threads),
       reducer_(std::make_unique<LocalReducer>()) {
-  Require(episodes >= 0 && episodes <= 100'000'000, "episodes",
-          "must be in [0, 100000000] (got " + std::to_string(episodes) + ")");
+  InRange("episodes", static_cast<double>(episodes), 0, 100'000'000);
   std::mt19937_64 rng(SeedFor(seed, kInitStream, 0));
   agent_->InitWeights(rng);
   for (int w = 0; w < pool_.size(); ++w) {
     envs_.push_back(std::make_unique<scenarios::BallAvoidance>(config.scenario));
     workers_.push_back(agent_->MakeWorker(config.training.decision_slots));
+    encoders_.push_back(
+        std::make_unique<BallInputEncoder>(config.input, config.scenario.camera.width_px * config.scenario.camera.height_px));
   }
   for (int b = 0; b < config.training.episodes_per_batch; ++b) grads_.push_back(agent_->MakeGradient());
   total_ = agent_->MakeGradient();
@@ -323,8 +462,8 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
     g.Clear();
     const std::uint64_t s = SeedFor(seed_, kTrainStream, static_cast<std::uint64_t>(first + task));
     results_[static_cast<std::size_t>(task)] =
-        RunBallEpisode(*agent_, *workers_[static_cast<std::size_t>(worker)], *envs_[static_cast<std::size_t>(worker)], s,
-                       tp.discount_horizon_ms, tp.lambda, &g, want_raster && task == 0 ? &raster : nullptr);
+        RunBallEpisode(*agent_, *workers_[static_cast<std::size_t>(worker)], *encoders_[static_cast<std::size_t>(worker)],
+                       *envs_[static_cast<std::size_t>(worker)], s, tp.discount_horizon_ms, tp.lambda, &g, want_raster && task == 0 ? &raster : nullptr);
   });
   std::vector<const AgentGradient*> parts;
   for (int i = 0; i < n; ++i) parts.push_back(&grads_[static_cast<std::size_t>(i)]);
@@ -359,13 +498,17 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
     last_eval_ = e.ToJson();
   }
   const auto t_validate = std::chrono::steady_clock::now();
-  double validation = -1;
+  double validation = -1, validation_return = 0, validation_score = 0;
+  bool validated = false;
   if (tp.validate_every > 0 && (batches_ % tp.validate_every == 0 || episodes_done_ >= episodes_)) {
     const BallEvaluation v = EvaluateStream(seed_, kValidationStream, tp.validation_episodes);
+    validated = true;
     validation = v.success_rate;
-    // The latest of the best: ties go to the later weights, so early
-    // stopping only guards against a late collapse.
-    const double score = v.success_rate;
+    validation_return = v.mean_return;
+    // The latest of the best return (a hit cancels an episode's reward, so
+    // it weighs success and staying near the start): ties go to the later
+    // weights, so early stopping only guards against a late collapse.
+    const double score = v.mean_return;
     if (score >= best_score_) {
       best_score_ = score;
       best_batch_ = batches_;
@@ -377,8 +520,10 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
     w.tensors = best_;
     agent_->LoadTensors(w);
   }
-  // Validation (early stopping) is part of training; the learning-curve evaluation is not.
+  // Validation (early stopping) is part of training; the learning-curve
+  // evaluation and the reference levels (oracle, blind-best) are not.
   wall_s_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t_validate).count();
+  if (validated) validation_score = ValidationLevels().Score(validation_return);
   nlohmann::json row = {{"batch", batches_},
                         {"episodes", episodes_done_},
                         {"return", train.mean_return},
@@ -392,6 +537,11 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
                         {"eval_success_rate", eval_success},
                         {"eval_mean_decision_ms", eval_ms},
                         {"validation_success_rate", validation},
+                        {"validation_return", validated ? nlohmann::json(validation_return) : nlohmann::json(nullptr)},
+                        {"validation_score", validated ? nlohmann::json(validation_score) : nlohmann::json(nullptr)},
+                        {"oracle_return", validated ? nlohmann::json(ValidationLevels().oracle_return) : nlohmann::json(nullptr)},
+                        {"blind_best_return",
+                         validated ? nlohmann::json(ValidationLevels().blind_best_return) : nlohmann::json(nullptr)},
                         {"best_batch", best_batch_},
                         {"wall_s", wall_s_}};
   sink.Publish({"iteration", row});
@@ -413,15 +563,36 @@ BallEvaluation BallTrainer::EvaluateStream(std::uint64_t seed, std::uint64_t str
   pool_.Run(episodes, [&](int task, int worker) {
     const std::uint64_t s = SeedFor(seed, stream, static_cast<std::uint64_t>(task));
     results[static_cast<std::size_t>(task)] =
-        RunBallEpisode(*agent_, *workers_[static_cast<std::size_t>(worker)], *envs_[static_cast<std::size_t>(worker)], s,
-                       config_.training.discount_horizon_ms, config_.training.lambda, nullptr);
+        RunBallEpisode(*agent_, *workers_[static_cast<std::size_t>(worker)], *encoders_[static_cast<std::size_t>(worker)],
+                       *envs_[static_cast<std::size_t>(worker)], s, config_.training.discount_horizon_ms, config_.training.lambda, nullptr);
   });
   return Aggregate(results, results.size());
 }
 
+const BallLevels& BallTrainer::ValidationLevels() const {
+  if (!validation_levels_)
+    validation_levels_ = MeasureBallLevels(
+        config_.scenario, BallThrowSeeds(seed_, kValidationStream, config_.training.validation_episodes), pool_.size());
+  return *validation_levels_;
+}
+
+const BallLevels& BallTrainer::EvaluationLevels(std::uint64_t seed, int episodes) const {
+  auto& l = eval_levels_[{seed, episodes}];
+  if (!l) l = MeasureBallLevels(config_.scenario, BallThrowSeeds(seed, kEvalStream, episodes), pool_.size());
+  return *l;
+}
+
+nlohmann::json BallTrainer::Scored(const BallEvaluation& e, std::uint64_t seed) const {
+  nlohmann::json j = e.ToJson();
+  const BallLevels& l = EvaluationLevels(seed, e.episodes);
+  j["score"] = l.Score(e.mean_return);
+  j.update(l.ToJson());
+  return j;
+}
+
 nlohmann::json BallTrainer::Summary() const {
   const BallEvaluation e = EvaluateAgent(seed_, config_.training.eval_episodes);
-  nlohmann::json s = e.ToJson();
+  nlohmann::json s = Scored(e, seed_);
   s["scenario"] = "ball";
   s["agent"] = config_.agent;
   s["seed"] = seed_;
@@ -435,7 +606,7 @@ nlohmann::json BallTrainer::Summary() const {
 
 nlohmann::json BallTrainer::Evaluate(std::uint64_t seed) const {
   const BallEvaluation e = EvaluateAgent(seed, config_.training.eval_episodes);
-  nlohmann::json j = e.ToJson();
+  nlohmann::json j = Scored(e, seed);
   j["agent"] = config_.agent;
   j["decision_hist_ms"] = e.decision_hist;
   return j;

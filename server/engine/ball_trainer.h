@@ -18,7 +18,10 @@
 #define SPIKEFLY_SERVER_ENGINE_BALL_TRAINER_H_
 
 #include <cstdint>
+#include <map>
 #include <memory>
+#include <optional>
+#include <span>
 #include <string>
 #include <type_traits>
 #include <vector>
@@ -81,6 +84,7 @@ struct BallConfig {
   snn::LifParams lif;          // the spiking agent's neuron model
   snn::HiddenActorCriticParams snn;
   MlpParams ann;
+  BallInputParams input;       // what both agents perceive
   scenarios::BallAvoidanceParams scenario;
   BallTrainingParams training;
 };
@@ -96,6 +100,10 @@ BallConfig BallConfigFromJson(const nlohmann::json& overrides);
 struct BallEpisodeResult {
   bool success = false;
   bool hit = false;
+  bool harmless = false;           // the throw was aimed beside the UAV
+  double max_distance_m = 0.0;     // farthest from the start
+  double stay_radius_m = 0.2;      // the scenario's stay radius (for stay_rate_harmless)
+  double frame_to_action_ms_sum = 0.0;  // per decision: newest frame the window saw -> action
   double episode_return = 0.0;
   int decisions = 0;
   double decision_ms_sum = 0.0;   // simulated ms from window opening to action
@@ -111,12 +119,55 @@ struct BallEvaluation {
   int episodes = 0;
   double success_rate = 0.0;
   double mean_return = 0.0;
-  double mean_decision_ms = 0.0;
+  double mean_decision_ms = 0.0;     // window opening to the action (simulated)
+  double frame_to_action_ms = 0.0;   // capture of the newest frame the deciding window saw -> action
+  double hit_rate_threatening = 0.0;
+  double stay_rate_harmless = 0.0;
   double decisions_per_episode = 0.0;
   double compute_us_per_decision = 0.0;
   std::vector<int> decision_hist;
   nlohmann::json ToJson() const;
 };
+
+// The episode seeds of `episodes` throws of seed stream `stream` (the
+// evaluation's, the validation's, ...): the same throws for agents and
+// reference policies.
+std::vector<std::uint64_t> BallThrowSeeds(std::uint64_t seed, std::uint64_t stream, int episodes);
+inline constexpr std::uint64_t kBallEvalStream = 2;
+inline constexpr std::uint64_t kBallValidationStream = 3;
+
+// A reference policy's outcome on a set of throws.
+struct BallPolicyResult {
+  std::string policy;
+  std::string plan;  // blind-best: the plan it found
+  int episodes = 0;
+  double success_rate = 0.0;
+  double mean_return = 0.0;
+  double hit_rate_threatening = 0.0;  // hits among the throws aimed at the UAV
+  double stay_rate_harmless = 0.0;    // harmless throws on which the UAV never left stay_radius_m
+  double mean_max_distance_m = 0.0;
+  nlohmann::json ToJson() const;
+};
+
+// Runs hover, random, left, right, oracle or blind-best (the best blind
+// plan in hindsight on these throws, then replayed in the world) on the
+// throws of `seeds`, with `threads` workers (the result does not depend on it).
+BallPolicyResult RunBallPolicy(const std::string& policy, const scenarios::BallAvoidanceParams& p,
+                               std::span<const std::uint64_t> seeds, int threads = 1);
+
+// The two levels of `score` on a set of throws: the oracle's mean return
+// (1) and the best blind policy's (0).
+struct BallLevels {
+  double oracle_return = 0.0;
+  double oracle_success_rate = 0.0;
+  double blind_best_return = 0.0;
+  std::string blind_best_plan;
+  // (R - R_blind_best) / (R_oracle - R_blind_best); 0 when the two coincide.
+  double Score(double mean_return) const;
+  nlohmann::json ToJson() const;
+};
+BallLevels MeasureBallLevels(const scenarios::BallAvoidanceParams& p, std::span<const std::uint64_t> seeds,
+                             int threads = 1);
 
 class BallTrainer final : public Trainer {
  public:
@@ -140,6 +191,10 @@ class BallTrainer final : public Trainer {
   void ImportWeights(const WeightsExport& w);
   const BallAgent& agent() const { return *agent_; }
   double wall_s() const { return wall_s_; }
+  // The oracle's and blind-best's mean returns on the validation throws
+  // (measured once) and on evaluation throws of (seed, episodes) (cached).
+  const BallLevels& ValidationLevels() const;
+  const BallLevels& EvaluationLevels(std::uint64_t seed, int episodes) const;
   // Replaces the reduce backend (e.g. a distributed one).
   void SetReducer(std::unique_ptr<GradientReducer> r) { reducer_ = std::move(r); }
 
@@ -156,10 +211,14 @@ class BallTrainer final : public Trainer {
   // One environment and agent worker per thread; one gradient per batch slot.
   mutable std::vector<std::unique_ptr<scenarios::BallAvoidance>> envs_;
   mutable std::vector<std::unique_ptr<BallAgentWorker>> workers_;
+  mutable std::vector<std::unique_ptr<BallInputEncoder>> encoders_;
   std::vector<AgentGradient> grads_;
   AgentGradient total_;
   mutable std::vector<BallEpisodeResult> results_;
   nlohmann::json last_eval_;
+  nlohmann::json Scored(const BallEvaluation& e, std::uint64_t seed) const;
+  mutable std::optional<BallLevels> validation_levels_;
+  mutable std::map<std::pair<std::uint64_t, int>, std::optional<BallLevels>> eval_levels_;
   // Early stopping: the best validated weights so far.
   std::vector<Tensor> best_;
   double best_score_ = -1e300;
@@ -169,14 +228,14 @@ class BallTrainer final : public Trainer {
 // Runs one episode of `env` from `seed` with a worker of `agent`. With `g`
 // the episode learns (policy sampled, TD updates added to g); without, the
 // greedy action is taken and only the forward pass is timed.
-BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker, scenarios::BallAvoidance& env,
-                                 std::uint64_t seed, double discount_horizon_ms, double lambda, AgentGradient* g,
-                                 nlohmann::json* raster = nullptr);
+BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker, BallInputEncoder& encoder,
+                                 scenarios::BallAvoidance& env, std::uint64_t seed, double discount_horizon_ms,
+                                 double lambda, AgentGradient* g, nlohmann::json* raster = nullptr);
 
-// A reference policy (hover, random, oracle) on the same held-out throws as
-// BallTrainer::EvaluateAgent(seed, episodes).
+// A reference policy on the same held-out throws as
+// BallTrainer::EvaluateAgent(seed, episodes), with its score.
 nlohmann::json EvaluateBallPolicy(const std::string& policy, const scenarios::BallAvoidanceParams& p,
-                                  std::uint64_t seed, int episodes);
+                                  std::uint64_t seed, int episodes, int threads = 1);
 
 }  // namespace spikefly::engine
 
