@@ -102,7 +102,7 @@ void Validate(const BallTrainingParams& p) {
 
 BallConfig BallDefaults(const std::string& agent) {
   if (agent != "snn" && agent != "ann")
-    throw std::invalid_argument("agent: must be \"snn\" or \"ann\" (got \"" + agent + "\")");
+    throw ConfigError("agent", "must be \"snn\" or \"ann\" (got \"" + agent + "\")");
   BallConfig c;
   c.agent = agent;
   // Ball windows are short: decisions in tens of ms, values decoded over them.
@@ -121,10 +121,10 @@ nlohmann::json ToJson(const BallConfig& c) {
 }
 
 BallConfig BallConfigFromJson(const nlohmann::json& overrides) {
-  if (!overrides.is_null() && !overrides.is_object()) throw std::invalid_argument("config: must be a JSON object");
+  if (!overrides.is_null() && !overrides.is_object()) throw ConfigError("", "must be a JSON object");
   std::string agent = "snn";
   if (overrides.contains("agent")) {
-    if (!overrides["agent"].is_string()) throw std::invalid_argument("agent: must be a string (snn, ann)");
+    if (!overrides["agent"].is_string()) throw ConfigError("agent", "must be a string (snn, ann)");
     agent = overrides["agent"].get<std::string>();
   }
   BallConfig c = BallDefaults(agent);
@@ -136,7 +136,7 @@ BallConfig BallConfigFromJson(const nlohmann::json& overrides) {
     else if (key == "input") UpdateFromJson(value, c.input, "input");
     else if (key == "training") UpdateFromJson(value, c.training, "training");
     else if (key == "scenario") {
-      if (!value.is_object()) throw std::invalid_argument("scenario: must be a JSON object of groups");
+      if (!value.is_object()) throw ConfigError("scenario", "must be a JSON object of groups");
       for (const auto& [group, fields] : value.items()) {
         bool found = false;
         VisitGroups(c.scenario, [&](const char* name, auto& sub) {
@@ -145,11 +145,10 @@ BallConfig BallConfigFromJson(const nlohmann::json& overrides) {
           UpdateFromJson(fields, sub, std::string("scenario.") + name);
         });
         if (!found)
-          throw std::invalid_argument("scenario." + group +
-                                      ": unknown group (known: world, uav, ball, camera, events, episode, reward)");
+          throw ConfigError("scenario." + group, "unknown group (known: world, uav, ball, camera, events, episode, reward)");
       }
     } else {
-      throw std::invalid_argument("config." + key + ": unknown section (known: agent, lif, snn, ann, input, scenario, training)");
+      throw ConfigError(key, "unknown section (known: agent, lif, snn, ann, input, scenario, training)");
     }
   }
   ValidateAs(c.lif, "lif");
@@ -157,11 +156,7 @@ BallConfig BallConfigFromJson(const nlohmann::json& overrides) {
   ValidateAs(c.ann, "ann");
   ValidateAs(c.input, "input");
   ValidateAs(c.training, "training");
-  try {
-    scenarios::Validate(c.scenario);
-  } catch (const std::invalid_argument& e) {
-    throw std::invalid_argument(std::string("scenario.") + e.what());
-  }
+  WithinField("scenario", [&] { scenarios::Validate(c.scenario); });
   return c;
 }
 
