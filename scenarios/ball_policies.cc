@@ -138,12 +138,31 @@ BallThreat PredictThreat(const BallAvoidanceParams& p, const Eigen::Vector3d& p_
 
 // ---------------------------------------------------------------- the oracle
 
+BallThreat Coarsen(const BallThreat& t, int every_ms, double max_speed_mps) {
+  if (every_ms <= 1) return t;
+  BallThreat out = t;
+  out.bands.clear();
+  // Within every_ms the UAV moves at most max_speed * every_ms: one band per
+  // group, widened by that, checked at the group's first ms, is conservative.
+  const double widen = max_speed_mps * every_ms * 1e-3;
+  for (const BallThreat::Band& b : t.bands) {
+    if (!out.bands.empty() && b.k < out.bands.back().k + every_ms) {
+      out.bands.back().lo_m = std::min(out.bands.back().lo_m, b.lo_m - widen);
+      out.bands.back().hi_m = std::max(out.bands.back().hi_m, b.hi_m + widen);
+    } else {
+      out.bands.push_back({b.k, b.lo_m - widen, b.hi_m + widen});
+    }
+  }
+  return out;
+}
+
 void Validate(const BallOracleParams& p) {
   check::NonNegative("margin_m", p.margin_m);
   if (p.dodge_step_ms < 1 || p.dodge_step_ms > 1000) check::Reject("dodge_step_ms", p.dodge_step_ms, "must be in [1, 1000]");
   if (p.dodge_max_ms < p.dodge_step_ms || p.dodge_max_ms > 4000)
     check::Reject("dodge_max_ms", p.dodge_max_ms, "must be in [dodge_step_ms, 4000]");
   if (p.start_step_ms < 1 || p.start_step_ms > 1000) check::Reject("start_step_ms", p.start_step_ms, "must be in [1, 1000]");
+  if (p.band_ms < 1 || p.band_ms > 50) check::Reject("band_ms", p.band_ms, "must be in [1, 50]");
   if (p.replan_every_frame != 0 && p.replan_every_frame != 1)
     check::Reject("replan_every_frame", p.replan_every_frame, "must be 0 or 1");
 }
@@ -197,9 +216,14 @@ void OraclePolicy::Replan(const BallInfo& info, double now_ms) {
   plan_k_ = 0;
   const double y = info.uav.p_W.y();
   const double v = info.uav.v_W.y();
-  const BallThreat t = PredictThreat(p_, info.ball.p_W, info.ball.v_W, now_ms, o_.margin_m);
+  const BallThreat t = Coarsen(PredictThreat(p_, info.ball.p_W, info.ball.v_W, now_ms, o_.margin_m),
+                               o_.band_ms, p_.uav.max_speed_mps);
   const double r0 = model_.StepReward(0.0);
   const bool at_rest = std::abs(y) < 1e-3 && std::abs(v) < 1e-3;
+  if (t.bands.empty()) {
+    plan_ = at_rest ? Plan{} : Plan{0, 1, 0, 0};  // nothing ahead: stay, or fly back
+    return;
+  }
   if (at_rest) {
     if (!t.Hits(0, y)) {
       plan_ = Plan{};  // hovering is safe and earns the most
@@ -250,7 +274,7 @@ void OraclePolicy::Replan(const BallInfo& info, double now_ms) {
   consider(Plan{0, 0, 0, 0});
   for (const int h : holds_) consider(Plan{0, 1, 0, h});
   for (const int dir : {1, -1})
-    for (int d = o_.dodge_step_ms; d <= o_.dodge_max_ms; d += o_.dodge_step_ms)
+    for (int d = o_.dodge_step_ms; d <= o_.dodge_max_ms; d += 2 * o_.dodge_step_ms)
       for (const int h : holds_) consider(Plan{0, dir, d, h});
   plan_ = best_plan;
 }

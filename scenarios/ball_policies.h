@@ -120,6 +120,9 @@ struct BallThreat {
 // margin_m widens the bands.
 BallThreat PredictThreat(const BallAvoidanceParams& p, const Eigen::Vector3d& p_W, const Eigen::Vector3d& v_W,
                          double now_ms, double margin_m);
+// The same threat checked every every_ms ms: one band per group, widened by
+// how far the UAV can fly in that time (conservative).
+BallThreat Coarsen(const BallThreat& t, int every_ms, double max_speed_mps);
 
 // Settings of the planning oracle.
 struct BallOracleParams {
@@ -128,6 +131,7 @@ struct BallOracleParams {
   int dodge_max_ms = 600;      // ... up to this
   int start_step_ms = 5;       // grid of the dodge start h
   int replan_every_frame = 1;  // 1: replan at every camera frame (and at the release)
+  int band_ms = 4;             // the ball's path checked in groups of this many ms (conservatively widened)
 };
 
 template <class Params, class Visitor>
@@ -138,6 +142,7 @@ void VisitFields(Params& p, Visitor&& v) {
   v("dodge_max_ms", p.dodge_max_ms, "longest dodge the oracle plans");
   v("start_step_ms", p.start_step_ms, "grid of the oracle's dodge start times");
   v("replan_every_frame", p.replan_every_frame, "1: replan at every camera frame (and at release)");
+  v("band_ms", p.band_ms, "the predicted ball path is checked in groups of this many ms (widened to stay safe)");
 }
 void Validate(const BallOracleParams& p);
 

@@ -98,6 +98,7 @@ void Validate(const BallTrainingParams& p) {
   NonNegative("validate_every", p.validate_every);
   InRange("validation_episodes", p.validation_episodes, 1, 1000000);
   if (p.keep_best != 0 && p.keep_best != 1) Reject("keep_best", p.keep_best, "must be 0 or 1");
+  if (p.reference_levels != 0 && p.reference_levels != 1) Reject("reference_levels", p.reference_levels, "must be 0 or 1");
 }
 
 BallConfig BallDefaults(const std::string& agent) {
@@ -518,7 +519,8 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
   // Validation (early stopping) is part of training; the learning-curve
   // evaluation and the reference levels (oracle, blind-best) are not.
   wall_s_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t_validate).count();
-  if (validated) validation_score = ValidationLevels().Score(validation_return);
+  const bool levels = validated && tp.reference_levels;
+  if (levels) validation_score = ValidationLevels().Score(validation_return);
   nlohmann::json row = {{"batch", batches_},
                         {"episodes", episodes_done_},
                         {"return", train.mean_return},
@@ -533,10 +535,10 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
                         {"eval_mean_decision_ms", eval_ms},
                         {"validation_success_rate", validation},
                         {"validation_return", validated ? nlohmann::json(validation_return) : nlohmann::json(nullptr)},
-                        {"validation_score", validated ? nlohmann::json(validation_score) : nlohmann::json(nullptr)},
-                        {"oracle_return", validated ? nlohmann::json(ValidationLevels().oracle_return) : nlohmann::json(nullptr)},
+                        {"validation_score", levels ? nlohmann::json(validation_score) : nlohmann::json(nullptr)},
+                        {"oracle_return", levels ? nlohmann::json(ValidationLevels().oracle_return) : nlohmann::json(nullptr)},
                         {"blind_best_return",
-                         validated ? nlohmann::json(ValidationLevels().blind_best_return) : nlohmann::json(nullptr)},
+                         levels ? nlohmann::json(ValidationLevels().blind_best_return) : nlohmann::json(nullptr)},
                         {"best_batch", best_batch_},
                         {"wall_s", wall_s_}};
   sink.Publish({"iteration", row});

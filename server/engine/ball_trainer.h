@@ -54,6 +54,7 @@ struct BallTrainingParams {
                                       // (their own seed stream, never the evaluation's)
   int validation_episodes = 100;      // throws of a validation
   int keep_best = 1;                  // 1: the run ends on the weights that validated best (early stopping)
+  int reference_levels = 1;           // 1: measure the oracle and blind-best on the validation throws (score)
 };
 
 template <class Params, class Visitor>
@@ -75,6 +76,8 @@ void VisitFields(Params& p, Visitor&& v) {
     "> 0: every N batches, greedy success on validation throws (a seed stream of their own, not the evaluation's)");
   v("validation_episodes", p.validation_episodes, "throws of a validation");
   v("keep_best", p.keep_best, "1: the run ends on the weights that validated best (early stopping); 0: the last");
+  v("reference_levels", p.reference_levels,
+    "1: the oracle's and blind-best's returns on the validation throws give validation_score (measured once)");
 }
 void Validate(const BallTrainingParams& p);
 

@@ -3,6 +3,7 @@
 // and window crossing end to end.
 #include "server/engine/ball_trainer.h"
 
+#include <cstdio>
 #include <string>
 #include <vector>
 
@@ -30,6 +31,7 @@ BallConfig SmallRun(const std::string& agent, int threads) {
   c.training.episodes_per_batch = 8;
   c.training.eval_episodes = 40;
   c.training.validation_episodes = 20;
+  c.training.reference_levels = 0;
   return c;
 }
 
@@ -38,7 +40,57 @@ void Train(Trainer& t, NullSink& sink) {
 }
 
 double HoverSuccess(const BallConfig& c, int episodes) {
-  return EvaluateBallPolicy("hover", c.scenario, 5, episodes)["success_rate"].get<double>();
+  return RunBallPolicy("hover", c.scenario, BallThrowSeeds(5, kBallEvalStream, episodes), 2).success_rate;
+}
+
+// A fixed set of default throws: the blind ceiling and the oracle on it.
+TEST(BallReferenceTest, TheTaskNeedsEyesBlindBestIsBelowEightTenthsOfTheOracle) {
+  const scenarios::BallAvoidanceParams p;
+  const std::vector<std::uint64_t> seeds = BallThrowSeeds(7, kBallEvalStream, 40);
+  const BallPolicyResult oracle = RunBallPolicy("oracle", p, seeds, 2);
+  const BallPolicyResult blind = RunBallPolicy("blind-best", p, seeds, 2);
+  const BallPolicyResult hover = RunBallPolicy("hover", p, seeds, 2);
+  const BallPolicyResult left = RunBallPolicy("left", p, seeds, 2);
+  std::printf("40 throws: oracle %.3f (success %.3f), blind-best %.3f (%s), hover %.3f, left %.3f\n",
+              oracle.mean_return, oracle.success_rate, blind.mean_return, blind.plan.c_str(), hover.mean_return,
+              left.mean_return);
+  EXPECT_GE(oracle.success_rate, 0.97);
+  EXPECT_GT(oracle.mean_return, blind.mean_return) << "the oracle beats the best blind plan";
+  EXPECT_LE(blind.mean_return, 0.8 * oracle.mean_return) << "the blind ceiling";
+  EXPECT_GE(blind.mean_return, hover.mean_return) << "hover is in the blind family";
+  EXPECT_GE(blind.mean_return, left.mean_return) << "constant left is in the blind family";
+  EXPECT_EQ(oracle.stay_rate_harmless, 1.0) << "the oracle never dodges a harmless throw";
+  EXPECT_EQ(hover.stay_rate_harmless, 1.0);
+  EXPECT_EQ(left.stay_rate_harmless, 0.0);
+  BallLevels l;
+  l.oracle_return = oracle.mean_return;
+  l.blind_best_return = blind.mean_return;
+  EXPECT_DOUBLE_EQ(l.Score(oracle.mean_return), 1.0);
+  EXPECT_DOUBLE_EQ(l.Score(blind.mean_return), 0.0);
+  EXPECT_LT(l.Score(left.mean_return), 0.0);
+}
+
+TEST(BallReferenceTest, InputEncoderPutsFrameAgesPolarityAndOdometryOnTheirOwnNeurons) {
+  BallInputParams p;
+  p.frames = 2;
+  p.polarity = 1;
+  p.odometry_bins = 4;
+  BallInputEncoder enc(p, 10);
+  EXPECT_EQ(enc.n_inputs(), 10 * 2 * 2 + 4 + 2);
+  const physics::PixelEvent a[] = {{3, 1}, {4, -1}};
+  const physics::PixelEvent b[] = {{5, 1}};
+  enc.PushFrame(a);
+  enc.PushFrame(b);
+  const auto in = enc.Encode(0.6, -1.0);  // bin 3 of [-1, 1], moving right
+  const std::vector<std::int32_t> got(in.begin(), in.end());
+  EXPECT_EQ(got, (std::vector<std::int32_t>{5, 20 + 3, 30 + 4, 40 + 3, 40 + 4 + 1}));
+  p.frames = 0;
+  try {
+    BallInputEncoder bad(p, 10);
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("frames: ", 0), 0u) << e.what();
+  }
 }
 
 TEST(BallTrainerTest, SameSeedSameWeightsWithOneAndTwoThreads) {

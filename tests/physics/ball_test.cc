@@ -97,13 +97,21 @@ TEST(BallTest, SampledThrowsStayInTheirRanges) {
   const BallParams b;
   std::mt19937_64 rng(3);
   const Eigen::Vector3d target(0, 0, 1.5);
+  int harmless = 0;
   for (int i = 0; i < 200; ++i) {
     const Throw t = SampleThrow(b, kG, 1e-3, target, rng);
     EXPECT_GE(t.p0_W.x(), 3.0);
     EXPECT_LE(t.p0_W.x(), 5.0);
-    EXPECT_LE(std::abs(t.p0_W.y()), 1.0);
-    EXPECT_LT((t.aim_W - target).norm(), 0.6);  // 0.1 m noise: beyond 6 sigma
+    EXPECT_LE(std::abs(t.p0_W.y()), 2.5);
+    EXPECT_GE(t.release_ms, 300.0);
+    EXPECT_LE(t.release_ms, 1500.0);
+    const double miss = std::abs(t.aim_W.y() - target.y());
+    if (t.harmless) EXPECT_GT(miss, 0.7 - 0.6);
+    else EXPECT_LT((t.aim_W - target).norm(), 0.6);  // 0.1 m noise: beyond 6 sigma
+    harmless += t.harmless;
   }
+  EXPECT_GT(harmless, 40);  // 30% of 200
+  EXPECT_LT(harmless, 80);
 }
 
 TEST(BallTest, RejectsBadParametersNamingTheField) {

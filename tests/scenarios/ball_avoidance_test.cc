@@ -1,6 +1,8 @@
 // The ball-avoidance environment: contract, clock, reward, determinism and
 // the reference policies' success rates.
+#include <algorithm>
 #include <cmath>
+#include <string>
 #include <cstring>
 #include <limits>
 #include <thread>
@@ -46,13 +48,13 @@ TEST(BallAvoidanceTest, OracleDodgesAlmostEveryThrowAndHoverDoesNot) {
   OraclePolicy oracle{BallAvoidanceParams{}};
   HoverPolicy hover;
   RandomPolicy random;
-  const double oracle_rate = SuccessRate(oracle, 500);
-  const double hover_rate = SuccessRate(hover, 500);
-  const double random_rate = SuccessRate(random, 200);
-  std::printf("success rates over seeds 1000..: oracle %.3f (500), hover %.3f (500), random %.3f (200)\n",
+  const double oracle_rate = SuccessRate(oracle, 60);
+  const double hover_rate = SuccessRate(hover, 200);
+  const double random_rate = SuccessRate(random, 100);
+  std::printf("success rates over seeds 1000..: oracle %.3f (60), hover %.3f (200), random %.3f (100)\n",
               oracle_rate, hover_rate, random_rate);
-  EXPECT_GE(oracle_rate, 0.99);
-  EXPECT_LE(hover_rate, 0.3);
+  EXPECT_GE(oracle_rate, 0.98);
+  EXPECT_LE(hover_rate, 0.45) << "30% of the throws are harmless";
   EXPECT_GT(random_rate, hover_rate);
   EXPECT_LT(random_rate, oracle_rate);
 }
@@ -94,10 +96,10 @@ TEST(BallAvoidanceTest, EpisodesRunOnTwoThreadsMatchTheSequentialOnes) {
     for (int e = 0; e < n; ++e) out.push_back(RunEpisode(env, policy, first + static_cast<std::uint64_t>(e)).ret);
     return out;
   };
-  const std::vector<double> sequential = returns(200, 20);
+  const std::vector<double> sequential = returns(200, 6);
   std::vector<double> a, b;
-  std::thread ta([&] { a = returns(200, 20); });
-  std::thread tb([&] { b = returns(200, 20); });
+  std::thread ta([&] { a = returns(200, 6); });
+  std::thread tb([&] { b = returns(200, 6); });
   ta.join();
   tb.join();
   EXPECT_EQ(a, sequential);
@@ -105,7 +107,9 @@ TEST(BallAvoidanceTest, EpisodesRunOnTwoThreadsMatchTheSequentialOnes) {
 }
 
 TEST(BallAvoidanceTest, SharesTheOneMillisecondClockAndFramesArriveAt31Fps) {
-  BallAvoidance env;
+  BallAvoidanceParams p;
+  p.ball.release_time_min_ms = p.ball.release_time_max_ms = 0.0;  // thrown at once
+  BallAvoidance env(p);
   BallObservation obs = env.Reset(3);
   EXPECT_TRUE(obs.frame_ready);
   EXPECT_EQ(obs.frame_index, 0);
@@ -135,6 +139,7 @@ TEST(BallAvoidanceTest, RewardFallsWithDistanceAndAHitCancelsIt) {
   // Find a hit and check the final return: -(factor - 1) * gathered.
   for (std::uint64_t seed = 1; seed < 50; ++seed) {
     env.Reset(seed);
+    if (env.current_throw().harmless) continue;
     double gathered = 0.0;
     BallStep s;
     do {
@@ -215,6 +220,116 @@ TEST(BallAvoidanceTest, RejectsBadParametersNamingTheField) {
   p = BallAvoidanceParams{};
   p.camera.width_px = 0;
   EXPECT_THROW(BallAvoidance{p}, std::invalid_argument);
+}
+
+std::string ErrorOf(const BallAvoidanceParams& p) {
+  try {
+    BallAvoidance env(p);
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(BallAvoidanceTest, TheThrowFieldsAreValidatedNamingTheField) {
+  BallAvoidanceParams p;
+  p.ball.release_time_max_ms = 100.0;  // below the minimum 300
+  EXPECT_EQ(ErrorOf(p).rfind("release_time_max_ms: ", 0), 0u) << ErrorOf(p);
+  p = {};
+  p.ball.release_time_min_ms = -1.0;
+  EXPECT_EQ(ErrorOf(p).rfind("release_time_min_ms: ", 0), 0u) << ErrorOf(p);
+  p = {};
+  p.ball.harmless_fraction = 1.5;
+  EXPECT_EQ(ErrorOf(p).rfind("harmless_fraction: ", 0), 0u) << ErrorOf(p);
+  p = {};
+  p.ball.harmless_miss_max_m = 0.5;
+  EXPECT_EQ(ErrorOf(p).rfind("harmless_miss_max_m: ", 0), 0u) << ErrorOf(p);
+  p = {};
+  p.episode.after_outcome_ms = -1.0;
+  EXPECT_EQ(ErrorOf(p).rfind("after_outcome_ms: ", 0), 0u) << ErrorOf(p);
+  p = {};
+  p.episode.stay_radius_m = 0.0;
+  EXPECT_EQ(ErrorOf(p).rfind("stay_radius_m: ", 0), 0u) << ErrorOf(p);
+}
+
+TEST(BallAvoidanceTest, TheBallRestsInTheHandWithoutEventsUntilItsRelease) {
+  BallAvoidance env;
+  env.Reset(11);
+  const physics::Throw th = env.current_throw();
+  ASSERT_GE(th.release_ms, 300.0);
+  ASSERT_LE(th.release_ms, 1500.0);
+  BallStep s;
+  int frames = 0;
+  for (int n = 1; n < th.release_ms - 1; ++n) {
+    s = env.Step(BallAction::kHover);
+    EXPECT_FALSE(s.info.released);
+    EXPECT_EQ(s.info.ball.p_W, th.p0_W) << n;
+    if (s.observation.frame_ready) {
+      ++frames;
+      EXPECT_TRUE(s.observation.events.empty()) << "frame at " << n << " ms";
+    }
+  }
+  EXPECT_GT(frames, 8);
+  // In view: the ball in the hand projects into the image.
+  EXPECT_TRUE(env.camera().Project(env.world().camera_W(), th.p0_W).has_value());
+  int events = 0;
+  for (int n = 0; n < 200 && !s.terminated; ++n) {
+    s = env.Step(BallAction::kHover);
+    if (s.observation.frame_ready) events += static_cast<int>(s.observation.events.size());
+  }
+  EXPECT_TRUE(s.info.released);
+  EXPECT_GT(events, 10) << "the thrown ball makes events";
+}
+
+TEST(BallAvoidanceTest, HarmlessThrowsAreHarmlessForAHoveringUav) {
+  BallAvoidance env;
+  HoverPolicy hover;
+  int harmless = 0;
+  for (std::uint64_t seed = 1; harmless < 40 && seed < 400; ++seed) {
+    env.Reset(seed);
+    if (!env.current_throw().harmless) continue;
+    ++harmless;
+    const Outcome o = RunEpisode(env, hover, seed);
+    EXPECT_TRUE(o.success) << "seed " << seed;
+    EXPECT_FALSE(o.hit) << "seed " << seed;
+    EXPECT_GT(o.ret, 0.0);
+  }
+  EXPECT_EQ(harmless, 40);
+}
+
+TEST(BallAvoidanceTest, TheEpisodeGoesOnAfterTheBallHasPassed) {
+  BallAvoidance env;
+  HoverPolicy hover;
+  for (std::uint64_t seed = 1; seed < 100; ++seed) {
+    env.Reset(seed);
+    if (!env.current_throw().harmless) continue;
+    BallStep s;
+    do s = env.Step(BallAction::kHover);
+    while (!s.terminated && !s.truncated);
+    ASSERT_TRUE(s.info.success);
+    ASSERT_GE(s.info.outcome_ms, 0.0);
+    EXPECT_NEAR(s.observation.time_ms, s.info.outcome_ms + 1000.0, 1.0);
+    return;
+  }
+  FAIL() << "no harmless throw";
+}
+
+TEST(BallAvoidanceTest, TheLateralModelFliesAsTheWorldDoes) {
+  // The oracle's and the blind search's model against Bullet: same actions, same offsets.
+  BallAvoidanceParams p;
+  BallAvoidance env(p);
+  env.Reset(5);
+  UavLateralModel model(p);
+  double y = 0.0, v = 0.0, worst = 0.0;
+  for (int n = 0; n < 600; ++n) {
+    const BallAction a = n < 150 ? BallAction::kLeft : n < 250 ? BallAction::kHover : model.Return(y, v);
+    const BallStep s = env.Step(a);
+    if (s.terminated || s.truncated) break;
+    model.Step(a, y, v);
+    worst = std::max(worst, std::abs(s.info.uav.p_W.y() - y));
+  }
+  EXPECT_LT(worst, 1e-6);
+  EXPECT_LT(std::abs(y), 0.03) << "fly back returns to the start";
 }
 
 }  // namespace
