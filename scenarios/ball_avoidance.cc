@@ -38,6 +38,17 @@ void Validate(const BallAvoidanceParams& p) {
                   "must be >= 1 so that a hit cancels the episode's reward");
 }
 
+BallAvoidanceParams PaperEasyBallParams() {
+  BallAvoidanceParams p;
+  p.ball.throw_lateral_max_m = 1.0;
+  p.ball.release_time_min_ms = p.ball.release_time_max_ms = 0.0;
+  p.ball.harmless_fraction = 0.0;
+  p.episode.time_limit_ms = 3000.0;
+  p.episode.after_outcome_ms = 0.0;
+  p.camera.pitch_deg = 30.0;
+  return p;
+}
+
 BallAvoidance::BallAvoidance(const BallAvoidanceParams& p) : params_(p), camera_(p.camera) {
   Validate(p);
   for (cv::Mat& f : frames_) f.create(p.camera.height_px, p.camera.width_px, CV_8UC1);

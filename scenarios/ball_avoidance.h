@@ -101,6 +101,11 @@ void VisitGroups(Params& p, Visitor&& v) {
 // Throws std::invalid_argument "<field>: ..." for an unusable configuration.
 void Validate(const BallAvoidanceParams& p);
 
+// The first version's throws, `paper-easy` (docs/configs/ball_paper_easy.json):
+// released at once from +-1 m, all aimed at the UAV, the episode ends when
+// the ball passes or lands, the camera pitched 30 degrees.
+BallAvoidanceParams PaperEasyBallParams();
+
 // What the agent sees: the events of the newest frame. The span points into
 // the environment and stays valid until the next Step or Reset.
 struct BallObservation {

@@ -3,13 +3,14 @@
 set(out ${WORKDIR}/ball_cli_out)
 file(REMOVE_RECURSE ${out})
 execute_process(COMMAND ${SPIKEFLY} train ball --seed 2 --episodes 32 --threads 2 --agent snn --out ${out}
-                        --config "{\"training\": {\"eval_episodes\": 20}}"
+                        --config "{\"training\": {\"eval_episodes\": 20, \"validation_episodes\": 10}}"
                 OUTPUT_VARIABLE o ERROR_VARIABLE e RESULT_VARIABLE rc)
 if(NOT rc EQUAL 0)
   message(FATAL_ERROR "train ball failed (${rc}): ${e}")
 endif()
 string(REGEX MATCH "[^\n]+\n?$" last "${o}")
-foreach(key success_rate mean_decision_ms decisions_per_episode compute_us_per_decision episodes wall_s)
+foreach(key success_rate mean_decision_ms frame_to_action_ms score hit_rate_threatening stay_rate_harmless
+            oracle_return blind_best_return decisions_per_episode compute_us_per_decision episodes wall_s)
   string(JSON v ERROR_VARIABLE err GET "${last}" ${key})
   if(err)
     message(FATAL_ERROR "summary lacks ${key}: ${last}")

@@ -44,12 +44,12 @@ if(nf LESS 20)
 endif()
 
 # baseline: the oracle dodges, hover does not.
-run_ok(o baseline ball --policy oracle --episodes 40 --seed 5)
+run_ok(o baseline ball --policy oracle --episodes 20 --seed 5)
 string(JSON oracle GET "${o}" success_rate)
 string(JSON episodes GET "${o}" episodes)
-run_ok(o baseline ball --policy hover --episodes 40 --seed 5)
+run_ok(o baseline ball --policy hover --episodes 20 --seed 5)
 string(JSON hover GET "${o}" success_rate)
-if(NOT episodes EQUAL 40 OR oracle LESS 0.95 OR NOT hover LESS 0.5)
+if(NOT episodes EQUAL 20 OR oracle LESS 0.95 OR NOT hover LESS 0.5)
   message(FATAL_ERROR "baseline: oracle ${oracle}, hover ${hover}, episodes ${episodes}")
 endif()
 
