@@ -52,9 +52,9 @@ void BM_BallDecision(benchmark::State& state) {
   std::mt19937_64 rng(1);
   agent->InitWeights(rng);
   auto worker = agent->MakeWorker(2);
-  std::vector<physics::PixelEvent> events;
+  std::vector<std::int32_t> events;  // active inputs: 40 event pixels
   std::uniform_int_distribution<int> pix(0, n_pixels - 1);
-  for (int k = 0; k < 40; ++k) events.push_back({pix(rng), 1});
+  for (int k = 0; k < 40; ++k) events.push_back(pix(rng));
   long steps = 0;
   for (auto _ : state) {
     worker->Open(events);
