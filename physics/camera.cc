@@ -35,6 +35,41 @@ std::uint8_t ToGray(double intensity) {
 
 double SafeInverse(double d) { return std::abs(d) < 1e-12 ? 1e30 : 1.0 / d; }
 
+// A lattice value in [-1, 1] from a hash of (i, j, seed).
+double LatticeValue(std::int64_t i, std::int64_t j, std::uint64_t seed) {
+  std::uint64_t x = seed ^ (static_cast<std::uint64_t>(i) * 0x9e3779b97f4a7c15ULL) ^
+                    (static_cast<std::uint64_t>(j) * 0xc2b2ae3d27d4eb4fULL);
+  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
+  x ^= x >> 31;
+  return static_cast<double>(x >> 11) * (2.0 / 9007199254740992.0) - 1.0;
+}
+
+// Smooth value noise in [-1, 1]: the lattice values blended with a smoothstep.
+double ValueNoise(double y, double z, double cell_m, std::uint64_t seed) {
+  const double fy = y / cell_m, fz = z / cell_m;
+  const double y0 = std::floor(fy), z0 = std::floor(fz);
+  const auto i = static_cast<std::int64_t>(y0);
+  const auto j = static_cast<std::int64_t>(z0);
+  const auto smooth = [](double t) { return t * t * (3.0 - 2.0 * t); };
+  const double sy = smooth(fy - y0), sz = smooth(fz - z0);
+  const double a = LatticeValue(i, j, seed) * (1 - sy) + LatticeValue(i + 1, j, seed) * sy;
+  const double b = LatticeValue(i, j + 1, seed) * (1 - sy) + LatticeValue(i + 1, j + 1, seed) * sy;
+  return a * (1 - sz) + b * sz;
+}
+
+// The boxes' texture and uneven light at the hit point (y, z).
+double SurfaceFactor(const Scene& scene, double y, double z) {
+  double f = 1.0 + scene.light_gradient_per_m.x() * y + scene.light_gradient_per_m.y() * (z - scene.light_origin_z_m);
+  if (scene.texture_contrast > 0.0) {
+    // Two octaves: blotches and a finer grain.
+    const double n = 0.7 * ValueNoise(y, z, scene.texture_cell_m, scene.texture_seed) +
+                     0.3 * ValueNoise(y, z, 0.3 * scene.texture_cell_m, scene.texture_seed + 1);
+    f *= 1.0 + scene.texture_contrast * n;
+  }
+  return std::max(0.05, f);
+}
+
 }  // namespace
 
 void Validate(const CameraParams& p) {
@@ -172,6 +207,7 @@ double Camera::StaticHit(const Scene& scene, const FrameSetup& f, const Eigen::V
     }
   }
   const double inv[3] = {inv_dx_[i], inv_dy_[i], inv_dz_[i]};
+  bool box_hit = false;
   for (int b = 0; b < scene.n_boxes; ++b) {
     // Slab test; the entering slab's axis gives the face hit.
     const Box& box = scene.boxes[static_cast<std::size_t>(b)];
@@ -195,8 +231,11 @@ double Camera::StaticHit(const Scene& scene, const FrameSetup& f, const Eigen::V
     if (t_in <= t_out && t_in > 0.0 && t_in < best) {
       best = t_in;
       *shade = f.face[static_cast<std::size_t>(b)][static_cast<std::size_t>(face_index)];
+      box_hit = true;
     }
   }
+  if (box_hit && (scene.texture_contrast > 0.0 || scene.light_gradient_per_m.squaredNorm() > 0.0))
+    *shade *= SurfaceFactor(scene, o.y() + best * dy_[i], o.z() + best * dz_[i]);
   return best;
 }
 
@@ -277,6 +316,16 @@ void Camera::Render(const Scene& scene, const Eigen::Vector3d& p_WC, cv::Mat& gr
       if (SphereHit(scene, f, p_WC, row, col, &best, &shade))
         gray.ptr<std::uint8_t>(row)[col] = ToGray(Hazy(shade, best));
     }
+}
+
+void AddSensorNoise(double noise_std_gray, std::mt19937_64& rng, cv::Mat& gray) {
+  if (noise_std_gray <= 0.0) return;
+  std::normal_distribution<double> n(0.0, noise_std_gray);
+  for (int row = 0; row < gray.rows; ++row) {
+    std::uint8_t* p = gray.ptr<std::uint8_t>(row);
+    for (int col = 0; col < gray.cols; ++col)
+      p[col] = static_cast<std::uint8_t>(std::clamp<long>(std::lround(p[col] + n(rng)), 0, 255));
+  }
 }
 
 }  // namespace spikefly::physics

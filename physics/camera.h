@@ -8,6 +8,7 @@
 #define SPIKEFLY_PHYSICS_CAMERA_H_
 
 #include <optional>
+#include <random>
 #include <type_traits>
 #include <vector>
 
@@ -106,6 +107,10 @@ class Camera {
   std::vector<double> dx_, dy_, dz_;
   std::vector<double> inv_dx_, inv_dy_, inv_dz_;
 };
+
+// Sensor noise: adds N(0, noise_std_gray^2) to every pixel of gray
+// (CV_8UC1, rounded and clamped to [0, 255]). Allocates nothing.
+void AddSensorNoise(double noise_std_gray, std::mt19937_64& rng, cv::Mat& gray);
 
 }  // namespace spikefly::physics
 

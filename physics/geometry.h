@@ -4,6 +4,7 @@
 #define SPIKEFLY_PHYSICS_GEOMETRY_H_
 
 #include <array>
+#include <cstdint>
 
 #include <Eigen/Core>
 
@@ -35,6 +36,16 @@ struct Scene {
   int n_boxes = 0;
   std::array<Sphere, kMaxSpheres> spheres{};
   int n_spheres = 0;
+  // How the boxes' faces look beyond their albedo (0 = plain, the default):
+  // a value-noise texture on the face seen from the front (brightness *=
+  // 1 + texture_contrast * n(y, z), n in [-1, 1] on a lattice of
+  // texture_cell_m), and light falling off across it (brightness *= 1 +
+  // light_gradient_per_m . (y, z - light_origin_z_m)).
+  double texture_contrast = 0.0;
+  double texture_cell_m = 0.15;
+  std::uint64_t texture_seed = 0;
+  Eigen::Vector2d light_gradient_per_m = Eigen::Vector2d::Zero();
+  double light_origin_z_m = 2.0;
 };
 
 }  // namespace spikefly::physics

@@ -23,6 +23,7 @@ void Validate(const UavParams& p, double dt_s) {
     check::Reject("velocity_gain_per_s", p.velocity_gain_per_s,
                   "times the physics step must be <= 1, else the velocity loop overshoots");
   check::Positive("position_gain_per_s", p.position_gain_per_s);
+  check::InRange("drag_n_per_mps", p.drag_n_per_mps, 0.0, 100.0);
   if (!(p.camera_forward_m > 0.5 * p.span_m) || !std::isfinite(p.camera_forward_m))
     check::Reject("camera_forward_m", p.camera_forward_m,
                   "must put the camera outside the body (> span_m / 2)");

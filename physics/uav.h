@@ -22,6 +22,7 @@ struct UavParams {
   double velocity_gain_per_s = 20.0;   // inner loop: accel = gain * (v_ref - v)
   double position_gain_per_s = 3.0;    // outer loop: v_ref = gain * (p_ref - p) on held axes
   double camera_forward_m = 0.25;      // camera ahead of the body centre (outside the body)
+  double drag_n_per_mps = 0.0;         // linear drag against the air (rotor drag): F = k (v_air - v)
 };
 
 template <class Params, class Visitor>
@@ -35,6 +36,7 @@ void VisitFields(Params& p, Visitor&& v) {
   v("velocity_gain_per_s", p.velocity_gain_per_s, "inner loop: accel = gain * (v_ref - v)");
   v("position_gain_per_s", p.position_gain_per_s, "outer loop: v_ref = gain * (p_ref - p)");
   v("camera_forward_m", p.camera_forward_m, "camera ahead of the body centre");
+  v("drag_n_per_mps", p.drag_n_per_mps, "linear drag against the air (wind): F = k (v_air - v)");
 }
 
 // Throws std::invalid_argument "<field>: ..." for an unusable configuration.
@@ -48,6 +50,7 @@ struct UavCommand {
   Eigen::Vector3d p_ref_W = Eigen::Vector3d::Zero();  // position reference on held axes
   Eigen::Vector3d v_ref_W = Eigen::Vector3d::Zero();  // velocity reference on the other axes
   std::array<bool, 3> hold_position = {true, true, true};
+  bool thrust_on = true;  // false: no thrust at all, the UAV is a free body (tests)
 };
 
 // The controller's acceleration for a UAV at p_W moving at v_W. The velocity

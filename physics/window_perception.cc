@@ -21,12 +21,18 @@ void Validate(const PerceptionParams& p) {
   check::InRange("size_tolerance", p.size_tolerance, 0.0, 0.9);
   check::InRange("min_fill", p.min_fill, 0.0, 1.0);
   check::Positive("grid_cell_m", p.grid_cell_m);
+  check::InRange("blur_sigma_px", p.blur_sigma_px, 0.0, 20.0);
 }
 
 WindowPerception::WindowPerception(const PerceptionParams& p, const Camera& camera,
                                    double window_side_m, double distance_m)
     : params_(p), width_(camera.width()), height_(camera.height()) {
   Validate(p);
+  SetGeometry(camera, window_side_m, distance_m);
+}
+
+void WindowPerception::SetGeometry(const Camera& camera, double window_side_m, double distance_m) {
+  const PerceptionParams& p = params_;
   check::Positive("window_side_m", window_side_m);
   check::Positive("distance_m", distance_m);
   cell_px_ = camera.focal_px() * p.grid_cell_m / distance_m;
@@ -37,7 +43,12 @@ WindowPerception::WindowPerception(const PerceptionParams& p, const Camera& came
 }
 
 std::optional<WindowSighting> WindowPerception::Find(const cv::Mat& gray) {
-  cv::Canny(gray, edges_, params_.canny_low, params_.canny_high);
+  if (params_.blur_sigma_px > 0.0) {
+    cv::GaussianBlur(gray, blurred_, cv::Size(0, 0), params_.blur_sigma_px);
+    cv::Canny(blurred_, edges_, params_.canny_low, params_.canny_high);
+  } else {
+    cv::Canny(gray, edges_, params_.canny_low, params_.canny_high);
+  }
   // Thicken the edges by one pixel on every side: closes the one-pixel gaps
   // Canny leaves at corners and merges the double edge of the window's
   // reveal, and, being symmetric, leaves an outline's centre where it was.
@@ -62,8 +73,16 @@ std::optional<WindowSighting> WindowPerception::Find(const cv::Mat& gray) {
         std::abs(r.width - kGrowPx - expected_side_px_) + std::abs(r.height - kGrowPx - expected_side_px_);
     if (score < best_score) {
       best_score = score;
-      best = WindowSighting{{r.x + 0.5 * r.width, r.y + 0.5 * r.height},
-                            {r.width - kGrowPx, r.height - kGrowPx}};
+      WindowSighting w;
+      w.centre_px = {r.x + 0.5 * r.width, r.y + 0.5 * r.height};
+      w.size_px = {r.width - kGrowPx, r.height - kGrowPx};
+      const double fill_score = params_.min_fill < 1.0 ? (std::min(fill, 1.0) - params_.min_fill) / (1.0 - params_.min_fill) : 1.0;
+      const double size_score = 1.0 - score / (2.0 * params_.size_tolerance * expected_side_px_ + 1e-9);
+      w.confidence = std::clamp(fill_score, 0.0, 1.0) * std::clamp(size_score, 0.0, 1.0);
+      const double g = 0.5 * kGrowPx;
+      const double x0 = r.x + g, y0 = r.y + g, x1 = r.x + r.width - g, y1 = r.y + r.height - g;
+      w.corners_px = {Eigen::Vector2d(x0, y0), Eigen::Vector2d(x1, y0), Eigen::Vector2d(x1, y1), Eigen::Vector2d(x0, y1)};
+      best = w;
     }
   }
   return best;

@@ -6,6 +6,7 @@
 #ifndef SPIKEFLY_PHYSICS_WINDOW_PERCEPTION_H_
 #define SPIKEFLY_PHYSICS_WINDOW_PERCEPTION_H_
 
+#include <array>
 #include <optional>
 #include <type_traits>
 #include <vector>
@@ -24,6 +25,7 @@ struct PerceptionParams {
   double size_tolerance = 0.3;     // accepted side: expected side * (1 +- this)
   double min_fill = 0.6;           // contour area / bounding-box area of a square outline
   double grid_cell_m = 0.75;       // one grid cell, in metres at the wall (lateral and vertical)
+  double blur_sigma_px = 0.0;      // > 0: Gaussian blur before Canny (noisy images)
 };
 
 template <class Params, class Visitor>
@@ -34,6 +36,7 @@ void VisitFields(Params& p, Visitor&& v) {
   v("size_tolerance", p.size_tolerance, "accepted window side: expected * (1 +- this)");
   v("min_fill", p.min_fill, "contour area / bounding-box area of a square outline");
   v("grid_cell_m", p.grid_cell_m, "one grid cell, in metres at the wall");
+  v("blur_sigma_px", p.blur_sigma_px, "> 0: Gaussian blur of this sigma before Canny (noisy images)");
 }
 
 // Throws std::invalid_argument "<field>: ..." for an unusable configuration.
@@ -51,6 +54,11 @@ struct GridState {
 struct WindowSighting {
   Eigen::Vector2d centre_px = Eigen::Vector2d::Zero();  // continuous image coordinates
   Eigen::Vector2d size_px = Eigen::Vector2d::Zero();    // width and height of its outline
+  // How much the outline looks like the expected window, in [0, 1]: its fill
+  // (a closed square outline) times its size match.
+  double confidence = 0.0;
+  // Corners (top-left, top-right, bottom-right, bottom-left) of the outline.
+  std::array<Eigen::Vector2d, 4> corners_px{};
 };
 
 // The perception pipeline for one camera, one window size and one nominal
@@ -67,6 +75,10 @@ class WindowPerception {
   // The window's expected side in pixels at distance_m.
   double expected_side_px() const { return expected_side_px_; }
 
+  // A new window side and viewing distance (per episode: the mission data
+  // gives the window's size and the wall's distance, not its position).
+  void SetGeometry(const Camera& camera, double window_side_m, double distance_m);
+
   // The window in gray (CV_8UC1), or empty when no window is wholly visible.
   std::optional<WindowSighting> Find(const cv::Mat& gray);
   // The Canny edges of the last Find.
@@ -82,6 +94,7 @@ class WindowPerception {
   int height_ = 0;
   double cell_px_ = 0.0;
   double expected_side_px_ = 0.0;
+  cv::Mat blurred_;
   cv::Mat edges_;
   cv::Mat dilated_;
   std::vector<std::vector<cv::Point>> contours_;

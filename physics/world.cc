@@ -53,6 +53,7 @@ struct World::Impl {
 
   UavParams uav_params;
   UavCommand uav_command;
+  Eigen::Vector3d v_air_W = Eigen::Vector3d::Zero();
   BallParams ball_params;
   double ball_drag_k = 0.0;
   WallParams wall_params;
@@ -186,13 +187,19 @@ bool World::has_wall() const { return impl_->n_wall_boxes > 0; }
 void World::SetUavCommand(const UavCommand& cmd) { impl_->uav_command = cmd; }
 const UavCommand& World::uav_command() const { return impl_->uav_command; }
 
+void World::SetWind(const Eigen::Vector3d& v_air_W) { impl_->v_air_W = v_air_W; }
+
 void World::Step() {
   Impl& w = *impl_;
   if (w.uav) {
     const BodyState s = uav();
-    const Eigen::Vector3d a = ControlAcceleration(w.uav_params, s.p_W, s.v_W, w.uav_command);
-    // Thrust cancels gravity and adds the commanded acceleration.
-    const Eigen::Vector3d f = w.uav_params.mass_kg * (a + Eigen::Vector3d(0, 0, params_.gravity_mps2));
+    Eigen::Vector3d f = Eigen::Vector3d::Zero();
+    if (w.uav_command.thrust_on) {
+      // Thrust cancels gravity and adds the commanded acceleration.
+      const Eigen::Vector3d a = ControlAcceleration(w.uav_params, s.p_W, s.v_W, w.uav_command);
+      f = w.uav_params.mass_kg * (a + Eigen::Vector3d(0, 0, params_.gravity_mps2));
+    }
+    if (w.uav_params.drag_n_per_mps > 0.0) f += w.uav_params.drag_n_per_mps * (w.v_air_W - s.v_W);
     w.uav->applyCentralForce(Bt(f));
   }
   if (w.ball && w.ball_drag_k > 0.0) {

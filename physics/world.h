@@ -89,8 +89,11 @@ class World {
   // The reference the UAV's flight controller tracks from the next step on.
   void SetUavCommand(const UavCommand& cmd);
   const UavCommand& uav_command() const;
+  // The air velocity from the next step on: the UAV feels
+  // drag_n_per_mps * (v_air - v_uav) (physics/wind.h).
+  void SetWind(const Eigen::Vector3d& v_air_W);
 
-  // Advances one fixed step: flight controller and drag forces, Bullet's
+  // Advances one fixed step: flight controller, wind and drag forces, Bullet's
   // step, then contact detection.
   void Step();
 

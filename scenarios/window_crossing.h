@@ -4,13 +4,22 @@
 // cell per action and, once centred, flies forward through the window.
 // One Step is one decision: the move is flown out (1 ms physics steps) until
 // the UAV settles, then a new image is taken.
+//
+// The default task has what real flight has (docs/scenarios.md): a steady
+// wind per episode plus gusts acting on the UAV through Bullet (its position
+// hold is a soft one, so the wind pushes it off its target and moves end
+// between cells), window sides of 0.8-1.5 m, walls 3-6 m ahead, a start
+// anywhere in the grid's span, sensor noise and a textured, unevenly lit
+// wall. CleanWindowTask() is the paper's clean case.
 #ifndef SPIKEFLY_SCENARIOS_WINDOW_CROSSING_H_
 #define SPIKEFLY_SCENARIOS_WINDOW_CROSSING_H_
 
 #include <array>
 #include <cstdint>
 #include <optional>
+#include <random>
 #include <type_traits>
+#include <vector>
 
 #include <opencv2/core.hpp>
 
@@ -18,6 +27,7 @@
 #include "physics/geometry.h"
 #include "physics/uav.h"
 #include "physics/wall.h"
+#include "physics/wind.h"
 #include "physics/window_perception.h"
 #include "physics/world.h"
 #include "scenarios/step_result.h"
@@ -31,28 +41,60 @@ enum class WindowAction : int { kUp = 0, kDown = 1, kLeft = 2, kRight = 3, kForw
 inline constexpr int kWindowActionCount = 5;
 const char* WindowActionName(WindowAction a);
 
-// Episode set-up and limits.
+// Episode set-up and limits. Each episode draws the window's side from
+// wall.window_side_m +- window_side_spread_m and the wall's distance from
+// wall.distance_m +- distance_spread_m (uniform); the UAV knows both (the
+// mission data), not where the window is.
 struct WindowEpisodeParams {
-  double start_jitter_cells = 0.3;   // UAV start offset inside its grid cell, uniform in +-this
+  double start_jitter_cells = 0.5;   // UAV start offset inside its grid cell, uniform in +-this (0.5: anywhere)
+  double window_side_spread_m = 0.35;  // window side uniform in wall.window_side_m +- this
+  double distance_spread_m = 1.5;    // wall distance uniform in wall.distance_m +- this
   double min_altitude_m = 0.4;       // lowest UAV altitude a state may need
   double max_altitude_m = 6.0;       // highest UAV altitude a state may need
   double settle_ms = 3000.0;         // longest a move may take
   double settle_tolerance_m = 0.01;  // a move is done within this distance of its target
   double forward_speed_mps = 1.0;    // speed of the final pass through the window
+  int align_looks = 2;               // look-and-correct passes on the window before the final pass
   int max_moves = 30;                // the episode is truncated after this many moves
+  double move_cost = 0.01;           // reward per move (the cost of time)
+  double trajectory_every_ms = 25;   // spacing of the recorded trajectory (when recording)
 };
 
 template <class Params, class Visitor>
   requires std::is_same_v<std::remove_const_t<Params>, WindowEpisodeParams>
 void VisitFields(Params& p, Visitor&& v) {
-  v("start_jitter_cells", p.start_jitter_cells, "UAV start offset inside its grid cell (+-cells)");
+  v("start_jitter_cells", p.start_jitter_cells, "UAV start offset inside its grid cell (+-cells; 0.5: anywhere)");
+  v("window_side_spread_m", p.window_side_spread_m, "window side uniform in wall.window_side_m +- this");
+  v("distance_spread_m", p.distance_spread_m, "wall distance uniform in wall.distance_m +- this");
   v("min_altitude_m", p.min_altitude_m, "lowest UAV altitude a state may need");
   v("max_altitude_m", p.max_altitude_m, "highest UAV altitude a state may need");
   v("settle_ms", p.settle_ms, "longest a move may take");
   v("settle_tolerance_m", p.settle_tolerance_m, "a move is done within this distance of its target");
   v("forward_speed_mps", p.forward_speed_mps, "speed of the final pass through the window");
+  v("align_looks", p.align_looks, "look-and-correct passes on the window before the final pass");
   v("max_moves", p.max_moves, "the episode is truncated after this many moves");
+  v("move_cost", p.move_cost, "reward per move (the cost of time)");
+  v("trajectory_every_ms", p.trajectory_every_ms, "spacing of the recorded trajectory (when recording)");
 }
+
+// What the camera adds to the rendered image: sensor noise, a textured and
+// unevenly lit wall (the texture and the light's slope are drawn per episode).
+struct WindowSensorParams {
+  double noise_std_gray = 6.0;           // Gaussian sensor noise per pixel (gray levels of 255)
+  double texture_contrast = 0.1;         // wall texture: brightness *= 1 + contrast * n, n in [-1, 1]
+  double texture_cell_m = 0.4;           // size of the texture's blotches on the wall
+  double light_gradient_max_per_m = 0.08;  // light slope across the wall, uniform in +-this per axis
+};
+
+template <class Params, class Visitor>
+  requires std::is_same_v<std::remove_const_t<Params>, WindowSensorParams>
+void VisitFields(Params& p, Visitor&& v) {
+  v("noise_std_gray", p.noise_std_gray, "Gaussian sensor noise per pixel (gray levels)");
+  v("texture_contrast", p.texture_contrast, "wall texture: brightness *= 1 + contrast * n, n in [-1, 1]");
+  v("texture_cell_m", p.texture_cell_m, "size of the wall texture's blotches");
+  v("light_gradient_max_per_m", p.light_gradient_max_per_m, "light slope across the wall, uniform in +-this per axis");
+}
+void Validate(const WindowSensorParams& p);
 
 // The window task's camera: larger than the ball task's, and level.
 inline physics::CameraParams DefaultWindowCamera() {
@@ -64,15 +106,48 @@ inline physics::CameraParams DefaultWindowCamera() {
   return c;
 }
 
+// The window task's UAV: an optical-flow / visual-inertial position hold is
+// soft (gains 3/s and 1/s, no integrator) and the rotors' drag couples it to
+// the air, so a 2 m/s wind holds it about 0.27 m off its target.
+inline physics::UavParams DefaultWindowUav() {
+  physics::UavParams u;
+  u.velocity_gain_per_s = 3.0;
+  u.position_gain_per_s = 1.0;
+  u.drag_n_per_mps = 0.6;
+  return u;
+}
+
+// Blur before Canny: the default images are noisy.
+inline physics::PerceptionParams DefaultWindowPerception() {
+  physics::PerceptionParams p;
+  p.blur_sigma_px = 1.0;
+  return p;
+}
+
+// The wall's nominal window side and distance of the default (varied) task.
+inline physics::WallParams DefaultWindowWall() {
+  physics::WallParams w;
+  w.window_side_m = 1.15;
+  w.distance_m = 4.5;
+  return w;
+}
+
 // Everything that configures the scenario, one struct per component.
 struct WindowCrossingParams {
   physics::WorldParams world;
-  physics::UavParams uav;
-  physics::WallParams wall;
+  physics::UavParams uav = DefaultWindowUav();
+  physics::WallParams wall = DefaultWindowWall();
   physics::CameraParams camera = DefaultWindowCamera();
-  physics::PerceptionParams perception;
+  physics::PerceptionParams perception = DefaultWindowPerception();
+  physics::WindParams wind;
+  WindowSensorParams sensor;
   WindowEpisodeParams episode;
 };
+
+// The paper's clean task (the pre-wind default): calm air, the stiff
+// position hold, a 1 m window in a plain wall 4 m ahead, noise-free images,
+// the start within +-0.3 of a cell around a cell centre, one alignment look.
+WindowCrossingParams CleanWindowTask();
 
 // Calls v(group_name, group_struct) for each component struct.
 template <class Params, class Visitor>
@@ -83,6 +158,8 @@ void VisitGroups(Params& p, Visitor&& v) {
   v("wall", p.wall);
   v("camera", p.camera);
   v("perception", p.perception);
+  v("wind", p.wind);
+  v("sensor", p.sensor);
   v("episode", p.episode);
 }
 
@@ -96,6 +173,11 @@ struct WindowObservation {
   bool window_seen = false;       // perception found the window
   physics::GridState state;       // perceived grid state (meaningful when window_seen)
   Eigen::Vector2d window_px = Eigen::Vector2d::Zero();  // where it was seen
+  double confidence = 0.0;        // perception's confidence in [0, 1] (0: not found)
+  // The window's offset from straight ahead, in grid cells (right, down
+  // positive in the image), from its seen centre and size and the known side.
+  Eigen::Vector2d offset_cells = Eigen::Vector2d::Zero();
+  std::optional<physics::WindowSighting> sighting;  // the outline found, if any
 };
 
 // The truth and the outcome so far.
@@ -112,6 +194,7 @@ struct WindowInfo {
   bool non_finite = false;
   physics::BodyState uav;
   double time_ms = 0.0;
+  Eigen::Vector3d wind_W = Eigen::Vector3d::Zero();  // air velocity now
 };
 
 using WindowStep = StepResult<WindowObservation, WindowInfo>;
@@ -133,26 +216,56 @@ class WindowCrossing {
   // std::logic_error after the episode ended.
   WindowStep Step(WindowAction action);
   WindowStep Step(int action);
+  // Flies one free lateral move of the target by d_yz_m (y left, z up): the
+  // scripted controller's proportional step. Counts as a move.
+  WindowStep StepOffset(const Eigen::Vector2d& d_yz_m);
 
   bool done() const { return done_; }
+  // The truth and the allowed actions now (what the next Step's info would start from).
+  WindowInfo info() const { return MakeInfo(); }
   const physics::World& world() const { return *world_; }
   physics::World& mutable_world() { return *world_; }
   Eigen::Vector2d window_yz() const { return window_yz_; }
+  // This episode's wall (its window side and distance drawn at Reset).
+  const physics::WallParams& wall() const { return wall_; }
   // The grid state the start was drawn in.
   physics::GridState start_cell() const { return start_cell_; }
+  // The steady wind of this episode.
+  Eigen::Vector3d steady_wind() const { return wind_.steady(); }
+
+  // Records the UAV's path ([t_ms, x, y, z] every trajectory_every_ms) from
+  // the next Reset on; off by default (recording allocates).
+  void set_record_trajectory(bool on) { record_ = on; }
+  // The oracle's view: the allowed actions and the final alignment use the
+  // true window position instead of the perceived one (a baseline).
+  void set_oracle(bool on) { oracle_ = on; }
+  const std::vector<std::array<double, 4>>& trajectory() const { return trajectory_; }
 
  private:
   void Look();
   WindowInfo MakeInfo() const;
+  WindowObservation Observe() const;
+  // One physics step with the wind.
+  void PhysicsStep();
   // Flies to target (position hold), at most settle_ms; false if diverged.
   bool FlyTo(const Eigen::Vector3d& target_W);
+  // Ends a lateral move: limits, rewards.
+  WindowStep FinishMove(bool ok);
+  bool WindowVisibleFrom(const Eigen::Vector3d& p_WC) const;
 
   WindowCrossingParams params_;
   physics::Camera camera_;
   physics::WindowPerception perception_;
+  physics::Wind wind_;
+  std::mt19937_64 rng_;
+  physics::WallParams wall_;
   std::optional<physics::World> world_;
   Eigen::Vector2d window_yz_ = Eigen::Vector2d::Zero();
   physics::GridState start_cell_;
+  bool record_ = false;
+  bool oracle_ = false;
+  std::vector<std::array<double, 4>> trajectory_;
+  double next_record_ms_ = 0.0;
   Eigen::Vector3d target_W_ = Eigen::Vector3d::Zero();
   physics::Scene scene_;
   cv::Mat image_;
@@ -167,6 +280,33 @@ class WindowCrossing {
 // state: one move towards the centre (rows first), forward once there.
 // Empty when the window is not seen.
 std::optional<WindowAction> GreedyWindowAction(const WindowObservation& obs);
+
+// The same policy on the true (geometric) state: the oracle that knows where
+// the window is.
+WindowAction OracleWindowAction(const WindowInfo& info);
+
+// The scripted controller a drone engineer writes in an afternoon: centre on
+// the perceived window with a proportional law, then fly forward.
+struct WindowScriptedParams {
+  double gain = 1.0;            // lateral move = gain * the window's perceived offset (metres)
+  double centred_cells = 0.2;   // forward once the perceived offset is within this (cells, each axis)
+  int relooks = 2;              // window not found: hover and look again up to this many times (each a move)
+};
+
+template <class Params, class Visitor>
+  requires std::is_same_v<std::remove_const_t<Params>, WindowScriptedParams>
+void VisitFields(Params& p, Visitor&& v) {
+  v("gain", p.gain, "lateral move = gain * the window's perceived offset");
+  v("centred_cells", p.centred_cells, "fly forward once the perceived offset is within this (cells, each axis)");
+  v("relooks", p.relooks, "window not found: hover and look again up to this many times (each counts as a move)");
+}
+void Validate(const WindowScriptedParams& p);
+
+// Runs the scripted controller's next step on env (which must have a live
+// episode whose last observation is obs, the window seen in it): forward
+// when centred, else one proportional move. (Not seen: the caller hovers and
+// looks again, StepOffset of zero, up to relooks times.)
+WindowStep ScriptedWindowStep(const WindowScriptedParams& p, const WindowObservation& obs, WindowCrossing& env);
 
 }  // namespace spikefly::scenarios
 

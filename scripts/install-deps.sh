@@ -16,6 +16,7 @@ build_pkgs=(
   libcli11-dev
   libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  libpng-dev
 )
 # The browser test of the dashboard: Debian's chromium driven by playwright-core.
 browser_pkgs=(chromium)
@@ -23,7 +24,7 @@ browser_pkgs=(chromium)
 # (for example nodesource's nodejs, which bundles it) keeps its own.
 command -v npm >/dev/null 2>&1 || browser_pkgs+=(nodejs npm)
 runtime_pkgs=(
-  libbullet3.24 libopencv-core406 libopencv-imgproc406 libopencv-imgcodecs406
+  libbullet3.24 libopencv-core406 libopencv-imgproc406 libopencv-imgcodecs406 libpng16-16
   ca-certificates curl
 )
 

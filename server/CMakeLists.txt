@@ -25,6 +25,7 @@ add_library(spikefly_cli
   cli/neuron_command.cc
   cli/train_commands.cc
   cli/ball_commands.cc
+  cli/window_commands.cc
   cli/physics_commands.cc
   cli/serve_command.cc
 )

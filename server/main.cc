@@ -15,6 +15,7 @@ int main(int argc, char** argv) {
   spikefly::cli::AddNeuronCommands(app);
   spikefly::cli::AddTrainCommands(app);
   spikefly::cli::AddBallCommands(app);
+  spikefly::cli::AddWindowCommands(app);
   spikefly::cli::AddPhysicsCommands(app);
   spikefly::cli::AddServeCommand(app);
   try {

@@ -16,7 +16,7 @@ add_executable(snn_f64_test snn/gradients_test.cc snn/network_test.cc snn/hidden
 target_link_libraries(snn_f64_test PRIVATE spikefly_snn_f64 GTest::gtest_main spikefly_options)
 gtest_discover_tests(snn_f64_test TEST_PREFIX f64. DISCOVERY_TIMEOUT 60)
 
-add_executable(engine_test engine/gridworld_trainer_test.cc engine/ball_trainer_test.cc)
+add_executable(engine_test engine/gridworld_trainer_test.cc engine/ball_trainer_test.cc engine/window_trainer_test.cc)
 target_link_libraries(engine_test PRIVATE spikefly_engine GTest::gtest_main spikefly_options)
 gtest_discover_tests(engine_test DISCOVERY_TIMEOUT 60)
 
@@ -28,11 +28,14 @@ add_executable(physics_test
   physics/camera_test.cc
   physics/events_test.cc
   physics/window_perception_test.cc
+  physics/wind_test.cc
+  physics/png_test.cc
   physics/allocation_test.cc
   allocation_counter.cc
 )
 # The allocation test hooks Bullet's allocator, so this one links Bullet too.
-target_link_libraries(physics_test PRIVATE spikefly_physics PkgConfig::BULLET GTest::gtest_main spikefly_options)
+find_package(PNG REQUIRED)
+target_link_libraries(physics_test PRIVATE spikefly_physics PkgConfig::BULLET PNG::PNG GTest::gtest_main spikefly_options)
 gtest_discover_tests(physics_test DISCOVERY_TIMEOUT 60)
 
 # scenarios: the ball-avoidance and window-crossing environments, policies.

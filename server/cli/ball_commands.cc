@@ -1,6 +1,6 @@
-// `spikefly train ball|window` and `spikefly eval ball|window`: the Bullet
-// scenarios' trainers driven from the command line, registered under the
-// `train` and `eval` parents made by AddTrainCommands.
+// `spikefly train ball` and `spikefly eval ball`: the ball trainer driven
+// from the command line, registered under the `train` and `eval` parents
+// made by AddTrainCommands (window: window_commands.cc).
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -16,7 +16,6 @@
 #include "server/engine/ball_trainer.h"
 #include "server/engine/trainer.h"
 #include "server/engine/weights_json.h"
-#include "server/engine/window_trainer.h"
 
 namespace spikefly::cli {
 namespace {
@@ -189,76 +188,6 @@ void AddBall(CLI::App* train, CLI::App* eval) {
   });
 }
 
-void AddWindow(CLI::App* train, CLI::App* eval) {
-  struct Options {
-    std::uint64_t seed = 1;
-    std::int64_t iterations = 0;
-    int placements = 200;
-    std::string out, config;
-  };
-  auto o = std::make_shared<Options>();
-  CLI::App* cmd = train->add_subcommand(
-      "window", "Train the spiking actor on the gridworld (destination the centre) and fly it through windows");
-  cmd->add_option("--seed", o->seed, "Run seed")->capture_default_str();
-  cmd->add_option("--iterations", o->iterations, "Gridworld sweeps [2000]")->check(CLI::Range(std::int64_t{1}, std::int64_t{10'000'000}));
-  cmd->add_option("--placements", o->placements, "Window placements of the final evaluation")
-      ->check(CLI::Range(1, 1000000))->capture_default_str();
-  cmd->add_option("--out", o->out, "Write weights.json and final.json here");
-  cmd->add_option("--config", o->config, "Overrides as JSON (or @FILE): {\"gridworld\": {...}, \"scenario\": {...}}");
-  cmd->callback([o] {
-    json overrides = ParseOverrides(o->config);
-    overrides["placements"] = o->placements;
-    json budget = json::object();
-    if (o->iterations > 0) budget["iterations"] = o->iterations;
-    auto trainer = engine::MakeTrainer("window", o->seed, overrides, budget);
-    EpisodeSink sink;
-    while (!trainer->finished()) trainer->Advance(sink);
-    const json summary = trainer->Summary();
-    if (!o->out.empty()) {
-      const std::filesystem::path dir(o->out);
-      std::filesystem::create_directories(dir);
-      WriteText(dir / "weights.json", engine::WeightsToJson(trainer->ExportWeights()).dump() + "\n");
-      json final_json = summary;
-      final_json["config"] = trainer->config();
-      WriteText(dir / "final.json", final_json.dump(1) + "\n");
-    }
-    std::printf("%s\n", summary.dump().c_str());
-  });
-
-  struct EvalOptions {
-    std::string weights;
-    int placements = 200;
-    std::uint64_t seed = 1;
-  };
-  auto e = std::make_shared<EvalOptions>();
-  CLI::App* ev = eval->add_subcommand("window", "Fly saved gridworld/window weights (destination (2,2)) through windows");
-  ev->add_option("--weights", e->weights, "weights.json of `train window --out`, or a gridworld final.json trained "
-                                          "with --destination 2,2")->required();
-  ev->add_option("--placements", e->placements, "Window placements")->check(CLI::Range(1, 1000000))->capture_default_str();
-  ev->add_option("--seed", e->seed, "Seed of the placements")->capture_default_str();
-  ev->callback([e] {
-    const engine::WeightsExport w = LoadWeightsFile(e->weights);
-    const std::string scenario = w.metadata.value("scenario", std::string("?"));
-    if (scenario != "window" && scenario != "gridworld")
-      throw std::invalid_argument("weights: not gridworld/window weights (metadata.scenario = " + scenario + ")");
-    const json grid = w.metadata.value("gridworld", json::object());
-    if (grid.value("dest_row", -1) != 2 || grid.value("dest_col", -1) != 2)
-      throw std::invalid_argument("weights: the actor must be trained with destination (2, 2) (metadata.gridworld)");
-    json config = {{"gridworld",
-                    {{"method", w.metadata.value("method", std::string("spikefly"))},
-                     {"lif", w.metadata.value("lif", json::object())},
-                     {"agent", w.metadata.value("agent", json::object())},
-                     {"gridworld", grid},
-                     {"training", w.metadata.value("training", json::object())}}},
-                   {"placements", e->placements}};
-    auto trainer = engine::MakeTrainer("window", w.metadata.value("seed", std::uint64_t{0}), config,
-                                       {{"iterations", 0}}, &w);
-    json result = trainer->Evaluate(e->seed);
-    result["seed"] = e->seed;
-    std::printf("%s\n", result.dump().c_str());
-  });
-}
-
 CLI::App* Parent(CLI::App& app, const char* name) {
   for (CLI::App* p : app.get_subcommands([](const CLI::App*) { return true; }))
     if (p->get_name() == name) return p;
@@ -271,7 +200,6 @@ void AddBallCommands(CLI::App& app) {
   CLI::App* train = Parent(app, "train");
   CLI::App* eval = Parent(app, "eval");
   AddBall(train, eval);
-  AddWindow(train, eval);
 }
 
 }  // namespace spikefly::cli

@@ -15,8 +15,10 @@ void AddPhysicsCommands(CLI::App& app);
 
 // `spikefly train <scenario>` and `spikefly eval <scenario>`.
 void AddTrainCommands(CLI::App& app);
-// `spikefly train|eval ball|window`, under the parents AddTrainCommands made.
+// `spikefly train|eval ball`, under the parents AddTrainCommands made.
 void AddBallCommands(CLI::App& app);
+// `spikefly train|eval window`, under the same parents.
+void AddWindowCommands(CLI::App& app);
 
 // `spikefly serve`: the HTTP/WebSocket training server.
 void AddServeCommand(CLI::App& app);

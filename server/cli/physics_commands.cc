@@ -144,6 +144,7 @@ void RenderBall(const scenarios::BallAvoidanceParams& params, const std::string&
 void RenderWindow(const scenarios::WindowCrossingParams& params, std::uint64_t seed,
                   const std::filesystem::path& out, int scale) {
   scenarios::WindowCrossing env(params);
+  env.set_record_trajectory(true);
   scenarios::WindowObservation obs = env.Reset(seed);
   json frames = json::array(), trajectory = json::array(), contacts = json::array();
   cv::Mat previous, event_image;
@@ -187,7 +188,14 @@ void RenderWindow(const scenarios::WindowCrossingParams& params, std::uint64_t s
     if (step.terminated || step.truncated) break;
   }
   const Eigen::Vector2d w = env.window_yz();
+  // The whole path, every trajectory_every_ms (the frames' samples are per decision).
+  trajectory = json::array();
+  for (const auto& p : env.trajectory()) trajectory.push_back({{"t_ms", p[0]}, {"uav", {p[1], p[2], p[3]}}});
+  const Eigen::Vector3d wind = env.steady_wind();
   json episode{{"scenario", "window"},
+               {"steady_wind_mps", {wind.x(), wind.y(), wind.z()}},
+               {"window_side_m", env.wall().window_side_m},
+               {"wall_distance_m", env.wall().distance_m},
                {"seed", seed},
                {"policy", "greedy"},
                {"params", ParamsJson(env.params())},
@@ -254,12 +262,8 @@ json RunPerceive(const scenarios::WindowCrossingParams& params, int placements, 
   int seen = 0, correct = 0;
   for (int i = 0; i < placements; ++i) {
     const scenarios::WindowObservation obs = env.Reset(EpisodeSeed(seed, static_cast<std::uint64_t>(i)));
-    const physics::Camera& cam = env.camera();
-    const Eigen::Vector3d c_W = physics::WindowCentreW(env.params().wall, env.window_yz());
-    const auto px = cam.Project(env.world().camera_W(), c_W);
-    const physics::GridState truth = px ? env.perception().StateOf(*px) : physics::GridState{};
     seen += obs.window_seen;
-    correct += obs.window_seen && px && obs.state == truth;
+    correct += env.info().perception_correct;
   }
   const double n = placements;
   return {{"scenario", "window"}, {"placements", placements}, {"seed", seed},

@@ -40,10 +40,11 @@ std::vector<ScenarioInfo> Scenarios() {
            ToJson(BallDefaults("snn")),
            {{"episodes", BallDefaultEpisodes("snn")}}},
           {"window",
-           "Window crossing (paper 4.2): the gridworld-trained spiking actor (destination the centre) flies the UAV "
-           "through a window found by OpenCV edge detection in the camera image",
+           "Window crossing (paper 4.2): the spiking actor-critic learns from parallel Bullet flights (wind, varied "
+           "windows and walls, noisy images; Canny + contours perception) to centre on a window and fly through; "
+           "it starts from the gridworld-trained actor (training.init_gridworld)",
            ToJson(WindowConfigFromJson(nlohmann::json::object())),
-           {{"iterations", GridworldDefaultIterations("spikefly")}}}};
+           {{"episodes", WindowDefaultEpisodes()}}}};
 }
 
 std::unique_ptr<Trainer> MakeTrainer(const std::string& scenario, std::uint64_t seed, const nlohmann::json& config,
@@ -62,7 +63,7 @@ std::unique_ptr<Trainer> MakeTrainer(const std::string& scenario, std::uint64_t 
   }
   if (scenario == "window") {
     const WindowConfig c = WindowConfigFromJson(config);
-    auto t = std::make_unique<WindowTrainer>(seed, c, BudgetIterations(budget, GridworldDefaultIterations(c.gridworld.method)));
+    auto t = std::make_unique<WindowTrainer>(seed, c, BudgetField(budget, "episodes", WindowDefaultEpisodes()));
     if (init) t->ImportWeights(*init);
     return t;
   }

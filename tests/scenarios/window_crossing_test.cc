@@ -1,6 +1,10 @@
-// The window-crossing environment: perception against geometry over many
-// random placements, the greedy gridworld policy flying through, the
-// contract's errors and determinism.
+// The window-crossing environment: on the clean task, perception against
+// geometry over many random placements, the greedy gridworld policy flying
+// through, the contract's errors and determinism; on the default (windy,
+// varied, noisy) task, that the noisy image still parses and the wind
+// pushes the UAV between cells.
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <vector>
@@ -13,7 +17,7 @@ namespace spikefly::scenarios {
 namespace {
 
 TEST(WindowCrossingTest, PerceivedGridStateMatchesGeometryOver1000RandomPlacements) {
-  WindowCrossing env;
+  WindowCrossing env(CleanWindowTask());
   int seen = 0, correct = 0, start_matches = 0;
   constexpr int kPlacements = 1000;
   for (int i = 0; i < kPlacements; ++i) {
@@ -35,7 +39,7 @@ TEST(WindowCrossingTest, PerceivedGridStateMatchesGeometryOver1000RandomPlacemen
 }
 
 TEST(WindowCrossingTest, GreedyGridPolicyFliesThroughInTheOptimalNumberOfMoves) {
-  WindowCrossing env;
+  WindowCrossing env(CleanWindowTask());
   int success = 0, optimal = 0;
   constexpr int kEpisodes = 40;
   for (int e = 0; e < kEpisodes; ++e) {
@@ -58,7 +62,7 @@ TEST(WindowCrossingTest, GreedyGridPolicyFliesThroughInTheOptimalNumberOfMoves) 
 }
 
 TEST(WindowCrossingTest, ForwardIsRefusedOffCentre) {
-  WindowCrossingParams p;
+  WindowCrossingParams p = CleanWindowTask();
   p.wall.random_window = false;
   p.wall.window_y_m = 0.0;
   p.wall.window_z_m = 2.0;
@@ -78,7 +82,7 @@ TEST(WindowCrossingTest, ForwardIsRefusedOffCentre) {
 }
 
 TEST(WindowCrossingTest, RejectsInvalidActionsAndMovesOffTheGrid) {
-  WindowCrossing env;
+  WindowCrossing env(CleanWindowTask());
   for (std::uint64_t seed = 1; seed < 200; ++seed) {
     const WindowObservation obs = env.Reset(seed);
     if (obs.state.col != 0) continue;
@@ -100,7 +104,7 @@ TEST(WindowCrossingTest, RejectsInvalidActionsAndMovesOffTheGrid) {
 
 TEST(WindowCrossingTest, SameSeedGivesTheSameEpisode) {
   const auto record = [](std::uint64_t seed) {
-    WindowCrossing env;
+    WindowCrossing env(CleanWindowTask());
     WindowObservation obs = env.Reset(seed);
     std::vector<double> out;
     while (const auto a = GreedyWindowAction(obs)) {
@@ -118,7 +122,7 @@ TEST(WindowCrossingTest, SameSeedGivesTheSameEpisode) {
 }
 
 TEST(WindowCrossingTest, RejectsBadParametersNamingTheField) {
-  WindowCrossingParams p;
+  WindowCrossingParams p = CleanWindowTask();
   p.episode.start_jitter_cells = 0.7;
   try {
     WindowCrossing env(p);
@@ -126,9 +130,102 @@ TEST(WindowCrossingTest, RejectsBadParametersNamingTheField) {
   } catch (const std::invalid_argument& e) {
     EXPECT_EQ(std::string(e.what()).rfind("start_jitter_cells: ", 0), 0u) << e.what();
   }
-  p = WindowCrossingParams{};
+  p = CleanWindowTask();
   p.camera.pitch_deg = 10.0;
   EXPECT_THROW(WindowCrossing{p}, std::invalid_argument);
+}
+
+TEST(WindowCrossingTest, NoisyTexturedImageStillParses) {
+  WindowCrossing env;  // the default task: noise, texture, uneven light, varied windows and walls
+  WindowCrossingParams quiet = env.params();
+  quiet.sensor.noise_std_gray = 0.0;
+  WindowCrossing clean_image(quiet);
+  int seen = 0, correct = 0;
+  double sides_min = 1e9, sides_max = 0, dist_min = 1e9, dist_max = 0, noise2 = 0, confidence = 0;
+  constexpr int kPlacements = 300;
+  for (int i = 0; i < kPlacements; ++i) {
+    const WindowObservation obs = env.Reset(static_cast<std::uint64_t>(i) + 1);
+    const WindowInfo info = env.info();
+    seen += obs.window_seen;
+    correct += info.perception_correct;
+    confidence += obs.confidence;
+    sides_min = std::min(sides_min, env.wall().window_side_m);
+    sides_max = std::max(sides_max, env.wall().window_side_m);
+    dist_min = std::min(dist_min, env.wall().distance_m);
+    dist_max = std::max(dist_max, env.wall().distance_m);
+    EXPECT_TRUE(info.true_visible) << "placement " << i << ": the start must see the whole window";
+    if (i < 20) {
+      // Same placement without sensor noise: the difference is the noise.
+      const WindowObservation q = clean_image.Reset(static_cast<std::uint64_t>(i) + 1);
+      cv::Mat diff;
+      cv::subtract(obs.image, q.image, diff, cv::noArray(), CV_64F);
+      noise2 += cv::mean(diff.mul(diff))[0] / 20;
+    }
+  }
+  std::printf("noisy window perception: %d/%d seen, %d correct, mean confidence %.2f, noise rms %.2f gray\n", seen,
+              kPlacements, correct, confidence / kPlacements, std::sqrt(noise2));
+  EXPECT_GE(seen, 0.97 * kPlacements);
+  EXPECT_GE(correct, 0.9 * kPlacements);
+  EXPECT_NEAR(std::sqrt(noise2), env.params().sensor.noise_std_gray, 1.0);
+  EXPECT_LT(sides_min, 0.85);
+  EXPECT_GT(sides_max, 1.45);
+  EXPECT_LT(dist_min, 3.2);
+  EXPECT_GT(dist_max, 5.8);
+}
+
+TEST(WindowCrossingTest, WindPushesTheUavOffItsCell) {
+  WindowCrossing env;
+  double max_off = 0.0;
+  int windy = 0;
+  for (std::uint64_t seed = 1; seed <= 10; ++seed) {
+    WindowObservation obs = env.Reset(seed);
+    const Eigen::Vector3d start = env.info().uav.p_W;
+    if (obs.state == physics::GridState{2, 2} || !obs.window_seen) continue;
+    const auto a = GreedyWindowAction(obs);
+    const WindowStep s = env.Step(*a);
+    const double cell = env.params().perception.grid_cell_m;
+    const Eigen::Vector3d moved = s.info.uav.p_W - start;
+    // The move's nominal displacement is one cell along one axis.
+    Eigen::Vector3d nominal = Eigen::Vector3d::Zero();
+    if (*a == WindowAction::kUp) nominal.z() = cell;
+    if (*a == WindowAction::kDown) nominal.z() = -cell;
+    if (*a == WindowAction::kLeft) nominal.y() = cell;
+    if (*a == WindowAction::kRight) nominal.y() = -cell;
+    const double off = (moved - nominal).tail<2>().norm();
+    max_off = std::max(max_off, off);
+    windy += env.steady_wind().norm() > 1.0 && off > 0.1;
+  }
+  EXPECT_GT(max_off, 0.15) << "the wind must matter";
+  EXPECT_GT(windy, 0);
+}
+
+TEST(WindowCrossingTest, RejectsBadVariationAndSensorFieldsNamingThem) {
+  const auto expect_field = [](WindowCrossingParams p, const char* field) {
+    try {
+      WindowCrossing env(p);
+      FAIL() << field;
+    } catch (const std::invalid_argument& e) {
+      EXPECT_EQ(std::string(e.what()).rfind(std::string(field) + ": ", 0), 0u) << e.what();
+    }
+  };
+  WindowCrossingParams p;
+  p.episode.window_side_spread_m = 1.2;
+  expect_field(p, "window_side_spread_m");
+  p = WindowCrossingParams{};
+  p.episode.distance_spread_m = 4.4;
+  expect_field(p, "distance_spread_m");
+  p = WindowCrossingParams{};
+  p.sensor.noise_std_gray = -1;
+  expect_field(p, "noise_std_gray");
+  p = WindowCrossingParams{};
+  p.wind.gust_std_mps = 50;
+  expect_field(p, "gust_std_mps");
+  p = WindowCrossingParams{};
+  p.perception.blur_sigma_px = -0.5;
+  expect_field(p, "blur_sigma_px");
+  p = WindowCrossingParams{};
+  p.episode.align_looks = 0;
+  expect_field(p, "align_looks");
 }
 
 }  // namespace

@@ -1,0 +1,218 @@
+// `spikefly train window` and `spikefly eval window`: the window trainer
+// (learning from Bullet flights) driven from the command line, under the
+// `train` and `eval` parents made by AddTrainCommands.
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "server/cli/commands.h"
+#include "server/engine/trainer.h"
+#include "server/engine/weights_json.h"
+#include "server/engine/window_trainer.h"
+
+namespace spikefly::cli {
+namespace {
+
+using nlohmann::json;
+
+void WriteText(const std::filesystem::path& path, const std::string& text) {
+  std::ofstream out(path, std::ios::binary);
+  out << text;
+  if (!out) throw std::runtime_error("cannot write " + path.string());
+}
+
+json ReadJson(const std::string& path, const char* field) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::invalid_argument(std::string(field) + ": cannot open \"" + path + "\"");
+  std::stringstream text;
+  text << in.rdbuf();
+  json j = json::parse(text.str(), nullptr, false);
+  if (j.is_discarded()) throw std::invalid_argument(std::string(field) + ": \"" + path + "\" is not JSON");
+  return j;
+}
+
+// --config: inline JSON, or @FILE.
+json ParseOverrides(const std::string& text) {
+  if (text.empty()) return json::object();
+  if (text[0] == '@') return ReadJson(text.substr(1), "config");
+  json j = json::parse(text, nullptr, false);
+  if (j.is_discarded() || !j.is_object()) throw std::invalid_argument("config: must be a JSON object (or @FILE)");
+  return j;
+}
+
+// weights.json of `train window|gridworld --out`, or a final.json holding "weights".
+engine::WeightsExport LoadWeightsFile(const std::string& path, const char* field) {
+  json j = ReadJson(path, field);
+  if (j.contains("weights") && !j.contains("tensors")) j = j["weights"];
+  try {
+    return engine::WeightsFromJson(j);
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument(std::string(field) + ": " + e.what());
+  }
+}
+
+std::string CsvLine(const json& row, bool header) {
+  std::string line;
+  for (const auto& [key, value] : row.items()) {
+    if (value.is_object() || value.is_array()) continue;
+    if (!line.empty()) line += ',';
+    line += header ? key : value.dump();
+  }
+  return line + "\n";
+}
+
+// Collects the per-flight events for metrics.csv.
+class FlightSink final : public engine::EventSink {
+ public:
+  void Publish(engine::Event e) override {
+    if (e.type != "episode") return;
+    if (csv.empty()) csv = CsvLine(e.data, true);
+    csv += CsvLine(e.data, false);
+  }
+  std::string csv;
+};
+
+}  // namespace
+
+void AddWindowCommands(CLI::App& app) {
+  CLI::App* train = nullptr;
+  CLI::App* eval = nullptr;
+  for (CLI::App* p : app.get_subcommands([](const CLI::App*) { return true; })) {
+    if (p->get_name() == "train") train = p;
+    if (p->get_name() == "eval") eval = p;
+  }
+  if (!train || !eval) throw std::logic_error("AddWindowCommands: call AddTrainCommands first");
+
+  struct Options {
+    std::uint64_t seed = 1;
+    std::int64_t episodes = -1;
+    int threads = 2;
+    int placements = 500;
+    bool baselines = false;
+    std::string out, config, init;
+  };
+  auto o = std::make_shared<Options>();
+  CLI::App* cmd = train->add_subcommand(
+      "window", "Train the spiking actor-critic on parallel Bullet window-crossing flights (wind, varied windows, "
+                "noisy images); it starts from the gridworld-trained actor unless training.init_gridworld is 0");
+  cmd->add_option("--seed", o->seed, "Run seed (weights, placements, exploration)")->capture_default_str();
+  cmd->add_option("--episodes", o->episodes, "Training flights (0: evaluate the start weights) [1600]")
+      ->check(CLI::Range(std::int64_t{0}, std::int64_t{100'000'000}));
+  cmd->add_option("--threads", o->threads, "Worker threads (the result does not depend on it)")
+      ->check(CLI::Range(1, 256))->capture_default_str();
+  cmd->add_option("--placements", o->placements, "Held-out placements of the final evaluation")
+      ->check(CLI::Range(1, 1000000))->capture_default_str();
+  cmd->add_option("--init", o->init, "Start from these weights (weights.json of `train gridworld` with destination "
+                                     "(2, 2), or of `train window`)");
+  cmd->add_flag("--baselines", o->baselines, "Also fly the gridworld actor, the scripted controller and the oracle "
+                                             "on the final evaluation's placements");
+  cmd->add_option("--out", o->out, "Write metrics.csv (per flight), batches.csv, weights.json, final.json here");
+  cmd->add_option("--config", o->config,
+                  "Overrides as JSON (or @FILE): {\"scenario\": {\"clean\": true, \"wind\": {...}, ...}, "
+                  "\"training\": {...}, \"gridworld\": {...}, \"scripted\": {...}}; `spikefly eval window --defaults` "
+                  "prints every field");
+  cmd->callback([o] {
+    json overrides = ParseOverrides(o->config);
+    overrides["training"]["threads"] = o->threads;
+    overrides["placements"] = o->placements;
+    json budget = json::object();
+    if (o->episodes >= 0) budget["episodes"] = o->episodes;
+    std::unique_ptr<engine::WeightsExport> init;
+    if (!o->init.empty()) init = std::make_unique<engine::WeightsExport>(LoadWeightsFile(o->init, "init"));
+    auto trainer = engine::MakeTrainer("window", o->seed, overrides, budget, init.get());
+    FlightSink sink;
+    std::string batches;
+    auto last_report = std::chrono::steady_clock::now();
+    while (!trainer->finished()) {
+      const json row = trainer->Advance(sink);
+      if (batches.empty()) batches = CsvLine(row, true);
+      batches += CsvLine(row, false);
+      const auto now = std::chrono::steady_clock::now();
+      if (now - last_report > std::chrono::seconds(5)) {
+        std::fprintf(stderr, "window: %lld/%lld %s\n", static_cast<long long>(trainer->units_done()),
+                     static_cast<long long>(trainer->units_total()), row.dump().c_str());
+        last_report = now;
+      }
+    }
+    json summary = trainer->Summary();
+    if (o->baselines) {
+      const auto& w = dynamic_cast<const engine::WindowTrainer&>(*trainer);
+      summary["baselines"] = w.EvaluateWithBaselines(o->seed)["baselines"];
+    }
+    if (!o->out.empty()) {
+      const std::filesystem::path dir(o->out);
+      std::filesystem::create_directories(dir);
+      WriteText(dir / "metrics.csv", sink.csv);
+      WriteText(dir / "batches.csv", batches);
+      WriteText(dir / "weights.json", engine::WeightsToJson(trainer->ExportWeights()).dump() + "\n");
+      json final_json = summary;
+      final_json["config"] = trainer->config();
+      WriteText(dir / "final.json", final_json.dump(1) + "\n");
+    }
+    std::printf("%s\n", summary.dump().c_str());
+  });
+
+  struct EvalOptions {
+    std::string weights, config;
+    int episodes = 500;
+    std::uint64_t seed = 1;
+    int threads = 2;
+    bool baselines = false;
+    bool defaults = false;
+  };
+  auto e = std::make_shared<EvalOptions>();
+  CLI::App* ev = eval->add_subcommand(
+      "window", "Fly saved window (or gridworld, destination (2, 2)) weights through held-out windows");
+  ev->add_option("--weights", e->weights, "weights.json of `train window --out` (or of `train gridworld`)");
+  ev->add_option("--episodes", e->episodes, "Held-out placements")->check(CLI::Range(1, 1000000))->capture_default_str();
+  ev->add_option("--seed", e->seed, "Seed of the held-out placements")->capture_default_str();
+  ev->add_option("--threads", e->threads, "Worker threads")->check(CLI::Range(1, 256))->capture_default_str();
+  ev->add_option("--config", e->config, "Overrides of the weights' config as JSON (or @FILE), e.g. other wind: "
+                                        "{\"scenario\": {\"wind\": {\"steady_lateral_max_mps\": 3}}}");
+  ev->add_flag("--baselines", e->baselines, "Also fly the gridworld actor, the scripted controller and the oracle "
+                                            "on the same placements");
+  ev->add_flag("--defaults", e->defaults, "Print the complete default configuration and exit");
+  ev->callback([e] {
+    if (e->defaults) {
+      std::printf("%s\n", engine::ToJson(engine::WindowConfigFromJson(json::object())).dump(1).c_str());
+      return;
+    }
+    if (e->weights.empty()) throw std::invalid_argument("weights: --weights FILE is required");
+    const engine::WeightsExport w = LoadWeightsFile(e->weights, "weights");
+    const std::string scenario = w.metadata.value("scenario", std::string("?"));
+    json config = json::object();
+    if (scenario == "window") {
+      config = w.metadata.value("config", json::object());
+    } else if (scenario == "gridworld") {
+      const json grid = w.metadata.value("gridworld", json::object());
+      if (grid.value("dest_row", -1) != 2 || grid.value("dest_col", -1) != 2)
+        throw std::invalid_argument("weights: the gridworld actor must be trained with destination (2, 2)");
+      config["gridworld"] = {{"method", w.metadata.value("method", std::string("spikefly"))},
+                             {"lif", w.metadata.value("lif", json::object())},
+                             {"agent", w.metadata.value("agent", json::object())},
+                             {"gridworld", grid}};
+      config["training"]["init_gridworld"] = 1;
+    } else {
+      throw std::invalid_argument("weights: not window or gridworld weights (metadata.scenario = " + scenario + ")");
+    }
+    config.merge_patch(ParseOverrides(e->config));
+    config["training"]["threads"] = e->threads;
+    config["placements"] = e->episodes;
+    auto trainer = engine::MakeTrainer("window", w.metadata.value("seed", std::uint64_t{0}), config,
+                                       {{"episodes", 0}}, &w);
+    const auto& t = dynamic_cast<const engine::WindowTrainer&>(*trainer);
+    json result = e->baselines ? t.EvaluateWithBaselines(e->seed) : t.Evaluate(e->seed);
+    result["seed"] = e->seed;
+    result["weights_scenario"] = scenario;
+    std::printf("%s\n", result.dump().c_str());
+  });
+}
+
+}  // namespace spikefly::cli

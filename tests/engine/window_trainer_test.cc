@@ -1,0 +1,125 @@
+// The window trainer: learning from Bullet flights. Bad fields are rejected
+// naming them, the same seed gives the same weights with 1 and 2 threads, a
+// short fixed-seed training from scratch beats the untrained actor by a
+// clear margin, and the stream carries the events the dashboard draws.
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "server/engine/trainer.h"
+#include "server/engine/window_trainer.h"
+
+namespace spikefly::engine {
+namespace {
+
+class Collect final : public EventSink {
+ public:
+  void Publish(Event e) override { events.push_back(std::move(e)); }
+  std::vector<Event> events;
+};
+
+void ExpectRejected(const nlohmann::json& overrides, const std::string& field) {
+  try {
+    WindowConfigFromJson(overrides);
+    FAIL() << "accepted " << overrides.dump();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_EQ(std::string(e.what()).rfind(field + ":", 0), 0u) << e.what();
+  }
+}
+
+TEST(WindowTrainerTest, RejectsBadFieldsNamingThem) {
+  ExpectRejected({{"training", {{"input_code", 7}}}}, "training.input_code");
+  ExpectRejected({{"training", {{"threads", 0}}}}, "training.threads");
+  ExpectRejected({{"scenario", {{"wind", {{"gust_tau_ms", -1.0}}}}}}, "scenario.gust_tau_ms");
+  ExpectRejected({{"scenario", {{"wind", {{"gusts", 1.0}}}}}}, "scenario.wind.gusts");
+  ExpectRejected({{"scenario", {{"sensor", {{"noise_std_gray", "loud"}}}}}}, "scenario.sensor.noise_std_gray");
+  ExpectRejected({{"scenario", {{"episode", {{"window_side_spread_m", 2.0}}}}}}, "scenario.window_side_spread_m");
+  ExpectRejected({{"scenario", {{"weather", {}}}}}, "scenario.weather");
+  ExpectRejected({{"scripted", {{"gain", 9.0}}}}, "scripted.gain");
+  ExpectRejected({{"placements", 0}}, "placements");
+  // The clean task is one switch away.
+  const WindowConfig clean = WindowConfigFromJson({{"scenario", {{"clean", true}}}});
+  EXPECT_EQ(clean.scenario.sensor.noise_std_gray, 0.0);
+  EXPECT_EQ(clean.scenario.wind.steady_lateral_max_mps, 0.0);
+  EXPECT_EQ(clean.scenario.wall.window_side_m, 1.0);
+}
+
+// A small, quick configuration: short flights.
+nlohmann::json Small(int threads, int code, int init) {
+  return {{"training", {{"threads", threads}, {"episodes_per_batch", 8}, {"input_code", code},
+                        {"init_gridworld", init}, {"raster_every", 1}}},
+          {"scenario", {{"episode", {{"max_moves", 10}, {"settle_ms", 2000.0}}}}},
+          {"placements", 40}};
+}
+
+TEST(WindowTrainerTest, SameSeedGivesTheSameWeightsWithOneAndTwoThreads) {
+  std::vector<WeightsExport> out;
+  for (int threads : {1, 2}) {
+    auto t = MakeTrainer("window", 5, Small(threads, 1, 0), {{"episodes", 24}});
+    Collect sink;
+    while (!t->finished()) t->Advance(sink);
+    out.push_back(t->ExportWeights());
+  }
+  ASSERT_EQ(out[0].tensors.size(), 1u);
+  EXPECT_EQ(out[0].tensors[0].data, out[1].tensors[0].data);
+}
+
+TEST(WindowTrainerTest, ShortTrainingFromScratchBeatsTheUntrainedActor) {
+  const nlohmann::json c = Small(2, 1, 0);
+  auto untrained = MakeTrainer("window", 3, c, {{"episodes", 0}});
+  const double before = untrained->Evaluate(11)["success_rate"].get<double>();
+  auto t = MakeTrainer("window", 3, c, {{"episodes", 320}});
+  Collect sink;
+  while (!t->finished()) t->Advance(sink);
+  const nlohmann::json after = t->Evaluate(11);
+  std::printf("window from scratch: success %.3f untrained -> %.3f after 320 flights (moves ratio %.2f)\n", before,
+              after["success_rate"].get<double>(), after["moves_ratio"].get<double>());
+  EXPECT_GE(after["success_rate"].get<double>(), before + 0.3);
+}
+
+TEST(WindowTrainerTest, StreamsEpisodesWithATrajectoryDecisionsWithTheCameraAndARaster) {
+  auto t = MakeTrainer("window", 2, Small(1, 1, 1), {{"episodes", 8}});
+  Collect sink;
+  const nlohmann::json row = t->Advance(sink);
+  for (const char* k : {"success_rate", "contact_rate", "moves_ratio", "mean_moves", "perception_error_rate"})
+    EXPECT_TRUE(row.contains(k)) << k;
+  int episodes = 0, decisions = 0, rasters = 0, with_path = 0, with_camera = 0;
+  for (const Event& e : sink.events) {
+    if (e.type == "episode") {
+      ++episodes;
+      for (const char* k : {"episode", "success", "contact", "moves", "optimal_moves", "return", "duration_ms"})
+        EXPECT_TRUE(e.data.contains(k)) << k;
+      if (e.data.contains("trajectory")) {
+        ++with_path;
+        EXPECT_GE(e.data["trajectory"].size(), 2u);
+        EXPECT_EQ(e.data["trajectory"][0].size(), 4u);
+        EXPECT_EQ(e.data["window"]["center"].size(), 3u);
+        EXPECT_TRUE(e.data["window"].contains("side_m"));
+        EXPECT_TRUE(e.data["window"].contains("wall_x_m"));
+      }
+    }
+    if (e.type == "decision") {
+      ++decisions;
+      for (const char* k : {"t_ms", "state", "true_state", "action", "confidence"}) EXPECT_TRUE(e.data.contains(k)) << k;
+      if (e.data.contains("camera")) {
+        ++with_camera;
+        EXPECT_EQ(e.data["camera"]["width"], 160);
+        EXPECT_EQ(e.data["camera"]["png_base64"].get<std::string>().rfind("iVBORw0KGgo", 0), 0u);  // PNG signature
+        EXPECT_TRUE(e.data.contains("detected"));
+      }
+    }
+    if (e.type == "raster") {
+      ++rasters;
+      EXPECT_FALSE(e.data["spikes"].empty());
+    }
+  }
+  EXPECT_EQ(episodes, 8);
+  EXPECT_EQ(with_path, 1);
+  EXPECT_GE(decisions, 1);
+  EXPECT_EQ(with_camera, decisions);
+  EXPECT_LE(rasters, 1);
+}
+
+}  // namespace
+}  // namespace spikefly::engine
