@@ -111,6 +111,13 @@ nlohmann::json DecisionJson(const scenarios::WindowObservation& obs, const scena
   return d;
 }
 
+// The flight agent: the gridworld actor's parameters with the flight's prior.
+snn::ActorCriticParams FlightAgent(const WindowConfig& c) {
+  snn::ActorCriticParams p = c.gridworld.agent;
+  p.uniform_prior = c.training.uniform_prior;
+  return p;
+}
+
 }  // namespace
 
 void Validate(const WindowTrainingParams& p) {
@@ -124,9 +131,13 @@ void Validate(const WindowTrainingParams& p) {
   if (!(p.low_confidence >= 0 && p.low_confidence <= 1)) Reject("low_confidence", p.low_confidence, "must be in [0, 1]");
   if (p.init_gridworld != 0 && p.init_gridworld != 1) Reject("init_gridworld", p.init_gridworld, "must be 0 or 1");
   if (!(p.rate_end_scale > 0 && p.rate_end_scale <= 1)) Reject("rate_end_scale", p.rate_end_scale, "must be in (0, 1]");
+  if (!(p.policy_temperature_ms > 0 && p.policy_temperature_ms < 1e6))
+    Reject("policy_temperature_ms", p.policy_temperature_ms, "must be in (0, 1e6)");
   if (!(p.temperature_start_ms >= 0 && p.temperature_start_ms < 1e6))
     Reject("temperature_start_ms", p.temperature_start_ms, "must be in [0, 1e6)");
+  if (!(p.uniform_prior >= 0 && p.uniform_prior < 10)) Reject("uniform_prior", p.uniform_prior, "must be in [0, 10)");
   if (!(p.update_scale > 0 && p.update_scale < 1e3)) Reject("update_scale", p.update_scale, "must be in (0, 1000)");
+  if (!(p.max_update_norm >= 0 && p.max_update_norm < 1e6)) Reject("max_update_norm", p.max_update_norm, "must be in [0, 1e6)");
   if (p.raster_every < 0) Reject("raster_every", p.raster_every, "must be >= 0");
   if (p.eval_every < 0) Reject("eval_every", p.eval_every, "must be >= 0");
 }
@@ -247,7 +258,7 @@ WindowTrainer::WindowTrainer(std::uint64_t seed, const WindowConfig& config, std
       config_(config),
       episodes_(episodes),
       grid_(seed, config.gridworld, GridworldDefaultIterations(config.gridworld.method)),
-      agent_(config.gridworld.lif, config.gridworld.agent, WindowInputs(config.training.input_code), kMoves),
+      agent_(config.gridworld.lif, FlightAgent(config), WindowInputs(config.training.input_code), kMoves),
       pool_(config.training.threads),
       reducer_(std::make_unique<LocalReducer>()) {
   if (episodes < 0 || episodes > 100'000'000)
@@ -432,9 +443,9 @@ nlohmann::json WindowTrainer::Advance(EventSink& sink) {
   const int n = static_cast<int>(std::min<std::int64_t>(tp.episodes_per_batch, episodes_ - episodes_done_));
   if (n <= 0) throw std::logic_error("WindowTrainer::Advance: the run is finished");
   const double progress = episodes_ > 1 ? static_cast<double>(episodes_done_) / static_cast<double>(episodes_) : 1.0;
-  const double t_end = config_.gridworld.agent.policy_temperature_ms;
+  const double t_end = tp.policy_temperature_ms;
   const double temperature =
-      tp.temperature_start_ms > 0 && t_end > 0 ? tp.temperature_start_ms * std::pow(t_end / tp.temperature_start_ms, progress) : 0.0;
+      tp.temperature_start_ms > 0 ? tp.temperature_start_ms * std::pow(t_end / tp.temperature_start_ms, progress) : t_end;
   agent_.SetSchedule(std::pow(tp.rate_end_scale, progress), temperature);
   results_.resize(static_cast<std::size_t>(n));
   const bool want_sample = tp.raster_every > 0 && batches_ % tp.raster_every == 0;
@@ -455,6 +466,8 @@ nlohmann::json WindowTrainer::Advance(EventSink& sink) {
   const double scale = tp.update_scale * 16.0 / tp.episodes_per_batch;
   total_.blocks[0] *= static_cast<snn::Scalar>(scale);
   const double norm = std::sqrt(total_.SquaredNorm());
+  if (tp.max_update_norm > 0 && norm > tp.max_update_norm)
+    total_.blocks[0] *= static_cast<snn::Scalar>(tp.max_update_norm / norm);
   agent_.ApplyUpdate(total_.blocks);
   episodes_done_ += n;
   ++batches_;

@@ -50,8 +50,13 @@ struct WindowTrainingParams {
   double low_confidence = 0.5;   // code 1: the low-confidence neuron fires below this perception confidence
   int init_gridworld = 1;        // 1: start from the gridworld-trained actor (transfer); 0: from scratch
   double rate_end_scale = 0.3;   // learning rates decay geometrically to this fraction by the end
-  double temperature_start_ms = 0;  // > 0: policy temperature anneals from this to gridworld.agent.policy_temperature_ms
-  double update_scale = 1.0;     // a batch's summed update is applied times this / episodes_per_batch * 16
+  double policy_temperature_ms = 5;  // the exploring policy's temperature in flight (pi ~ exp(-t_a / T))
+  double temperature_start_ms = 0;  // > 0: the temperature anneals from this to policy_temperature_ms
+  double uniform_prior = 0.0;    // the flight agent's pull towards the uniform policy (the gridworld preset's 0.005
+                                 // flattens the policy when flights give no all-action gradient to balance it)
+  double update_scale = 0.05;    // a batch's summed update is applied times this * 16 / episodes_per_batch
+  double max_update_norm = 0.05;  // > 0: a batch's update is scaled down to at most this L2 norm (first-spike
+                                  // gradients blow up where a neuron barely reaches threshold)
   int raster_every = 5;          // publish a raster and a sampled flight's decisions every N batches (0 = never)
   int eval_every = 0;            // evaluate on held-out placements every N batches (0 = never)
 };
@@ -67,9 +72,11 @@ void VisitFields(Params& p, Visitor&& v) {
   v("low_confidence", p.low_confidence, "code 1: the low-confidence neuron fires below this confidence");
   v("init_gridworld", p.init_gridworld, "1: start from the gridworld-trained actor (transfer); 0: from scratch");
   v("rate_end_scale", p.rate_end_scale, "learning rates decay geometrically to this fraction by the end");
-  v("temperature_start_ms", p.temperature_start_ms,
-    "> 0: the policy temperature anneals from this to gridworld.agent.policy_temperature_ms");
+  v("policy_temperature_ms", p.policy_temperature_ms, "the exploring policy's temperature in flight: pi ~ exp(-t_a/T)");
+  v("temperature_start_ms", p.temperature_start_ms, "> 0: the temperature anneals from this to policy_temperature_ms");
+  v("uniform_prior", p.uniform_prior, "the flight agent's pull towards the uniform policy (gridworld.agent's is not used)");
   v("update_scale", p.update_scale, "a batch's summed update is applied times this * 16 / episodes_per_batch");
+  v("max_update_norm", p.max_update_norm, "> 0: a batch's update is scaled down to at most this L2 norm");
   v("raster_every", p.raster_every, "publish a raster and a sampled flight every N batches (0 = never)");
   v("eval_every", p.eval_every, "evaluate on held-out placements every N batches (0 = never)");
 }

@@ -66,14 +66,19 @@ TEST(WindowTrainerTest, SameSeedGivesTheSameWeightsWithOneAndTwoThreads) {
 }
 
 TEST(WindowTrainerTest, ShortTrainingFromScratchBeatsTheUntrainedActor) {
-  const nlohmann::json c = Small(2, 1, 0);
+  // The clean task, short flights: the random actor rarely reaches the centre in 8 moves.
+  const nlohmann::json c = {{"training", {{"threads", 2}, {"episodes_per_batch", 16}, {"input_code", 0},
+                                          {"init_gridworld", 0}, {"temperature_start_ms", 40.0},
+                                          {"update_scale", 0.3}, {"raster_every", 0}}},
+                            {"scenario", {{"clean", true}, {"episode", {{"max_moves", 8}, {"settle_ms", 1500.0}}}}},
+                            {"placements", 40}};
   auto untrained = MakeTrainer("window", 3, c, {{"episodes", 0}});
   const double before = untrained->Evaluate(11)["success_rate"].get<double>();
-  auto t = MakeTrainer("window", 3, c, {{"episodes", 320}});
+  auto t = MakeTrainer("window", 3, c, {{"episodes", 160}});
   Collect sink;
   while (!t->finished()) t->Advance(sink);
   const nlohmann::json after = t->Evaluate(11);
-  std::printf("window from scratch: success %.3f untrained -> %.3f after 320 flights (moves ratio %.2f)\n", before,
+  std::printf("window from scratch: success %.3f untrained -> %.3f after 160 flights (moves ratio %.2f)\n", before,
               after["success_rate"].get<double>(), after["moves_ratio"].get<double>());
   EXPECT_GE(after["success_rate"].get<double>(), before + 0.3);
 }
