@@ -30,10 +30,12 @@ class NullSink final : public EventSink {
 
 GridworldConfig CentreGridworld(const nlohmann::json& overrides) {
   nlohmann::json o = overrides.is_null() ? nlohmann::json::object() : overrides;
-  if (!o.is_object()) throw std::invalid_argument("gridworld: must be a JSON object");
+  if (!o.is_object()) throw ConfigError("gridworld", "must be a JSON object");
   o["gridworld"]["dest_row"] = 2;
   o["gridworld"]["dest_col"] = 2;
-  return GridworldConfigFromJson(o);
+  GridworldConfig c;
+  WithinField("gridworld", [&] { c = GridworldConfigFromJson(o); });
+  return c;
 }
 
 int SampleAction(const std::vector<double>& policy, std::mt19937_64& rng) {
@@ -157,25 +159,26 @@ nlohmann::json ToJson(const WindowConfig& c) {
 }
 
 WindowConfig WindowConfigFromJson(const nlohmann::json& overrides) {
-  if (!overrides.is_null() && !overrides.is_object()) throw std::invalid_argument("config: must be a JSON object");
+  if (!overrides.is_null() && !overrides.is_object()) throw ConfigError("", "must be a JSON object");
   WindowConfig c;
   c.gridworld = CentreGridworld(overrides.is_object() && overrides.contains("gridworld") ? overrides["gridworld"]
                                                                                          : nlohmann::json::object());
   for (const auto& [key, value] : overrides.items()) {
     if (key == "gridworld") continue;
     if (key == "placements") {
-      if (!value.is_number_integer() || value.get<int>() < 1 || value.get<int>() > 1000000)
-        throw std::invalid_argument("placements: must be an integer in [1, 1000000] (got " + value.dump() + ")");
+      if (!value.is_number_integer() || (value.is_number_unsigned() && value.get<std::uint64_t>() > 1000000) ||
+          value.get<std::int64_t>() < 1 || value.get<std::int64_t>() > 1000000)
+        throw ConfigError("placements", "must be an integer in [1, 1000000] (got " + value.dump() + ")");
       c.placements = value.get<int>();
     } else if (key == "training") {
       UpdateFromJson(value, c.training, "training");
     } else if (key == "scripted") {
       UpdateFromJson(value, c.scripted, "scripted");
     } else if (key == "scenario") {
-      if (!value.is_object()) throw std::invalid_argument("scenario: must be a JSON object of groups");
-      // "clean": 1 starts from the paper's clean task instead of the default one.
+      if (!value.is_object()) throw ConfigError("scenario", "must be a JSON object of groups");
+      // "clean": true starts from the paper's clean task instead of the default one.
       if (value.contains("clean")) {
-        if (!value["clean"].is_boolean()) throw std::invalid_argument("scenario.clean: must be true or false");
+        if (!value["clean"].is_boolean()) throw ConfigError("scenario.clean", "must be true or false");
         if (value["clean"].get<bool>()) c.scenario = scenarios::CleanWindowTask();
       }
       for (const auto& [group, fields] : value.items()) {
@@ -187,22 +190,16 @@ WindowConfig WindowConfigFromJson(const nlohmann::json& overrides) {
           UpdateFromJson(fields, sub, std::string("scenario.") + name);
         });
         if (!found)
-          throw std::invalid_argument("scenario." + group +
-                                      ": unknown group (known: clean, world, uav, wall, camera, perception, wind, "
-                                      "sensor, episode)");
+          throw ConfigError("scenario." + group,
+                            "unknown group (known: clean, world, uav, wall, camera, perception, wind, sensor, episode)");
       }
     } else {
-      throw std::invalid_argument("config." + key +
-                                  ": unknown section (known: gridworld, scenario, training, scripted, placements)");
+      throw ConfigError(key, "unknown section (known: gridworld, scenario, training, scripted, placements)");
     }
   }
   ValidateAs(c.training, "training");
   ValidateAs(c.scripted, "scripted");
-  try {
-    scenarios::Validate(c.scenario);
-  } catch (const std::invalid_argument& e) {
-    throw std::invalid_argument(std::string("scenario.") + e.what());
-  }
+  WithinField("scenario", [&] { scenarios::Validate(c.scenario); });
   return c;
 }
 
