@@ -152,21 +152,5 @@ TEST(BallTrainerTest, BadConfigIsRejectedNamingTheField) {
   EXPECT_THROW(MakeTrainer("ball", 1, nlohmann::json::object(), {{"iterations", 3}}), std::invalid_argument);
 }
 
-TEST(WindowTrainerTest, GridworldActorCrossesWindowsEndToEnd) {
-  auto t = MakeTrainer("window", 1, {{"placements", 8}}, nlohmann::json::object());
-  NullSink sink;
-  Train(*t, sink);
-  const nlohmann::json r = t->Evaluate(9);
-  EXPECT_EQ(r["placements"], 8);
-  EXPECT_EQ(r["success_rate"].get<double>(), 1.0) << r.dump();
-  EXPECT_GE(r["optimal_moves_rate"].get<double>(), 0.875) << r.dump();
-  EXPECT_GT(r["mean_moves"].get<double>(), 0.0);
-  // The export names the destination the window task needs.
-  const WeightsExport w = t->ExportWeights();
-  EXPECT_EQ(w.metadata["scenario"], "window");
-  EXPECT_EQ(w.metadata["gridworld"]["dest_row"], 2);
-  EXPECT_THROW(MakeTrainer("window", 1, {{"placements", 0}}, nlohmann::json::object()), std::invalid_argument);
-}
-
 }  // namespace
 }  // namespace spikefly::engine

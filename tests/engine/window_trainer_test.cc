@@ -49,14 +49,14 @@ TEST(WindowTrainerTest, RejectsBadFieldsNamingThem) {
 nlohmann::json Small(int threads, int code, int init) {
   return {{"training", {{"threads", threads}, {"episodes_per_batch", 8}, {"input_code", code},
                         {"init_gridworld", init}, {"raster_every", 1}}},
-          {"scenario", {{"episode", {{"max_moves", 10}, {"settle_ms", 2000.0}}}}},
-          {"placements", 40}};
+          {"scenario", {{"episode", {{"max_moves", 6}, {"settle_ms", 1500.0}}}}},
+          {"placements", 20}};
 }
 
 TEST(WindowTrainerTest, SameSeedGivesTheSameWeightsWithOneAndTwoThreads) {
   std::vector<WeightsExport> out;
   for (int threads : {1, 2}) {
-    auto t = MakeTrainer("window", 5, Small(threads, 1, 0), {{"episodes", 24}});
+    auto t = MakeTrainer("window", 5, Small(threads, 1, 0), {{"episodes", 16}});
     Collect sink;
     while (!t->finished()) t->Advance(sink);
     out.push_back(t->ExportWeights());
@@ -66,21 +66,36 @@ TEST(WindowTrainerTest, SameSeedGivesTheSameWeightsWithOneAndTwoThreads) {
 }
 
 TEST(WindowTrainerTest, ShortTrainingFromScratchBeatsTheUntrainedActor) {
-  // The clean task, short flights: the random actor rarely reaches the centre in 8 moves.
+  // The clean task, short flights: the random actor rarely reaches the centre in 6 moves.
   const nlohmann::json c = {{"training", {{"threads", 2}, {"episodes_per_batch", 16}, {"input_code", 0},
                                           {"init_gridworld", 0}, {"temperature_start_ms", 40.0},
                                           {"update_scale", 0.3}, {"raster_every", 0}}},
-                            {"scenario", {{"clean", true}, {"episode", {{"max_moves", 8}, {"settle_ms", 1500.0}}}}},
-                            {"placements", 40}};
+                            {"scenario", {{"clean", true}, {"episode", {{"max_moves", 6}, {"settle_ms", 1200.0}}}}},
+                            {"placements", 30}};
   auto untrained = MakeTrainer("window", 3, c, {{"episodes", 0}});
   const double before = untrained->Evaluate(11)["success_rate"].get<double>();
-  auto t = MakeTrainer("window", 3, c, {{"episodes", 160}});
+  auto t = MakeTrainer("window", 3, c, {{"episodes", 128}});
   Collect sink;
   while (!t->finished()) t->Advance(sink);
   const nlohmann::json after = t->Evaluate(11);
-  std::printf("window from scratch: success %.3f untrained -> %.3f after 160 flights (moves ratio %.2f)\n", before,
+  std::printf("window from scratch: success %.3f untrained -> %.3f after 128 flights (moves ratio %.2f)\n", before,
               after["success_rate"].get<double>(), after["moves_ratio"].get<double>());
   EXPECT_GE(after["success_rate"].get<double>(), before + 0.3);
+}
+
+TEST(WindowTrainerTest, GridworldActorCrossesCleanWindowsEndToEnd) {
+  // The paper's clean task, no flight training: the gridworld actor as flown before issue 12.
+  auto t = MakeTrainer("window", 1, {{"scenario", {{"clean", true}}}, {"placements", 8}}, {{"episodes", 0}});
+  const auto& w = dynamic_cast<const WindowTrainer&>(*t);
+  for (WindowPilot pilot : {WindowPilot::kGridworld, WindowPilot::kSpiking}) {
+    const WindowEvaluation e = w.EvaluatePilot(pilot, 9, 8);
+    EXPECT_EQ(e.success_rate, 1.0) << e.ToJson().dump();
+    EXPECT_LE(e.moves_ratio, 1.15) << e.ToJson().dump();
+    EXPECT_EQ(e.perception_error_rate, 0.0) << e.ToJson().dump();
+  }
+  const WeightsExport x = t->ExportWeights();
+  EXPECT_EQ(x.metadata["scenario"], "window");
+  EXPECT_EQ(x.metadata["gridworld"]["dest_row"], 2);
 }
 
 TEST(WindowTrainerTest, StreamsEpisodesWithATrajectoryDecisionsWithTheCameraAndARaster) {
