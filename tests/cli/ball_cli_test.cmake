@@ -1,5 +1,5 @@
 # `spikefly train ball --out DIR`, `spikefly eval ball` on its weights,
-# `spikefly train window` and `spikefly eval window`: the exact interface.
+# (window: window_cli_test.cmake)
 set(out ${WORKDIR}/ball_cli_out)
 file(REMOVE_RECURSE ${out})
 execute_process(COMMAND ${SPIKEFLY} train ball --seed 2 --episodes 32 --threads 2 --agent snn --out ${out}
@@ -45,19 +45,4 @@ execute_process(COMMAND ${SPIKEFLY} train ball --episodes 8 --config "{\"snn\": 
 if(NOT rc EQUAL 2 OR NOT e MATCHES "snn.n_hidden")
   message(FATAL_ERROR "bad config: ${rc} ${e}")
 endif()
-execute_process(COMMAND ${SPIKEFLY} train window --seed 1 --iterations 2000 --placements 3 --out ${out}/window
-                OUTPUT_VARIABLE wo ERROR_VARIABLE e RESULT_VARIABLE rc)
-if(NOT rc EQUAL 0)
-  message(FATAL_ERROR "train window failed (${rc}): ${e}")
-endif()
-execute_process(COMMAND ${SPIKEFLY} eval window --weights ${out}/window/weights.json --placements 3 --seed 4
-                OUTPUT_VARIABLE wo ERROR_VARIABLE e RESULT_VARIABLE rc)
-if(NOT rc EQUAL 0)
-  message(FATAL_ERROR "eval window failed (${rc}): ${e}")
-endif()
-foreach(key success_rate mean_moves optimal_moves_rate)
-  string(JSON v ERROR_VARIABLE err GET "${wo}" ${key})
-  if(err)
-    message(FATAL_ERROR "eval window lacks ${key}: ${wo}")
-  endif()
-endforeach()
+

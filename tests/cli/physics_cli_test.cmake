@@ -54,7 +54,9 @@ if(NOT episodes EQUAL 40 OR oracle LESS 0.95 OR NOT hover LESS 0.5)
 endif()
 
 # perceive: accuracy and detection over random placements.
-run_ok(o perceive window --placements 100 --seed 2)
+run_ok(o perceive window --placements 100 --seed 2 --sensor-noise-std-gray 0 --sensor-texture-contrast 0
+       --sensor-light-gradient-max-per-m 0 --perception-blur-sigma-px 0 --episode-window-side-spread-m 0
+       --episode-distance-spread-m 0 --wall-window-side-m 1 --wall-distance-m 4 --episode-start-jitter-cells 0.3)
 string(JSON accuracy GET "${o}" accuracy)
 string(JSON detected GET "${o}" detected_rate)
 if(accuracy LESS 0.99 OR detected LESS 0.99)

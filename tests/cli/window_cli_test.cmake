@@ -1,0 +1,38 @@
+# `spikefly train window` and `spikefly eval window`: the exact interface on
+# a tiny run (short flights, few placements).
+set(out ${WORKDIR}/cli_window_out)
+file(REMOVE_RECURSE ${out})
+set(cfg "{\"scenario\": {\"episode\": {\"max_moves\": 4, \"settle_ms\": 1000}}, \"training\": {\"episodes_per_batch\": 4}}")
+execute_process(COMMAND ${SPIKEFLY} train window --seed 1 --episodes 4 --threads 2 --placements 3 --config ${cfg}
+                --out ${out}/w OUTPUT_VARIABLE wo ERROR_VARIABLE e RESULT_VARIABLE rc)
+if(NOT rc EQUAL 0)
+  message(FATAL_ERROR "train window failed (${rc}): ${e}")
+endif()
+foreach(f weights.json final.json metrics.csv batches.csv)
+  if(NOT EXISTS ${out}/w/${f})
+    message(FATAL_ERROR "train window: ${f} missing")
+  endif()
+endforeach()
+execute_process(COMMAND ${SPIKEFLY} eval window --weights ${out}/w/weights.json --episodes 3 --seed 4 --baselines
+                OUTPUT_VARIABLE eo ERROR_VARIABLE e RESULT_VARIABLE rc)
+if(NOT rc EQUAL 0)
+  message(FATAL_ERROR "eval window failed (${rc}): ${e}")
+endif()
+foreach(key success_rate contact_rate moves_ratio mean_moves perception_error_rate)
+  string(JSON v ERROR_VARIABLE err GET "${eo}" ${key})
+  if(err)
+    message(FATAL_ERROR "eval window lacks ${key}: ${eo}")
+  endif()
+  foreach(b gridworld scripted oracle)
+    string(JSON v ERROR_VARIABLE err GET "${eo}" baselines ${b} ${key})
+    if(err)
+      message(FATAL_ERROR "eval window --baselines lacks ${b}.${key}: ${eo}")
+    endif()
+  endforeach()
+endforeach()
+# Bad input: exit code 2 naming the field.
+execute_process(COMMAND ${SPIKEFLY} train window --episodes 1 --config "{\"scenario\": {\"wind\": {\"gust_tau_ms\": -1}}}"
+                ERROR_VARIABLE e RESULT_VARIABLE rc OUTPUT_QUIET)
+if(NOT rc EQUAL 2 OR NOT e MATCHES "gust_tau_ms")
+  message(FATAL_ERROR "bad config: ${rc} ${e}")
+endif()
