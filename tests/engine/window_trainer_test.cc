@@ -69,16 +69,16 @@ TEST(WindowTrainerTest, ShortTrainingFromScratchBeatsTheUntrainedActor) {
   // The clean task, short flights: the random actor rarely reaches the centre in 6 moves.
   const nlohmann::json c = {{"training", {{"threads", 2}, {"episodes_per_batch", 16}, {"input_code", 0},
                                           {"init_gridworld", 0}, {"temperature_start_ms", 40.0},
-                                          {"update_scale", 0.3}, {"raster_every", 0}}},
+                                          {"update_scale", 1.0}, {"max_update_norm", 0.0}, {"raster_every", 0}}},
                             {"scenario", {{"clean", true}, {"episode", {{"max_moves", 6}, {"settle_ms", 1200.0}}}}},
                             {"placements", 30}};
   auto untrained = MakeTrainer("window", 3, c, {{"episodes", 0}});
   const double before = untrained->Evaluate(11)["success_rate"].get<double>();
-  auto t = MakeTrainer("window", 3, c, {{"episodes", 128}});
+  auto t = MakeTrainer("window", 3, c, {{"episodes", 256}});
   Collect sink;
   while (!t->finished()) t->Advance(sink);
   const nlohmann::json after = t->Evaluate(11);
-  std::printf("window from scratch: success %.3f untrained -> %.3f after 128 flights (moves ratio %.2f)\n", before,
+  std::printf("window from scratch: success %.3f untrained -> %.3f after 256 flights (moves ratio %.2f)\n", before,
               after["success_rate"].get<double>(), after["moves_ratio"].get<double>());
   EXPECT_GE(after["success_rate"].get<double>(), before + 0.3);
 }
