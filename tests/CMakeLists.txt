@@ -19,7 +19,7 @@ target_link_libraries(snn_f64_test PRIVATE spikefly_snn_f64 GTest::gtest_main sp
 gtest_discover_tests(snn_f64_test TEST_PREFIX f64. DISCOVERY_TIMEOUT 60)
 
 add_executable(engine_test engine/gridworld_trainer_test.cc engine/ball_trainer_test.cc engine/episode_record_test.cc
-               engine/registry_test.cc engine/sweep_test.cc allocation_counter.cc)
+               engine/registry_test.cc engine/sweep_test.cc engine/window_trainer_test.cc allocation_counter.cc)
 target_link_libraries(engine_test PRIVATE spikefly_engine GTest::gtest_main spikefly_options)
 gtest_discover_tests(engine_test DISCOVERY_TIMEOUT 60)
 
@@ -31,11 +31,14 @@ add_executable(physics_test
   physics/camera_test.cc
   physics/events_test.cc
   physics/window_perception_test.cc
+  physics/wind_test.cc
+  physics/png_test.cc
   physics/allocation_test.cc
   allocation_counter.cc
 )
 # The allocation test hooks Bullet's allocator, so this one links Bullet too.
-target_link_libraries(physics_test PRIVATE spikefly_physics PkgConfig::BULLET GTest::gtest_main spikefly_options)
+find_package(PNG REQUIRED)
+target_link_libraries(physics_test PRIVATE spikefly_physics PkgConfig::BULLET PNG::PNG GTest::gtest_main spikefly_options)
 gtest_discover_tests(physics_test DISCOVERY_TIMEOUT 60)
 
 # scenarios: the ball-avoidance and window-crossing environments, policies.
@@ -56,6 +59,8 @@ add_test(NAME cli.train_gridworld COMMAND ${CMAKE_COMMAND} -DSPIKEFLY=$<TARGET_F
          -DWORKDIR=${CMAKE_CURRENT_BINARY_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/cli/train_cli_test.cmake)
 add_test(NAME cli.ball COMMAND ${CMAKE_COMMAND} -DSPIKEFLY=$<TARGET_FILE:spikefly>
          -DWORKDIR=${CMAKE_CURRENT_BINARY_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/cli/ball_cli_test.cmake)
+add_test(NAME cli.window COMMAND ${CMAKE_COMMAND} -DSPIKEFLY=$<TARGET_FILE:spikefly>
+         -DWORKDIR=${CMAKE_CURRENT_BINARY_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/cli/window_cli_test.cmake)
 add_test(NAME cli.physics COMMAND ${CMAKE_COMMAND}
          -DSPIKEFLY=$<TARGET_FILE:spikefly> -DOUT=${CMAKE_CURRENT_BINARY_DIR}/cli_physics_out
          -P ${CMAKE_CURRENT_SOURCE_DIR}/cli/physics_cli_test.cmake)

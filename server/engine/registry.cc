@@ -13,6 +13,7 @@ namespace {
 
 // BallTrainer's own limit on its episode budget.
 constexpr std::int64_t kBallMaxEpisodes = 100'000'000;
+constexpr std::int64_t kWindowMaxEpisodes = 100'000'000;
 
 // The budget's one field `name` (iterations or episodes) in [1, max], or
 // fallback. Errors name "budget.<field>".
@@ -113,12 +114,13 @@ std::vector<ScenarioInfo> Scenarios() {
            {{"agent", {"snn", "ann"}}},
            BallHelp(ball)},
           {"window",
-           "Window crossing (paper 4.2): the gridworld-trained spiking actor (destination the centre) flies the UAV "
-           "through a window found by OpenCV edge detection in the camera image",
+           "Window crossing (paper 4.2): the spiking actor-critic learns from parallel Bullet flights (wind, varied "
+           "windows and walls, noisy images; Canny + contours perception) to centre on a window and fly through; "
+           "it starts from the gridworld-trained actor (training.init_gridworld)",
            ToJson(window),
-           {{"iterations", GridworldDefaultIterations("spikefly")}},
-           {"gridworld.method", "gridworld.agent.gamma", "gridworld.agent.alpha", "gridworld.agent.beta", "placements"},
-           {{"gridworld.method", methods}},
+           {{"episodes", WindowDefaultEpisodes()}},
+           {"gridworld.agent.gamma", "gridworld.agent.alpha", "gridworld.agent.beta", "placements"},
+           nlohmann::json::object(),
            WindowHelp(window)}};
 }
 
@@ -139,8 +141,7 @@ std::unique_ptr<Trainer> MakeTrainer(const std::string& scenario, std::uint64_t 
   }
   if (scenario == "window") {
     const auto c = ParseConfig<WindowConfig>(config, WindowConfigFromJson);
-    auto t = std::make_unique<WindowTrainer>(seed, c,
-                                             BudgetIterations(budget, GridworldDefaultIterations(c.gridworld.method)));
+    auto t = std::make_unique<WindowTrainer>(seed, c, BudgetField(budget, "episodes", WindowDefaultEpisodes(), kWindowMaxEpisodes));
     Import(*t, init);
     return t;
   }
