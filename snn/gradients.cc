@@ -11,17 +11,16 @@ struct KernelPair {
   double slope = 0.0;  // K'(age)
 };
 
-// K and K' of a presynaptic spike seen at step `step`. On-grid spikes (DC
-// inputs) use the tables; interpolated ones are evaluated.
-KernelPair KernelOf(const LifModel& model, const Spike& pre, int step) {
+// K and K' at step `step` of a presynaptic spike whose two trace factors at
+// the end of its own step were r0, r1 (1 for on-grid spikes): its age is
+// (step - pre.step) * dt plus its age at the end of its step, so both
+// exponentials are a table entry times r. No exp() per pair.
+KernelPair KernelOf(const LifModel& model, const Spike& pre, double r0, double r1, int step) {
   if (pre.step >= step) return {};
-  const double dt = model.params().dt_ms;
-  if (pre.time_ms == pre.step * dt) {
-    const int k = step - pre.step;
-    return {model.KernelAtSteps(k), model.KernelSlopeAtSteps(k)};
-  }
-  const double age = step * dt - pre.time_ms;
-  return {model.Kernel(age), model.KernelSlope(age)};
+  const int k = step - pre.step;
+  const double e0 = model.Decay0Pow(k) * r0, e1 = model.Decay1Pow(k) * r1;
+  const double inv_kappa = 1.0 / model.kappa();
+  return {(e0 - e1) * inv_kappa, (e1 / model.tau1_ms() - e0 / model.params().tau0_ms) * inv_kappa};
 }
 
 }  // namespace
@@ -45,9 +44,41 @@ void AccumulateSpikeTimeGradient(const LifModel& model, const Network& net, Netw
   for (std::size_t l = net.layers.size(); l-- > 0;) {
     LayerState& post = s.layers[l];
     const Weights& w = net.layers[l];
-    const std::vector<Spike>& pre = l == 0 ? s.input.spikes : s.layers[l - 1].spikes;
-    Eigen::VectorXd* pre_adjoint = l == 0 ? nullptr : &s.layers[l - 1].adjoint;
-    if (pre_adjoint) pre_adjoint->setZero();
+    if (l == 0) {
+      // Inputs fire on the grid, many at the same steps: per input step m
+      // the column dL/dW[:, j] is the same vector for every input j that
+      // fired at m, built once over the post spikes (only those with an
+      // adjoint; only neurons that fired have one).
+      const std::vector<Spike>& pre = s.input.spikes;
+      Vector& g = post.back_col;
+      for (std::size_t a = 0; a < pre.size();) {
+        const int m = pre[a].step;
+        std::size_t b = a;
+        while (b < pre.size() && pre[b].step == m) ++b;
+        g.setZero();
+        bool any = false;
+        for (const Spike& sp : post.spikes) {
+          const int i = sp.neuron;
+          const double c = post.adjoint[i];
+          if (c == 0.0 || sp.step <= m) continue;
+          const double dv = post.v_at[i] - post.v_before[i];
+          const double f = (p.theta - post.v_before[i]) / dv;
+          const double scale = p.dt_ms / std::max(dv, min_dv);
+          const int k = sp.step - m;
+          const double kern = (1.0 - f) * model.KernelAtSteps(k - 1) + f * model.KernelAtSteps(k);
+          g[i] = static_cast<Scalar>(c * scale * kern);
+          any = true;
+        }
+        if (any)
+          for (std::size_t q = a; q < b; ++q) grads[0].col(pre[q].neuron) -= g;
+        a = b;
+      }
+      continue;
+    }
+    const LayerState& below = s.layers[l - 1];
+    const std::vector<Spike>& pre = below.spikes;
+    Eigen::VectorXd& pre_adjoint = s.layers[l - 1].adjoint;
+    pre_adjoint.setZero();
 
     for (const Spike& sp : post.spikes) {
       const int i = sp.neuron;
@@ -59,14 +90,13 @@ void AccumulateSpikeTimeGradient(const LifModel& model, const Network& net, Netw
       const double scale = p.dt_ms / std::max(dv, min_dv);
       for (const Spike& q : pre) {
         if (q.step >= n) break;  // spikes are in time order
-        const KernelPair before = KernelOf(model, q, n - 1);
-        const KernelPair at = KernelOf(model, q, n);
+        const double r0 = below.decay0_at[q.neuron], r1 = below.decay1_at[q.neuron];
+        const KernelPair before = KernelOf(model, q, r0, r1, n - 1);
+        const KernelPair at = KernelOf(model, q, r0, r1, n);
         const double k = (1.0 - f) * before.k + f * at.k;
         grads[l](i, q.neuron) -= static_cast<Scalar>(c * scale * k);
-        if (pre_adjoint) {
-          const double slope = (1.0 - f) * before.slope + f * at.slope;
-          (*pre_adjoint)[q.neuron] += c * scale * static_cast<double>(w(i, q.neuron)) * slope;
-        }
+        const double slope = (1.0 - f) * before.slope + f * at.slope;
+        pre_adjoint[q.neuron] += c * scale * static_cast<double>(w(i, q.neuron)) * slope;
       }
     }
   }

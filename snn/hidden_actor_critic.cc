@@ -45,6 +45,7 @@ void Validate(const HiddenActorCriticParams& p) {
   NonNegative("recruit_hidden", p.recruit_hidden);
   NonNegative("recruit_output", p.recruit_output);
   NonNegative("max_grad_norm", p.max_grad_norm);
+  if (p.event_driven != 0 && p.event_driven != 1) Reject("event_driven", p.event_driven, "must be 0 or 1");
 }
 
 HiddenActorCritic::HiddenActorCritic(const LifParams& lif, const HiddenActorCriticParams& params, int n_pixels)
@@ -142,10 +143,28 @@ int HiddenActorCritic::FirstActor(const HiddenWindow& w) const {
   return best;
 }
 
-void HiddenActorCritic::Finish(HiddenWindow& w) const {
-  const LayerState& out = w.net.layers[1];
-  while (!ended(w) && out.n_fired < static_cast<std::int32_t>(out.first_step.size())) Step(w);
+void HiddenActorCritic::RunUntil(HiddenWindow& w, const WindowStop& stop) const {
+  const WindowSolver solver = params_.event_driven ? WindowSolver::kEventDriven : WindowSolver::kStepped;
+  while (!ended(w) && !StopHolds(w.net, stop)) {
+    const int next = w.net.step + 1;
+    if (!w.inputs_off && next >= w.drive_steps) {
+      for (const std::int32_t i : w.pixels) SetDriven(model_, w.net.input, i, false, next);
+      w.inputs_off = true;
+    }
+    const int last = w.inputs_off ? model_.window_steps() - 1 : w.drive_steps - 1;
+    AdvanceWindow(model_, net_, w.net, last, stop, solver);
+  }
 }
+
+int HiddenActorCritic::Decide(HiddenWindow& w) const {
+  WindowStop stop;
+  stop.all_outputs = false;
+  stop.any_of_first = params_.n_actions;
+  RunUntil(w, stop);
+  return w.net.step;
+}
+
+void HiddenActorCritic::Finish(HiddenWindow& w) const { RunUntil(w, WindowStop{}); }
 
 double HiddenActorCritic::DecodeValue(double t_ms) const {
   if (t_ms < 0.0) return params_.value_min;
@@ -153,10 +172,22 @@ double HiddenActorCritic::DecodeValue(double t_ms) const {
   return params_.value_min + (params_.value_max - params_.value_min) * x;
 }
 
+HiddenDecision HiddenActorCritic::MakeDecision() const {
+  HiddenDecision d;
+  d.policy.assign(static_cast<std::size_t>(params_.n_actions), 0.0);
+  d.first_ms.assign(static_cast<std::size_t>(params_.n_actions + 1), -1.0);
+  return d;
+}
+
 HiddenDecision HiddenActorCritic::Readout(const HiddenWindow& w) const {
+  HiddenDecision d = MakeDecision();
+  Readout(w, d);
+  return d;
+}
+
+void HiddenActorCritic::Readout(const HiddenWindow& w, HiddenDecision& d) const {
   const LayerState& out = w.net.layers[1];
   const int na = params_.n_actions;
-  HiddenDecision d;
   d.first_ms.assign(static_cast<std::size_t>(na + 1), -1.0);
   for (int o = 0; o <= na; ++o)
     if (out.first_step[static_cast<std::size_t>(o)] >= 0) d.first_ms[static_cast<std::size_t>(o)] = out.first_ms[o];
@@ -167,7 +198,7 @@ HiddenDecision HiddenActorCritic::Readout(const HiddenWindow& w) const {
   d.policy.assign(static_cast<std::size_t>(na), 0.0);
   if (d.action < 0) {
     std::fill(d.policy.begin(), d.policy.end(), 1.0 / na);
-    return d;
+    return;
   }
   const double t_first = d.first_ms[static_cast<std::size_t>(d.action)];
   const double temp = temperature_ms();
@@ -179,7 +210,6 @@ HiddenDecision HiddenActorCritic::Readout(const HiddenWindow& w) const {
     total += d.policy[static_cast<std::size_t>(a)];
   }
   for (double& p : d.policy) p /= total;
-  return d;
 }
 
 void HiddenActorCritic::AccumulateUpdate(HiddenWindow& w, const HiddenDecision& d, int action, double delta,

@@ -56,6 +56,7 @@ struct HiddenActorCriticParams {
   double recruit_hidden = 0.001;    // weight push per window from the driven inputs to a silent hidden neuron
   double recruit_output = 0.005;    // weight push per window from the fired hidden neurons to a silent output
   double max_grad_norm = 0.0;       // > 0: a batch's update is scaled down to at most this L2 norm
+  int event_driven = 1;             // 1: windows solved from event to event; 0: stepped every dt (the reference)
 };
 
 template <class Params, class Visitor>
@@ -87,6 +88,8 @@ void VisitFields(Params& p, Visitor&& v) {
   v("recruit_hidden", p.recruit_hidden, "weight push per window from driven inputs to a silent hidden neuron");
   v("recruit_output", p.recruit_output, "weight push per window from fired hidden neurons to a silent output");
   v("max_grad_norm", p.max_grad_norm, "> 0: a batch's update is scaled down to at most this L2 norm");
+  v("event_driven", p.event_driven,
+    "1: windows solved from event to event (closed form in between, same results); 0: stepped every dt");
 }
 
 // Throws std::invalid_argument "<field>: ..." for unusable parameters.
@@ -138,16 +141,25 @@ class HiddenActorCritic {
   // Opens a window on `pixels` (event pixel indices, any order, duplicates
   // allowed) and the bias neuron.
   void Begin(HiddenWindow& w, std::span<const std::int32_t> pixels) const;
-  // Simulates the next step; returns the grid step simulated. Event inputs
-  // are switched off after drive_ms.
+  // Simulates the next step by stepping; returns the grid step simulated.
+  // Event inputs are switched off after drive_ms.
   int Step(HiddenWindow& w) const;
+  // Simulates on to the first actor spike (the decision) or the end of the
+  // window, with the solver of the parameters; returns the last step
+  // simulated. The same state as calling Step until FirstActor >= 0.
+  int Decide(HiddenWindow& w) const;
   // The earliest actor that has fired so far, or -1.
   int FirstActor(const HiddenWindow& w) const;
-  // Steps on until every output fired or the window ended.
+  // Simulates on until every output fired or the window ended.
   void Finish(HiddenWindow& w) const;
   bool ended(const HiddenWindow& w) const { return w.net.step + 1 >= model_.window_steps(); }
 
-  // Reads the decision from a finished (or stopped) window.
+  // A decision sized for this model (its vectors allocated once).
+  HiddenDecision MakeDecision() const;
+  // Reads the decision from a finished (or stopped) window into d (made by
+  // MakeDecision); allocates nothing.
+  void Readout(const HiddenWindow& w, HiddenDecision& d) const;
+  // The same into a fresh decision (allocates; for tests and tools).
   HiddenDecision Readout(const HiddenWindow& w) const;
 
   // Adds to `grads` (shaped like the network) the TD actor-critic step of
@@ -171,6 +183,9 @@ class HiddenActorCritic {
 
  private:
   void Constrain();
+  // Simulates until `stop` holds or the window ends, switching the event
+  // pixels off at drive_ms.
+  void RunUntil(HiddenWindow& w, const WindowStop& stop) const;
 
   LifModel model_;
   HiddenActorCriticParams params_;

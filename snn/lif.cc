@@ -73,6 +73,8 @@ LifModel::LifModel(const LifParams& p) : params_(p) {
   for (int k = 0; k <= window_steps_ + 1; ++k) {
     kernel_table_.push_back(Kernel(k * p.dt_ms));
     slope_table_.push_back(KernelSlope(k * p.dt_ms));
+    decay0_pow_.push_back(std::exp(-k * p.dt_ms / tau0));
+    decay1_pow_.push_back(std::exp(-k * p.dt_ms / tau1));
   }
   // The regular train, stepped exactly as a layer steps it.
   double a = 0.0, b = 0.0, vmax = 0.0;

@@ -91,6 +91,17 @@ class LifModel {
   // on-grid spike ages need no exp().
   double KernelAtSteps(int k) const { return kernel_table_[static_cast<std::size_t>(k)]; }
   double KernelSlopeAtSteps(int k) const { return slope_table_[static_cast<std::size_t>(k)]; }
+  // exp(-k dt / tau0) and exp(-k dt / tau1) for 0 <= k <= window_steps() + 1:
+  // a trace k steps after an event, without stepping (event-driven windows).
+  double Decay0Pow(int k) const { return decay0_pow_[static_cast<std::size_t>(k)]; }
+  double Decay1Pow(int k) const { return decay1_pow_[static_cast<std::size_t>(k)]; }
+  const double* decay0_pow() const { return decay0_pow_.data(); }
+  const double* decay1_pow() const { return decay1_pow_.data(); }
+  // exp(-age / tau0) and exp(-age / tau1) for a spike age 0 <= age <= dt (an
+  // interpolated spike seen at the end of its step), to double precision
+  // without calling exp() when age / tau is small.
+  double SubstepDecay0(double age_ms) const { return ExpNeg(age_ms / params_.tau0_ms); }
+  double SubstepDecay1(double age_ms) const { return ExpNeg(age_ms / tau1_ms()); }
   // Response to one regular input train (spikes at steps 0, isi, 2 isi, ...)
   // through weight 1, for 0 <= n <= window_steps(): the potential tested at
   // step n, its running maximum, and the two traces after step n.
@@ -109,6 +120,14 @@ class LifModel {
   double Decode(double t_ms) const { return t_ms < 0.0 ? 0.0 : std::exp(-t_ms / params_.tau_v_ms); }
 
  private:
+  // exp(-x) for x >= 0: a Taylor polynomial to x^10 below 0.1 (error < 3e-18), else std::exp.
+  static double ExpNeg(double x) {
+    if (!(x < 0.1)) return std::exp(-x);
+    double r = 1.0;
+    for (int k = 10; k >= 1; --k) r = 1.0 - x / k * r;
+    return r;
+  }
+
   LifParams params_;
   double kappa_ = 0.0;
   double rise_ms_ = 0.0;
@@ -120,6 +139,7 @@ class LifModel {
   int window_steps_ = 0;
   std::vector<double> kernel_table_;
   std::vector<double> slope_table_;
+  std::vector<double> decay0_pow_, decay1_pow_;
   std::vector<double> train_v_, train_vmax_, train_a_, train_b_;
   std::vector<double> dc_after_spike_;
 };

@@ -31,6 +31,8 @@ InputState MakeInputState(const LifModel& model, int n_in) {
   s.v = Eigen::VectorXd::Zero(n_in);
   s.driven.assign(n, 0);
   s.since.assign(n, 0);
+  s.train_start.assign(n, -1);
+  s.next_fire.assign(n, 0);
   s.active.reserve(n);
   const std::size_t per_input =
       static_cast<std::size_t>(model.window_steps() / ShortestInterval(model) + 2);
@@ -44,6 +46,7 @@ void ResetInputs(InputState& s) {
   s.spikes.clear();
   for (std::size_t i = 0; i < s.driven.size(); ++i) {
     s.since[i] = 0;
+    s.train_start[i] = -1;
     s.v[static_cast<Eigen::Index>(i)] = 0.0;
     if (s.driven[i]) s.active.push_back(static_cast<std::int32_t>(i));
   }
@@ -62,6 +65,7 @@ void SetDriven(const LifModel& model, InputState& s, int i, bool driven, int ste
       s.v[i] *= std::pow(model.dc_decay(), step - 1 - s.since[u]);
       s.since[u] = step - 1;
     }
+    s.train_start[u] = -1;
     s.active.insert(pos, i);
   } else {
     s.active.erase(pos);
@@ -83,15 +87,29 @@ void StepInputs(const LifModel& model, InputState& s, int step) {
     s.since[u] = step;
     if (v > p.theta) {
       s.spikes.push_back({i, step, t_ms});
+      s.train_start[u] = step;
       v = p.v_reset;
     }
     s.v[i] = v;
   }
 }
 
-LayerState MakeLayerState(int n_out) {
+LayerState MakeLayerState(int n_out, int n_pre, int window_steps) {
   assert(n_out > 0);
   LayerState s;
+  const auto n = static_cast<std::size_t>(n_out);
+  s.decay0_at = Eigen::VectorXd::Ones(n_out);
+  s.decay1_at = Eigen::VectorXd::Ones(n_out);
+  if (window_steps > 0) {
+    s.cand_neuron.assign(n, 0);
+    s.cand_step.assign(n, 0);
+    s.search_u0 = Vector::Zero(n_out);
+    s.search_u1 = Vector::Zero(n_out);
+    s.search_idx.assign(n, 0);
+    s.search_k.assign(n, 0);
+    s.bucket.assign(static_cast<std::size_t>(window_steps) + 2, 0);
+    s.sum_cols.assign(static_cast<std::size_t>(std::max(n_pre, 0)), 0);
+  }
   s.u0 = Vector::Zero(n_out);
   s.u1 = Vector::Zero(n_out);
   s.v = Vector::Zero(n_out);
@@ -103,6 +121,7 @@ LayerState MakeLayerState(int n_out) {
   s.v_before = Eigen::VectorXd::Zero(n_out);
   s.v_at = Eigen::VectorXd::Zero(n_out);
   s.adjoint = Eigen::VectorXd::Zero(n_out);
+  s.back_col = Vector::Zero(n_out);
   s.spikes.reserve(static_cast<std::size_t>(n_out));
   return s;
 }
@@ -115,6 +134,10 @@ void ResetLayer(LayerState& s) {
   std::fill(s.first_step.begin(), s.first_step.end(), -1);
   s.n_fired = 0;
   s.spikes.clear();
+  s.ref_step = -1;
+  s.frozen = false;
+  s.cand_valid = false;
+  s.n_sum_cols = -1;
 }
 
 namespace {
@@ -188,6 +211,8 @@ void StepLayer(const LifModel& model, const Weights& w, LayerState& s, int step,
       s.first_ms[i] = t_ms;
       s.v_before[i] = v_prev;
       s.v_at[i] = v;
+      s.decay0_at[i] = model.SubstepDecay0(step * p.dt_ms - t_ms);
+      s.decay1_at[i] = model.SubstepDecay1(step * p.dt_ms - t_ms);
       s.silent[i] = 0;
       s.spikes.push_back({i, step, t_ms});
       ++s.n_fired;
@@ -204,6 +229,7 @@ void StepLayer(const LifModel& model, const Weights& w, LayerState& s, int step,
   bool any_on_grid = false;
   auto flush = [&] {
     if (n_cols == 0) return;
+    s.n_sum_cols = -1;  // `add` no longer holds the event solver's cached sum
     if (any_on_grid) {
       s.v_new.noalias() = s.add;  // v_new is free scratch until the next step
       SumColumns(s.add.data(), cols, n_cols, n_out);
@@ -257,7 +283,8 @@ NetworkState MakeNetworkState(const LifModel& model, const Network& net) {
   Validate(net);
   NetworkState s;
   s.input = MakeInputState(model, net.n_inputs());
-  for (const Weights& w : net.layers) s.layers.push_back(MakeLayerState(static_cast<int>(w.rows())));
+  for (const Weights& w : net.layers)
+    s.layers.push_back(MakeLayerState(static_cast<int>(w.rows()), static_cast<int>(w.cols()), model.window_steps()));
   return s;
 }
 
@@ -319,6 +346,8 @@ int RunSynchronousWindow(const LifModel& model, const Network& net, NetworkState
     out.first_ms[i] = t_ms;
     out.v_before[i] = v_prev;
     out.v_at[i] = v;
+    out.decay0_at[i] = model.SubstepDecay0(n * p.dt_ms - t_ms);
+    out.decay1_at[i] = model.SubstepDecay1(n * p.dt_ms - t_ms);
     out.silent[i] = 0;
     out.spikes.push_back({i, n, t_ms});
     ++out.n_fired;
@@ -352,7 +381,7 @@ int RunSynchronousWindow(const LifModel& model, const Network& net, NetworkState
 int RunWindow(const LifModel& model, const Network& net, NetworkState& s, bool stop_early) {
   if (s.step == -1 && net.layers.size() == 1 && s.input.synchronous)
     return RunSynchronousWindow(model, net, s, stop_early);
-  return RunWindowStepped(model, net, s, stop_early);
+  return RunWindowEventDriven(model, net, s, stop_early);
 }
 
 }  // namespace spikefly::snn

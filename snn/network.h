@@ -53,6 +53,11 @@ struct InputState {
   std::vector<std::int32_t> active;  // driven neurons, ascending; the only ones stepped
   std::vector<Spike> spikes;         // every input spike of the window, in time order
   bool synchronous = true;           // every driven input has been driven since step 0
+  // Event-driven windows: the step of the spike that started the present
+  // regular train (-1: none; the neuron then relaxes from v at `since`), and
+  // the next spike step of each active neuron.
+  std::vector<std::int32_t> train_start;  // (n_in)
+  std::vector<std::int32_t> next_fire;    // (n_in)
 };
 
 // State of one spike-driven layer during a window (structure of arrays).
@@ -70,14 +75,39 @@ struct LayerState {
   std::int32_t n_fired = 0;
   std::vector<Spike> spikes;       // first spikes, in time order (at most n_out)
   Eigen::VectorXd adjoint;         // (n_out) scratch of the backward pass: dL/dt of each first spike
+  Vector back_col;                 // (n_out) scratch of the backward pass: one column of dL/dW
+  // exp(-(step * dt - time_ms) / tau0) and the same for tau1 of each first
+  // spike: how much of it a downstream trace has lost when it is integrated
+  // at the end of its step (1 for on-grid spikes). Valid if fired.
+  Eigen::VectorXd decay0_at;       // (n_out)
+  Eigen::VectorXd decay1_at;       // (n_out)
+
+  // Scratch of the event-driven solver (RunWindowEventDriven). Between two
+  // steps at which the layer integrates presynaptic spikes its traces only
+  // decay, so they are kept at `ref_step` and V(n) is evaluated in closed
+  // form; `v` is then the potential tested at ref_step.
+  std::int32_t ref_step = -1;
+  bool frozen = false;                   // every neuron fired: the traces stop (as stepping leaves them)
+  bool cand_valid = false;               // the candidate crossings below are up to date
+  std::int32_t cand_horizon = -1;        // ... for steps up to this one
+  std::int32_t cand_count = 0, cand_pos = 0;
+  std::vector<std::int32_t> cand_neuron; // (n_out) neurons that cross before the horizon, by step then index
+  std::vector<std::int32_t> cand_step;   // (n_out) their crossing steps
+  Vector search_u0, search_u1;           // (n_out) traces of the silent neurons, compacted
+  std::vector<std::int32_t> search_idx;  // (n_out)
+  std::vector<std::int32_t> search_k;    // (n_out) first crossing (steps after ref_step)
+  std::vector<std::int32_t> bucket;      // (window steps + 2) counting sort by step
+  std::vector<std::int32_t> sum_cols;    // (n_pre) the on-grid columns last summed into `add`
+  std::int32_t n_sum_cols = -1;
 };
 
 // Creates the state of an input population of n_in neurons, able to record
 // every spike of a window of the model without allocating.
 InputState MakeInputState(const LifModel& model, int n_in);
 
-// Creates the state of a layer with n_out neurons.
-LayerState MakeLayerState(int n_out);
+// Creates the state of a layer with n_out neurons fed by n_pre neurons; with
+// window_steps > 0 also the scratch of the event-driven solver.
+LayerState MakeLayerState(int n_out, int n_pre = 0, int window_steps = 0);
 
 // Starts a new window at step 0: driven neurons are at rest at i_dc (so they
 // fire at step 0), the others at 0; the spike record is cleared.
@@ -144,9 +174,47 @@ bool StepNetwork(const LifModel& model, const Network& net, NetworkState& s);
 // state afterwards (traces, records) as stepping.
 int RunWindow(const LifModel& model, const Network& net, NetworkState& s, bool stop_early = true);
 
-// RunWindow by stepping only (no shortcut); for tests and benchmarks.
+// RunWindow by stepping only (no shortcut): the reference implementation.
 int RunWindowStepped(const LifModel& model, const Network& net, NetworkState& s,
                      bool stop_early = true);
+
+// How a window is simulated.
+enum class WindowSolver {
+  kStepped,      // every step of every layer, the reference semantics (StepNetwork)
+  kEventDriven,  // from event to event: same grid semantics, closed form in between
+};
+
+// When AdvanceWindow stops before its last step.
+struct WindowStop {
+  bool all_outputs = true;  // every output neuron has fired
+  int any_of_first = 0;     // one of outputs [0, any_of_first) has fired (0: unused)
+};
+
+// Whether `stop` holds for the state s.
+bool StopHolds(const NetworkState& s, const WindowStop& stop);
+
+// Simulates steps s.step + 1 ... last_step, stopping after the first step at
+// which `stop` holds (nothing is simulated if it holds already). Returns the
+// number of steps simulated. Inputs must not be switched in between (call
+// SetDriven between two calls, for the step after the last simulated one).
+//
+// The event-driven solver gives the state stepping gives (spikes, grid
+// steps, interpolated times, crossings, traces, inputs) up to rounding: a
+// layer's traces only decay between the steps at which it integrates
+// presynaptic spikes, so the potential of neuron i k steps after such a step
+// e is V = (u0_i d0^k - u1_i d1^k) / kappa (d1 = d0^4: a quartic in d0^k,
+// DESIGN.md §1). For every silent neuron that can still reach theta (a bound
+// from the quartic's maximum) the first grid step above theta is searched up
+// to the layer's next event, vectorised over neurons; the solver then jumps
+// from event to event (input spikes, first spikes of a layer feeding the
+// next). Work is proportional to the events and to the neuron-steps of
+// neurons that may fire, not to all neuron-steps.
+int AdvanceWindow(const LifModel& model, const Network& net, NetworkState& s, int last_step,
+                  const WindowStop& stop, WindowSolver solver);
+
+// RunWindow with the event-driven solver only (no synchronous shortcut).
+int RunWindowEventDriven(const LifModel& model, const Network& net, NetworkState& s,
+                         bool stop_early = true);
 
 // The output layer's first spike times on the step grid (ms), -1 = silent.
 // The grid time is the one reported; the interpolated one drives gradients.

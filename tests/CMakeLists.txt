@@ -4,6 +4,7 @@ include(GoogleTest)
 add_executable(snn_test
   snn/lif_test.cc
   snn/network_test.cc
+  snn/event_window_test.cc
   snn/gradients_test.cc
   snn/allocation_test.cc
   allocation_counter.cc
@@ -12,11 +13,13 @@ add_executable(snn_test
 target_link_libraries(snn_test PRIVATE spikefly_snn GTest::gtest_main spikefly_options)
 gtest_discover_tests(snn_test DISCOVERY_TIMEOUT 60)
 # The gradient and reference checks again, on the double-precision build.
-add_executable(snn_f64_test snn/gradients_test.cc snn/network_test.cc snn/hidden_actor_critic_test.cc)
+add_executable(snn_f64_test snn/gradients_test.cc snn/network_test.cc snn/event_window_test.cc
+  snn/hidden_actor_critic_test.cc)
 target_link_libraries(snn_f64_test PRIVATE spikefly_snn_f64 GTest::gtest_main spikefly_options)
 gtest_discover_tests(snn_f64_test TEST_PREFIX f64. DISCOVERY_TIMEOUT 60)
 
-add_executable(engine_test engine/gridworld_trainer_test.cc engine/ball_trainer_test.cc)
+add_executable(engine_test engine/gridworld_trainer_test.cc engine/ball_trainer_test.cc
+  engine/ball_allocation_test.cc allocation_counter.cc)
 target_link_libraries(engine_test PRIVATE spikefly_engine GTest::gtest_main spikefly_options)
 gtest_discover_tests(engine_test DISCOVERY_TIMEOUT 60)
 

@@ -56,6 +56,8 @@ class SpikingWorker final : public BallAgentWorker {
   SpikingWorker(const snn::HiddenActorCritic& ac, int slots)
       : ac_(ac), slots_(static_cast<std::size_t>(slots)), dec_(slots_.size()), out_(slots_.size()) {
     for (auto& s : slots_) s = ac.MakeWindow();
+    for (auto& d : dec_) d = ac.MakeDecision();
+    for (auto& d : out_) d.policy.assign(static_cast<std::size_t>(ac.params().n_actions), 0.0);
     pixels_.reserve(static_cast<std::size_t>(ac.n_pixels()));
   }
   int slots() const override { return static_cast<int>(slots_.size()); }
@@ -64,16 +66,19 @@ class SpikingWorker final : public BallAgentWorker {
     pixels_.clear();
     for (const physics::PixelEvent& e : events) pixels_.push_back(e.pixel);
     ac_.Begin(slots_[cur_], pixels_);
+    ticks_ = 0;
   }
+  // The window's inputs are fixed when it opens, so the first tick solves it
+  // to the decision; the ticks then count the simulated milliseconds to it.
   bool Tick(bool, std::span<const physics::PixelEvent>) override {
     snn::HiddenWindow& w = slots_[cur_];
-    ac_.Step(w);
-    return ac_.FirstActor(w) >= 0 || ac_.ended(w);
+    if (ticks_++ == 0) ac_.Decide(w);
+    return ticks_ > w.net.step;
   }
   const BallDecision& Finish(bool learning) override {
     snn::HiddenWindow& w = slots_[cur_];
     if (learning) ac_.Finish(w);
-    dec_[cur_] = ac_.Readout(w);
+    ac_.Readout(w, dec_[cur_]);
     BallDecision& d = out_[cur_];
     d.greedy = dec_[cur_].action;
     d.value = dec_[cur_].value;
@@ -85,7 +90,7 @@ class SpikingWorker final : public BallAgentWorker {
     const auto k = static_cast<std::size_t>(slot);
     ac_.AccumulateUpdate(slots_[k], dec_[k], action, delta, g.blocks, g.touched);
   }
-  int window_ms() const override { return slots_[cur_].net.step + 1; }
+  int window_ms() const override { return ticks_; }
   nlohmann::json Raster() const override {
     const snn::NetworkState& s = slots_[cur_].net;
     const int h = ac_.params().n_hidden;
@@ -110,6 +115,7 @@ class SpikingWorker final : public BallAgentWorker {
   std::vector<BallDecision> out_;
   std::vector<std::int32_t> pixels_;
   std::size_t cur_ = 0;
+  int ticks_ = 0;  // ticks of the current window
 };
 
 class SpikingAgent final : public BallAgent {

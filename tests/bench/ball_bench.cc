@@ -20,8 +20,9 @@ class DropSink final : public EventSink {
 
 // One batch of 16 episodes (physics, network, TD(lambda) updates, reduce,
 // apply) per iteration; arg = worker threads.
-void BM_BallTrainingBatch(benchmark::State& state) {
+void BallTrainingBatch(benchmark::State& state, bool event_driven) {
   BallConfig c = BallDefaults("snn");
+  c.snn.event_driven = event_driven ? 1 : 0;
   c.training.threads = static_cast<int>(state.range(0));
   c.training.episodes_per_batch = 16;
   c.training.raster_every = 0;
@@ -33,17 +34,25 @@ void BM_BallTrainingBatch(benchmark::State& state) {
   state.counters["episodes_per_s"] = benchmark::Counter(static_cast<double>(state.iterations() * 16),
                                                         benchmark::Counter::kIsRate);
 }
+void BM_BallTrainingBatch(benchmark::State& state) { BallTrainingBatch(state, true); }
 BENCHMARK(BM_BallTrainingBatch)->ArgName("threads")->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
+// The same with the stepped reference solver (snn.event_driven 0).
+void BM_BallTrainingBatchStepped(benchmark::State& state) { BallTrainingBatch(state, false); }
+BENCHMARK(BM_BallTrainingBatchStepped)->ArgName("threads")->Arg(1)->UseRealTime()->Unit(benchmark::kMillisecond);
 
 // One greedy decision on a frame of 40 event pixels (the median frame of a
-// throw has 10-60): the spiking window stepped to its first actor spike,
-// or one forward pass of the MLP (dense, as a conventional network runs).
+// throw has 10-60): the spiking window solved to its first actor spike
+// (0: event-driven, 3: stepped every ms, the reference), or one forward pass
+// of the MLP (1: dense, as a conventional network runs; 2: over the event
+// pixels' columns only).
 void BM_BallDecision(benchmark::State& state) {
   const int n_pixels = 64 * 48;
   std::unique_ptr<BallAgent> agent;
-  if (state.range(0) == 0) {
+  if (state.range(0) == 0 || state.range(0) == 3) {
     snn::LifParams lif = BallDefaults("snn").lif;
-    agent = MakeSpikingBallAgent(lif, snn::HiddenActorCriticParams{}, n_pixels);
+    snn::HiddenActorCriticParams p;
+    p.event_driven = state.range(0) == 0 ? 1 : 0;
+    agent = MakeSpikingBallAgent(lif, p, n_pixels);
   } else {
     MlpParams p;
     p.sparse_input = static_cast<int>(state.range(0) == 2);
@@ -65,7 +74,13 @@ void BM_BallDecision(benchmark::State& state) {
   }
   state.counters["sim_ms_per_decision"] = static_cast<double>(steps) / static_cast<double>(state.iterations());
 }
-BENCHMARK(BM_BallDecision)->ArgName("agent_snn0_ann1_annsparse2")->Arg(0)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_BallDecision)
+    ->ArgName("agent_snn0_ann1_annsparse2_snnstepped3")
+    ->Arg(0)
+    ->Arg(1)
+    ->Arg(2)
+    ->Arg(3)
+    ->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 }  // namespace spikefly::engine

@@ -20,7 +20,8 @@ Weights Uniform(std::mt19937_64& rng, int rows, int cols, double lo, double hi) 
 
 // One gridworld decision: 25 inputs of which one is driven, 14 spike-driven
 // outputs (10 critic + 4 actor), a 560 ms window with early stop.
-template <bool kStepped>
+// kMode 0: RunWindow (the synchronous shortcut), 1: stepped, 2: event-driven.
+template <int kMode>
 void GridworldDecision(benchmark::State& state) {
   const LifModel model(LifParams{});
   std::mt19937_64 rng(1);
@@ -31,17 +32,22 @@ void GridworldDecision(benchmark::State& state) {
   long steps = 0;
   for (auto _ : state) {
     ResetWindow(s);
-    steps += kStepped ? RunWindowStepped(model, net, s) : RunWindow(model, net, s);
+    steps += kMode == 1 ? RunWindowStepped(model, net, s)
+             : kMode == 2 ? RunWindowEventDriven(model, net, s)
+                          : RunWindow(model, net, s);
     benchmark::DoNotOptimize(s.layers[0].first_ms.data());
   }
   state.counters["steps/decision"] = benchmark::Counter(
       static_cast<double>(steps) / static_cast<double>(state.iterations()));
 }
-void BM_GridworldDecision(benchmark::State& state) { GridworldDecision<false>(state); }
+void BM_GridworldDecision(benchmark::State& state) { GridworldDecision<0>(state); }
 BENCHMARK(BM_GridworldDecision);
-// The same decision by stepping every 1 ms (the general path).
-void BM_GridworldDecisionStepped(benchmark::State& state) { GridworldDecision<true>(state); }
+// The same decision by stepping every 1 ms (the reference).
+void BM_GridworldDecisionStepped(benchmark::State& state) { GridworldDecision<1>(state); }
 BENCHMARK(BM_GridworldDecisionStepped);
+// The same decision by the general event-driven solver (no shortcut).
+void BM_GridworldDecisionEventDriven(benchmark::State& state) { GridworldDecision<2>(state); }
+BENCHMARK(BM_GridworldDecisionEventDriven);
 
 // One 1 ms step of a ball-sized network, 3072 inputs -> 256 hidden -> 4
 // outputs, with state.range(0) input spikes arriving per step. Weights are

@@ -52,6 +52,29 @@ TEST(AllocationTest, WindowSimulationAndBackwardPassAllocateNothing) {
   EXPECT_GT(fired, 0);
 }
 
+TEST(AllocationTest, EventDrivenWindowsAllocateNothing) {
+  const LifModel model(LifParams{});
+  std::mt19937_64 rng(1);
+  Network net;
+  net.layers.push_back(testing::RandomWeights(rng, 64, 300, 0.0, 0.05));
+  net.layers.push_back(testing::RandomWeights(rng, 4, 64, 0.2, 0.8));
+  NetworkState s = MakeNetworkState(model, net);
+  for (int i = 0; i < 300; i += 3) s.input.driven[static_cast<std::size_t>(i)] = 1;
+
+  const long before = spikefly::HeapAllocations();
+  int fired = 0;
+  for (int window = 0; window < 20; ++window) {
+    ResetWindow(s);
+    for (int n = 0; n < model.window_steps(); n += 33) {
+      if (n > 0) SetDriven(model, s.input, (n * 7 + window) % 300, n % 2 == 0, n);
+      AdvanceWindow(model, net, s, n + 32, WindowStop{false, 0}, WindowSolver::kEventDriven);
+    }
+    fired += s.layers.back().n_fired;
+  }
+  EXPECT_EQ(spikefly::HeapAllocations() - before, 0);
+  EXPECT_GT(fired, 0);
+}
+
 // The ball agent's decision loop: windows opened on changing event pixels,
 // stepped to the first actor spike, run on, and their TD updates.
 TEST(AllocationTest, HiddenActorCriticWindowsAndUpdatesAllocateNothing) {
@@ -67,23 +90,29 @@ TEST(AllocationTest, HiddenActorCriticWindowsAndUpdatesAllocateNothing) {
   std::vector<std::uint8_t> touched(static_cast<std::size_t>(ac.n_inputs()), 0);
   std::vector<std::int32_t> pixels;
   pixels.reserve(200);
-  ac.Begin(w, pixels);
-  ac.Finish(w);
-  const HiddenDecision d = ac.Readout(w);
+  HiddenDecision d = ac.MakeDecision();
 
-  const long before = spikefly::HeapAllocations();
-  int decisions = 0;
-  for (int window = 0; window < 20; ++window) {
-    pixels.clear();
-    for (int k = 0; k < 40 + window; ++k) pixels.push_back((k * 37 + window * 11) % (64 * 48));
-    ac.Begin(w, pixels);
-    while (!ac.ended(w) && ac.FirstActor(w) < 0) ac.Step(w);
-    decisions += ac.FirstActor(w) >= 0 ? 1 : 0;
-    ac.Finish(w);
-    ac.AccumulateUpdate(w, d, 0, 0.1, grads, touched);
+  // Both solvers; the read-out into the caller's decision is counted too.
+  for (const bool stepped : {false, true}) {
+    const long before = spikefly::HeapAllocations();
+    int decisions = 0;
+    for (int window = 0; window < 20; ++window) {
+      pixels.clear();
+      for (int k = 0; k < 40 + window; ++k) pixels.push_back((k * 37 + window * 11) % (64 * 48));
+      ac.Begin(w, pixels);
+      if (stepped) {
+        while (!ac.ended(w) && ac.FirstActor(w) < 0) ac.Step(w);
+      } else {
+        ac.Decide(w);
+      }
+      decisions += ac.FirstActor(w) >= 0 ? 1 : 0;
+      ac.Finish(w);
+      ac.Readout(w, d);
+      ac.AccumulateUpdate(w, d, 0, 0.1, grads, touched);
+    }
+    EXPECT_EQ(spikefly::HeapAllocations() - before, 0) << (stepped ? "stepped" : "event-driven");
+    EXPECT_GT(decisions, 0);
   }
-  EXPECT_EQ(spikefly::HeapAllocations() - before, 0);
-  EXPECT_GT(decisions, 0);
 }
 
 }  // namespace

@@ -1,0 +1,319 @@
+// The event-driven window solver (network.h, AdvanceWindow): the grid
+// semantics of StepNetwork, computed from event to event.
+#include <algorithm>
+#include <cassert>
+#include <cmath>
+#include <limits>
+
+#include "snn/network.h"
+
+namespace spikefly::snn {
+namespace {
+
+constexpr std::int32_t kNever = std::numeric_limits<std::int32_t>::max();
+
+// Lanes searched together; a block stops as soon as each of its lanes has
+// crossed or cannot cross.
+constexpr int kBlock = 16;
+
+// For each of the m silent neurons with traces (a[j], b[j]) at the layer's
+// reference step, the first k in [k_lo, k_hi] with
+// (a d0^k - b d1^k) / kappa > theta, or kNever. A neuron is searched only if
+// the maximum of its potential over all k >= 0 can exceed theta: for a, b > 0
+// and a < 4b that maximum is (3/4) a y* with y*^3 = a / (4b), i.e.
+// 27 a^4 > 256 b c^3 with c = theta * kappa; otherwise it is at most
+// max(a, 0) - b. The bound is loosened by the traces' rounding so that it
+// never skips a neuron the search would find. Element-wise arithmetic only,
+// so every target gives the same result.
+[[gnu::target_clones("avx512f", "avx2", "default")]]
+void FirstCrossings(const Scalar* __restrict a, const Scalar* __restrict b, std::int32_t* __restrict found, int m,
+                    const double* t0, const double* t1, int k_lo, int k_hi, Scalar inv_kappa, Scalar theta,
+                    Scalar c) {
+  for (int j0 = 0; j0 < m; j0 += kBlock) {
+    const int jn = std::min(kBlock, m - j0);
+    const Scalar* __restrict ab = a + j0;
+    const Scalar* __restrict bb = b + j0;
+    std::int32_t* __restrict fb = found + j0;
+    int left = 0;
+    for (int j = 0; j < jn; ++j) {
+      const Scalar x = ab[j], y = bb[j];
+      const Scalar slack = c - Scalar(1e-5) * (std::abs(x) + std::abs(y));
+      const Scalar edge = (y <= 0 ? std::max(x, Scalar(0)) : x) - y;
+      const Scalar x2 = x * x;
+      const bool hump = x > 0 && y > 0 && x < 4 * y && 27 * x2 * x2 > 256 * y * slack * slack * slack;
+      const bool may = edge > slack || hump;
+      fb[j] = may ? kNever : kNever - 1;
+      left += may;
+    }
+    for (int k = k_lo; k <= k_hi && left > 0; ++k) {
+      const auto x0 = static_cast<Scalar>(t0[k]);
+      const auto x1 = static_cast<Scalar>(t1[k]);
+      int hits = 0;
+      for (int j = 0; j < jn; ++j) {
+        const Scalar v = (ab[j] * x0 - bb[j] * x1) * inv_kappa;
+        const bool hit = v > theta && fb[j] == kNever;
+        fb[j] = hit ? k : fb[j];
+        hits += hit;
+      }
+      left -= hits;
+    }
+    for (int j = 0; j < jn; ++j) fb[j] = fb[j] == kNever - 1 ? kNever : fb[j];
+  }
+}
+
+// V of neuron i k steps after the layer's reference step, in the arithmetic
+// of the search.
+inline Scalar PotentialAt(const LifModel& model, const LayerState& s, int i, int k) {
+  const auto x0 = static_cast<Scalar>(model.Decay0Pow(k));
+  const auto x1 = static_cast<Scalar>(model.Decay1Pow(k));
+  return (s.u0[i] * x0 - s.u1[i] * x1) * static_cast<Scalar>(1.0 / model.kappa());
+}
+
+// The first crossings of the layer's silent neurons at steps from..horizon,
+// sorted by step (then neuron, as stepping records them).
+void FindCandidates(const LifModel& model, LayerState& s, int from, int horizon) {
+  const auto n_out = static_cast<std::int32_t>(s.u0.size());
+  int m = 0;
+  for (std::int32_t i = 0; i < n_out; ++i) {
+    if (s.first_step[static_cast<std::size_t>(i)] >= 0) continue;
+    s.search_u0[m] = s.u0[i];
+    s.search_u1[m] = s.u1[i];
+    s.search_idx[static_cast<std::size_t>(m)] = i;
+    ++m;
+  }
+  const LifParams& p = model.params();
+  const int k_lo = from - s.ref_step, k_hi = horizon - s.ref_step;
+  FirstCrossings(s.search_u0.data(), s.search_u1.data(), s.search_k.data(), m, model.decay0_pow(),
+                 model.decay1_pow(), k_lo, k_hi, static_cast<Scalar>(1.0 / model.kappa()),
+                 static_cast<Scalar>(p.theta), static_cast<Scalar>(p.theta * model.kappa()));
+  // Counting sort by k, stable in the neuron index.
+  const int span = k_hi - k_lo + 1;
+  std::fill(s.bucket.begin(), s.bucket.begin() + span + 1, 0);
+  int count = 0;
+  for (int j = 0; j < m; ++j) {
+    const std::int32_t k = s.search_k[static_cast<std::size_t>(j)];
+    if (k == kNever) continue;
+    ++s.bucket[static_cast<std::size_t>(k - k_lo + 1)];
+    ++count;
+  }
+  for (int b = 1; b <= span; ++b) s.bucket[static_cast<std::size_t>(b)] += s.bucket[static_cast<std::size_t>(b - 1)];
+  for (int j = 0; j < m; ++j) {
+    const std::int32_t k = s.search_k[static_cast<std::size_t>(j)];
+    if (k == kNever) continue;
+    const auto at = static_cast<std::size_t>(s.bucket[static_cast<std::size_t>(k - k_lo)]++);
+    s.cand_neuron[at] = s.search_idx[static_cast<std::size_t>(j)];
+    s.cand_step[at] = s.ref_step + k;
+  }
+  s.cand_count = count;
+  s.cand_pos = 0;
+  s.cand_valid = true;
+  s.cand_horizon = horizon;
+}
+
+// Brings the traces and the tested potential from ref_step to step n.
+void Materialize(const LifModel& model, LayerState& s, int n) {
+  if (s.ref_step == n) return;
+  const int k = n - s.ref_step;
+  const auto x0 = static_cast<Scalar>(model.Decay0Pow(k));
+  const auto x1 = static_cast<Scalar>(model.Decay1Pow(k));
+  const auto inv_kappa = static_cast<Scalar>(1.0 / model.kappa());
+  s.v = (s.u0 * x0 - s.u1 * x1) * inv_kappa;
+  s.u0 *= x0;
+  s.u1 *= x1;
+  s.ref_step = n;
+}
+
+// Fires the layer's candidates that cross at step n.
+void FireAt(const LifModel& model, LayerState& s, int n) {
+  const LifParams& p = model.params();
+  while (s.cand_pos < s.cand_count && s.cand_step[static_cast<std::size_t>(s.cand_pos)] == n) {
+    const std::int32_t i = s.cand_neuron[static_cast<std::size_t>(s.cand_pos++)];
+    const int k = n - s.ref_step;
+    const auto v = static_cast<double>(PotentialAt(model, s, i, k));
+    const auto v_prev = static_cast<double>(k == 1 ? s.v[i] : PotentialAt(model, s, i, k - 1));
+    const double t_ms = (n - 1 + (p.theta - v_prev) / (v - v_prev)) * p.dt_ms;
+    s.first_step[static_cast<std::size_t>(i)] = n;
+    s.first_ms[i] = t_ms;
+    s.v_before[i] = v_prev;
+    s.v_at[i] = v;
+    s.decay0_at[i] = model.SubstepDecay0(n * p.dt_ms - t_ms);
+    s.decay1_at[i] = model.SubstepDecay1(n * p.dt_ms - t_ms);
+    s.silent[i] = 0;
+    s.spikes.push_back({i, n, t_ms});
+    ++s.n_fired;
+  }
+}
+
+// Adds the input spikes `pre` (all on the grid, at the layer's reference
+// step) to the traces. The sum of their columns is kept: a synchronous
+// population fires the same set again one interspike interval later.
+void IntegrateInputs(const Weights& w, LayerState& s, std::span<const Spike> pre) {
+  bool same = static_cast<std::size_t>(s.n_sum_cols) == pre.size();
+  for (std::size_t k = 0; same && k < pre.size(); ++k) same = s.sum_cols[k] == pre[k].neuron;
+  if (!same) {
+    s.add.setZero();
+    for (const Spike& sp : pre) s.add += w.col(sp.neuron);
+    for (std::size_t k = 0; k < pre.size(); ++k) s.sum_cols[k] = pre[k].neuron;
+    s.n_sum_cols = static_cast<std::int32_t>(pre.size());
+  }
+  s.u0 += s.add;
+  s.u1 += s.add;
+}
+
+// Adds first spikes of the layer below (interpolated, each already decayed
+// by its age at the end of its step).
+void IntegrateSpikes(const Weights& w, const LayerState& below, LayerState& s, std::span<const Spike> pre) {
+  const Eigen::Index n_out = s.u0.size();
+  for (const Spike& sp : pre) {
+    const Scalar* col = w.col(sp.neuron).data();
+    const auto r0 = static_cast<Scalar>(below.decay0_at[sp.neuron]);
+    const auto r1 = static_cast<Scalar>(below.decay1_at[sp.neuron]);
+    Scalar* u0 = s.u0.data();
+    Scalar* u1 = s.u1.data();
+    for (Eigen::Index i = 0; i < n_out; ++i) {
+      u0[i] += r0 * col[i];
+      u1[i] += r1 * col[i];
+    }
+  }
+}
+
+// Next spike step (> n) of active input i, from its state at step n.
+std::int32_t NextInputSpike(const LifModel& model, const InputState& in, std::int32_t i, int n) {
+  const auto u = static_cast<std::size_t>(i);
+  if (n < 0) return 0;  // at rest under the stimulus: fires at step 0
+  if (in.train_start[u] >= 0) return in.train_start[u] + model.isi_steps();
+  const LifParams& p = model.params();
+  double v = in.v[i];
+  int step = n;
+  do {
+    ++step;
+    v = p.i_dc + (v - p.i_dc) * model.dc_decay();
+  } while (!(v > p.theta));
+  return step;
+}
+
+// The DC state of the active inputs at step n, as stepping leaves it.
+void MaterializeInputs(const LifModel& model, InputState& in, int n) {
+  const LifParams& p = model.params();
+  for (const std::int32_t i : in.active) {
+    const auto u = static_cast<std::size_t>(i);
+    if (in.since[u] >= n) continue;
+    if (in.train_start[u] >= 0) {
+      in.v[i] = model.DcAfterSpike(n - in.train_start[u]);
+    } else {
+      double v = in.v[i];
+      for (int k = in.since[u]; k < n; ++k) v = p.i_dc + (v - p.i_dc) * model.dc_decay();
+      in.v[i] = v;
+    }
+    in.since[u] = n;
+  }
+}
+
+int RunEventDriven(const LifModel& model, const Network& net, NetworkState& s, int last_step,
+                   const WindowStop& stop) {
+  const LifParams& p = model.params();
+  const int start = s.step;
+  InputState& in = s.input;
+  std::int32_t next_in = kNever;
+  for (const std::int32_t i : in.active) {
+    const std::int32_t f = NextInputSpike(model, in, i, start);
+    in.next_fire[static_cast<std::size_t>(i)] = f;
+    next_in = std::min(next_in, f);
+  }
+  for (LayerState& l : s.layers) {
+    l.ref_step = start;
+    l.cand_valid = false;
+    l.frozen = l.n_fired == static_cast<std::int32_t>(l.u0.size());
+  }
+  const std::size_t n_layers = net.layers.size();
+  int n = start;
+  while (n < last_step) {
+    // The next step at which something happens: an input spike, a crossing.
+    int m = std::min(next_in, last_step);
+    for (std::size_t l = 0; l < n_layers; ++l) {
+      LayerState& layer = s.layers[l];
+      if (layer.frozen) continue;
+      if (!layer.cand_valid || layer.cand_horizon < m) FindCandidates(model, layer, n + 1, m);
+      if (layer.cand_pos < layer.cand_count) m = std::min(m, layer.cand_step[static_cast<std::size_t>(layer.cand_pos)]);
+    }
+    n = m;
+
+    // Step n: inputs fire, then each layer tests (fires) and integrates the
+    // spikes of the layer below emitted at this step.
+    std::size_t mark = in.spikes.size();
+    if (next_in == n) {
+      next_in = kNever;
+      for (const std::int32_t i : in.active) {
+        const auto u = static_cast<std::size_t>(i);
+        if (in.next_fire[u] == n) {
+          in.spikes.push_back({i, n, n * p.dt_ms});
+          in.train_start[u] = n;
+          in.since[u] = n;
+          in.v[i] = p.v_reset;
+          in.next_fire[u] = n + model.isi_steps();
+        }
+        next_in = std::min(next_in, in.next_fire[u]);
+      }
+    }
+    std::span<const Spike> pre(in.spikes.data() + mark, in.spikes.size() - mark);
+    for (std::size_t l = 0; l < n_layers; ++l) {
+      LayerState& layer = s.layers[l];
+      if (layer.frozen) {
+        pre = {};
+        continue;
+      }
+      mark = layer.spikes.size();
+      FireAt(model, layer, n);
+      const bool done = layer.n_fired == static_cast<std::int32_t>(layer.u0.size());
+      if (!pre.empty() || done) {
+        Materialize(model, layer, n);
+        if (l == 0) {
+          if (!pre.empty()) IntegrateInputs(net.layers[0], layer, pre);
+        } else {
+          IntegrateSpikes(net.layers[l], s.layers[l - 1], layer, pre);
+        }
+        layer.cand_valid = false;
+        layer.frozen = done;
+      }
+      pre = std::span<const Spike>(layer.spikes.data() + mark, layer.spikes.size() - mark);
+    }
+    if (StopHolds(s, stop)) break;
+  }
+  for (LayerState& l : s.layers)
+    if (!l.frozen) Materialize(model, l, n);
+  MaterializeInputs(model, in, n);
+  s.step = n;
+  return n - start;
+}
+
+}  // namespace
+
+bool StopHolds(const NetworkState& s, const WindowStop& stop) {
+  const LayerState& out = s.layers.back();
+  if (stop.all_outputs && out.n_fired == static_cast<std::int32_t>(out.first_step.size())) return true;
+  for (int o = 0; o < stop.any_of_first; ++o)
+    if (out.first_step[static_cast<std::size_t>(o)] >= 0) return true;
+  return false;
+}
+
+int AdvanceWindow(const LifModel& model, const Network& net, NetworkState& s, int last_step,
+                  const WindowStop& stop, WindowSolver solver) {
+  last_step = std::min(last_step, model.window_steps() - 1);
+  if (s.step >= last_step || StopHolds(s, stop)) return 0;
+  if (solver == WindowSolver::kEventDriven) return RunEventDriven(model, net, s, last_step, stop);
+  int steps = 0;
+  while (s.step < last_step) {
+    StepNetwork(model, net, s);
+    ++steps;
+    if (StopHolds(s, stop)) break;
+  }
+  return steps;
+}
+
+int RunWindowEventDriven(const LifModel& model, const Network& net, NetworkState& s, bool stop_early) {
+  WindowStop stop;
+  stop.all_outputs = stop_early;
+  return AdvanceWindow(model, net, s, model.window_steps() - 1, stop, WindowSolver::kEventDriven);
+}
+
+}  // namespace spikefly::snn

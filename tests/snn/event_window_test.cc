@@ -1,0 +1,230 @@
+// The event-driven window solver against the stepped reference on
+// randomized windows: same grid steps of every first spike, interpolated
+// times within 1e-9 ms and gradients within 1e-9 relative in the double
+// build (float: to its rounding), for 1, 2 and 3 layers, with a bias input
+// and with inputs that switch on and off mid-window.
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <type_traits>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "snn/gradients.h"
+#include "snn/hidden_actor_critic.h"
+#include "snn/network.h"
+#include "tests/snn/test_util.h"
+
+namespace spikefly::snn {
+namespace {
+
+constexpr bool kDouble = std::is_same_v<Scalar, double>;
+// Interpolated times and relative gradient error allowed between the solvers.
+constexpr double kTimeTol = kDouble ? 1e-9 : 2e-3;
+constexpr double kGradTol = kDouble ? 1e-9 : 2e-2;
+
+// An input switched on or off before step `step`.
+struct Switch {
+  int step;
+  int input;
+  bool on;
+};
+
+// Simulates a window with the switches applied, stepping or event-driven
+// (one AdvanceWindow per stretch between switches).
+NetworkState Run(const LifModel& model, const Network& net, const std::vector<int>& driven,
+                 const std::vector<Switch>& switches, WindowSolver solver, const WindowStop& stop) {
+  NetworkState s = MakeNetworkState(model, net);
+  for (int i : driven) s.input.driven[static_cast<std::size_t>(i)] = 1;
+  ResetWindow(s);
+  std::size_t next = 0;
+  const int last = model.window_steps() - 1;
+  while (s.step < last && !StopHolds(s, stop)) {
+    while (next < switches.size() && switches[next].step <= s.step + 1) {
+      SetDriven(model, s.input, switches[next].input, switches[next].on, s.step + 1);
+      ++next;
+    }
+    const int until = next < switches.size() ? switches[next].step - 1 : last;
+    if (until <= s.step) continue;
+    AdvanceWindow(model, net, s, until, stop, solver);
+  }
+  return s;
+}
+
+
+// Checks that two states are the same window; returns the spikes compared.
+int ExpectSameWindow(const NetworkState& ev, const NetworkState& st, const std::string& what) {
+  EXPECT_EQ(ev.step, st.step) << what;
+  EXPECT_EQ(ev.input.spikes.size(), st.input.spikes.size()) << what;
+  for (std::size_t k = 0; k < std::min(ev.input.spikes.size(), st.input.spikes.size()); ++k) {
+    EXPECT_EQ(ev.input.spikes[k].neuron, st.input.spikes[k].neuron) << what;
+    EXPECT_EQ(ev.input.spikes[k].step, st.input.spikes[k].step) << what;
+  }
+  EXPECT_LT((ev.input.v - st.input.v).lpNorm<Eigen::Infinity>(), 1e-9) << what;
+  int compared = 0;
+  for (std::size_t l = 0; l < st.layers.size(); ++l) {
+    const LayerState& a = ev.layers[l];
+    const LayerState& b = st.layers[l];
+    EXPECT_EQ(a.first_step, b.first_step) << what << " layer " << l;
+    EXPECT_EQ(a.n_fired, b.n_fired) << what << " layer " << l;
+    if (a.spikes.size() != b.spikes.size()) continue;
+    for (std::size_t k = 0; k < a.spikes.size(); ++k) {
+      EXPECT_EQ(a.spikes[k].neuron, b.spikes[k].neuron) << what << " layer " << l << " spike " << k;
+      EXPECT_EQ(a.spikes[k].step, b.spikes[k].step) << what << " layer " << l << " spike " << k;
+      EXPECT_NEAR(a.spikes[k].time_ms, b.spikes[k].time_ms, kTimeTol) << what << " layer " << l << " spike " << k;
+      ++compared;
+    }
+    const double scale = 1.0 + static_cast<double>(b.u0.cwiseAbs().maxCoeff());
+    const double trace_tol = (kDouble ? 1e-11 : 1e-4) * scale;
+    EXPECT_LT(static_cast<double>((a.u0 - b.u0).lpNorm<Eigen::Infinity>()), trace_tol) << what << " layer " << l;
+    EXPECT_LT(static_cast<double>((a.u1 - b.u1).lpNorm<Eigen::Infinity>()), trace_tol) << what << " layer " << l;
+    EXPECT_LT(static_cast<double>((a.v - b.v).lpNorm<Eigen::Infinity>()), trace_tol) << what << " layer " << l;
+  }
+  return compared;
+}
+
+// Gradients of a random weighting of the output times, both solvers.
+void ExpectSameGradients(const LifModel& model, const Network& net, NetworkState& ev, NetworkState& st,
+                         std::mt19937_64& rng, const std::string& what) {
+  Eigen::VectorXd c(net.n_outputs());
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (int o = 0; o < c.size(); ++o) c[o] = u(rng);
+  std::vector<Weights> ga = ZeroGradients(net), gb = ZeroGradients(net);
+  AccumulateSpikeTimeGradient(model, net, ev, c, ga);
+  AccumulateSpikeTimeGradient(model, net, st, c, gb);
+  for (std::size_t l = 0; l < net.layers.size(); ++l) {
+    const double norm = static_cast<double>(gb[l].cwiseAbs().maxCoeff());
+    for (Eigen::Index r = 0; r < gb[l].rows(); ++r)
+      for (Eigen::Index k = 0; k < gb[l].cols(); ++k) {
+        const auto a = static_cast<double>(ga[l](r, k)), b = static_cast<double>(gb[l](r, k));
+        // Relative to the entry, or to the layer's largest for tiny entries.
+        EXPECT_LT(std::abs(a - b), kGradTol * std::max(std::abs(b), 1e-3 * norm) + 1e-300)
+            << what << " layer " << l << " dW(" << r << "," << k << ")";
+      }
+  }
+}
+
+struct Shape {
+  std::vector<int> sizes;  // inputs, then each layer's neurons
+};
+
+Network RandomNetwork(std::mt19937_64& rng, const Shape& shape, double w_lo, double w_hi) {
+  Network net;
+  for (std::size_t l = 1; l < shape.sizes.size(); ++l) {
+    // Deeper layers get fewer, stronger inputs, so that they fire.
+    const double boost = l == 1 ? 1.0 : 8.0 / std::sqrt(static_cast<double>(shape.sizes[l - 1]));
+    net.layers.push_back(testing::RandomWeights(rng, shape.sizes[l], shape.sizes[l - 1], w_lo * boost, w_hi * boost));
+  }
+  return net;
+}
+
+// Randomized windows of a network shape: some inputs driven from the start
+// (input 0 always: a bias), some switched on and off mid-window.
+void CompareSolvers(const Shape& shape, int trials, std::uint64_t seed, double w_lo, double w_hi) {
+  LifParams lp;
+  lp.window_ms = 200;
+  const LifModel model(lp);
+  std::mt19937_64 rng(seed);
+  const int n_in = shape.sizes.front();
+  int spikes = 0, fired_out = 0;
+  for (int trial = 0; trial < trials; ++trial) {
+    const Network net = RandomNetwork(rng, shape, w_lo, w_hi);
+    std::vector<int> driven{0};
+    for (int i = 1; i < n_in; ++i)
+      if (rng() % 3 == 0) driven.push_back(i);
+    std::vector<Switch> switches;
+    if (trial % 2 == 1) {
+      std::uniform_int_distribution<int> step(1, 120), input(1, n_in - 1);
+      for (int k = 0; k < 4; ++k) switches.push_back({step(rng), input(rng), rng() % 3 != 0});
+      std::sort(switches.begin(), switches.end(), [](const Switch& a, const Switch& b) { return a.step < b.step; });
+    }
+    WindowStop stops[3];
+    stops[1].all_outputs = false;
+    stops[2].all_outputs = false;
+    stops[2].any_of_first = 1;
+    for (int k = 0; k < 3; ++k) {
+      const std::string what = "trial " + std::to_string(trial) + " stop " + std::to_string(k);
+      NetworkState ev = Run(model, net, driven, switches, WindowSolver::kEventDriven, stops[k]);
+      NetworkState st = Run(model, net, driven, switches, WindowSolver::kStepped, stops[k]);
+      spikes += ExpectSameWindow(ev, st, what);
+      fired_out += st.layers.back().n_fired;
+      ExpectSameGradients(model, net, ev, st, rng, what);
+      // Both continue identically by stepping.
+      for (int n = 0; n < 5 && st.step + 1 < model.window_steps(); ++n) {
+        StepNetwork(model, net, ev);
+        StepNetwork(model, net, st);
+      }
+      ExpectSameWindow(ev, st, what + " continued");
+    }
+  }
+  EXPECT_GT(spikes, trials * 5);
+  EXPECT_GT(fired_out, trials);
+}
+
+TEST(EventWindowTest, OneLayerMatchesStepping) { CompareSolvers({{12, 8}}, 24, 101, -0.05, 0.35); }
+
+TEST(EventWindowTest, TwoLayersMatchStepping) { CompareSolvers({{16, 24, 4}}, 24, 102, -0.05, 0.3); }
+
+TEST(EventWindowTest, ThreeLayersMatchStepping) { CompareSolvers({{16, 24, 12, 3}}, 16, 103, -0.05, 0.3); }
+
+TEST(EventWindowTest, NegativeAndStrongWeightsMatchStepping) {
+  // Mixed signs: traces of either sign, potentials that dip and recover.
+  CompareSolvers({{10, 20, 4}}, 20, 104, -0.6, 1.0);
+}
+
+// The ball agent's network under both solvers: decisions, read-outs and TD
+// updates agree.
+TEST(EventWindowTest, HiddenActorCriticDecidesAndLearnsTheSameWithBothSolvers) {
+  LifParams lif;
+  lif.window_ms = 60;
+  lif.tau_v_ms = 20;
+  HiddenActorCriticParams p;
+  p.n_hidden = 40;
+  p.init_out_mean = 0.25;  // 40 hidden neurons must be able to drive an output
+  HiddenActorCriticParams ps = p;
+  ps.event_driven = 0;
+  const int n_pixels = 300;
+  HiddenActorCritic ev(lif, p, n_pixels), st(lif, ps, n_pixels);
+  std::mt19937_64 rng(5);
+  ev.InitWeights(rng);
+  st.SetWeights(ev.network().layers);
+  HiddenWindow we = ev.MakeWindow(), ws = st.MakeWindow();
+  HiddenDecision de = ev.MakeDecision(), ds = st.MakeDecision();
+  std::vector<Weights> ge = ZeroGradients(ev.network()), gs = ZeroGradients(st.network());
+  std::vector<std::uint8_t> te(static_cast<std::size_t>(ev.n_inputs()), 0), ts = te;
+  int decided = 0;
+  for (int window = 0; window < 12; ++window) {
+    std::vector<std::int32_t> pixels;
+    std::uniform_int_distribution<int> pix(0, n_pixels - 1);
+    for (int k = 0; k < 10 + 5 * window; ++k) pixels.push_back(pix(rng));
+    ev.Begin(we, pixels);
+    st.Begin(ws, pixels);
+    const int step = ev.Decide(we);
+    while (!st.ended(ws) && st.FirstActor(ws) < 0) st.Step(ws);
+    EXPECT_EQ(step, ws.net.step) << window;
+    EXPECT_EQ(ev.FirstActor(we), st.FirstActor(ws)) << window;
+    decided += ev.FirstActor(we) >= 0;
+    ev.Finish(we);
+    st.Finish(ws);
+    ev.Readout(we, de);
+    st.Readout(ws, ds);
+    EXPECT_EQ(de.action, ds.action);
+    EXPECT_EQ(de.decision_step, ds.decision_step);
+    EXPECT_EQ(de.hidden_fired, ds.hidden_fired);
+    EXPECT_NEAR(de.value, ds.value, kDouble ? 1e-9 : 1e-4);
+    for (std::size_t o = 0; o < de.first_ms.size(); ++o) EXPECT_NEAR(de.first_ms[o], ds.first_ms[o], kTimeTol);
+    ev.AccumulateUpdate(we, de, window % 3, 0.3, ge, te);
+    st.AccumulateUpdate(ws, ds, window % 3, 0.3, gs, ts);
+  }
+  EXPECT_GT(decided, 6);
+  EXPECT_EQ(te, ts);
+  for (std::size_t l = 0; l < ge.size(); ++l) {
+    const double norm = static_cast<double>(gs[l].cwiseAbs().maxCoeff());
+    ASSERT_GT(norm, 0.0);
+    EXPECT_LT(static_cast<double>((ge[l] - gs[l]).cwiseAbs().maxCoeff()), (kDouble ? 1e-9 : 1e-3) * norm) << l;
+  }
+}
+
+}  // namespace
+}  // namespace spikefly::snn
