@@ -5,6 +5,7 @@ add_library(spikefly_engine
   engine/gridworld_trainer.cc
   engine/registry.cc
   engine/thread_pool.cc
+  engine/task_pool.cc
   engine/window_trainer.cc
   engine/weights_json.cc
 )

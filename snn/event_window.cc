@@ -7,6 +7,8 @@
 
 #include "snn/network.h"
 
+#include "snn/kernels.h"
+
 namespace spikefly::snn {
 namespace {
 
@@ -29,8 +31,9 @@ constexpr int kBlock = 16;
 void FirstCrossings(const Scalar* __restrict a, const Scalar* __restrict b, std::int32_t* __restrict found, int m,
                     const double* t0, const double* t1, int k_lo, int k_hi, Scalar inv_kappa, Scalar theta,
                     Scalar c) {
+  // m is a multiple of kBlock (padded with neurons that cannot cross).
   for (int j0 = 0; j0 < m; j0 += kBlock) {
-    const int jn = std::min(kBlock, m - j0);
+    constexpr int jn = kBlock;
     const Scalar* __restrict ab = a + j0;
     const Scalar* __restrict bb = b + j0;
     std::int32_t* __restrict fb = found + j0;
@@ -63,10 +66,10 @@ void FirstCrossings(const Scalar* __restrict a, const Scalar* __restrict b, std:
 
 // V of neuron i k steps after the layer's reference step, in the arithmetic
 // of the search.
-inline Scalar PotentialAt(const LifModel& model, const LayerState& s, int i, int k) {
+inline Scalar PotentialAt(const LifModel& model, const LayerState& s, int i, int k, Scalar inv_kappa) {
   const auto x0 = static_cast<Scalar>(model.Decay0Pow(k));
   const auto x1 = static_cast<Scalar>(model.Decay1Pow(k));
-  return (s.u0[i] * x0 - s.u1[i] * x1) * static_cast<Scalar>(1.0 / model.kappa());
+  return (s.u0[i] * x0 - s.u1[i] * x1) * inv_kappa;
 }
 
 // The first crossings of the layer's silent neurons at steps from..horizon,
@@ -81,6 +84,11 @@ void FindCandidates(const LifModel& model, LayerState& s, int from, int horizon)
     s.search_idx[static_cast<std::size_t>(m)] = i;
     ++m;
   }
+  const int searched = m;
+  for (; m % kBlock != 0; ++m) {
+    s.search_u0[m] = 0;
+    s.search_u1[m] = 0;
+  }
   const LifParams& p = model.params();
   const int k_lo = from - s.ref_step, k_hi = horizon - s.ref_step;
   FirstCrossings(s.search_u0.data(), s.search_u1.data(), s.search_k.data(), m, model.decay0_pow(),
@@ -90,6 +98,7 @@ void FindCandidates(const LifModel& model, LayerState& s, int from, int horizon)
   const int span = k_hi - k_lo + 1;
   std::fill(s.bucket.begin(), s.bucket.begin() + span + 1, 0);
   int count = 0;
+  m = searched;
   for (int j = 0; j < m; ++j) {
     const std::int32_t k = s.search_k[static_cast<std::size_t>(j)];
     if (k == kNever) continue;
@@ -126,18 +135,19 @@ void Materialize(const LifModel& model, LayerState& s, int n) {
 // Fires the layer's candidates that cross at step n.
 void FireAt(const LifModel& model, LayerState& s, int n) {
   const LifParams& p = model.params();
+  const auto inv_kappa = static_cast<Scalar>(1.0 / model.kappa());
   while (s.cand_pos < s.cand_count && s.cand_step[static_cast<std::size_t>(s.cand_pos)] == n) {
     const std::int32_t i = s.cand_neuron[static_cast<std::size_t>(s.cand_pos++)];
     const int k = n - s.ref_step;
-    const auto v = static_cast<double>(PotentialAt(model, s, i, k));
-    const auto v_prev = static_cast<double>(k == 1 ? s.v[i] : PotentialAt(model, s, i, k - 1));
+    const auto v = static_cast<double>(PotentialAt(model, s, i, k, inv_kappa));
+    const auto v_prev = static_cast<double>(k == 1 ? s.v[i] : PotentialAt(model, s, i, k - 1, inv_kappa));
     const double t_ms = (n - 1 + (p.theta - v_prev) / (v - v_prev)) * p.dt_ms;
     s.first_step[static_cast<std::size_t>(i)] = n;
     s.first_ms[i] = t_ms;
     s.v_before[i] = v_prev;
     s.v_at[i] = v;
     s.decay0_at[i] = model.SubstepDecay0(n * p.dt_ms - t_ms);
-    s.decay1_at[i] = model.SubstepDecay1(n * p.dt_ms - t_ms);
+    s.decay1_at[i] = model.SubstepDecay1From0(s.decay0_at[i]);
     s.silent[i] = 0;
     s.spikes.push_back({i, n, t_ms});
     ++s.n_fired;
@@ -151,9 +161,21 @@ void IntegrateInputs(const Weights& w, LayerState& s, std::span<const Spike> pre
   bool same = static_cast<std::size_t>(s.n_sum_cols) == pre.size();
   for (std::size_t k = 0; same && k < pre.size(); ++k) same = s.sum_cols[k] == pre[k].neuron;
   if (!same) {
-    s.add.setZero();
-    for (const Spike& sp : pre) s.add += w.col(sp.neuron);
-    for (std::size_t k = 0; k < pre.size(); ++k) s.sum_cols[k] = pre[k].neuron;
+    // Sixteen columns at a time (SumColumns sums them four by four).
+    const Scalar* cols[16];
+    const auto n = static_cast<int>(s.add.size());
+    std::size_t k = 0;
+    for (bool first = true; k < pre.size(); first = false) {
+      int m = 0;
+      for (; m < 16 && k < pre.size(); ++m, ++k) cols[m] = w.col(pre[k].neuron).data();
+      if (first) {
+        detail::SumColumns(s.add.data(), cols, m, n);
+      } else {
+        detail::SumColumns(s.v_new.data(), cols, m, n);
+        s.add += s.v_new;
+      }
+    }
+    for (k = 0; k < pre.size(); ++k) s.sum_cols[k] = pre[k].neuron;
     s.n_sum_cols = static_cast<std::int32_t>(pre.size());
   }
   s.u0 += s.add;

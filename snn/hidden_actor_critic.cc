@@ -103,6 +103,7 @@ HiddenWindow HiddenActorCritic::MakeWindow() const {
   HiddenWindow w;
   w.net = MakeNetworkState(model_, net_);
   w.pixels.reserve(static_cast<std::size_t>(n_pixels_));
+  w.driven.reserve(static_cast<std::size_t>(n_pixels_ + 1));
   w.dloss_dt = Eigen::VectorXd::Zero(params_.n_actions + 1);
   w.drive_steps = std::max(1, static_cast<int>(std::lround(params_.drive_ms / model_.params().dt_ms)));
   return w;
@@ -118,9 +119,14 @@ void HiddenActorCritic::Begin(HiddenWindow& w, std::span<const std::int32_t> pix
     in.driven[static_cast<std::size_t>(i)] = 1;
     w.pixels.push_back(i);
   }
-  if (params_.bias_input) in.driven[static_cast<std::size_t>(n_pixels_)] = 1;
+  std::sort(w.pixels.begin(), w.pixels.end());
+  w.driven.assign(w.pixels.begin(), w.pixels.end());
+  if (params_.bias_input) {
+    in.driven[static_cast<std::size_t>(n_pixels_)] = 1;
+    w.driven.push_back(n_pixels_);
+  }
   w.inputs_off = false;
-  ResetWindow(w.net);
+  ResetWindow(w.net, w.driven);
 }
 
 int HiddenActorCritic::Step(HiddenWindow& w) const {

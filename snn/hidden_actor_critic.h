@@ -108,7 +108,8 @@ struct HiddenDecision {
 // A window's mutable state plus the scratch of its learning step, sized once.
 struct HiddenWindow {
   NetworkState net;
-  std::vector<std::int32_t> pixels;  // the driven pixel inputs of this window
+  std::vector<std::int32_t> pixels;  // the driven pixel inputs of this window, ascending
+  std::vector<std::int32_t> driven;  // pixels, then the bias neuron
   Eigen::VectorXd dloss_dt;          // (n_actions + 1) scratch
   int drive_steps = 0;
   bool inputs_off = false;

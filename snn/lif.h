@@ -102,6 +102,11 @@ class LifModel {
   // without calling exp() when age / tau is small.
   double SubstepDecay0(double age_ms) const { return ExpNeg(age_ms / params_.tau0_ms); }
   double SubstepDecay1(double age_ms) const { return ExpNeg(age_ms / tau1_ms()); }
+  // The same from the first: exp(-age / tau1) = exp(-age / tau0)^4.
+  static double SubstepDecay1From0(double decay0) {
+    const double d2 = decay0 * decay0;
+    return d2 * d2;
+  }
   // Response to one regular input train (spikes at steps 0, isi, 2 isi, ...)
   // through weight 1, for 0 <= n <= window_steps(): the potential tested at
   // step n, its running maximum, and the two traces after step n.
@@ -120,11 +125,12 @@ class LifModel {
   double Decode(double t_ms) const { return t_ms < 0.0 ? 0.0 : std::exp(-t_ms / params_.tau_v_ms); }
 
  private:
-  // exp(-x) for x >= 0: a Taylor polynomial to x^10 below 0.1 (error < 3e-18), else std::exp.
+  // exp(-x) for x >= 0: a Taylor polynomial to x^7 below 0.02 (error < 6e-17), else std::exp.
   static double ExpNeg(double x) {
-    if (!(x < 0.1)) return std::exp(-x);
+    if (!(x < 0.02)) return std::exp(-x);
+    constexpr double kInv[] = {0.0, 1.0, 1.0 / 2, 1.0 / 3, 1.0 / 4, 1.0 / 5, 1.0 / 6, 1.0 / 7};
     double r = 1.0;
-    for (int k = 10; k >= 1; --k) r = 1.0 - x / k * r;
+    for (int k = 7; k >= 1; --k) r = 1.0 - x * kInv[k] * r;
     return r;
   }
 

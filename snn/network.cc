@@ -1,5 +1,7 @@
 #include "snn/network.h"
 
+#include "snn/kernels.h"
+
 #include <algorithm>
 #include <cassert>
 #include <cmath>
@@ -33,6 +35,8 @@ InputState MakeInputState(const LifModel& model, int n_in) {
   s.since.assign(n, 0);
   s.train_start.assign(n, -1);
   s.next_fire.assign(n, 0);
+  s.is_dirty.assign(n, 0);
+  s.dirty.reserve(n);
   s.active.reserve(n);
   const std::size_t per_input =
       static_cast<std::size_t>(model.window_steps() / ShortestInterval(model) + 2);
@@ -40,15 +44,45 @@ InputState MakeInputState(const LifModel& model, int n_in) {
   return s;
 }
 
-void ResetInputs(InputState& s) {
+namespace {
+
+void MarkDirty(InputState& s, std::int32_t i) {
+  const auto u = static_cast<std::size_t>(i);
+  if (s.is_dirty[u]) return;
+  s.is_dirty[u] = 1;
+  s.dirty.push_back(i);
+}
+
+void ClearInputs(InputState& s) {
   s.synchronous = true;
   s.active.clear();
   s.spikes.clear();
-  for (std::size_t i = 0; i < s.driven.size(); ++i) {
-    s.since[i] = 0;
-    s.train_start[i] = -1;
-    s.v[static_cast<Eigen::Index>(i)] = 0.0;
+  for (const std::int32_t i : s.dirty) {
+    const auto u = static_cast<std::size_t>(i);
+    s.since[u] = 0;
+    s.train_start[u] = -1;
+    s.v[i] = 0.0;
+    s.is_dirty[u] = 0;
+  }
+  s.dirty.clear();
+}
+
+}  // namespace
+
+void ResetInputs(InputState& s) {
+  ClearInputs(s);
+  for (std::size_t i = 0; i < s.driven.size(); ++i)
     if (s.driven[i]) s.active.push_back(static_cast<std::int32_t>(i));
+  for (const std::int32_t i : s.active) MarkDirty(s, i);
+}
+
+void ResetInputs(InputState& s, std::span<const std::int32_t> driven) {
+  ClearInputs(s);
+  for (const std::int32_t i : driven) {
+    assert(s.driven[static_cast<std::size_t>(i)]);
+    assert(s.active.empty() || s.active.back() < i);
+    s.active.push_back(i);
+    MarkDirty(s, i);
   }
 }
 
@@ -66,6 +100,7 @@ void SetDriven(const LifModel& model, InputState& s, int i, bool driven, int ste
       s.since[u] = step - 1;
     }
     s.train_start[u] = -1;
+    MarkDirty(s, i);
     s.active.insert(pos, i);
   } else {
     s.active.erase(pos);
@@ -103,10 +138,12 @@ LayerState MakeLayerState(int n_out, int n_pre, int window_steps) {
   if (window_steps > 0) {
     s.cand_neuron.assign(n, 0);
     s.cand_step.assign(n, 0);
-    s.search_u0 = Vector::Zero(n_out);
-    s.search_u1 = Vector::Zero(n_out);
-    s.search_idx.assign(n, 0);
-    s.search_k.assign(n, 0);
+    // Room for the solver's padding to a whole block of lanes.
+    const int padded = n_out + 16;
+    s.search_u0 = Vector::Zero(padded);
+    s.search_u1 = Vector::Zero(padded);
+    s.search_idx.assign(static_cast<std::size_t>(padded), 0);
+    s.search_k.assign(static_cast<std::size_t>(padded), 0);
     s.bucket.assign(static_cast<std::size_t>(window_steps) + 2, 0);
     s.sum_cols.assign(static_cast<std::size_t>(std::max(n_pre, 0)), 0);
   }
@@ -163,6 +200,10 @@ bool DecayAndTest(Scalar* __restrict u0, Scalar* __restrict u1, Scalar* __restri
   return crossed != 0;
 }
 
+}  // namespace
+
+namespace detail {
+
 // add = sum of the m columns cols[0..m), summed four at a time to save
 // loads and stores of `add` (the bottleneck when many inputs spike).
 [[gnu::target_clones("avx512f", "avx2", "default")]]
@@ -188,7 +229,9 @@ void SumColumns(Scalar* __restrict add, const Scalar* const* cols, int m, int n)
   }
 }
 
-}  // namespace
+}  // namespace detail
+
+using detail::SumColumns;
 
 void StepLayer(const LifModel& model, const Weights& w, LayerState& s, int step,
                std::span<const Spike> pre) {
@@ -212,7 +255,7 @@ void StepLayer(const LifModel& model, const Weights& w, LayerState& s, int step,
       s.v_before[i] = v_prev;
       s.v_at[i] = v;
       s.decay0_at[i] = model.SubstepDecay0(step * p.dt_ms - t_ms);
-      s.decay1_at[i] = model.SubstepDecay1(step * p.dt_ms - t_ms);
+      s.decay1_at[i] = model.SubstepDecay1From0(s.decay0_at[i]);
       s.silent[i] = 0;
       s.spikes.push_back({i, step, t_ms});
       ++s.n_fired;
@@ -294,6 +337,12 @@ void ResetWindow(NetworkState& s) {
   s.step = -1;
 }
 
+void ResetWindow(NetworkState& s, std::span<const std::int32_t> driven) {
+  ResetInputs(s.input, driven);
+  for (LayerState& l : s.layers) ResetLayer(l);
+  s.step = -1;
+}
+
 bool StepNetwork(const LifModel& model, const Network& net, NetworkState& s) {
   const int step = ++s.step;
   std::size_t mark = s.input.spikes.size();
@@ -347,7 +396,7 @@ int RunSynchronousWindow(const LifModel& model, const Network& net, NetworkState
     out.v_before[i] = v_prev;
     out.v_at[i] = v;
     out.decay0_at[i] = model.SubstepDecay0(n * p.dt_ms - t_ms);
-    out.decay1_at[i] = model.SubstepDecay1(n * p.dt_ms - t_ms);
+    out.decay1_at[i] = model.SubstepDecay1From0(out.decay0_at[i]);
     out.silent[i] = 0;
     out.spikes.push_back({i, n, t_ms});
     ++out.n_fired;

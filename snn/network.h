@@ -52,6 +52,8 @@ struct InputState {
   std::vector<std::int32_t> since;   // (n_in) step at which v was last brought up to date
   std::vector<std::int32_t> active;  // driven neurons, ascending; the only ones stepped
   std::vector<Spike> spikes;         // every input spike of the window, in time order
+  std::vector<std::int32_t> dirty;   // neurons whose v, since or train_start may be off their reset values
+  std::vector<std::uint8_t> is_dirty;  // (n_in)
   bool synchronous = true;           // every driven input has been driven since step 0
   // Event-driven windows: the step of the spike that started the present
   // regular train (-1: none; the neuron then relaxes from v at `since`), and
@@ -112,6 +114,10 @@ LayerState MakeLayerState(int n_out, int n_pre = 0, int window_steps = 0);
 // Starts a new window at step 0: driven neurons are at rest at i_dc (so they
 // fire at step 0), the others at 0; the spike record is cleared.
 void ResetInputs(InputState& s);
+// The same when the driven neurons are known: `driven` lists exactly the
+// neurons whose s.driven flag is set, ascending. Costs what the window
+// touched, not the population size.
+void ResetInputs(InputState& s, std::span<const std::int32_t> driven);
 
 // Switches the DC stimulus of input `i` on or off from the step `step` on. A
 // neuron that turns on relaxes from its present potential towards i_dc.
@@ -156,6 +162,8 @@ NetworkState MakeNetworkState(const LifModel& model, const Network& net);
 
 // Starts a new window: layers cleared, inputs at rest (ResetInputs).
 void ResetWindow(NetworkState& s);
+// The same with the driven inputs listed (ResetInputs(s, driven)).
+void ResetWindow(NetworkState& s, std::span<const std::int32_t> driven);
 
 // Simulates the next step of the whole network. Returns true once every
 // output neuron has fired.

@@ -104,6 +104,9 @@ gtest_discover_tests(serve_process_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 
 add_executable(server_bench bench/server_bench.cc)
 target_link_libraries(server_bench PRIVATE spikefly_http spikefly_engine Boost::headers spikefly_options)
 set_source_files_properties(bench/server_bench.cc PROPERTIES COMPILE_OPTIONS -Wno-null-dereference)
+# The server's one worker pool: 8 ball runs together vs 1 alone: build/tests/server_pool_bench.
+add_executable(server_pool_bench bench/server_pool_bench.cc)
+target_link_libraries(server_pool_bench PRIVATE spikefly_runs spikefly_engine spikefly_options)
 
 # The dashboard in a real browser (chromium + playwright-core) against a real
 # `spikefly serve`; skipped (code 77) only when chromium is not installed.

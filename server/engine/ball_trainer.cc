@@ -284,18 +284,29 @@ nlohmann::json EvaluateBallPolicy(const std::string& policy_name, const scenario
 }
 
 BallTrainer::BallTrainer(std::uint64_t seed, const BallConfig& config, std::int64_t episodes)
-    : seed_(seed), config_(config), episodes_(episodes), agent_(MakeAgent(config)), pool_(config.training.threads),
+    : seed_(seed), config_(config), episodes_(episodes), agent_(MakeAgent(config)),
       reducer_(std::make_unique<LocalReducer>()) {
   Require(episodes >= 0 && episodes <= 100'000'000, "episodes",
           "must be in [0, 100000000] (got " + std::to_string(episodes) + ")");
   std::mt19937_64 rng(SeedFor(seed, kInitStream, 0));
   agent_->InitWeights(rng);
-  for (int w = 0; w < pool_.size(); ++w) {
-    envs_.push_back(std::make_unique<scenarios::BallAvoidance>(config.scenario));
-    workers_.push_back(agent_->MakeWorker(config.training.decision_slots));
-  }
+  UseExecutor(nullptr);
   for (int b = 0; b < config.training.episodes_per_batch; ++b) grads_.push_back(agent_->MakeGradient());
   total_ = agent_->MakeGradient();
+}
+
+void BallTrainer::UseExecutor(Executor* executor) {
+  if (executor) {
+    own_pool_.reset();
+    exec_ = executor;
+  } else {
+    if (!own_pool_) own_pool_ = std::make_unique<ThreadPool>(config_.training.threads);
+    exec_ = own_pool_.get();
+  }
+  while (static_cast<int>(envs_.size()) < exec_->slots()) {
+    envs_.push_back(std::make_unique<scenarios::BallAvoidance>(config_.scenario));
+    workers_.push_back(agent_->MakeWorker(config_.training.decision_slots));
+  }
 }
 
 nlohmann::json BallTrainer::config() const {
@@ -318,7 +329,7 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
   if (tp.temperature_start_ms > 0)
     agent_->SetTemperature(tp.temperature_start_ms *
                            std::pow(config_.snn.policy_temperature_ms / tp.temperature_start_ms, progress));
-  pool_.Run(n, [&](int task, int worker) {
+  exec_->Run(n, [&](int task, int worker) {
     AgentGradient& g = grads_[static_cast<std::size_t>(task)];
     g.Clear();
     const std::uint64_t s = SeedFor(seed_, kTrainStream, static_cast<std::uint64_t>(first + task));
@@ -410,7 +421,7 @@ BallEvaluation BallTrainer::EvaluateAgent(std::uint64_t seed, int episodes) cons
 
 BallEvaluation BallTrainer::EvaluateStream(std::uint64_t seed, std::uint64_t stream, int episodes) const {
   std::vector<BallEpisodeResult> results(static_cast<std::size_t>(episodes));
-  pool_.Run(episodes, [&](int task, int worker) {
+  exec_->Run(episodes, [&](int task, int worker) {
     const std::uint64_t s = SeedFor(seed, stream, static_cast<std::uint64_t>(task));
     results[static_cast<std::size_t>(task)] =
         RunBallEpisode(*agent_, *workers_[static_cast<std::size_t>(worker)], *envs_[static_cast<std::size_t>(worker)], s,
@@ -427,7 +438,7 @@ nlohmann::json BallTrainer::Summary() const {
   s["seed"] = seed_;
   s["eval_episodes"] = e.episodes;
   s["episodes"] = episodes_done_;
-  s["threads"] = pool_.size();
+  s["threads"] = exec_->slots();
   s["wall_s"] = wall_s_;
   s["best_batch"] = best_batch_;
   return s;

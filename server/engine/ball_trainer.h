@@ -132,6 +132,9 @@ class BallTrainer final : public Trainer {
   void LoadCheckpoint(std::string_view bytes) override;
   WeightsExport ExportWeights() const override;
   nlohmann::json Evaluate(std::uint64_t seed) const override;
+  // Episodes run on `executor` (one scratch environment and agent worker per
+  // slot); nullptr: on the trainer's own pool of training.threads.
+  void UseExecutor(Executor* executor) override;
 
   // Greedy evaluation on `episodes` held-out throws of `seed`.
   BallEvaluation EvaluateAgent(std::uint64_t seed, int episodes) const;
@@ -151,7 +154,8 @@ class BallTrainer final : public Trainer {
   std::int64_t batches_ = 0;
   double wall_s_ = 0.0;
   std::unique_ptr<BallAgent> agent_;
-  mutable ThreadPool pool_;
+  std::unique_ptr<ThreadPool> own_pool_;  // training.threads, unless a server's executor is used
+  Executor* exec_ = nullptr;              // where episodes run: own_pool_ or the server's
   std::unique_ptr<GradientReducer> reducer_;
   // One environment and agent worker per thread; one gradient per batch slot.
   mutable std::vector<std::unique_ptr<scenarios::BallAvoidance>> envs_;

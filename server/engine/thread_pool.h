@@ -13,20 +13,23 @@
 #include <thread>
 #include <vector>
 
+#include "server/engine/executor.h"
+
 namespace spikefly::engine {
 
-class ThreadPool {
+class ThreadPool final : public Executor {
  public:
   // threads >= 1; with 1 the tasks run on the calling thread.
   explicit ThreadPool(int threads);
-  ~ThreadPool();
+  ~ThreadPool() override;
   ThreadPool(const ThreadPool&) = delete;
   ThreadPool& operator=(const ThreadPool&) = delete;
 
   int size() const { return threads_; }
+  int slots() const override { return threads_; }
   // Runs fn(task, worker) for every task in [0, n); worker in [0, size()).
   // The first exception thrown by a task is rethrown here.
-  void Run(int n, const std::function<void(int task, int worker)>& fn);
+  void Run(int n, const std::function<void(int task, int worker)>& fn) override;
 
  private:
   void Work(int worker);

@@ -16,6 +16,8 @@
 
 namespace spikefly::engine {
 
+class Executor;
+
 // One named tensor of exported weights: float32, row-major.
 struct Tensor {
   std::string name;             // e.g. "critic.layer0.weight"
@@ -76,6 +78,12 @@ class Trainer {
   virtual WeightsExport ExportWeights() const = 0;
   // Evaluates the current weights (held-out episodes for `seed`).
   virtual nlohmann::json Evaluate(std::uint64_t seed) const = 0;
+
+  // Runs the trainer's parallel work on `executor` (a server's one pool,
+  // which outlives the trainer) instead of threads of its own; nullptr goes
+  // back to its own. Results do not change. Trainers without parallel work
+  // ignore it.
+  virtual void UseExecutor(Executor* executor) { (void)executor; }
 };
 
 // A scenario the engine can train, with its complete default configuration.

@@ -162,6 +162,7 @@ class RunManager::Sink : public engine::EventSink {
 RunManager::RunManager(RunManagerOptions options, EngineHooks engine)
     : options_(std::move(options)), engine_(std::move(engine)), store_(options_.data_dir) {
   if (options_.workers < 1) throw std::invalid_argument("workers: must be at least 1");
+  episode_pool_ = std::make_unique<engine::TaskPool>(options_.workers);
   scenarios_ = engine_.scenarios();
   for (StoredRun& s : store_.LoadAll()) {
     auto run = std::make_shared<Run>();
@@ -268,6 +269,7 @@ void RunManager::EnsureTrainer(Run& run) {
   }
   auto trainer = engine_.make_trainer(run.record.scenario, run.record.seed, run.record.config, run.record.budget,
                                       init ? &*init : nullptr);
+  trainer->UseExecutor(episode_pool_.get());
   if (const auto ckpt = store_.ReadCheckpoint(run.record.id)) {
     trainer->LoadCheckpoint(ckpt->bytes);
     if (trainer->units_done() != ckpt->units_done)
@@ -491,6 +493,7 @@ json RunManager::Create(const CreateRequest& req) {
   std::unique_ptr<engine::Trainer> trainer;
   try {
     trainer = engine_.make_trainer(req.scenario, req.seed, req.config, req.budget, init ? &*init : nullptr);
+    trainer->UseExecutor(episode_pool_.get());
   } catch (const std::invalid_argument& e) {
     // The field as a path in the request body: config.lif.tau0_ms, budget.iterations.
     std::string field = FieldOf(e.what());

@@ -23,6 +23,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "server/engine/task_pool.h"
 #include "server/engine/trainer.h"
 #include "server/http/run_store.h"
 
@@ -58,7 +59,7 @@ struct EngineHooks {
 
 struct RunManagerOptions {
   std::filesystem::path data_dir = "runs";  // one folder per run
-  int workers = 1;                          // training threads shared by all runs
+  int workers = 1;                          // training threads shared by all runs (and their episodes)
   int max_active_runs = 16;                 // queued + running + stopping; more is 429
   double checkpoint_interval_s = 2.0;       // at most this long between checkpoints of a running run
   double stream_events_per_s = 20.0;        // per run and event type (token bucket refill)
@@ -152,6 +153,8 @@ class RunManager {
 
   RunManagerOptions options_;
   EngineHooks engine_;
+  // The one pool of `workers` threads on which every run's episodes run.
+  std::unique_ptr<engine::TaskPool> episode_pool_;
   std::vector<engine::ScenarioInfo> scenarios_;
   RunStore store_;
 
