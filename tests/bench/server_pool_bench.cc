@@ -16,7 +16,7 @@
 #include <unistd.h>
 
 #include "server/engine/trainer.h"
-#include "server/http/run_manager.h"
+#include "server/runs/run_manager.h"
 
 namespace {
 
@@ -40,12 +40,12 @@ double Throughput(int workers, int runs, double seconds) {
     const json config = {{"training", {{"eval_every", 0}, {"validate_every", 0}, {"raster_every", 0}}}};
     std::vector<std::string> ids;
     for (int r = 0; r < runs; ++r)
-      ids.push_back(manager.Create({"ball", 100 + static_cast<std::uint64_t>(r), config, {{"episodes", 100000000}}, ""})["id"]);
+      ids.push_back(manager.Create({"ball", 100 + static_cast<std::uint64_t>(r), config, {{"episodes", 100000000}}, ""}).id);
     auto units = [&](bool all_started) {
       std::int64_t n = 0;
       bool started = true;
       for (const auto& id : ids) {
-        const std::int64_t u = manager.Get(id)["progress"]["units_done"].get<std::int64_t>();
+        const std::int64_t u = manager.Get(id).view.units_done;
         started = started && u > 0;
         n += u;
       }
