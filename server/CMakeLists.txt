@@ -7,6 +7,7 @@ add_library(spikefly_engine
   engine/registry.cc
   engine/sweep.cc
   engine/thread_pool.cc
+  engine/task_pool.cc
   engine/window_trainer.cc
   engine/weights_json.cc
 )

@@ -1,5 +1,7 @@
 #include "snn/network.h"
 
+#include "snn/kernels.h"
+
 #include <algorithm>
 #include <cassert>
 #include <cmath>
@@ -31,6 +33,10 @@ InputState MakeInputState(const LifModel& model, int n_in) {
   s.v = Eigen::VectorXd::Zero(n_in);
   s.driven.assign(n, 0);
   s.since.assign(n, 0);
+  s.train_start.assign(n, -1);
+  s.next_fire.assign(n, 0);
+  s.is_dirty.assign(n, 0);
+  s.dirty.reserve(n);
   s.active.reserve(n);
   const std::size_t per_input =
       static_cast<std::size_t>(model.window_steps() / ShortestInterval(model) + 2);
@@ -38,14 +44,45 @@ InputState MakeInputState(const LifModel& model, int n_in) {
   return s;
 }
 
-void ResetInputs(InputState& s) {
+namespace {
+
+void MarkDirty(InputState& s, std::int32_t i) {
+  const auto u = static_cast<std::size_t>(i);
+  if (s.is_dirty[u]) return;
+  s.is_dirty[u] = 1;
+  s.dirty.push_back(i);
+}
+
+void ClearInputs(InputState& s) {
   s.synchronous = true;
   s.active.clear();
   s.spikes.clear();
-  for (std::size_t i = 0; i < s.driven.size(); ++i) {
-    s.since[i] = 0;
-    s.v[static_cast<Eigen::Index>(i)] = 0.0;
+  for (const std::int32_t i : s.dirty) {
+    const auto u = static_cast<std::size_t>(i);
+    s.since[u] = 0;
+    s.train_start[u] = -1;
+    s.v[i] = 0.0;
+    s.is_dirty[u] = 0;
+  }
+  s.dirty.clear();
+}
+
+}  // namespace
+
+void ResetInputs(InputState& s) {
+  ClearInputs(s);
+  for (std::size_t i = 0; i < s.driven.size(); ++i)
     if (s.driven[i]) s.active.push_back(static_cast<std::int32_t>(i));
+  for (const std::int32_t i : s.active) MarkDirty(s, i);
+}
+
+void ResetInputs(InputState& s, std::span<const std::int32_t> driven) {
+  ClearInputs(s);
+  for (const std::int32_t i : driven) {
+    assert(s.driven[static_cast<std::size_t>(i)]);
+    assert(s.active.empty() || s.active.back() < i);
+    s.active.push_back(i);
+    MarkDirty(s, i);
   }
 }
 
@@ -62,6 +99,8 @@ void SetDriven(const LifModel& model, InputState& s, int i, bool driven, int ste
       s.v[i] *= std::pow(model.dc_decay(), step - 1 - s.since[u]);
       s.since[u] = step - 1;
     }
+    s.train_start[u] = -1;
+    MarkDirty(s, i);
     s.active.insert(pos, i);
   } else {
     s.active.erase(pos);
@@ -83,15 +122,31 @@ void StepInputs(const LifModel& model, InputState& s, int step) {
     s.since[u] = step;
     if (v > p.theta) {
       s.spikes.push_back({i, step, t_ms});
+      s.train_start[u] = step;
       v = p.v_reset;
     }
     s.v[i] = v;
   }
 }
 
-LayerState MakeLayerState(int n_out) {
+LayerState MakeLayerState(int n_out, int n_pre, int window_steps) {
   assert(n_out > 0);
   LayerState s;
+  const auto n = static_cast<std::size_t>(n_out);
+  s.decay0_at = Eigen::VectorXd::Ones(n_out);
+  s.decay1_at = Eigen::VectorXd::Ones(n_out);
+  if (window_steps > 0) {
+    s.cand_neuron.assign(n, 0);
+    s.cand_step.assign(n, 0);
+    // Room for the solver's padding to a whole block of lanes.
+    const int padded = n_out + 16;
+    s.search_u0 = Vector::Zero(padded);
+    s.search_u1 = Vector::Zero(padded);
+    s.search_idx.assign(static_cast<std::size_t>(padded), 0);
+    s.search_k.assign(static_cast<std::size_t>(padded), 0);
+    s.bucket.assign(static_cast<std::size_t>(window_steps) + 2, 0);
+    s.sum_cols.assign(static_cast<std::size_t>(std::max(n_pre, 0)), 0);
+  }
   s.u0 = Vector::Zero(n_out);
   s.u1 = Vector::Zero(n_out);
   s.v = Vector::Zero(n_out);
@@ -103,6 +158,7 @@ LayerState MakeLayerState(int n_out) {
   s.v_before = Eigen::VectorXd::Zero(n_out);
   s.v_at = Eigen::VectorXd::Zero(n_out);
   s.adjoint = Eigen::VectorXd::Zero(n_out);
+  s.back_col = Vector::Zero(n_out);
   s.spikes.reserve(static_cast<std::size_t>(n_out));
   return s;
 }
@@ -115,6 +171,10 @@ void ResetLayer(LayerState& s) {
   std::fill(s.first_step.begin(), s.first_step.end(), -1);
   s.n_fired = 0;
   s.spikes.clear();
+  s.ref_step = -1;
+  s.frozen = false;
+  s.cand_valid = false;
+  s.n_sum_cols = -1;
 }
 
 namespace {
@@ -139,6 +199,10 @@ bool DecayAndTest(Scalar* __restrict u0, Scalar* __restrict u1, Scalar* __restri
   }
   return crossed != 0;
 }
+
+}  // namespace
+
+namespace detail {
 
 // add = sum of the m columns cols[0..m), summed four at a time to save
 // loads and stores of `add` (the bottleneck when many inputs spike).
@@ -165,7 +229,9 @@ void SumColumns(Scalar* __restrict add, const Scalar* const* cols, int m, int n)
   }
 }
 
-}  // namespace
+}  // namespace detail
+
+using detail::SumColumns;
 
 void StepLayer(const LifModel& model, const Weights& w, LayerState& s, int step,
                std::span<const Spike> pre) {
@@ -188,6 +254,8 @@ void StepLayer(const LifModel& model, const Weights& w, LayerState& s, int step,
       s.first_ms[i] = t_ms;
       s.v_before[i] = v_prev;
       s.v_at[i] = v;
+      s.decay0_at[i] = model.SubstepDecay0(step * p.dt_ms - t_ms);
+      s.decay1_at[i] = model.SubstepDecay1From0(s.decay0_at[i]);
       s.silent[i] = 0;
       s.spikes.push_back({i, step, t_ms});
       ++s.n_fired;
@@ -204,6 +272,7 @@ void StepLayer(const LifModel& model, const Weights& w, LayerState& s, int step,
   bool any_on_grid = false;
   auto flush = [&] {
     if (n_cols == 0) return;
+    s.n_sum_cols = -1;  // `add` no longer holds the event solver's cached sum
     if (any_on_grid) {
       s.v_new.noalias() = s.add;  // v_new is free scratch until the next step
       SumColumns(s.add.data(), cols, n_cols, n_out);
@@ -257,12 +326,19 @@ NetworkState MakeNetworkState(const LifModel& model, const Network& net) {
   Validate(net);
   NetworkState s;
   s.input = MakeInputState(model, net.n_inputs());
-  for (const Weights& w : net.layers) s.layers.push_back(MakeLayerState(static_cast<int>(w.rows())));
+  for (const Weights& w : net.layers)
+    s.layers.push_back(MakeLayerState(static_cast<int>(w.rows()), static_cast<int>(w.cols()), model.window_steps()));
   return s;
 }
 
 void ResetWindow(NetworkState& s) {
   ResetInputs(s.input);
+  for (LayerState& l : s.layers) ResetLayer(l);
+  s.step = -1;
+}
+
+void ResetWindow(NetworkState& s, std::span<const std::int32_t> driven) {
+  ResetInputs(s.input, driven);
   for (LayerState& l : s.layers) ResetLayer(l);
   s.step = -1;
 }
@@ -319,6 +395,8 @@ int RunSynchronousWindow(const LifModel& model, const Network& net, NetworkState
     out.first_ms[i] = t_ms;
     out.v_before[i] = v_prev;
     out.v_at[i] = v;
+    out.decay0_at[i] = model.SubstepDecay0(n * p.dt_ms - t_ms);
+    out.decay1_at[i] = model.SubstepDecay1From0(out.decay0_at[i]);
     out.silent[i] = 0;
     out.spikes.push_back({i, n, t_ms});
     ++out.n_fired;
@@ -352,7 +430,7 @@ int RunSynchronousWindow(const LifModel& model, const Network& net, NetworkState
 int RunWindow(const LifModel& model, const Network& net, NetworkState& s, bool stop_early) {
   if (s.step == -1 && net.layers.size() == 1 && s.input.synchronous)
     return RunSynchronousWindow(model, net, s, stop_early);
-  return RunWindowStepped(model, net, s, stop_early);
+  return RunWindowEventDriven(model, net, s, stop_early);
 }
 
 }  // namespace spikefly::snn

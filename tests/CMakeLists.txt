@@ -4,6 +4,7 @@ include(GoogleTest)
 add_executable(snn_test
   snn/lif_test.cc
   snn/network_test.cc
+  snn/event_window_test.cc
   snn/gradients_test.cc
   snn/allocation_test.cc
   allocation_counter.cc
@@ -13,13 +14,14 @@ add_executable(snn_test
 target_link_libraries(snn_test PRIVATE spikefly_snn GTest::gtest_main spikefly_options)
 gtest_discover_tests(snn_test DISCOVERY_TIMEOUT 60)
 # The gradient and reference checks again, on the double-precision build.
-add_executable(snn_f64_test snn/gradients_test.cc snn/network_test.cc snn/hidden_actor_critic_test.cc
-               snn/actor_critic_test.cc)
+add_executable(snn_f64_test snn/gradients_test.cc snn/network_test.cc snn/event_window_test.cc
+               snn/hidden_actor_critic_test.cc snn/actor_critic_test.cc)
 target_link_libraries(snn_f64_test PRIVATE spikefly_snn_f64 GTest::gtest_main spikefly_options)
 gtest_discover_tests(snn_f64_test TEST_PREFIX f64. DISCOVERY_TIMEOUT 60)
 
 add_executable(engine_test engine/gridworld_trainer_test.cc engine/ball_trainer_test.cc engine/episode_record_test.cc
-               engine/registry_test.cc engine/sweep_test.cc engine/window_trainer_test.cc allocation_counter.cc)
+               engine/registry_test.cc engine/sweep_test.cc engine/window_trainer_test.cc
+               engine/ball_allocation_test.cc engine/task_pool_test.cc allocation_counter.cc)
 target_link_libraries(engine_test PRIVATE spikefly_engine GTest::gtest_main spikefly_options)
 gtest_discover_tests(engine_test DISCOVERY_TIMEOUT 60)
 
@@ -109,6 +111,9 @@ gtest_discover_tests(serve_process_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 
 add_executable(server_bench bench/server_bench.cc)
 target_link_libraries(server_bench PRIVATE spikefly_http spikefly_engine Boost::headers spikefly_options)
 set_source_files_properties(bench/server_bench.cc PROPERTIES COMPILE_OPTIONS -Wno-null-dereference)
+# The server's one worker pool: 8 ball runs together vs 1 alone: build/tests/server_pool_bench.
+add_executable(server_pool_bench bench/server_pool_bench.cc)
+target_link_libraries(server_pool_bench PRIVATE spikefly_runs spikefly_engine spikefly_options)
 
 # The dashboard's pure modules (run-state reducer, decimation, palette) in
 # node, without a browser; node comes with scripts/install-deps.sh.

@@ -56,19 +56,26 @@ class SpikingWorker final : public BallAgentWorker {
   SpikingWorker(const snn::HiddenActorCritic& ac, int slots)
       : ac_(ac), slots_(static_cast<std::size_t>(slots)), dec_(slots_.size()), out_(slots_.size()) {
     for (auto& s : slots_) s = ac.MakeWindow();
+    for (auto& d : dec_) d = ac.MakeDecision();
+    for (auto& d : out_) d.policy.assign(static_cast<std::size_t>(ac.params().n_actions), 0.0);
   }
   int slots() const override { return static_cast<int>(slots_.size()); }
   void Select(int slot) override { cur_ = static_cast<std::size_t>(slot); }
-  void Open(std::span<const std::int32_t> inputs) override { ac_.Begin(slots_[cur_], inputs); }
+  void Open(std::span<const std::int32_t> inputs) override {
+    ac_.Begin(slots_[cur_], inputs);
+    ticks_ = 0;
+  }
+  // The window's inputs are fixed when it opens, so the first tick solves it
+  // to the decision; the ticks then count the simulated milliseconds to it.
   bool Tick(bool, std::span<const std::int32_t>) override {
     snn::HiddenWindow& w = slots_[cur_];
-    ac_.Step(w);
-    return ac_.FirstActor(w) >= 0 || ac_.ended(w);
+    if (ticks_++ == 0) ac_.Decide(w);
+    return ticks_ > w.net.step;
   }
   const BallDecision& Finish(bool learning) override {
     snn::HiddenWindow& w = slots_[cur_];
     if (learning) ac_.Finish(w);
-    dec_[cur_] = ac_.Readout(w);
+    ac_.Readout(w, dec_[cur_]);
     BallDecision& d = out_[cur_];
     d.greedy = dec_[cur_].action;
     d.value = dec_[cur_].value;
@@ -80,7 +87,7 @@ class SpikingWorker final : public BallAgentWorker {
     const auto k = static_cast<std::size_t>(slot);
     ac_.AccumulateUpdate(slots_[k], dec_[k], action, delta, g.blocks, g.touched);
   }
-  int window_ms() const override { return slots_[cur_].net.step + 1; }
+  int window_ms() const override { return ticks_; }
   bool decides_on_newest_frame() const override { return false; }
   nlohmann::json Raster() const override {
     const snn::NetworkState& s = slots_[cur_].net;
@@ -105,6 +112,7 @@ class SpikingWorker final : public BallAgentWorker {
   std::vector<snn::HiddenDecision> dec_;
   std::vector<BallDecision> out_;
   std::size_t cur_ = 0;
+  int ticks_ = 0;  // ticks of the current window
 };
 
 class SpikingAgent final : public BallAgent {

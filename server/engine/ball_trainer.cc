@@ -420,19 +420,30 @@ nlohmann::json EvaluateBallPolicy(const std::string& policy_name, const scenario
 }
 
 BallTrainer::BallTrainer(std::uint64_t seed, const BallConfig& config, std::int64_t episodes)
-    : seed_(seed), config_(config), episodes_(episodes), agent_(MakeAgent(config)), pool_(config.training.threads),
+    : seed_(seed), config_(config), episodes_(episodes), agent_(MakeAgent(config)),
       reducer_(std::make_unique<LocalReducer>()) {
   InRange("episodes", static_cast<double>(episodes), 0, 100'000'000);
   std::mt19937_64 rng(SeedFor(seed, kInitStream, 0));
   agent_->InitWeights(rng);
-  for (int w = 0; w < pool_.size(); ++w) {
-    envs_.push_back(std::make_unique<scenarios::BallAvoidance>(config.scenario));
-    workers_.push_back(agent_->MakeWorker(config.training.decision_slots));
-    encoders_.push_back(
-        std::make_unique<BallInputEncoder>(config.input, config.scenario.camera.width_px * config.scenario.camera.height_px));
-  }
+  UseExecutor(nullptr);
   for (int b = 0; b < config.training.episodes_per_batch; ++b) grads_.push_back(agent_->MakeGradient());
   total_ = agent_->MakeGradient();
+}
+
+void BallTrainer::UseExecutor(Executor* executor) {
+  if (executor) {
+    own_pool_.reset();
+    exec_ = executor;
+  } else {
+    if (!own_pool_) own_pool_ = std::make_unique<ThreadPool>(config_.training.threads);
+    exec_ = own_pool_.get();
+  }
+  while (static_cast<int>(envs_.size()) < exec_->slots()) {
+    envs_.push_back(std::make_unique<scenarios::BallAvoidance>(config_.scenario));
+    workers_.push_back(agent_->MakeWorker(config_.training.decision_slots));
+    encoders_.push_back(std::make_unique<BallInputEncoder>(
+        config_.input, config_.scenario.camera.width_px * config_.scenario.camera.height_px));
+  }
 }
 
 nlohmann::json BallTrainer::config() const {
@@ -454,7 +465,7 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
   const double progress = episodes_ > 1 ? static_cast<double>(first) / static_cast<double>(episodes_) : 1.0;
   if (tp.temperature_start_ms > 0)
     agent_->SetTemperature(GeometricAnneal(tp.temperature_start_ms, config_.snn.policy_temperature_ms, progress, 1.0));
-  pool_.Run(n, [&](int task, int worker) {
+  exec_->Run(n, [&](int task, int worker) {
     AgentGradient& g = grads_[static_cast<std::size_t>(task)];
     g.Clear();
     const std::uint64_t s = SeedFor(seed_, kTrainStream, static_cast<std::uint64_t>(first + task));
@@ -559,7 +570,7 @@ BallEvaluation BallTrainer::EvaluateAgent(std::uint64_t seed, int episodes) cons
 
 BallEvaluation BallTrainer::EvaluateStream(std::uint64_t seed, std::uint64_t stream, int episodes) const {
   std::vector<BallEpisodeResult> results(static_cast<std::size_t>(episodes));
-  pool_.Run(episodes, [&](int task, int worker) {
+  exec_->Run(episodes, [&](int task, int worker) {
     const std::uint64_t s = SeedFor(seed, stream, static_cast<std::uint64_t>(task));
     results[static_cast<std::size_t>(task)] =
         RunBallEpisode(*agent_, *workers_[static_cast<std::size_t>(worker)], *encoders_[static_cast<std::size_t>(worker)],
@@ -571,13 +582,13 @@ BallEvaluation BallTrainer::EvaluateStream(std::uint64_t seed, std::uint64_t str
 const BallLevels& BallTrainer::ValidationLevels() const {
   if (!validation_levels_)
     validation_levels_ = MeasureBallLevels(
-        config_.scenario, BallThrowSeeds(seed_, kValidationStream, config_.training.validation_episodes), pool_.size());
+        config_.scenario, BallThrowSeeds(seed_, kValidationStream, config_.training.validation_episodes), config_.training.threads);
   return *validation_levels_;
 }
 
 const BallLevels& BallTrainer::EvaluationLevels(std::uint64_t seed, int episodes) const {
   auto& l = eval_levels_[{seed, episodes}];
-  if (!l) l = MeasureBallLevels(config_.scenario, BallThrowSeeds(seed, kEvalStream, episodes), pool_.size());
+  if (!l) l = MeasureBallLevels(config_.scenario, BallThrowSeeds(seed, kEvalStream, episodes), config_.training.threads);
   return *l;
 }
 
@@ -597,7 +608,7 @@ nlohmann::json BallTrainer::Summary() const {
   s["seed"] = seed_;
   s["eval_episodes"] = e.episodes;
   s["episodes"] = episodes_done_;
-  s["threads"] = pool_.size();
+  s["threads"] = exec_->slots();
   s["wall_s"] = wall_s_;
   s["best_batch"] = best_batch_;
   return s;

@@ -203,7 +203,9 @@ void RunManager::EndUnit(const std::shared_ptr<Run>& run, json row) {
 
 std::unique_ptr<engine::Trainer> RunManager::MakeTrainer(const RunRecord& r, const engine::WeightsExport* init) const {
   try {
-    return engine_.make_trainer(r.scenario, r.seed, r.config, r.budget, init);
+    auto trainer = engine_.make_trainer(r.scenario, r.seed, r.config, r.budget, init);
+    trainer->UseExecutor(&scheduler_.episodes());  // the server's one episode pool
+    return trainer;
   } catch (const engine::ConfigError& e) {
     if (e.field() == "scenario") throw RunError(RunErrorKind::kUnknownScenario, e.what(), e.field());
     throw RunError(RunErrorKind::kInvalidConfig, e.what(), e.field());

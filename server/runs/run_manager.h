@@ -45,7 +45,7 @@ struct EngineHooks {
 
 struct RunManagerOptions {
   std::filesystem::path data_dir = "runs";  // one folder per run
-  int workers = 1;                          // training threads shared by all runs
+  int workers = 1;                          // training threads shared by all runs (and their episodes)
   int max_active_runs = 16;                 // queued + running + stopping; more is 429
   double checkpoint_interval_s = 2.0;       // shortest time between periodic checkpoints of a running run
   double checkpoint_max_share = 0.05;       // longer, so that writing checkpoints takes at most this share of training time

@@ -2,8 +2,10 @@
 // for: create, resume, stop, delete, weights, evaluation) always run first;
 // units (one unit of one run's training; the run re-queues its next unit
 // when one ends) run in turn, so every active run advances. Knows nothing
-// of runs, files or HTTP; this is where a pool of episode workers shared by
-// all runs would plug in.
+// of runs, files or HTTP. Inside a unit, a trainer's parallel work (a ball
+// run's episodes) goes to episodes(): one pool of `workers` threads shared
+// by every run, so the machine runs at most `workers` episodes at a time
+// however many runs are active, and the runs share it fairly.
 #ifndef SPIKEFLY_SERVER_RUNS_SCHEDULER_H_
 #define SPIKEFLY_SERVER_RUNS_SCHEDULER_H_
 
@@ -11,9 +13,12 @@
 #include <condition_variable>
 #include <deque>
 #include <functional>
+#include <memory>
 #include <mutex>
 #include <thread>
 #include <vector>
+
+#include "server/engine/task_pool.h"
 
 namespace spikefly::server {
 
@@ -33,6 +38,8 @@ class Scheduler {
   void Ready(std::function<void()> unit);
 
   int workers() const { return workers_; }
+  // The episode pool (workers() threads), for Trainer::UseExecutor.
+  engine::Executor& episodes() const { return *episodes_; }
 
   // Stops taking work; the threads finish their current job or unit. Returns
   // false if one did not finish by the deadline (its thread is detached: the
@@ -44,6 +51,7 @@ class Scheduler {
   void Loop();
 
   int workers_;
+  std::unique_ptr<engine::TaskPool> episodes_;  // outlives the unit threads (declared first)
   std::mutex mu_;  // guards the queues, stopping_ and running_
   std::condition_variable cv_;
   std::condition_variable exit_cv_;
