@@ -182,7 +182,7 @@ void AddBall(CLI::App* train, CLI::App* eval) {
     config["training"]["threads"] = e->threads;
     config["training"]["eval_episodes"] = e->episodes;
     auto trainer = engine::MakeTrainer("ball", w.metadata.value("seed", std::uint64_t{0}), config,
-                                       {{"episodes", 0}}, &w);
+                                       {{"episodes", 1}}, &w);  // evaluation only: the budget is never trained
     json result = trainer->Evaluate(e->seed);
     if (!e->hist.empty()) WriteText(e->hist, HistogramCsv(result["decision_hist_ms"]));
     result.erase("decision_hist_ms");

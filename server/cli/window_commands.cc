@@ -206,7 +206,7 @@ void AddWindowCommands(CLI::App& app) {
     config["training"]["threads"] = e->threads;
     config["placements"] = e->episodes;
     auto trainer = engine::MakeTrainer("window", w.metadata.value("seed", std::uint64_t{0}), config,
-                                       {{"episodes", 0}}, &w);
+                                       {{"episodes", 1}}, &w);  // evaluation only: the budget is never trained
     const auto& t = dynamic_cast<const engine::WindowTrainer&>(*trainer);
     json result = e->baselines ? t.EvaluateWithBaselines(e->seed) : t.Evaluate(e->seed);
     result["seed"] = e->seed;

@@ -512,7 +512,7 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
     const BallEvaluation v = EvaluateStream(seed_, kValidationStream, tp.validation_episodes);
     validated = true;
     validation = v.success_rate;
-    sink.Publish({"episode_record", RecordBallEpisode(*agent_, config_.scenario, SeedFor(seed_, kValidationStream, 0))});
+    sink.Publish({"episode_record", RecordBallEpisode(*agent_, config_.scenario, config_.input, SeedFor(seed_, kValidationStream, 0))});
     validation_return = v.mean_return;
     // The latest of the best return (a hit cancels an episode's reward, so
     // it weighs success and staying near the start): ties go to the later

@@ -23,16 +23,21 @@ nlohmann::json SignedEvents(std::span<const physics::PixelEvent> events, int max
 }  // namespace
 
 nlohmann::json RecordBallEpisode(const BallAgent& agent, const scenarios::BallAvoidanceParams& params,
-                                 std::uint64_t seed, const EpisodeRecordParams& record) {
+                                 const BallInputParams& input, std::uint64_t seed, const EpisodeRecordParams& record) {
   scenarios::BallAvoidance env(params);
   auto worker = agent.MakeWorker(1);
+  BallInputEncoder encoder(input, params.camera.width_px * params.camera.height_px);
   scenarios::BallObservation obs = env.Reset(seed);
+  encoder.Reset();
+  encoder.PushFrame(obs.events);
+  const double y0 = env.start_W().y();
+  double y_now = env.info().uav.p_W.y() - y0, v_now = env.info().uav.v_W.y();
   std::vector<physics::PixelEvent> window_events(obs.events.begin(), obs.events.end());
   std::span<const physics::PixelEvent> events = obs.events;
   bool frame_ready = obs.frame_ready;
   int action = static_cast<int>(scenarios::BallAction::kHover);
   worker->Select(0);
-  worker->Open(events);
+  worker->Open(encoder.Encode(y_now, v_now));
 
   nlohmann::json t_ms = nlohmann::json::array(), uav = nlohmann::json::array(), ball = nlohmann::json::array();
   nlohmann::json decisions = nlohmann::json::array();
@@ -46,9 +51,11 @@ nlohmann::json RecordBallEpisode(const BallAgent& agent, const scenarios::BallAv
   };
   sample(obs.time_ms);
   scenarios::BallStep step;
+  std::span<const std::int32_t> inputs = encoder.Encode(y_now, v_now);
   for (;;) {
     const double now = step.observation.time_ms;
-    if (worker->Tick(frame_ready, events)) {
+    if (frame_ready && worker->decides_on_newest_frame()) inputs = encoder.Encode(y_now, v_now);
+    if (worker->Tick(frame_ready, inputs)) {
       const int ms = worker->window_ms();
       const BallDecision& d = worker->Finish(false);
       if (d.greedy >= 0) action = d.greedy;
@@ -56,12 +63,16 @@ nlohmann::json RecordBallEpisode(const BallAgent& agent, const scenarios::BallAv
                            {"events", SignedEvents(window_events, record.max_events)}});
       rasters.push_back(agent.kind() == "snn" ? worker->Raster() : nlohmann::json());
       worker->Select(0);
-      worker->Open(events);  // the next window opens on the newest frame
+      inputs = encoder.Encode(y_now, v_now);
+      worker->Open(inputs);  // the next window opens on the newest frame
       window_events.assign(events.begin(), events.end());
     }
     step = env.Step(action);
     events = step.observation.events;
     frame_ready = step.observation.frame_ready;
+    if (frame_ready) encoder.PushFrame(events);
+    y_now = step.info.uav.p_W.y() - y0;
+    v_now = step.info.uav.v_W.y();
     if (step.observation.time_ms + 1e-9 >= next_sample) sample(step.observation.time_ms);
     if (step.terminated || step.truncated) break;
   }

@@ -31,8 +31,9 @@ struct EpisodeRecordParams {
 //    "decisions": [{"t_ms", "action", "decision_ms", "events": [pixel + 1 (ON) or -(pixel + 1) (OFF)],
 //                   "raster": {...} (a spiking agent's, for at most max_rasters decisions)}]}
 // Deterministic in (agent weights, params, seed).
+// `input` is what the agent perceives (the trainer's BallInputParams).
 nlohmann::json RecordBallEpisode(const BallAgent& agent, const scenarios::BallAvoidanceParams& params,
-                                 std::uint64_t seed, const EpisodeRecordParams& record = {});
+                                 const BallInputParams& input, std::uint64_t seed, const EpisodeRecordParams& record = {});
 
 }  // namespace spikefly::engine
 

@@ -332,11 +332,14 @@ WindowFlight WindowTrainer::Fly(WindowPilot pilot, int worker, std::uint64_t see
     double reward = 0;
   } pending;
   int slot = 0;
+  std::vector<double> critic_deltas;
   const auto close = [&](double v_next) {
     if (!pending.live || !g) return;
-    const double delta = pending.reward + gamma * v_next - pending.d.value;
+    // One TD error of the mean value for every critic neuron (the flights' rule).
+    critic_deltas.assign(static_cast<std::size_t>(net->params().n_critic),
+                         pending.reward + gamma * v_next - pending.d.value);
     net->AccumulateUpdate((*st)[static_cast<std::size_t>(pending.slot)], pending.d, pending.allowed, pending.action,
-                          delta, g->blocks);
+                          critic_deltas, g->blocks);
     pending.live = false;
   };
   scenarios::WindowStep step;

@@ -18,16 +18,17 @@ TEST(BallAllocationTest, TrainingEpisodesAllocateOnlyTheirResultBuffers) {
   for (const char* kind : {"snn", "ann"}) {
     const BallConfig c = BallDefaults(kind);
     const int n_pixels = c.scenario.camera.width_px * c.scenario.camera.height_px;
+    BallInputEncoder encoder(c.input, n_pixels);
     std::unique_ptr<BallAgent> agent = std::string(kind) == "snn"
-                                           ? MakeSpikingBallAgent(c.lif, c.snn, n_pixels)
-                                           : MakeMlpBallAgent(c.ann, n_pixels);
+                                           ? MakeSpikingBallAgent(c.lif, c.snn, encoder.n_inputs())
+                                           : MakeMlpBallAgent(c.ann, encoder.n_inputs());
     std::mt19937_64 rng(3);
     agent->InitWeights(rng);
     auto worker = agent->MakeWorker(c.training.decision_slots);
     AgentGradient g = agent->MakeGradient();
     scenarios::BallAvoidance env(c.scenario);
     const double horizon = c.training.discount_horizon_ms, lambda = c.training.lambda;
-    RunBallEpisode(*agent, *worker, env, 1, horizon, lambda, &g);  // warm-up: buffers reach their size
+    RunBallEpisode(*agent, *worker, encoder, env, 1, horizon, lambda, &g);  // warm-up: buffers reach their size
 
     for (std::uint64_t seed = 2; seed < 5; ++seed) {
       long before = HeapAllocations();
@@ -35,7 +36,7 @@ TEST(BallAllocationTest, TrainingEpisodesAllocateOnlyTheirResultBuffers) {
       const long reset = HeapAllocations() - before;
       g.Clear();
       before = HeapAllocations();
-      const BallEpisodeResult r = RunBallEpisode(*agent, *worker, env, seed, horizon, lambda, &g);
+      const BallEpisodeResult r = RunBallEpisode(*agent, *worker, encoder, env, seed, horizon, lambda, &g);
       const long episode = HeapAllocations() - before;
       EXPECT_GT(r.decisions, 20) << kind;
       // The decision-time histogram and the pending-decision list.

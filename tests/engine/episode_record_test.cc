@@ -27,8 +27,8 @@ TEST(EpisodeRecord, IsDeterministicConsistentAndSmall) {
   const auto agent = Agent(c);
   EpisodeRecordParams p;
   p.max_rasters = 6;
-  const nlohmann::json a = RecordBallEpisode(*agent, c.scenario, 42, p);
-  const nlohmann::json b = RecordBallEpisode(*agent, c.scenario, 42, p);
+  const nlohmann::json a = RecordBallEpisode(*agent, c.scenario, c.input, 42, p);
+  const nlohmann::json b = RecordBallEpisode(*agent, c.scenario, c.input, 42, p);
   EXPECT_EQ(a, b);
 
   const auto& t = a["t_ms"];
@@ -63,13 +63,13 @@ TEST(EpisodeRecord, IsDeterministicConsistentAndSmall) {
   EXPECT_TRUE(d[0].contains("raster"));
   EXPECT_TRUE(d[d.size() - 1].contains("raster"));
   // A different seed is a different episode.
-  EXPECT_NE(RecordBallEpisode(*agent, c.scenario, 43, p)["ball"], a["ball"]);
+  EXPECT_NE(RecordBallEpisode(*agent, c.scenario, c.input, 43, p)["ball"], a["ball"]);
 }
 
 TEST(EpisodeRecord, DefaultRecordStaysUnder256KiB) {
   const BallConfig c = BallDefaults("snn");
   const auto agent = Agent(c);
-  const std::string text = RecordBallEpisode(*agent, c.scenario, 5).dump();
+  const std::string text = RecordBallEpisode(*agent, c.scenario, c.input, 5).dump();
   std::printf("episode record: %zu bytes\n", text.size());
   if (const char* out = std::getenv("SPIKEFLY_RECORD_OUT")) { FILE* f = std::fopen(out, "w"); std::fputs(text.c_str(), f); std::fclose(f); }
   EXPECT_LT(text.size(), 256u * 1024u);
