@@ -17,7 +17,8 @@ constexpr std::int64_t kWindowMaxEpisodes = 100'000'000;
 
 // The budget's one field `name` (iterations or episodes) in [1, max], or
 // fallback. Errors name "budget.<field>".
-std::int64_t BudgetField(const nlohmann::json& budget, const char* name, std::int64_t fallback, std::int64_t max) {
+std::int64_t BudgetField(const nlohmann::json& budget, const char* name, std::int64_t fallback, std::int64_t max,
+                         std::int64_t min = 1) {
   if (budget.is_null()) return fallback;
   if (!budget.is_object()) throw ConfigError("budget", "must be a JSON object");
   for (const auto& [key, value] : budget.items())
@@ -26,10 +27,11 @@ std::int64_t BudgetField(const nlohmann::json& budget, const char* name, std::in
   const auto& it = budget[name];
   const std::string field = std::string("budget.") + name;
   // A run of nothing would "succeed" with nothing learnt: the smallest budget is one unit.
-  const std::string range = "must be an integer in [1, " + std::to_string(max) + "] (got " + it.dump() + ")";
+  const std::string range =
+      "must be an integer in [" + std::to_string(min) + ", " + std::to_string(max) + "] (got " + it.dump() + ")";
   if (!it.is_number_integer()) throw ConfigError(field, range);
   if (it.is_number_unsigned() ? it.get<std::uint64_t>() > static_cast<std::uint64_t>(max)
-                              : it.get<std::int64_t>() < 1 || it.get<std::int64_t>() > max)
+                              : it.get<std::int64_t>() < min || it.get<std::int64_t>() > max)
     throw ConfigError(field, range);
   return it.get<std::int64_t>();
 }
@@ -78,6 +80,7 @@ nlohmann::json BallHelp(const BallConfig& c) {
   AddHelp(h, "lif.", Describe(c.lif));
   AddHelp(h, "snn.", Describe(c.snn));
   AddHelp(h, "ann.", Describe(c.ann));
+  AddHelp(h, "input.", Describe(c.input));
   AddHelp(h, "training.", Describe(c.training));
   VisitGroups(c.scenario, [&](const char* name, const auto& group) { AddHelp(h, std::string("scenario.") + name + ".", Describe(group)); });
   return h;
@@ -86,6 +89,8 @@ nlohmann::json BallHelp(const BallConfig& c) {
 nlohmann::json WindowHelp(const WindowConfig& c) {
   nlohmann::json h = GridworldHelp(c.gridworld, "gridworld.");
   h["placements"] = "window placements of an evaluation";
+  AddHelp(h, "training.", Describe(c.training));
+  AddHelp(h, "scripted.", Describe(c.scripted));
   VisitGroups(c.scenario, [&](const char* name, const auto& group) { AddHelp(h, std::string("scenario.") + name + ".", Describe(group)); });
   return h;
 }
@@ -141,7 +146,8 @@ std::unique_ptr<Trainer> MakeTrainer(const std::string& scenario, std::uint64_t 
   }
   if (scenario == "window") {
     const auto c = ParseConfig<WindowConfig>(config, WindowConfigFromJson);
-    auto t = std::make_unique<WindowTrainer>(seed, c, BudgetField(budget, "episodes", WindowDefaultEpisodes(), kWindowMaxEpisodes));
+    auto t = std::make_unique<WindowTrainer>(seed, c, BudgetField(budget, "episodes", WindowDefaultEpisodes(), kWindowMaxEpisodes,
+                                                                /*min=*/0));  // 0: fly the gridworld-started actor untrained
     Import(*t, init);
     return t;
   }

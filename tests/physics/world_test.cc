@@ -64,6 +64,7 @@ TEST(WorldTest, BallLandingTouchesTheGround) {
 TEST(WorldTest, AnUnnoisedThrowAtAHoveringUavHitsItEveryTime) {
   BallParams ball;
   ball.aim_noise_m = 0.0;
+  ball.harmless_fraction = 0.0;  // every throw aimed at the start
   std::mt19937_64 rng(11);
   int hits = 0;
   constexpr int kThrows = 100;
