@@ -355,7 +355,9 @@ async function main() {
   await waitFor(page, () => Number(document.querySelector('#raster').dataset.spikes || 0) > 0 && Number(document.querySelector('#hist').dataset.count || 0) > 0 &&
     !document.querySelector('#episode-panel').hidden && Number(document.querySelector('#episode-view').dataset.events || 0) > 0,
     null, 'reopened, the finished ball run keeps its raster, histogram and event frame');
-  check(await dataNum(page, 'canvas[data-column=validation_success_rate]', 'points') === 2, 'validation success rate: the 2 measured points');
+  // The reopened view fills from the snapshot and then the stream: wait for it rather than read it once.
+  await waitFor(page, () => Number(document.querySelector('canvas[data-column=validation_success_rate]')?.dataset.points || 0) === 2,
+    null, 'validation success rate: the 2 measured points');
   await page.selectOption('figure[data-column=return] [data-control=x]', 'wall');
   check(await dataNum(page, 'canvas[data-column=return]', 'points') === 2, 'a ball run\'s return plots against wall time');
   check(await page.$eval('figure[data-column=eval_success_rate]', f => f.hidden), 'a never-measured metric (-1 throughout) has no panel');
