@@ -120,6 +120,7 @@ async function download(page, selector) {
   return { name: dl.suggestedFilename(), bytes: readFileSync(path) };
 }
 
+const RUN1_SWEEPS = 40000;
 const waitStatus = (page, status, what, timeout = 60000) =>
   waitFor(page, s => document.querySelector('#run-status').textContent === s, status, what, timeout);
 
@@ -217,7 +218,8 @@ async function main() {
 
   // ---------------------------------------------------------------- run 1: live views
   runPosts = 0;
-  await fillRunForm(page, { scenario: 'gridworld', budget: 6000, seed: 3 });
+  // Long enough (about 5 s on an idle machine) that the live views are seen while it trains.
+  await fillRunForm(page, { scenario: 'gridworld', budget: RUN1_SWEEPS, seed: 3 });
   const before = page.url();
   await page.dblclick('#start');
   await page.waitForFunction(b => location.href !== b && /#\/runs\//.test(location.hash), before, { timeout: 15000 });
@@ -241,7 +243,7 @@ async function main() {
   check(await page.evaluate(() => document.activeElement === [...document.querySelectorAll('#run-view .toolbar button, #run-view .toolbar a')]
     .find(e => !e.disabled && !e.hidden)), 'after opening a run, the next Tab stop is its first action (Stop while it runs)');
 
-  await waitStatus(page, 'succeeded', 'run 1 succeeds');
+  await waitStatus(page, 'succeeded', 'run 1 succeeds', 240000);
   await waitFor(page, () => !document.querySelector('#value-panel').hidden && /final/.test(document.querySelector('#value-info').textContent),
     null, 'the final value map is shown');
   check(await dataNum(page, '#value-map', 'cells') === 25, 'the value map has 5x5 cells');
@@ -278,7 +280,7 @@ async function main() {
 
   const csv = await download(page, '#exp-csv');
   const lines = csv.bytes.toString('utf8').trim().split('\n');
-  check(lines[0].startsWith('unit,') && lines.length === 6001, `metrics CSV has a header and 6000 rows (${lines.length - 1})`);
+  check(lines[0].startsWith('unit,') && lines.length === RUN1_SWEEPS + 1, `metrics CSV has a header and ${RUN1_SWEEPS} rows (${lines.length - 1})`);
 
   // ---------------------------------------------------------------- compare 3 runs
   const run2 = await startRunFromUi(page, { scenario: 'gridworld', budget: 1500, seed: 4, params: { 'agent.gamma': 0.8 } });
@@ -318,7 +320,7 @@ async function main() {
   const hdr = bl[0].split(',');
   const perRun = {};
   for (const l of bl.slice(1)) { const id = l.split(',')[0]; perRun[id] = (perRun[id] || 0) + 1; }
-  check(hdr[0] === 'run' && hdr.includes('unit') && hdr.includes('sigma_v') && perRun[run1] === 6000 && perRun[run2] === 1500 && perRun[run3] === 1500,
+  check(hdr[0] === 'run' && hdr.includes('unit') && hdr.includes('sigma_v') && perRun[run1] === RUN1_SWEEPS && perRun[run2] === 1500 && perRun[run3] === 1500,
     `the bulk CSV has a run column and every row of every run (${JSON.stringify(perRun)})`);
 
   // ---------------------------------------------------------------- a 2x2 sweep from the form
