@@ -9,8 +9,8 @@ add_library(spikefly_engine
   engine/weights_json.cc
 )
 target_include_directories(spikefly_engine PUBLIC ${SPIKEFLY_ROOT})
-target_link_libraries(spikefly_engine PUBLIC spikefly_snn spikefly_scenarios nlohmann_json::nlohmann_json
-                      Threads::Threads PRIVATE spikefly_options)
+target_link_libraries(spikefly_engine PUBLIC spikefly_snn spikefly_scenarios spikefly_safetensors
+                      nlohmann_json::nlohmann_json Threads::Threads PRIVATE spikefly_options)
 
 # Engine pieces that know no scenario: the safetensors weights format.
 add_library(spikefly_safetensors engine/safetensors.cc)

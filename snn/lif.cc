@@ -26,13 +26,20 @@ int GridInterspikeSteps(const LifParams& p, double dc_decay) {
 
 }  // namespace
 
+// Time constants beyond this (about 2.8 hours) are mistakes, and their
+// exponentials lose all precision.
+constexpr double kMaxTimeConstantMs = 1e7;
+
 void Validate(const LifParams& p) {
   Positive("dt_ms", p.dt_ms);
+  if (p.dt_ms < 1e-3) Reject("dt_ms", p.dt_ms, "must be at least 0.001 ms (one microsecond)");
   Positive("tau0_ms", p.tau0_ms);
+  if (p.tau0_ms > kMaxTimeConstantMs) Reject("tau0_ms", p.tau0_ms, "must be at most 1e7 ms");
   Positive("theta", p.theta);
   if (!std::isfinite(p.v_reset) || p.v_reset >= 0.0)
     Reject("v_reset", p.v_reset, "must be a finite number < 0");
   Positive("tau_r_ms", p.tau_r_ms);
+  if (p.tau_r_ms > kMaxTimeConstantMs) Reject("tau_r_ms", p.tau_r_ms, "must be at most 1e7 ms");
   if (!std::isfinite(p.i_dc) || p.i_dc <= p.theta) {
     std::ostringstream why;
     why << "must exceed theta = " << p.theta << ", else a driven input never fires";
@@ -42,6 +49,7 @@ void Validate(const LifParams& p) {
   if (p.window_ms < p.dt_ms) Reject("window_ms", p.window_ms, "must be at least one step (dt_ms)");
   if (p.window_ms / p.dt_ms > 1e7) Reject("window_ms", p.window_ms, "must be at most 1e7 steps");
   Positive("tau_v_ms", p.tau_v_ms);
+  if (p.tau_v_ms > kMaxTimeConstantMs) Reject("tau_v_ms", p.tau_v_ms, "must be at most 1e7 ms");
   Positive("min_slope_per_ms", p.min_slope_per_ms);
 
   // Rising period against the interspike interval on the step grid.

@@ -8,6 +8,7 @@
 
 #include "scenarios/ball_policies.h"
 #include "server/engine/config_json.h"
+#include "server/engine/safetensors.h"
 #include "server/engine/seeding.h"
 #include "server/engine/weights_json.h"
 
@@ -458,19 +459,68 @@ WeightsExport BallTrainer::ExportWeights() const {
 
 void BallTrainer::ImportWeights(const WeightsExport& w) { agent_->LoadTensors(w); }
 
+// A checkpoint holds what resuming needs and no more: magic, then three
+// length-prefixed parts (8-byte little-endian lengths): the counters as a
+// small JSON object, the current weights and the best weights (empty unless
+// keep_best found some) as float32 safetensors. The first format wrote the
+// weights as JSON text, twice, about 20 bytes a float: 63.5 MB for what is
+// 6 MB of floats; LoadCheckpoint still reads it.
+namespace {
+
+constexpr std::string_view kCheckpointMagic = "SFBALL02";
+
+void PutPart(std::string& out, std::string_view part) {
+  for (int i = 0; i < 8; ++i) out.push_back(static_cast<char>((part.size() >> (8 * i)) & 0xffu));
+  out += part;
+}
+
+std::string_view TakePart(std::string_view& in) {
+  if (in.size() < 8) throw std::invalid_argument("checkpoint: truncated ball checkpoint");
+  std::uint64_t n = 0;
+  for (int i = 0; i < 8; ++i) n |= std::uint64_t{static_cast<unsigned char>(in[static_cast<std::size_t>(i)])} << (8 * i);
+  in.remove_prefix(8);
+  if (n > in.size()) throw std::invalid_argument("checkpoint: truncated ball checkpoint");
+  const std::string_view part = in.substr(0, static_cast<std::size_t>(n));
+  in.remove_prefix(static_cast<std::size_t>(n));
+  return part;
+}
+
+}  // namespace
+
 std::string BallTrainer::SaveCheckpoint() const {
-  nlohmann::json j = {{"episodes_done", episodes_done_}, {"batches", batches_}, {"wall_s", wall_s_},
-                      {"weights", WeightsToJson(ExportWeights())}, {"best_batch", best_batch_}};
-  if (!best_.empty()) {
-    WeightsExport b;
-    b.tensors = best_;
-    j["best"] = WeightsToJson(b);
-    j["best_score"] = best_score_;
-  }
-  return j.dump();
+  const nlohmann::json counters = {{"episodes_done", episodes_done_}, {"batches", batches_}, {"wall_s", wall_s_},
+                                   {"best_batch", best_batch_}, {"best_score", best_score_}};
+  WeightsExport current;
+  current.tensors = agent_->Tensors();
+  std::string out(kCheckpointMagic);
+  PutPart(out, counters.dump());
+  PutPart(out, WriteSafetensors(current));
+  WeightsExport best;
+  best.tensors = best_;
+  PutPart(out, best_.empty() ? std::string() : WriteSafetensors(best));
+  return out;
 }
 
 void BallTrainer::LoadCheckpoint(std::string_view bytes) {
+  if (!bytes.empty() && bytes.front() == '{') return LoadJsonCheckpoint(bytes);
+  if (!bytes.starts_with(kCheckpointMagic)) throw std::invalid_argument("checkpoint: not a ball checkpoint");
+  std::string_view in = bytes.substr(kCheckpointMagic.size());
+  const nlohmann::json j = nlohmann::json::parse(TakePart(in), nullptr, false);
+  if (!j.is_object() || !j.contains("episodes_done") || !j["episodes_done"].is_number_integer())
+    throw std::invalid_argument("checkpoint: not a ball checkpoint");
+  const WeightsExport current = ReadSafetensors(TakePart(in));
+  const std::string_view best = TakePart(in);
+  ImportWeights(current);
+  episodes_done_ = j["episodes_done"].get<std::int64_t>();
+  batches_ = j.value("batches", std::int64_t{0});
+  wall_s_ = j.value("wall_s", 0.0);
+  best_batch_ = j.value("best_batch", std::int64_t{0});
+  best_score_ = j.value("best_score", -1e300);
+  best_.clear();
+  if (!best.empty()) best_ = ReadSafetensors(best).tensors;
+}
+
+void BallTrainer::LoadJsonCheckpoint(std::string_view bytes) {
   const nlohmann::json j = nlohmann::json::parse(bytes, nullptr, false);
   if (j.is_discarded() || !j.contains("episodes_done") || !j.contains("weights"))
     throw std::invalid_argument("checkpoint: not a ball checkpoint");

@@ -144,6 +144,8 @@ class BallTrainer final : public Trainer {
   void SetReducer(std::unique_ptr<GradientReducer> r) { reducer_ = std::move(r); }
 
  private:
+  // The first checkpoint format (weights as JSON text), still readable.
+  void LoadJsonCheckpoint(std::string_view bytes);
   std::uint64_t seed_;
   BallConfig config_;
   std::int64_t episodes_;
