@@ -13,6 +13,12 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(SPIKEFLY_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(SPIKEFLY_WERROR "Treat warnings as errors" OFF)
+option(SPIKEFLY_TSAN "Build with ThreadSanitizer (implies SPIKEFLY_TARGET_CLONES=OFF)" OFF)
+option(SPIKEFLY_FUZZ "Build the libFuzzer targets of tests/fuzz (clang only)" OFF)
+option(SPIKEFLY_TARGET_CLONES "Compile the SNN inner loops for several instruction sets (GCC target_clones)" ON)
+if(SPIKEFLY_TSAN OR SPIKEFLY_FUZZ)
+  set(SPIKEFLY_TARGET_CLONES OFF CACHE BOOL "" FORCE)
+endif()
 set(SPIKEFLY_ARCH "x86-64-v3" CACHE STRING
     "Value for -march (x86-64-v3 = AVX2+FMA; 'native' for this CPU; empty for the compiler default)")
 

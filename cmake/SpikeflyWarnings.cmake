@@ -18,3 +18,21 @@ if(SPIKEFLY_SANITIZE)
   target_link_options(spikefly_options INTERFACE -fsanitize=address,undefined)
   target_compile_definitions(spikefly_options INTERFACE SPIKEFLY_SANITIZE=1)
 endif()
+if(SPIKEFLY_TSAN)
+  # ThreadSanitizer: no target_clones (their ifunc resolvers run before the
+  # TSan runtime is up), see SPIKEFLY_TARGET_CLONES.
+  target_compile_options(spikefly_options INTERFACE -fsanitize=thread -fno-omit-frame-pointer)
+  target_link_options(spikefly_options INTERFACE -fsanitize=thread)
+  target_compile_definitions(spikefly_options INTERFACE SPIKEFLY_TSAN=1)
+endif()
+if(SPIKEFLY_FUZZ)
+  # libFuzzer coverage (clang only) on every library; the fuzz targets add
+  # -fsanitize=fuzzer to link libFuzzer's main.
+  target_compile_options(spikefly_options INTERFACE
+    -fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  target_link_options(spikefly_options INTERFACE -fsanitize=address,undefined)
+  target_compile_definitions(spikefly_options INTERFACE SPIKEFLY_FUZZ=1)
+endif()
+if(NOT SPIKEFLY_TARGET_CLONES)
+  target_compile_definitions(spikefly_options INTERFACE SPIKEFLY_NO_TARGET_CLONES=1)
+endif()

@@ -17,12 +17,52 @@
 # Run as root from anywhere: docker/smoke.sh   (takes minutes; not in .ci/run)
 # Environment: SPIKEFLY_SMOKE_JOBS (compile jobs, default 2),
 #   SPIKEFLY_SMOKE_CACHE (default /var/cache/spikefly-smoke),
-#   DEBIAN_MIRROR (default http://deb.debian.org/debian).
+#   DEBIAN_MIRROR (default: the bookworm mirror of this machine's own apt
+#   sources, /etc/apt/sources.list.d/*.sources or /etc/apt/sources.list; the
+#   image gets the same bookworm, -updates and -security sources). No mirror
+#   is named here: the machine's configuration is the one that works.
 set -euo pipefail
 
 here=$(cd "$(dirname "$0")/.." && pwd)
 cache=${SPIKEFLY_SMOKE_CACHE:-/var/cache/spikefly-smoke}
-mirror=${DEBIAN_MIRROR:-http://deb.debian.org/debian}
+# Prints the machine's apt sources for bookworm, bookworm-updates and
+# bookworm-security as deb822 stanzas (from *.sources and sources.list).
+host_sources() {
+  python3 - <<'PY'
+import glob, re
+want = {"bookworm", "bookworm-updates", "bookworm-security"}
+stanzas = []
+for path in sorted(glob.glob("/etc/apt/sources.list.d/*.sources")):
+    for block in re.split(r"\n\s*\n", open(path).read()):
+        fields = {}
+        for line in block.splitlines():
+            if line.startswith("#") or ":" not in line or line[0].isspace():
+                continue
+            k, v = line.split(":", 1)
+            fields[k.strip().lower()] = v.strip()
+        if fields.get("enabled", "yes").lower() == "no" or "deb" not in fields.get("types", "").split():
+            continue
+        suites = [x for x in fields.get("suites", "").split() if x in want]
+        if suites and fields.get("uris"):
+            stanzas.append((fields["uris"].split()[0], suites, fields.get("components", "main")))
+for path in ["/etc/apt/sources.list"] + sorted(glob.glob("/etc/apt/sources.list.d/*.list")):
+    try:
+        lines = open(path).read().splitlines()
+    except OSError:
+        continue
+    for line in lines:
+        parts = re.sub(r"\[[^]]*\]", "", line.split("#", 1)[0]).split()
+        if len(parts) >= 3 and parts[0] == "deb" and parts[2] in want:
+            stanzas.append((parts[1], [parts[2]], " ".join(parts[3:]) or "main"))
+for uri, suites, comps in stanzas:
+    print("Types: deb\nURIs: %s\nSuites: %s\nComponents: %s\n"
+          "Signed-By: /usr/share/keyrings/debian-archive-keyring.gpg\n" % (uri, " ".join(suites), comps))
+PY
+}
+sources=$(host_sources)
+# The mirror debootstrap uses: the URI of the stanza that carries bookworm itself.
+host_mirror=$(printf '%s\n' "$sources" | awk '/^URIs:/ {u=$2} /^Suites:/ {for (i = 2; i <= NF; i++) if ($i == "bookworm") {print u; exit}}')
+mirror=${DEBIAN_MIRROR:-$host_mirror}
 jobs=${SPIKEFLY_SMOKE_JOBS:-2}
 base_tar=$cache/bookworm-minbase.tar
 base_img=localhost/spikefly-smoke-base:bookworm
@@ -74,6 +114,7 @@ trap 'exit 130' INT TERM
 
 # --- 1. base image --------------------------------------------------------
 if [ ! -s "$base_tar" ]; then
+  [ -n "$mirror" ] || die "no bookworm source in this machine's apt sources; set DEBIAN_MIRROR"
   say "debootstrap bookworm (minbase) from $mirror into the cache"
   mkdir -p "$cache"
   root=$tmp/rootfs
@@ -81,19 +122,12 @@ if [ ! -s "$base_tar" ]; then
     || { tail -20 "$tmp/debootstrap.log"; die "debootstrap"; }
   # Like debian:bookworm-slim: the three suites, no package lists, no caches.
   rm -f "$root/etc/apt/sources.list"
-  cat >"$root/etc/apt/sources.list.d/debian.sources" <<EOF
-Types: deb
-URIs: $mirror
-Suites: bookworm bookworm-updates
-Components: main
-Signed-By: /usr/share/keyrings/debian-archive-keyring.gpg
-
-Types: deb
-URIs: http://deb.debian.org/debian-security
-Suites: bookworm-security
-Components: main
-Signed-By: /usr/share/keyrings/debian-archive-keyring.gpg
-EOF
+  if [ -n "$sources" ]; then
+    printf '%s\n' "$sources" >"$root/etc/apt/sources.list.d/debian.sources"
+  else
+    printf 'Types: deb\nURIs: %s\nSuites: bookworm bookworm-updates\nComponents: main\nSigned-By: %s\n' \
+      "$mirror" /usr/share/keyrings/debian-archive-keyring.gpg >"$root/etc/apt/sources.list.d/debian.sources"
+  fi
   rm -rf "$root"/var/lib/apt/lists/* "$root"/var/cache/apt/*.bin "$root"/var/cache/apt/archives/*.deb \
          "$root"/var/log/* "$root"/tmp/* "$root"/run/*
   : >"$root/etc/resolv.conf"

@@ -22,6 +22,8 @@ browser_pkgs=(chromium)
 # Node.js and npm run playwright-core; a machine that already has an npm
 # (for example nodesource's nodejs, which bundles it) keeps its own.
 command -v npm >/dev/null 2>&1 || browser_pkgs+=(nodejs npm)
+# make fuzz (and the short fuzz runs of make test): clang's libFuzzer.
+fuzz_pkgs=(clang-14 libclang-rt-14-dev)
 runtime_pkgs=(
   libbullet3.24 libopencv-core406 libopencv-imgproc406 libopencv-imgcodecs406
   ca-certificates curl
@@ -30,7 +32,7 @@ runtime_pkgs=(
 case "${SPIKEFLY_DEPS:-all}" in
   runtime) want=("${runtime_pkgs[@]}") ;;
   build)   want=("${build_pkgs[@]}") ;;
-  all)     want=("${build_pkgs[@]}" "${browser_pkgs[@]}") ;;
+  all)     want=("${build_pkgs[@]}" "${browser_pkgs[@]}" "${fuzz_pkgs[@]}") ;;
   *) echo "install-deps: SPIKEFLY_DEPS must be runtime, build or all" >&2; exit 2 ;;
 esac
 

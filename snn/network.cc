@@ -124,9 +124,17 @@ namespace {
 // reductions, no FMA contraction in ISO C++ mode), so every variant gives
 // bit-identical results.
 
+// SPIKEFLY_NO_TARGET_CLONES (CMake SPIKEFLY_TARGET_CLONES=OFF, as for
+// ThreadSanitizer and the fuzz build): one variant only.
+#if defined(SPIKEFLY_NO_TARGET_CLONES)
+#define SPIKEFLY_CLONES
+#else
+#define SPIKEFLY_CLONES [[gnu::target_clones("avx512f", "avx2", "default")]]
+#endif
+
 // Decays the traces, writes v = (u0 - u1) / kappa; returns whether some
 // still-silent neuron crossed theta.
-[[gnu::target_clones("avx512f", "avx2", "default")]]
+SPIKEFLY_CLONES
 bool DecayAndTest(Scalar* __restrict u0, Scalar* __restrict u1, Scalar* __restrict v,
                   const Scalar* __restrict silent, int n, Scalar d0, Scalar d1, Scalar inv_kappa,
                   Scalar theta) {
@@ -142,7 +150,7 @@ bool DecayAndTest(Scalar* __restrict u0, Scalar* __restrict u1, Scalar* __restri
 
 // add = sum of the m columns cols[0..m), summed four at a time to save
 // loads and stores of `add` (the bottleneck when many inputs spike).
-[[gnu::target_clones("avx512f", "avx2", "default")]]
+SPIKEFLY_CLONES
 void SumColumns(Scalar* __restrict add, const Scalar* const* cols, int m, int n) {
   int k = 0;
   for (; k + 4 <= m; k += 4) {

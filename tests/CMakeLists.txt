@@ -16,9 +16,9 @@ add_executable(snn_f64_test snn/gradients_test.cc snn/network_test.cc snn/hidden
 target_link_libraries(snn_f64_test PRIVATE spikefly_snn_f64 GTest::gtest_main spikefly_options)
 gtest_discover_tests(snn_f64_test TEST_PREFIX f64. DISCOVERY_TIMEOUT 60)
 
-add_executable(engine_test engine/gridworld_trainer_test.cc engine/ball_trainer_test.cc)
+add_executable(engine_test engine/gridworld_trainer_test.cc engine/ball_trainer_test.cc engine/ball_checkpoint_test.cc)
 target_link_libraries(engine_test PRIVATE spikefly_engine GTest::gtest_main spikefly_options)
-gtest_discover_tests(engine_test DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(engine_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS engine)
 
 # physics: real Bullet worlds, the camera, event coding, window perception.
 add_executable(physics_test
@@ -56,6 +56,7 @@ add_test(NAME cli.ball COMMAND ${CMAKE_COMMAND} -DSPIKEFLY=$<TARGET_FILE:spikefl
 add_test(NAME cli.physics COMMAND ${CMAKE_COMMAND}
          -DSPIKEFLY=$<TARGET_FILE:spikefly> -DOUT=${CMAKE_CURRENT_BINARY_DIR}/cli_physics_out
          -P ${CMAKE_CURRENT_SOURCE_DIR}/cli/physics_cli_test.cmake)
+set_tests_properties(cli.neuron cli.train_gridworld cli.ball cli.physics PROPERTIES LABELS cli)
 
 # Benchmarks: not tests. Run with build/tests/spikefly_bench.
 add_executable(spikefly_bench
@@ -73,7 +74,7 @@ add_executable(server_unit_test
   server/run_store_test.cc
 )
 target_link_libraries(server_unit_test PRIVATE spikefly_runs GTest::gtest_main spikefly_options)
-gtest_discover_tests(server_unit_test DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(server_unit_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS server)
 
 add_library(spikefly_test_http_client STATIC server/http_client.cc)
 target_include_directories(spikefly_test_http_client PUBLIC ${SPIKEFLY_ROOT})
@@ -82,19 +83,33 @@ set_source_files_properties(server/http_client.cc PROPERTIES COMPILE_OPTIONS -Wn
 
 add_executable(server_test server/server_test.cc)
 target_link_libraries(server_test PRIVATE spikefly_http spikefly_test_http_client GTest::gtest_main spikefly_options)
-gtest_discover_tests(server_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+gtest_discover_tests(server_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 LABELS server)
+
+# The adversarial probe's defects, each over real sockets.
+add_executable(server_hardening_test server/hardening_test.cc)
+target_link_libraries(server_hardening_test PRIVATE spikefly_http spikefly_engine spikefly_test_http_client
+                      GTest::gtest_main spikefly_options)
+gtest_discover_tests(server_hardening_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 LABELS server)
 
 add_executable(gridworld_server_test server/gridworld_server_test.cc)
 target_link_libraries(gridworld_server_test PRIVATE spikefly_http spikefly_engine spikefly_test_http_client
                       GTest::gtest_main spikefly_options)
-gtest_discover_tests(gridworld_server_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+gtest_discover_tests(gridworld_server_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 LABELS server)
 
 # The real binary as a subprocess: kill -9, restart, resume; SIGTERM.
 add_executable(serve_process_test server/serve_process_test.cc)
 target_link_libraries(serve_process_test PRIVATE spikefly_runs spikefly_test_http_client GTest::gtest_main spikefly_options)
 target_compile_definitions(serve_process_test PRIVATE SPIKEFLY_BIN="$<TARGET_FILE:spikefly>")
 add_dependencies(serve_process_test spikefly)
-gtest_discover_tests(serve_process_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+gtest_discover_tests(serve_process_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 LABELS server)
+
+# Soak and crash loops (label soak): short here, long with SPIKEFLY_SOAK=long (make soak).
+add_executable(server_soak_test server/soak_test.cc)
+target_link_libraries(server_soak_test PRIVATE spikefly_http spikefly_engine spikefly_test_http_client
+                      GTest::gtest_main spikefly_options)
+target_compile_definitions(server_soak_test PRIVATE SPIKEFLY_BIN="$<TARGET_FILE:spikefly>")
+add_dependencies(server_soak_test spikefly)
+gtest_discover_tests(server_soak_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 1800 LABELS "soak;server")
 
 # Server measurements (throughput with stream clients, request latency under
 # load, a stalled client's memory): build/tests/server_bench.
@@ -108,3 +123,4 @@ add_test(NAME web.dashboard
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/web/run_dashboard_test.sh $<TARGET_FILE:spikefly>
                  ${SPIKEFLY_ROOT}/web ${CMAKE_CURRENT_BINARY_DIR}/web)
 set_tests_properties(web.dashboard PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 180 LABELS browser)
+add_subdirectory(fuzz)

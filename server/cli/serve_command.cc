@@ -10,6 +10,7 @@
 #include <stdexcept>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "server/cli/commands.h"
 #include "server/engine/trainer.h"
@@ -28,7 +29,13 @@ struct ServeFlags {
   server::ServerOptions server;
   server::RunManagerOptions runs;
   std::string web_dir;
+  std::vector<std::string> allowed_hosts;
 };
+
+// True for an address only this machine can reach.
+bool IsLoopback(const std::string& host) {
+  return host.rfind("127.", 0) == 0 || host == "::1" || host == "localhost";
+}
 
 void RunServe(const ServeFlags& flags) {
   // Signals are taken by sigwait below, never by a handler on a random
@@ -44,6 +51,12 @@ void RunServe(const ServeFlags& flags) {
   if (api_options.web_dir.empty())
     api_options.web_dir = std::filesystem::exists("web/index.html") ? "web" : SPIKEFLY_DEFAULT_WEB_DIR;
   if (const char* token = std::getenv("SPIKEFLY_TOKEN")) api_options.token = token;
+  api_options.allowed_hosts = flags.allowed_hosts;
+  if (!IsLoopback(flags.server.host) && api_options.token.empty())
+    std::fprintf(stderr,
+                 "spikefly: WARNING: listening on %s without SPIKEFLY_TOKEN: anyone who can reach this port can "
+                 "create, stop and delete runs. Set SPIKEFLY_TOKEN, or bind 127.0.0.1.\n",
+                 flags.server.host.c_str());
 
   server::EngineHooks hooks{&engine::Scenarios, &engine::MakeTrainer};
   std::unique_ptr<server::RunManager> owned;
@@ -61,8 +74,8 @@ void RunServe(const ServeFlags& flags) {
   } catch (const std::runtime_error& e) {
     throw std::invalid_argument(e.what());  // a bad --host/--port is the user's to fix
   }
-  std::printf("spikefly: listening on %s (data %s, %d workers, web %s)\n", http.url().c_str(),
-              flags.runs.data_dir.c_str(), flags.runs.workers, api_options.web_dir.c_str());
+  std::printf("spikefly: listening on %s (data %s, %d workers, web %s, at most %zu connections)\n", http.url().c_str(),
+              flags.runs.data_dir.c_str(), flags.runs.workers, api_options.web_dir.c_str(), http.max_connections());
   std::fflush(stdout);
 
   int sig = 0;
@@ -108,8 +121,16 @@ void AddServeCommand(CLI::App& app) {
   cmd->add_option("--max-connections", flags->server.max_connections,
                   "Open HTTP and WebSocket connections at most; more are closed at once")
       ->capture_default_str();
+  cmd->add_option("--allowed-hosts", flags->allowed_hosts,
+                  "Host names the server answers to besides IP addresses and localhost (Host header; against DNS "
+                  "rebinding)")
+      ->delimiter(',');
+  cmd->add_option("--ws-inbound-bytes", flags->server.ws_inbound_limit_bytes,
+                  "Longest message a stream client may send; longer closes the stream")
+      ->capture_default_str();
   cmd->add_option("--checkpoint-interval-s", flags->runs.checkpoint_interval_s,
-                  "Longest time between checkpoints of a running run")
+                  "Shortest time between periodic checkpoints of a running run (longer if writing one takes more "
+                  "than 5% of the time)")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--stream-events-per-s", flags->runs.stream_events_per_s,

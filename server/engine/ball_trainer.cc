@@ -129,7 +129,10 @@ BallConfig BallConfigFromJson(const nlohmann::json& overrides) {
     else if (key == "training") UpdateFromJson(value, c.training, "training");
     else if (key == "scenario") {
       Require(value.is_object(), "scenario", "must be a JSON object of groups");
-      for (const auto& [group, fields] : value.items()) {
+      for (const auto& item : value.items()) {
+        // Named, not bound: clang 14 cannot capture structured bindings in a lambda.
+        const std::string& group = item.key();
+        const auto& fields = item.value();
         bool found = false;
         VisitGroups(c.scenario, [&](const char* name, auto& sub) {
           if (group != name) return;

@@ -79,7 +79,10 @@ template <class Params>
 void UpdateFromJson(const nlohmann::json& j, Params& p, const std::string& prefix) {
   if (j.is_null()) return;
   if (!j.is_object()) throw ConfigError(prefix, "must be a JSON object");
-  for (const auto& [key, value] : j.items()) {
+  for (const auto& item : j.items()) {
+    // Named, not bound: clang 14 cannot capture structured bindings in a lambda.
+    const std::string& key = item.key();
+    const auto& value = item.value();
     bool found = false;
     std::string known;
     VisitFields(p, [&](const char* name, auto& field, const char*) {

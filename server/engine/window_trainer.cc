@@ -42,7 +42,10 @@ WindowConfig WindowConfigFromJson(const nlohmann::json& overrides) {
       c.placements = value.get<int>();
     } else if (key == "scenario") {
       if (!value.is_object()) throw ConfigError("scenario", "must be a JSON object of groups");
-      for (const auto& [group, fields] : value.items()) {
+      for (const auto& item : value.items()) {
+        // Named, not bound: clang 14 cannot capture structured bindings in a lambda.
+        const std::string& group = item.key();
+        const auto& fields = item.value();
         bool found = false;
         VisitGroups(c.scenario, [&](const char* name, auto& sub) {
           if (group != name) return;

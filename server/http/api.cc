@@ -1,5 +1,8 @@
 #include "server/http/api.h"
 
+#include <arpa/inet.h>
+#include <netinet/in.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -78,24 +81,61 @@ std::string QueryValue(const std::vector<std::pair<std::string, std::string>>& q
   return fallback;
 }
 
-// Parses a JSON body with a nesting limit; throws ApiError 400.
+// Parses a JSON body with a nesting limit, refusing duplicate keys and
+// numbers beyond a double; throws ApiError 400 naming the field (its path of
+// keys, "config.lif.tau0_ms") where there is one.
 json ParseBody(const std::string& body, int max_depth) {
   if (body.empty()) return json::object();
   struct TooDeep {};
+  struct Duplicate {};
+  // One entry per open object or array: the key being parsed ("" in arrays)
+  // and the keys seen so far.
+  std::vector<std::pair<std::string, std::set<std::string>>> open;
+  const auto field = [&] {
+    std::string f;
+    for (const auto& [key, seen] : open)
+      if (!key.empty()) f += (f.empty() ? "" : ".") + key;
+    return f;
+  };
   try {
-    return json::parse(body, [&](int depth, json::parse_event_t, json&) {
+    return json::parse(body, [&](int depth, json::parse_event_t event, json& parsed) {
       if (depth > max_depth) throw TooDeep{};
+      switch (event) {
+        case json::parse_event_t::object_start:
+        case json::parse_event_t::array_start: open.emplace_back(); break;
+        case json::parse_event_t::object_end:
+        case json::parse_event_t::array_end:
+          if (!open.empty()) open.pop_back();
+          break;
+        case json::parse_event_t::key:
+          if (!open.empty()) {
+            open.back().first = parsed.get<std::string>();
+            if (!open.back().second.insert(open.back().first).second) throw Duplicate{};
+          }
+          break;
+        case json::parse_event_t::value: break;
+      }
       return true;
     });
   } catch (const TooDeep&) {
     throw ApiError(400, "json_too_deep", "request body nests deeper than " + std::to_string(max_depth) + " levels");
-  } catch (const json::parse_error& e) {
+  } catch (const Duplicate&) {
+    throw ApiError(400, "duplicate_key", "the key '" + field() + "' appears twice in its object", field());
+  } catch (const json::out_of_range&) {
+    // 1e400: a number JSON allows but a double cannot hold.
+    throw ApiError(400, "invalid_value", "a number is out of range (beyond a double)", field());
+  } catch (const json::exception& e) {
     throw ApiError(400, "malformed_json", std::string("request body is not valid JSON: ") + e.what());
   }
 }
 
+// Bodies must say they are JSON: a form or text/plain body (what a
+// cross-site page can send without asking) is refused.
 void RequireJsonContent(const HttpRequest& req) {
-  if (req.body.empty() || req.content_type.empty()) return;
+  if (req.body.empty()) return;
+  if (req.content_type.empty())
+    throw ApiError(415, "unsupported_media_type", "request bodies need 'Content-Type: application/json'",
+                   "Content-Type");
   std::string ct = req.content_type.substr(0, req.content_type.find(';'));
   std::transform(ct.begin(), ct.end(), ct.begin(), [](unsigned char c) { return std::tolower(c); });
   while (!ct.empty() && ct.back() == ' ') ct.pop_back();
@@ -129,25 +169,59 @@ std::string CsvField(const json& v) {
   return CsvField(json(v.dump()));
 }
 
-std::string ToCsv(const std::vector<json>& rows) {
-  // Columns: "unit" first, then every other key in order of first appearance.
-  std::vector<std::string> cols{"unit"};
-  std::set<std::string> seen{"unit"};
-  for (const json& r : rows)
-    for (const auto& [k, v] : r.items())
-      if (seen.insert(k).second) cols.push_back(k);
-  std::string out;
-  for (std::size_t i = 0; i < cols.size(); ++i) out += (i ? "," : "") + cols[i];
-  out += "\n";
-  for (const json& r : rows) {
-    for (std::size_t i = 0; i < cols.size(); ++i) {
-      if (i) out += ",";
-      if (r.contains(cols[i])) out += CsvField(r[cols[i]]);
+// metrics.jsonl as it is on disk, a chunk of whole lines at a time.
+class JsonlSource : public BodySource {
+ public:
+  explicit JsonlSource(MetricsReader reader) : reader_(std::move(reader)) {}
+  std::string Next() override { return reader_.Next(); }
+
+ private:
+  MetricsReader reader_;
+};
+
+// The rows as CSV: "unit" first, then the first row's other columns (every
+// row has the same columns); one chunk per chunk of lines.
+class CsvSource : public BodySource {
+ public:
+  explicit CsvSource(MetricsReader reader) : reader_(std::move(reader)) {}
+  std::string Next() override {
+    std::string out;
+    while (out.empty()) {
+      const std::string lines = reader_.Next();
+      if (lines.empty()) {
+        if (cols_.empty()) {
+          cols_ = {"unit"};
+          return "unit\n";
+        }
+        return {};
+      }
+      std::size_t pos = 0;
+      while (pos < lines.size()) {
+        const std::size_t nl = std::min(lines.find('\n', pos), lines.size());
+        const json row = json::parse(std::string_view(lines).substr(pos, nl - pos), nullptr, false);
+        pos = nl + 1;
+        if (!row.is_object()) continue;
+        if (cols_.empty()) {
+          cols_ = {"unit"};
+          for (const auto& [k, v] : row.items())
+            if (k != "unit") cols_.push_back(k);
+          for (std::size_t i = 0; i < cols_.size(); ++i) out += (i ? "," : "") + cols_[i];
+          out += "\n";
+        }
+        for (std::size_t i = 0; i < cols_.size(); ++i) {
+          if (i) out += ",";
+          if (row.contains(cols_[i])) out += CsvField(row[cols_[i]]);
+        }
+        out += "\n";
+      }
     }
-    out += "\n";
+    return out;
   }
-  return out;
-}
+
+ private:
+  MetricsReader reader_;
+  std::vector<std::string> cols_;
+};
 
 void AppendMetric(std::string& out, const char* name, const char* type, const char* help, double value,
                   const std::string& labels = {}) {
@@ -282,7 +356,8 @@ std::optional<std::string> Api::StreamRunId(std::string_view target) {
   return std::nullopt;
 }
 
-std::optional<HttpResponse> Api::CheckStream(const std::string& run_id) const {
+std::optional<HttpResponse> Api::CheckStream(const HttpRequest& request, const std::string& run_id) const {
+  if (auto refusal = CheckCaller(request, true)) return refusal;
   try {
     manager_.Get(run_id);
   } catch (const RunError& e) {
@@ -291,10 +366,11 @@ std::optional<HttpResponse> Api::CheckStream(const std::string& run_id) const {
   return std::nullopt;
 }
 
-HttpResponse Api::Defer(Call& call, std::function<HttpResponse()> work) {
-  call.deferred = true;
-  auto shared = std::make_shared<Responder>(std::move(*call.done));
-  const bool queued = manager_.Submit([shared, work = std::move(work)] {
+namespace {
+
+// Runs work() and answers with its response or the problem it throws.
+std::function<void()> Answering(std::shared_ptr<Responder> shared, std::function<HttpResponse()> work) {
+  return [shared, work = std::move(work)] {
     HttpResponse r;
     try {
       r = work();
@@ -306,7 +382,63 @@ HttpResponse Api::Defer(Call& call, std::function<HttpResponse()> work) {
       r = InternalError(e);
     }
     (*shared)(std::move(r));
-  });
+  };
+}
+
+std::string Lower(std::string_view s) {
+  std::string out(s);
+  std::transform(out.begin(), out.end(), out.begin(), [](unsigned char c) { return std::tolower(c); });
+  return out;
+}
+
+}  // namespace
+
+bool HostAllowed(std::string_view host, const std::vector<std::string>& allowed) {
+  std::string name;
+  if (!host.empty() && host.front() == '[') {
+    const auto close = host.find(']');
+    if (close == std::string_view::npos) return false;
+    const std::string literal(host.substr(1, close - 1));
+    in6_addr a6{};
+    return inet_pton(AF_INET6, literal.c_str(), &a6) == 1;
+  }
+  const auto colon = host.rfind(':');
+  name = Lower(host.substr(0, colon));
+  if (name.empty()) return false;
+  in_addr a4{};
+  if (inet_pton(AF_INET, name.c_str(), &a4) == 1 || name == "localhost") return true;
+  return std::any_of(allowed.begin(), allowed.end(), [&](const std::string& a) { return Lower(a) == name; });
+}
+
+std::optional<HttpResponse> Api::CheckCaller(const HttpRequest& req, bool mutating) const {
+  if (req.version >= 11 && !req.has_host)
+    return Problem(400, "missing_host", "HTTP/1.1 requests need a Host header", "Host");
+  if (req.has_host && !HostAllowed(req.host, options_.allowed_hosts))
+    return Problem(400, "host_not_allowed",
+                   "this server answers to IP addresses, localhost and its --allowed-hosts names only", "Host");
+  // A browser names the page that sent a request; only the server's own
+  // pages may change runs (or open streams).
+  if (mutating && !req.origin.empty()) {
+    const std::string origin = Lower(req.origin);
+    const std::string host = Lower(req.host);
+    if (origin != "http://" + host && origin != "https://" + host)
+      return Problem(403, "cross_origin", "requests from other sites' pages may not change runs", "Origin");
+  }
+  return std::nullopt;
+}
+
+HttpResponse Api::DeferToFiles(Call& call, std::function<HttpResponse()> work) {
+  call.deferred = true;
+  auto shared = std::make_shared<Responder>(std::move(*call.done));
+  if (!manager_.SubmitFile(Answering(shared, std::move(work))))
+    (*shared)(Problem(503, "shutting_down", "the server is shutting down"));
+  return {};
+}
+
+HttpResponse Api::Defer(Call& call, std::function<HttpResponse()> work) {
+  call.deferred = true;
+  auto shared = std::make_shared<Responder>(std::move(*call.done));
+  const bool queued = manager_.Submit(Answering(shared, std::move(work)));
   if (!queued) (*shared)(Problem(503, "shutting_down", "the server is shutting down"));
   return {};
 }
@@ -320,6 +452,11 @@ void Api::Handle(const HttpRequest& request, Responder done) {
     const auto path = Decode(target.substr(0, qpos), false);
     if (!path || path->empty() || path->front() != '/')
       throw ApiError(400, "bad_target", "the request target is not a valid path", "path");
+    const bool mutating = request.method != "GET" && request.method != "HEAD" && request.method != "OPTIONS";
+    if (auto refusal = CheckCaller(request, mutating)) {
+      done(std::move(*refusal));
+      return;
+    }
     call.path = *path;
     if (qpos != std::string_view::npos) {
       std::string_view q = target.substr(qpos + 1);
@@ -462,14 +599,16 @@ HttpResponse Api::RunMetrics(Call& call) {
   if (format != "jsonl" && format != "csv")
     throw ApiError(400, "invalid_value", "format must be jsonl or csv", "format");
   manager_.Get(id);
-  return Defer(call, [this, id, format] {
+  // Streamed from the file a chunk at a time, all on the file thread: a
+  // long run's table neither stalls the network nor sits in memory.
+  return DeferToFiles(call, [this, id, format] {
     HttpResponse r;
     if (format == "csv") {
       r.content_type = "text/csv; charset=utf-8";
-      r.body = ToCsv(manager_.Metrics(id));
+      r.source = std::make_shared<CsvSource>(manager_.OpenMetrics(id));
     } else {
       r.content_type = "application/x-ndjson";
-      r.body = manager_.MetricsJsonl(id);
+      r.source = std::make_shared<JsonlSource>(manager_.OpenMetrics(id));
     }
     return r;
   });
@@ -593,6 +732,15 @@ HttpResponse Api::PrometheusText(Call&) {
                static_cast<double>(stats_.ws_dropped_total.load()));
   AppendMetric(out, "spikefly_http_requests_total", "counter", "HTTP requests answered.",
                static_cast<double>(stats_.requests_total.load()));
+  AppendMetric(out, "spikefly_ws_abusive_clients_total", "counter",
+               "WebSocket clients closed for sending a message over the inbound limit.",
+               static_cast<double>(stats_.ws_abusive_total.load()));
+  AppendMetric(out, "spikefly_accept_backoffs_total", "counter",
+               "Pauses of accept for lack of file descriptors.", static_cast<double>(stats_.accept_backoffs_total.load()));
+  AppendMetric(out, "spikefly_checkpoints_total", "counter", "Checkpoints written since start.",
+               static_cast<double>(s.checkpoints_total));
+  AppendMetric(out, "spikefly_checkpoint_seconds_total", "counter", "Time spent making and writing checkpoints.",
+               s.checkpoint_seconds_total);
   HttpResponse r;
   r.content_type = "text/plain; version=0.0.4; charset=utf-8";
   r.body = std::move(out);

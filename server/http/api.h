@@ -12,6 +12,7 @@
 #include <chrono>
 #include <cstdint>
 #include <filesystem>
+#include <memory>
 #include <functional>
 #include <mutex>
 #include <optional>
@@ -34,6 +35,8 @@ struct ServerStats {
   std::atomic<std::int64_t> requests_total{0};      // HTTP requests answered
   std::atomic<std::int64_t> client_errors_total{0}; // 4xx answers
   std::atomic<std::int64_t> server_errors_total{0}; // 5xx answers
+  std::atomic<std::int64_t> ws_abusive_total{0};    // stream clients closed for sending too much
+  std::atomic<std::int64_t> accept_backoffs_total{0};  // accept paused for lack of file descriptors
 };
 
 struct HttpRequest {
@@ -42,6 +45,20 @@ struct HttpRequest {
   std::string body;
   std::string content_type;   // header value or ""
   std::string authorization;  // header value or ""
+  unsigned version = 11;      // 10 or 11 (HTTP/1.x)
+  bool has_host = false;      // a Host header was sent
+  std::string host;           // its value ("127.0.0.1:8080")
+  std::string origin;         // the Origin header or ""
+};
+
+// A response body made a chunk at a time off the network thread (on the run
+// manager's file thread, see Api::Offload), sent with chunked encoding.
+class BodySource {
+ public:
+  virtual ~BodySource() = default;
+  // The next chunk; empty at the end. Throws on a read error (the
+  // connection is then closed, the response incomplete).
+  virtual std::string Next() = 0;
 };
 
 struct HttpResponse {
@@ -49,6 +66,7 @@ struct HttpResponse {
   std::string content_type = "application/json";
   std::string body;
   std::vector<std::pair<std::string, std::string>> headers;  // extra headers (Location, Allow, ...)
+  std::shared_ptr<BodySource> source;  // if set, the body comes from it instead
 };
 
 // Called exactly once, possibly from a training thread.
@@ -68,7 +86,14 @@ struct ApiOptions {
   std::filesystem::path web_dir;  // static files; empty: none
   std::string token;              // bearer token for mutating endpoints; empty: no check
   int max_json_depth = 32;        // deeper request bodies are rejected
+  // Host names accepted in the Host header besides IP literals and
+  // "localhost" (DNS rebinding: a name an attacker controls is refused).
+  std::vector<std::string> allowed_hosts;
 };
+
+// True if `host` (a Host header, with or without its port) names this
+// server: an IPv4/IPv6 literal, localhost, or one of `allowed`.
+bool HostAllowed(std::string_view host, const std::vector<std::string>& allowed);
 
 class Api {
  public:
@@ -80,8 +105,12 @@ class Api {
 
   // The run id if `target` is a stream endpoint (/api/v1/runs/{id}/stream).
   static std::optional<std::string> StreamRunId(std::string_view target);
-  // nullopt if the request may open a stream, else the refusal.
-  std::optional<HttpResponse> CheckStream(const std::string& run_id) const;
+  // nullopt if the upgrade request may open the stream of `run_id` (Host
+  // allowed, same Origin, the run exists), else the refusal.
+  std::optional<HttpResponse> CheckStream(const HttpRequest& request, const std::string& run_id) const;
+
+  // Runs `job` on the file thread (BodySource::Next). False when shutting down.
+  bool Offload(std::function<void()> job) { return manager_.SubmitFile(std::move(job)); }
 
   RunManager& manager() { return manager_; }
 
@@ -90,6 +119,10 @@ class Api {
   struct Route;  // one row of the router table
   static const std::vector<Route>& Routes();
   HttpResponse Dispatch(Call& call);
+  // Host, Origin and HTTP/1.1 checks every request passes first; the refusal or nullopt.
+  std::optional<HttpResponse> CheckCaller(const HttpRequest& request, bool mutating) const;
+  // Defers to the file thread instead of the training threads.
+  HttpResponse DeferToFiles(Call& call, std::function<HttpResponse()> work);
   // Answers from a training thread: work() runs there and its response (or
   // the problem it throws) goes to the requester.
   HttpResponse Defer(Call& call, std::function<HttpResponse()> work);

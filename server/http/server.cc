@@ -2,8 +2,11 @@
 // WebSocket on one port) and websocket chat-multi (per-client send queue).
 #include "server/http/server.h"
 
+#include <sys/resource.h>
+
 #include <atomic>
 #include <chrono>
+#include <cstdio>
 #include <deque>
 #include <list>
 #include <mutex>
@@ -15,6 +18,7 @@
 #include <boost/asio/dispatch.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/post.hpp>
+#include <boost/asio/steady_timer.hpp>
 #include <boost/asio/strand.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
@@ -46,7 +50,8 @@ class Session {
 }  // namespace
 
 struct Server::Impl {
-  Impl(Api& a, ServerStats& s, ServerOptions o) : api(a), stats(s), options(std::move(o)), acceptor(ioc) {}
+  Impl(Api& a, ServerStats& s, ServerOptions o)
+      : api(a), stats(s), options(std::move(o)), acceptor(ioc), backoff(ioc) {}
 
   void Track(const std::shared_ptr<Session>& s) {
     std::lock_guard lock(sessions_mu);
@@ -60,6 +65,8 @@ struct Server::Impl {
   ServerOptions options;
   net::io_context ioc;
   tcp::acceptor acceptor;
+  net::steady_timer backoff;  // out of descriptors: the pause before the next accept
+  bool told_out_of_fds = false;
   std::optional<net::executor_work_guard<net::io_context::executor_type>> work;
   std::vector<std::thread> threads;
   std::mutex sessions_mu;
@@ -88,6 +95,15 @@ class WsSession : public Session, public StreamClient, public std::enable_shared
     ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
     ws_.set_option(websocket::stream_base::decorator(
         [](websocket::response_type& res) { res.set(http::field::server, kServerName); }));
+    // Streams go server -> client; a client has little to say. A longer
+    // message (or an unfinished one growing past this) closes it with 1009.
+    ws_.read_message_max(srv_.options.ws_inbound_limit_bytes);
+    // A small kernel buffer: a client that stops reading backs up into our
+    // counted queue (and is dropped at its bound) within a second, instead
+    // of into megabytes of autotuned socket buffer.
+    beast::error_code ec;
+    beast::get_lowest_layer(ws_).socket().set_option(
+        net::socket_base::send_buffer_size(static_cast<int>(srv_.options.ws_send_buffer_bytes)), ec);
     ws_.async_accept(req, beast::bind_front_handler(&WsSession::OnAccept, shared_from_this()));
   }
 
@@ -149,6 +165,7 @@ class WsSession : public Session, public StreamClient, public std::enable_shared
 
   void DoRead() {
     ws_.async_read(buffer_, [self = shared_from_this()](beast::error_code ec, std::size_t) {
+      if (ec == websocket::error::message_too_big) self->srv_.stats.ws_abusive_total.fetch_add(1);
       if (ec) return self->Fail();
       self->buffer_.consume(self->buffer_.size());  // clients have nothing to say yet
       self->DoRead();
@@ -252,6 +269,10 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
   // and wait a second for the go-ahead; give it at once (limits already apply).
   void OnHeader(beast::error_code ec, std::size_t) {
     if (ec) return OnRead(ec, 0);
+    // RFC 9112 6.1: a request whose last transfer coding is not chunked
+    // has no knowable length.
+    if (parser_->get().count(http::field::transfer_encoding) != 0 && !parser_->chunked())
+      return WriteProblem(400, "bad_request", "Transfer-Encoding other than chunked is not supported");
     if (beast::iequals(parser_->get()[http::field::expect], "100-continue") && !parser_->is_done()) {
       auto cont = std::make_shared<http::response<http::empty_body>>(http::status::continue_, parser_->get().version());
       return http::async_write(stream_, *cont, [self = shared_from_this(), cont](beast::error_code wec, std::size_t) {
@@ -281,25 +302,29 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
       return DoClose();  // timeout, reset, abort: nobody to answer
     }
     auto& req = parser_->get();
+    HttpRequest r;
+    r.method = std::string(req.method_string());
+    r.target = std::string(req.target());
+    r.content_type = std::string(req[http::field::content_type]);
+    r.authorization = std::string(req[http::field::authorization]);
+    r.version = req.version();
+    r.has_host = req.count(http::field::host) != 0;
+    r.host = std::string(req[http::field::host]);
+    r.origin = std::string(req[http::field::origin]);
+    head_ = req.method() == http::verb::head;
+    keep_alive_ = req.keep_alive();
+    version_ = req.version();
     if (websocket::is_upgrade(req)) {
       const auto run_id = Api::StreamRunId(req.target());
       if (!run_id) return Write(Problem(404, "not_found", "WebSocket is served at /api/v1/runs/{id}/stream only"), false);
-      if (auto refusal = srv_.api.CheckStream(*run_id)) return Write(std::move(*refusal), false);
+      if (auto refusal = srv_.api.CheckStream(r, *run_id)) return Write(std::move(*refusal), false);
       stream_.expires_never();
       auto ws = std::make_shared<WsSession>(stream_.release_socket(), srv_, *run_id);
       srv_.Track(ws);
       ws->Run(parser_->release());
       return;
     }
-    HttpRequest r;
-    r.method = std::string(req.method_string());
-    r.target = std::string(req.target());
     r.body = std::move(req.body());
-    r.content_type = std::string(req[http::field::content_type]);
-    r.authorization = std::string(req[http::field::authorization]);
-    head_ = req.method() == http::verb::head;
-    keep_alive_ = req.keep_alive();
-    version_ = req.version();
     srv_.api.Handle(r, [self = shared_from_this()](HttpResponse res) {
       // May run on a training thread: hop back to this connection's strand.
       net::post(self->stream_.get_executor(),
@@ -317,6 +342,7 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
     srv_.stats.requests_total.fetch_add(1);
     if (r.status >= 500) srv_.stats.server_errors_total.fetch_add(1);
     else if (r.status >= 400) srv_.stats.client_errors_total.fetch_add(1);
+    if (r.source) return WriteStreamed(std::move(r), keep_alive);
     auto res = std::make_shared<http::response<http::string_body>>(static_cast<http::status>(r.status), version_);
     res->set(http::field::server, kServerName);
     if (!r.content_type.empty()) res->set(http::field::content_type, r.content_type);
@@ -332,6 +358,65 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
       if (ec || !keep_alive) return self->DoClose();
       self->DoRead();
     });
+  }
+
+  // A body from a BodySource: the header, then one chunk per Next() (run on
+  // the file thread, written from this strand), then the last chunk.
+  void WriteStreamed(HttpResponse r, bool keep_alive) {
+    auto res = std::make_shared<http::response<http::empty_body>>(static_cast<http::status>(r.status), version_);
+    res->set(http::field::server, kServerName);
+    if (!r.content_type.empty()) res->set(http::field::content_type, r.content_type);
+    for (const auto& [k, v] : r.headers) res->set(k, v);
+    res->keep_alive(keep_alive);
+    res->chunked(true);
+    auto sr = std::make_shared<http::response_serializer<http::empty_body>>(*res);
+    stream_.expires_after(Ms(srv_.options.request_timeout_s));
+    http::async_write_header(stream_, *sr, [self = shared_from_this(), res, sr, src = r.source,
+                                            keep_alive](beast::error_code ec, std::size_t) {
+      if (ec) return self->DoClose();
+      if (self->head_) return keep_alive ? self->DoRead() : self->DoClose();
+      self->NextChunk(src, keep_alive);
+    });
+  }
+
+  void NextChunk(const std::shared_ptr<BodySource>& src, bool keep_alive) {
+    auto self = shared_from_this();
+    const bool queued = srv_.api.Offload([self, src, keep_alive] {
+      std::optional<std::string> chunk;
+      try {
+        chunk = src->Next();
+      } catch (const std::exception& e) {
+        std::fprintf(stderr, "spikefly: streamed response cut short: %s\n", e.what());
+      }
+      net::post(self->stream_.get_executor(), [self, src, keep_alive, chunk = std::move(chunk)]() mutable {
+        self->WriteChunk(src, keep_alive, std::move(chunk));
+      });
+    });
+    if (!queued) Abort();
+  }
+
+  void WriteChunk(const std::shared_ptr<BodySource>& src, bool keep_alive, std::optional<std::string> chunk) {
+    if (!chunk) return Abort();  // a read failed: the client sees an incomplete body
+    stream_.expires_after(Ms(srv_.options.request_timeout_s));
+    if (chunk->empty()) {
+      return net::async_write(stream_, http::make_chunk_last(),
+                              [self = shared_from_this(), keep_alive](beast::error_code ec, std::size_t) {
+                                if (ec || !keep_alive) return self->DoClose();
+                                self->DoRead();
+                              });
+    }
+    auto buf = std::make_shared<std::string>(std::move(*chunk));
+    net::async_write(stream_, http::make_chunk(net::buffer(*buf)),
+                     [self = shared_from_this(), buf, src, keep_alive](beast::error_code ec, std::size_t) {
+                       if (ec) return self->DoClose();
+                       self->NextChunk(src, keep_alive);
+                     });
+  }
+
+  void Abort() {
+    beast::error_code ec;
+    stream_.socket().shutdown(tcp::socket::shutdown_both, ec);
+    stream_.close();
   }
 
   void DoClose() {
@@ -354,6 +439,21 @@ class HttpSession : public Session, public std::enable_shared_from_this<HttpSess
 void Server::Impl::Accept() {
   acceptor.async_accept(net::make_strand(ioc), [this](beast::error_code ec, tcp::socket socket) {
     if (ec == net::error::operation_aborted || !acceptor.is_open()) return;
+    if (ec == net::error::no_descriptors || ec == boost::system::errc::too_many_files_open_in_system) {
+      // Accepting again at once would fail again at once (a busy loop):
+      // pause; the pending connections wait in the listen queue.
+      stats.accept_backoffs_total.fetch_add(1);
+      if (!told_out_of_fds) {
+        told_out_of_fds = true;
+        std::fprintf(stderr, "spikefly: out of file descriptors (%s); new connections wait (logged once)\n",
+                     ec.message().c_str());
+      }
+      backoff.expires_after(Ms(options.accept_backoff_s));
+      backoff.async_wait([this](beast::error_code wec) {
+        if (!wec && acceptor.is_open()) Accept();
+      });
+      return;
+    }
     const auto open = static_cast<std::size_t>(stats.http_connections.load() + stats.ws_connections.load());
     if (!ec && open >= options.max_connections) {
       beast::error_code cec;
@@ -384,6 +484,20 @@ void Server::Start() {
   if (!ec) s.acceptor.listen(net::socket_base::max_listen_connections, ec);
   if (ec) throw std::runtime_error("cannot listen on " + s.options.host + ":" + std::to_string(s.options.port) + ": " + ec.message());
   s.bound_port = s.acceptor.local_endpoint().port();
+  // Every connection is a descriptor: keep the limit below what the process
+  // may open, with a reserve for run files, checkpoints and the listener.
+  rlimit rl{};
+  if (getrlimit(RLIMIT_NOFILE, &rl) == 0 && rl.rlim_cur != RLIM_INFINITY) {
+    const auto soft = static_cast<std::size_t>(rl.rlim_cur);
+    const std::size_t reserve = std::min<std::size_t>(64, soft / 2);
+    const std::size_t cap = std::max<std::size_t>(1, soft - reserve);
+    if (s.options.max_connections > cap) {
+      std::fprintf(stderr,
+                   "spikefly: --max-connections %zu lowered to %zu (file descriptor limit %zu, %zu kept for files)\n",
+                   s.options.max_connections, cap, soft, reserve);
+      s.options.max_connections = cap;
+    }
+  }
   s.Accept();
   s.work.emplace(s.ioc.get_executor());
   for (int i = 0; i < std::max(1, s.options.io_threads); ++i) s.threads.emplace_back([&s] { s.ioc.run(); });
@@ -391,6 +505,8 @@ void Server::Start() {
 }
 
 unsigned short Server::port() const { return impl_->bound_port; }
+
+std::size_t Server::max_connections() const { return impl_->options.max_connections; }
 
 std::string Server::url() const {
   return "http://" + impl_->options.host + ":" + std::to_string(impl_->bound_port);
@@ -403,6 +519,7 @@ void Server::Stop() {
   net::post(s.ioc, [&s] {
     beast::error_code ec;
     s.acceptor.close(ec);
+    s.backoff.cancel();
   });
   {
     std::lock_guard lock(s.sessions_mu);

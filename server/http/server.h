@@ -21,7 +21,10 @@ struct ServerOptions {
   std::size_t header_limit_bytes = 16u << 10;     // larger request headers get 431
   double request_timeout_s = 30.0;                // to read a request or write a response (also keep-alive idle)
   std::size_t ws_queue_limit_bytes = 1u << 20;    // a stream client with more queued is dropped
-  std::size_t max_connections = 1024;             // HTTP + WebSocket; further connections are closed at once
+  std::size_t max_connections = 1024;             // HTTP + WebSocket; further connections are closed at once (capped from RLIMIT_NOFILE)
+  std::size_t ws_send_buffer_bytes = 64u << 10;   // kernel send buffer of a stream socket (so the queue bound holds)
+  std::size_t ws_inbound_limit_bytes = 4096;      // a stream client's message may be this long; longer closes it (1009)
+  double accept_backoff_s = 0.1;                  // out of file descriptors: wait this long before accepting again
 };
 
 class Server {
@@ -36,6 +39,9 @@ class Server {
   void Start();
   // The bound port (useful with port 0) and "http://host:port".
   unsigned short port() const;
+  // max_connections as used: lowered at Start to the descriptor limit
+  // (RLIMIT_NOFILE) minus a reserve for files, if that is smaller.
+  std::size_t max_connections() const;
   std::string url() const;
   // Stops accepting, closes every connection and joins the I/O threads.
   void Stop();

@@ -76,9 +76,10 @@ void RunManager::Load(StoredRun s) {
   run->summary = st.value("summary", json(nullptr));
   run->error = st.value("error", "");
   run->updated_at = st.value("updated_at", "");
-  const auto rows = store_.ReadMetrics(run->record.id, run->units_done);
-  run->stream.ResetCurve(rows);
-  if (!rows.empty()) run->latest = rows.back();
+  // An index, not a parse of every row: start-up stays fast for long runs.
+  const MetricsIndex ix = store_.IndexMetrics(run->record.id, run->units_done, options_.curve_points);
+  run->stream.ResetCurve(ix.curve, ix.curve_stride);
+  run->latest = ix.last;
   run->status = status;
   if (IsActive(status)) {
     // The server went away while this run trained: it resumes from its last checkpoint.
@@ -381,12 +382,12 @@ RunView RunManager::Resume(const std::string& id) {
     Fail(*run, std::string("cannot restore the run: ") + e.what());
     throw RunError(RunErrorKind::kCheckpointUnusable, std::string("cannot resume: ") + e.what());
   }
-  const auto rows = store_.ReadMetrics(id, units);
-  run->stream.ResetCurve(rows);
+  const MetricsIndex ix = store_.IndexMetrics(id, units, options_.curve_points);
+  run->stream.ResetCurve(ix.curve, ix.curve_stride);
   RunView view;
   {
     std::unique_lock lock(run->mu);
-    run->latest = rows.empty() ? json(nullptr) : rows.back();
+    run->latest = ix.last;
     run->units_done = run->trainer->units_done();
     run->units_total = run->trainer->units_total();
     run->checkpoint_units = units;
@@ -472,6 +473,18 @@ std::string RunManager::MetricsJsonl(const std::string& id) const {
   return text;
 }
 
+MetricsReader RunManager::OpenMetrics(const std::string& id) const {
+  const auto run = registry_.Find(id);
+  std::int64_t units = 0;
+  {
+    std::lock_guard lock(run->mu);
+    units = run->units_done;
+  }
+  return store_.OpenMetrics(id, units);
+}
+
+bool RunManager::SubmitFile(std::function<void()> job) { return files_.Submit(std::move(job)); }
+
 std::vector<RunView> RunManager::List() const {
   std::vector<RunView> out;
   for (const auto& run : registry_.All()) {
@@ -527,6 +540,7 @@ ManagerStats RunManager::Stats() const {
 
 bool RunManager::Shutdown(std::chrono::milliseconds deadline) {
   const bool clean = scheduler_.Shutdown(deadline);
+  files_.Shutdown(std::chrono::seconds(1));
   for (const auto& run : registry_.All()) {
     std::unique_lock tl(run->trainer_mu, std::try_to_lock);
     {

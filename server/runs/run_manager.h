@@ -118,6 +118,13 @@ class RunManager {
   std::vector<nlohmann::json> Metrics(const std::string& id) const;
   // The same as JSON lines, straight from the file where possible.
   std::string MetricsJsonl(const std::string& id) const;
+  // A reader of the stored rows (those the run's progress covers), for a
+  // download streamed a chunk at a time. Run it and its Next() on the file
+  // thread (SubmitFile).
+  MetricsReader OpenMetrics(const std::string& id) const;
+  // Queues file work (downloads) on the one file thread, which never trains
+  // and never waits for a trainer. Returns false when shutting down.
+  bool SubmitFile(std::function<void()> job);
 
   // --- fast ---
   std::vector<RunView> List() const;
@@ -160,6 +167,7 @@ class RunManager {
   std::atomic<std::int64_t> units_total_{0};
   std::atomic<std::int64_t> checkpoints_total_{0};
   std::atomic<std::int64_t> checkpoint_ns_total_{0};
+  Scheduler files_{1};   // reads for downloads
   Scheduler scheduler_;  // last: its threads start once everything else exists
 };
 

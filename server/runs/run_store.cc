@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <algorithm>
 #include <cstring>
 #include <fstream>
 #include <iostream>
@@ -196,12 +197,122 @@ std::vector<nlohmann::json> RunStore::ReadMetrics(const std::string& id, std::in
   std::string line;
   while (std::getline(in, line)) {
     if (in.eof()) break;  // no newline: a line torn by a crash
+    const auto unit = LineUnit(line);
+    if (!unit) continue;
+    if (*unit > max_unit) break;
     nlohmann::json row = nlohmann::json::parse(line, nullptr, false);
     if (!row.is_object() || !row.contains("unit") || !row["unit"].is_number_integer()) continue;
-    if (row["unit"].get<std::int64_t>() > max_unit) break;
     rows.push_back(std::move(row));
   }
   return rows;
+}
+
+std::optional<std::int64_t> LineUnit(std::string_view line) {
+  if (line.size() < 10 || line.front() != '{' || line.back() != '}') return std::nullopt;
+  const auto at = line.find("\"unit\":");
+  if (at == std::string_view::npos) return std::nullopt;
+  std::size_t i = at + 7;
+  const bool neg = i < line.size() && line[i] == '-';
+  if (neg) ++i;
+  if (i >= line.size() || line[i] < '0' || line[i] > '9') return std::nullopt;
+  std::int64_t v = 0;
+  for (; i < line.size() && line[i] >= '0' && line[i] <= '9'; ++i) {
+    if (v > (INT64_MAX - 9) / 10) return std::nullopt;
+    v = v * 10 + (line[i] - '0');
+  }
+  if (i < line.size() && line[i] != ',' && line[i] != '}') return std::nullopt;
+  return neg ? -v : v;
+}
+
+namespace {
+
+// Calls fn(line, unit) for each row line (one with a unit) of the file up
+// to the first with unit > max_unit, reading it line by line (memory stays
+// one line); a last line without its newline is torn and skipped. Returns
+// the byte offset just past the last row passed.
+template <class Fn>
+std::uint64_t ForEachRowLine(const fs::path& path, std::int64_t max_unit, std::uint64_t limit, Fn&& fn) {
+  std::ifstream in(path, std::ios::binary);
+  std::uint64_t end = 0, pos = 0;
+  std::string line;
+  while (pos < limit && std::getline(in, line)) {
+    if (in.eof()) break;  // no newline: torn
+    pos += line.size() + 1;
+    const auto unit = LineUnit(line);
+    if (!unit) continue;
+    if (*unit > max_unit) break;
+    end = pos;
+    fn(std::string_view(line), *unit);
+  }
+  return end;
+}
+
+}  // namespace
+
+MetricsIndex RunStore::IndexMetrics(const std::string& id, std::int64_t max_unit, std::size_t curve_points) const {
+  MetricsIndex ix;
+  const fs::path path = RunDir(id) / "metrics.jsonl";
+  std::string last;
+  ix.end_offset = ForEachRowLine(path, max_unit, UINT64_MAX, [&](std::string_view line, std::int64_t) {
+    ++ix.rows;
+    last.assign(line);
+  });
+  const auto points = static_cast<std::int64_t>(std::max<std::size_t>(curve_points, 2));
+  while (ix.rows / ix.curve_stride >= points) ix.curve_stride *= 2;
+  ForEachRowLine(path, max_unit, ix.end_offset, [&](std::string_view line, std::int64_t unit) {
+    if (unit % ix.curve_stride != 0) return;
+    auto row = nlohmann::json::parse(line, nullptr, false);
+    if (row.is_object()) ix.curve.push_back(std::move(row));
+  });
+  if (!last.empty()) {
+    ix.last = nlohmann::json::parse(last, nullptr, false);
+    if (!ix.last.is_object()) ix.last = nullptr;
+  }
+  return ix;
+}
+
+MetricsReader RunStore::OpenMetrics(const std::string& id, std::int64_t max_unit) const {
+  const fs::path path = RunDir(id) / "metrics.jsonl";
+  return MetricsReader(path, ForEachRowLine(path, max_unit, UINT64_MAX, [](std::string_view, std::int64_t) {}));
+}
+
+MetricsReader::MetricsReader(const fs::path& path, std::uint64_t end_offset) : end_(end_offset) {
+  fd_ = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd_ < 0) end_ = 0;
+}
+MetricsReader::MetricsReader(MetricsReader&& o) noexcept : fd_(o.fd_), pos_(o.pos_), end_(o.end_) { o.fd_ = -1; }
+MetricsReader& MetricsReader::operator=(MetricsReader&& o) noexcept {
+  if (this != &o) {
+    if (fd_ >= 0) ::close(fd_);
+    fd_ = o.fd_;
+    pos_ = o.pos_;
+    end_ = o.end_;
+    o.fd_ = -1;
+  }
+  return *this;
+}
+MetricsReader::~MetricsReader() {
+  if (fd_ >= 0) ::close(fd_);
+}
+
+std::string MetricsReader::Next(std::size_t max_bytes) {
+  if (fd_ < 0 || pos_ >= end_) return {};
+  std::string out(static_cast<std::size_t>(std::min<std::uint64_t>(max_bytes, end_ - pos_)), '\0');
+  std::size_t got = 0;
+  while (got < out.size()) {
+    const ssize_t n = ::pread(fd_, out.data() + got, out.size() - got, static_cast<off_t>(pos_ + got));
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) throw std::runtime_error("cannot read metrics.jsonl");
+    got += static_cast<std::size_t>(n);
+  }
+  // Whole lines only (the next chunk starts at the next line), unless one
+  // line is longer than a chunk.
+  if (pos_ + out.size() < end_) {
+    const auto nl = out.rfind('\n');
+    if (nl != std::string::npos) out.resize(nl + 1);
+  }
+  pos_ += out.size();
+  return out;
 }
 
 std::string RunStore::ReadMetricsText(const std::string& id) const {
@@ -214,9 +325,16 @@ std::string RunStore::ReadMetricsText(const std::string& id) const {
 MetricsLog RunStore::OpenMetricsLog(const std::string& id) const { return MetricsLog(RunDir(id) / "metrics.jsonl"); }
 
 void RunStore::TruncateMetrics(const std::string& id, std::int64_t units) {
-  std::string text;
-  for (const auto& row : ReadMetrics(id, units)) text += row.dump() + "\n";
-  WriteFileAtomic(RunDir(id) / "metrics.jsonl", text);
+  const fs::path path = RunDir(id) / "metrics.jsonl";
+  if (!fs::exists(path)) return;
+  const std::uint64_t end = OpenMetrics(id, units).end_offset();
+  const int fd = ::open(path.c_str(), O_WRONLY | O_CLOEXEC);
+  if (fd < 0) ThrowErrno("cannot open", path);
+  if (::ftruncate(fd, static_cast<off_t>(end)) != 0 || ::fsync(fd) != 0) {
+    ::close(fd);
+    ThrowErrno("cannot truncate", path);
+  }
+  ::close(fd);
 }
 
 std::vector<StoredRun> RunStore::LoadAll() const {
@@ -230,6 +348,10 @@ std::vector<StoredRun> RunStore::LoadAll() const {
     if (!entry.is_directory()) continue;
     const std::string id = entry.path().filename().string();
     if (id.starts_with(".")) continue;
+    // A crash during WriteFileAtomic leaves its temp file; the real file is
+    // the old or the new content, whole.
+    for (const auto& f : fs::directory_iterator(entry.path(), ec))
+      if (f.path().extension() == ".tmp") fs::remove(f.path(), ec);
     try {
       const auto run_json = ReadFile(entry.path() / "run.json");
       if (!run_json) continue;  // a folder that is not (or not yet) a run

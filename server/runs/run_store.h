@@ -71,6 +71,38 @@ class DataDirLocked : public std::runtime_error {
 
 class MetricsLog;
 
+// What start-up needs of a metrics.jsonl without parsing every row: found by
+// a scan for line ends and each line's "unit", parsing only the rows kept.
+struct MetricsIndex {
+  std::int64_t rows = 0;          // row lines up to the first with unit > max_unit
+  std::uint64_t end_offset = 0;   // the byte just past the last of them
+  nlohmann::json last = nullptr;  // the last of them, parsed
+  std::int64_t curve_stride = 1;  // a power of two with rows / stride < curve_points
+  std::vector<nlohmann::json> curve;  // the rows whose unit is a multiple of curve_stride
+};
+
+// The unit of one metrics line, if it looks like a row ({..."unit":N...});
+// no JSON parse. Readers treat lines without one as junk (torn or foreign).
+std::optional<std::int64_t> LineUnit(std::string_view line);
+
+// Reads whole lines of a metrics.jsonl, a chunk at a time, up to a byte
+// offset fixed when opened: a download streams from it.
+class MetricsReader {
+ public:
+  MetricsReader(const std::filesystem::path& path, std::uint64_t end_offset);
+  MetricsReader(MetricsReader&&) noexcept;
+  MetricsReader& operator=(MetricsReader&&) noexcept;
+  ~MetricsReader();
+  // The next whole lines, about max_bytes of them; empty at the end.
+  std::string Next(std::size_t max_bytes = 64u << 10);
+  std::uint64_t end_offset() const { return end_; }
+
+ private:
+  int fd_ = -1;
+  std::uint64_t pos_ = 0;
+  std::uint64_t end_ = 0;
+};
+
 // The data directory.
 class RunStore {
  public:
@@ -104,14 +136,19 @@ class RunStore {
                                           std::int64_t max_unit = INT64_MAX) const;
   // The complete lines of metrics.jsonl as they are (no torn last line).
   std::string ReadMetricsText(const std::string& id) const;
-  // Drops rows past `units` (written after the last checkpoint) before a resume.
+  // Scans metrics.jsonl (see MetricsIndex).
+  MetricsIndex IndexMetrics(const std::string& id, std::int64_t max_unit, std::size_t curve_points) const;
+  // A reader of the row lines up to the first with unit > max_unit.
+  MetricsReader OpenMetrics(const std::string& id, std::int64_t max_unit) const;
+  // Drops rows past `units` (written after the last checkpoint) and a torn
+  // last line before a resume (truncates the file, fsynced).
   void TruncateMetrics(const std::string& id, std::int64_t units);
   // metrics.jsonl opened for appending.
   MetricsLog OpenMetricsLog(const std::string& id) const;
 
   // Every run folder with a readable run.json; unreadable ones are skipped
   // with a message on stderr. Removes the tombstones of unfinished deletions
-  // first.
+  // first, and the temp files a crash left in run folders.
   std::vector<StoredRun> LoadAll() const;
 
   // Removes a run's folder at once (a run that never became visible).

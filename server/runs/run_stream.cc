@@ -65,6 +65,13 @@ void RunStream::ResetCurve(const std::vector<json>& rows) {
   for (const json& row : rows) AddCurveRowLocked(row);
 }
 
+void RunStream::ResetCurve(const std::vector<json>& rows, std::int64_t stride) {
+  std::lock_guard lock(mu_);
+  curve_.clear();
+  curve_stride_ = std::max<std::int64_t>(stride, 1);
+  for (const json& row : rows) AddCurveRowLocked(row);
+}
+
 void RunStream::Subscribe(std::shared_ptr<StreamClient> client, const std::string& run_json,
                           const std::string& config_json) {
   std::lock_guard lock(mu_);

@@ -65,8 +65,11 @@ class RunStream {
   void FlushRows();
   // Sends one message to every subscriber.
   void Broadcast(const nlohmann::json& message);
-  // Replaces the curve (at start-up and on resume, from the stored rows).
+  // Replaces the curve (on resume, from the stored rows).
   void ResetCurve(const std::vector<nlohmann::json>& rows);
+  // Replaces the curve with rows already thinned to every stride-th unit
+  // (at start-up, from RunStore::IndexMetrics).
+  void ResetCurve(const std::vector<nlohmann::json>& rows, std::int64_t stride);
   // Offers `client` the snapshot {"type":"snapshot","run":run_json,
   // "config":config_json,"curve_stride":..,"curve":[..]} and registers it.
   // The JSON texts are pre-serialised by the caller.

@@ -141,6 +141,19 @@ std::optional<nlohmann::json> WsClient::Read(double timeout_s) {
 
 bool WsClient::closed() const { return impl_->closed; }
 
+int WsClient::close_code() const { return static_cast<int>(impl_->ws.reason().code); }
+
+std::string WsClient::close_reason() const { return std::string(impl_->ws.reason().reason.c_str()); }
+
+bool WsClient::SendFrame(const std::string& bytes, bool fin) {
+  beast::error_code ec;
+  impl_->ws.text(true);
+  beast::get_lowest_layer(impl_->ws).expires_after(std::chrono::seconds(5));
+  impl_->ws.write_some(fin, net::buffer(bytes), ec);
+  beast::get_lowest_layer(impl_->ws).expires_never();
+  return !ec;
+}
+
 struct StalledWsClient::Impl {
   net::io_context ioc;
   websocket::stream<beast::tcp_stream> ws{ioc};

@@ -40,6 +40,12 @@ class WsClient {
   // The next text message, or nullopt on timeout or close.
   std::optional<nlohmann::json> Read(double timeout_s);
   bool closed() const;
+  // The close frame the server sent (code 0 if none).
+  int close_code() const;
+  std::string close_reason() const;
+  // Sends `bytes` as one frame of a text message, the last one if `fin`.
+  // False if the write failed (the server closed).
+  bool SendFrame(const std::string& bytes, bool fin);
 
  private:
   struct Impl;

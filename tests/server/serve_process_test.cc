@@ -14,81 +14,25 @@
 #include <thread>
 #include <vector>
 
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+
+#include <iterator>
+#include <sstream>
+
 #include <gtest/gtest.h>
 
 #include "server/runs/run_store.h"
+#include "tests/server/serve_process.h"
 #include "tests/server/http_client.h"
 #include "tests/server/test_server.h"
-
-extern char** environ;
 
 namespace spikefly::testing {
 namespace {
 
 using nlohmann::json;
 using Clock = std::chrono::steady_clock;
-
-// A spikefly serve child process; its stdout is read until it prints the
-// address it listens on.
-class ServeProcess {
- public:
-  ServeProcess(const std::filesystem::path& data, std::vector<std::string> extra = {}) {
-    std::vector<std::string> args{SPIKEFLY_BIN, "serve", "--port", "0", "--data", data.string()};
-    args.insert(args.end(), extra.begin(), extra.end());
-    std::vector<char*> argv;
-    for (auto& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    int out[2];
-    if (pipe(out) != 0) throw std::runtime_error("pipe");
-    posix_spawn_file_actions_t fa;
-    posix_spawn_file_actions_init(&fa);
-    posix_spawn_file_actions_adddup2(&fa, out[1], STDOUT_FILENO);
-    posix_spawn_file_actions_addclose(&fa, out[0]);
-    if (posix_spawn(&pid_, SPIKEFLY_BIN, &fa, nullptr, argv.data(), environ) != 0)
-      throw std::runtime_error("cannot start " SPIKEFLY_BIN);
-    posix_spawn_file_actions_destroy(&fa);
-    close(out[1]);
-    out_ = fdopen(out[0], "r");
-    char line[512];
-    const std::regex listening(R"(listening on http://[0-9.]+:([0-9]+))");
-    while (std::fgets(line, sizeof line, out_) != nullptr) {
-      std::cmatch m;
-      if (std::regex_search(line, m, listening)) {
-        port_ = static_cast<unsigned short>(std::stoi(m[1].str()));
-        break;
-      }
-    }
-    if (port_ == 0) throw std::runtime_error("spikefly serve did not print its address");
-  }
-  ~ServeProcess() {
-    if (pid_ > 0) Kill(SIGKILL);
-    if (out_ != nullptr) std::fclose(out_);
-  }
-  unsigned short port() const { return port_; }
-
-  // Sends `sig` and waits; returns the exit status (or 128 + signal).
-  int Kill(int sig, double timeout_s = 15.0) {
-    ::kill(pid_, sig);
-    const auto deadline = Clock::now() + std::chrono::duration<double>(timeout_s);
-    int status = 0;
-    while (waitpid(pid_, &status, WNOHANG) == 0) {
-      if (Clock::now() > deadline) {
-        ::kill(pid_, SIGKILL);
-        waitpid(pid_, &status, 0);
-        pid_ = -1;
-        return -1;
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    }
-    pid_ = -1;
-    return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-  }
-
- private:
-  pid_t pid_ = -1;
-  FILE* out_ = nullptr;
-  unsigned short port_ = 0;
-};
 
 // The gridworld budget with its one unit count set to n.
 json Budget(unsigned short port, std::int64_t n) {
@@ -192,6 +136,85 @@ TEST(ServeProcess, SigtermCheckpointsAndExitsZeroQuickly) {
   EXPECT_EQ(run["status"], "interrupted");
   EXPECT_GT(run["checkpoint_units"].get<std::int64_t>(), 0) << "the shutdown checkpointed the run";
   EXPECT_EQ(p.Kill(SIGINT), 0);
+}
+
+
+TEST(ServeProcess, ASecondServerOnTheSameDataIsRefused) {
+  const auto data = FreshDir("data");
+  ServeProcess p(data);
+  const auto [code, err] = RunToExit({SPIKEFLY_BIN, "serve", "--port", "0", "--data", data.string()}, 20);
+  EXPECT_EQ(code, 2) << err;
+  EXPECT_NE(err.find("is in use by another spikefly serve (pid " + std::to_string(p.pid()) + ")"), std::string::npos)
+      << err;
+  EXPECT_EQ(Request(p.port(), "GET", "/healthz").status, 200) << "the first one is untouched";
+}
+
+TEST(ServeProcess, DeleteIsDurableAcrossKillNine) {
+  const auto data = FreshDir("data");
+  for (int round = 0; round < 3; ++round) {
+    std::string id;
+    {
+      ServeProcess p(data, {"--workers", "1"});
+      const Response r = Request(p.port(), "POST", "/api/v1/runs",
+                                 json{{"scenario", "gridworld"}, {"seed", 5}, {"budget", Budget(p.port(), 100000)}}.dump());
+      ASSERT_EQ(r.status, 201) << r.body;
+      id = r.Json()["id"];
+      WaitForStatus(p.port(), id, {"running"});
+      EXPECT_EQ(Request(p.port(), "DELETE", "/api/v1/runs/" + id).status, 204);
+      EXPECT_EQ(p.Kill(SIGKILL), 128 + SIGKILL);  // right after the 204
+    }
+    ServeProcess p(data);
+    EXPECT_EQ(Request(p.port(), "GET", "/api/v1/runs").Json(), json::array()) << "round " << round;
+    for (const auto& e : std::filesystem::directory_iterator(data))
+      EXPECT_EQ(e.path().filename(), ".lock") << "left behind: " << e.path();
+    EXPECT_EQ(p.Kill(SIGTERM), 0);
+  }
+}
+
+// The probe: prlimit --nofile=64:64 and 100 idle clients made the accept
+// loop spin on EMFILE at 100% of a core, and new clients hung.
+TEST(ServeProcess, FewFileDescriptorsCapConnectionsWithoutSpinning) {
+  const auto data = FreshDir("data");
+  ServeProcess p(data, {"--workers", "1"}, {"/usr/bin/prlimit", "--nofile=64:64"});
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(p.banner(), m, std::regex("at most ([0-9]+) connections"))) << p.banner();
+  EXPECT_LE(std::stoi(m[1].str()), 64) << "--max-connections follows RLIMIT_NOFILE";
+  std::vector<int> idle;
+  for (int i = 0; i < 100; ++i) {
+    const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_port = htons(p.port());
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    if (fd >= 0 && ::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0) idle.push_back(fd);
+  }
+  // CPU time of the server while the idle clients sit there.
+  const auto cpu = [&] {
+    std::ifstream stat("/proc/" + std::to_string(p.pid()) + "/stat");
+    std::string all((std::istreambuf_iterator<char>(stat)), std::istreambuf_iterator<char>());
+    std::istringstream rest(all.substr(all.rfind(')') + 2));
+    std::string f;
+    long long utime = 0, stime = 0;
+    for (int i = 3; i <= 15 && rest >> f; ++i) {
+      if (i == 14) utime = std::stoll(f);
+      if (i == 15) stime = std::stoll(f);
+    }
+    return static_cast<double>(utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
+  };
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  const double c0 = cpu();
+  std::this_thread::sleep_for(std::chrono::seconds(2));
+  const double used = cpu() - c0;
+  std::printf("server CPU over 2 s with %zu idle clients: %.2f s\n", idle.size(), used);
+  EXPECT_LT(used, 0.5) << "no busy loop";
+  for (const int fd : idle) ::close(fd);
+  bool ok = false;
+  for (int i = 0; i < 200 && !ok; ++i) {
+    ok = Request(p.port(), "GET", "/healthz", {}, {}, 2).status == 200;
+    if (!ok) std::this_thread::sleep_for(std::chrono::milliseconds(25));
+  }
+  EXPECT_TRUE(ok) << "new clients are served once the idle ones leave";
+  EXPECT_EQ(p.Kill(SIGTERM), 0);
 }
 
 }  // namespace

@@ -123,7 +123,7 @@ TEST(Server, BadInputGetsItsStatusAndChangesNothing) {
   ExpectProblem(Request(s.port, "GET", "/healthz", {}, {{"X-Filler", std::string(4000, 'a')}}), 431,
                 "headers_too_large");
   const std::string expect = RawExchange(s.port,
-      "POST /api/v1/runs HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nExpect: 100-continue\r\n"
+      "POST /api/v1/runs HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\nExpect: 100-continue\r\n"
       "Content-Length: 2\r\nConnection: close\r\n\r\n{}", 5);
   EXPECT_EQ(expect.rfind("HTTP/1.1 100 Continue\r\n", 0), 0u) << expect;
   EXPECT_NE(expect.find("missing_field"), std::string::npos) << expect;

@@ -23,6 +23,7 @@ class MechanismTrainer : public engine::Trainer {
     for (const auto& [k, v] : config.items()) {
       if (k == "unit_ms") unit_ms_ = v.get<double>();
       else if (k == "event_bytes") event_bytes_ = v.get<int>();
+      else if (k == "checkpoint_ms") checkpoint_ms_ = v.get<double>();
       else throw engine::ConfigError("config." + k, "unknown field");
     }
     if (unit_ms_ < 0) throw engine::ConfigError("config.unit_ms", "must be >= 0");
@@ -45,7 +46,10 @@ class MechanismTrainer : public engine::Trainer {
     return {{"loss", 1.0 / static_cast<double>(done_)}, {"reward", static_cast<double>(done_ % 7)}};
   }
   nlohmann::json Summary() const override { return {{"units", done_}}; }
-  std::string SaveCheckpoint() const override { return std::to_string(done_); }
+  std::string SaveCheckpoint() const override {
+    std::this_thread::sleep_for(std::chrono::duration<double, std::milli>(checkpoint_ms_));
+    return std::to_string(done_);
+  }
   void LoadCheckpoint(std::string_view bytes) override { done_ = std::stoll(std::string(bytes)); }
   engine::WeightsExport ExportWeights() const override {
     engine::WeightsExport w;
@@ -58,6 +62,7 @@ class MechanismTrainer : public engine::Trainer {
  private:
   std::uint64_t seed_;
   double unit_ms_ = 5.0;
+  double checkpoint_ms_ = 0.0;  // how long a checkpoint takes to make
   int event_bytes_ = 100;
   std::int64_t total_ = 50;
   std::int64_t done_ = 0;
