@@ -28,7 +28,9 @@ void ExpectProblem(const Response& r, int status, const std::string& code, const
   const json p = r.Json();
   ASSERT_TRUE(p.is_object()) << r.body;
   EXPECT_EQ(p.value("code", ""), code) << r.body;
-  if (!field.empty()) EXPECT_EQ(p.value("field", ""), field) << r.body;
+  if (!field.empty()) {
+    EXPECT_EQ(p.value("field", ""), field) << r.body;
+  }
 }
 
 json Mechanism(double unit_ms, int units, json extra = json::object()) {

@@ -362,6 +362,9 @@ TEST(Server, ConnectionsBeyondTheLimitAreClosed) {
   so.max_connections = 2;
   TestServer s(MechanismEngine(), {}, so);
   const std::string id = s.Post("/api/v1/runs", CreateBody(5, 400)).Json()["id"];
+  // The POST's connection closes asynchronously; let it go before counting.
+  for (int i = 0; i < 500 && s.stats.http_connections.load() > 0; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
   auto a = std::make_unique<WsClient>(s.port, "/api/v1/runs/" + id + "/stream");
   WsClient b(s.port, "/api/v1/runs/" + id + "/stream");
   EXPECT_EQ(s.Get("/healthz").status, 0) << "a third connection is closed at once";

@@ -108,7 +108,10 @@ TEST(Soak, ANeverReadingClientIsDroppedAtTheQueueBound) {
   server::ServerOptions so;
   so.ws_queue_limit_bytes = Long() ? (1u << 20) : (256u << 10);
   TestServer s(MechanismEngine(), {}, so);
-  const json body = {{"scenario", "mechanism"}, {"config", {{"unit_ms", 1}, {"event_bytes", 16 << 10}}},
+  // Events small enough that the burst (40) fits under the bound: the
+  // queue then fills at the rate limit, the regime the probe saw.
+  const int event_bytes = Long() ? (16 << 10) : (4 << 10);
+  const json body = {{"scenario", "mechanism"}, {"config", {{"unit_ms", 1}, {"event_bytes", event_bytes}}},
                      {"budget", {{"units", 100000000}}}};
   const std::string id = s.Post("/api/v1/runs", body).Json()["id"];
   StalledWsClient stalled(s.port, "/api/v1/runs/" + id + "/stream");
@@ -123,8 +126,8 @@ TEST(Soak, ANeverReadingClientIsDroppedAtTheQueueBound) {
               so.ws_queue_limit_bytes, static_cast<long long>(peak));
   EXPECT_EQ(s.stats.ws_dropped_total.load(), 1);
   EXPECT_LE(peak, static_cast<std::int64_t>(so.ws_queue_limit_bytes + (20u << 10)));
-  // 20 events/s of 16 KiB fill the bound in bound / 320 KiB/s, plus the
-  // socket buffers; without the small send buffer it took minutes.
+  // 20 events/s fill the rest of the bound in seconds, plus the socket
+  // buffers; without the small send buffer it took minutes.
   EXPECT_LT(t, 30.0);
   EXPECT_EQ(s.Get("/api/v1/runs/" + id).Json()["status"], "running");
 }
