@@ -49,16 +49,18 @@ TEST(BallCheckpointTest, SizeIsTheWeightsAndResumeIsExact) {
 }
 
 TEST(BallCheckpointTest, TheFirstFormatStillLoads) {
-  BallTrainer t(3, Small(), 8);
+  BallConfig c = Small();
+  c.snn.n_hidden = 8;  // JSON text of the default's 1.6 M weights takes seconds to parse
+  BallTrainer t(3, c, 8);
   NullSink sink;
   t.Advance(sink);
   const nlohmann::json legacy = {{"episodes_done", t.units_done()}, {"batches", 1}, {"wall_s", 0.5},
                                  {"weights", WeightsToJson(t.ExportWeights())}, {"best_batch", 0}};
-  BallTrainer u(3, Small(), 8);
+  BallTrainer u(3, c, 8);
   u.LoadCheckpoint(legacy.dump());
   EXPECT_EQ(u.units_done(), t.units_done());
   EXPECT_EQ(u.ExportWeights().tensors[1].data, t.ExportWeights().tensors[1].data);
-  std::printf("the same state in the first format: %zu bytes\n", legacy.dump().size());
+  std::printf("the first format: %zu bytes for %zu bytes of float32 weights\n", legacy.dump().size(), WeightBytes(t));
 }
 
 }  // namespace
