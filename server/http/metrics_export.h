@@ -13,16 +13,9 @@
 
 #include <nlohmann/json.hpp>
 
-namespace spikefly::server {
+#include "server/http/body_source.h"
 
-// A response body produced a chunk at a time (off the network thread).
-class BodySource {
- public:
-  virtual ~BodySource() = default;
-  // Replaces `chunk` with the next piece of the body; returns false when
-  // this was the last (chunk may still hold bytes). Throws on a read error.
-  virtual bool Next(std::string& chunk) = 0;
-};
+namespace spikefly::server {
 
 // One run of an export: its metrics file and the rows to take (unit < unit_limit;
 // a negative limit: every complete row).
