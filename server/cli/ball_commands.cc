@@ -175,7 +175,7 @@ void AddBall(CLI::App* train, CLI::App* eval) {
     config["training"]["threads"] = e->threads;
     config["training"]["eval_episodes"] = e->episodes;
     auto trainer = engine::MakeTrainer("ball", w.metadata.value("seed", std::uint64_t{0}), config,
-                                       {{"episodes", 0}}, &w);
+                                       {{"episodes", 1}}, &w);
     json result = trainer->Evaluate(e->seed);
     if (!e->hist.empty()) WriteText(e->hist, HistogramCsv(result["decision_hist_ms"]));
     result.erase("decision_hist_ms");
@@ -252,7 +252,7 @@ void AddWindow(CLI::App* train, CLI::App* eval) {
                      {"training", w.metadata.value("training", json::object())}}},
                    {"placements", e->placements}};
     auto trainer = engine::MakeTrainer("window", w.metadata.value("seed", std::uint64_t{0}), config,
-                                       {{"iterations", 0}}, &w);
+                                       {{"iterations", 1}}, &w);
     json result = trainer->Evaluate(e->seed);
     result["seed"] = e->seed;
     std::printf("%s\n", result.dump().c_str());

@@ -263,7 +263,7 @@ void AddGridworld(CLI::App* train, CLI::App* eval) {
                              {"gridworld", w.metadata.value("gridworld", nlohmann::json::object())},
                              {"training", w.metadata.value("training", nlohmann::json::object())}};
     auto trainer = engine::MakeTrainer("gridworld", w.metadata.value("seed", std::uint64_t{0}), config,
-                                       {{"iterations", 0}}, &w);
+                                       {{"iterations", 1}}, &w);
     nlohmann::json result = trainer->Evaluate(0);
     result["iterations"] = w.metadata.value("iterations", 0);
     std::printf("%s\n", result.dump().c_str());
