@@ -181,7 +181,10 @@ WindowConfig WindowConfigFromJson(const nlohmann::json& overrides) {
         if (!value["clean"].is_boolean()) throw ConfigError("scenario.clean", "must be true or false");
         if (value["clean"].get<bool>()) c.scenario = scenarios::CleanWindowTask();
       }
-      for (const auto& [group, fields] : value.items()) {
+      for (const auto& item : value.items()) {
+        // Named, not bound: clang 14 cannot capture structured bindings in a lambda.
+        const std::string& group = item.key();
+        const auto& fields = item.value();
         if (group == "clean") continue;
         bool found = false;
         VisitGroups(c.scenario, [&](const char* name, auto& sub) {

@@ -123,7 +123,7 @@ TEST(Server, BadInputGetsItsStatusAndChangesNothing) {
   ExpectProblem(Request(s.port, "GET", "/healthz", {}, {{"X-Filler", std::string(4000, 'a')}}), 431,
                 "headers_too_large");
   const std::string expect = RawExchange(s.port,
-      "POST /api/v1/runs HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nExpect: 100-continue\r\n"
+      "POST /api/v1/runs HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\nExpect: 100-continue\r\n"
       "Content-Length: 2\r\nConnection: close\r\n\r\n{}", 5);
   EXPECT_EQ(expect.rfind("HTTP/1.1 100 Continue\r\n", 0), 0u) << expect;
   EXPECT_NE(expect.find("missing_field"), std::string::npos) << expect;
@@ -362,6 +362,9 @@ TEST(Server, ConnectionsBeyondTheLimitAreClosed) {
   so.max_connections = 2;
   TestServer s(MechanismEngine(), {}, so);
   const std::string id = s.Post("/api/v1/runs", CreateBody(5, 400)).Json()["id"];
+  // The POST's connection closes asynchronously; let it go before counting.
+  for (int i = 0; i < 500 && s.stats.http_connections.load() > 0; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
   auto a = std::make_unique<WsClient>(s.port, "/api/v1/runs/" + id + "/stream");
   WsClient b(s.port, "/api/v1/runs/" + id + "/stream");
   EXPECT_EQ(s.Get("/healthz").status, 0) << "a third connection is closed at once";

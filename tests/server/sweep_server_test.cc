@@ -190,10 +190,9 @@ TEST(BulkExport, ChunksSkipATornLineAndRespectTheUnitLimit) {
     for (int u = 0; u < 10; ++u) b << json{{"unit", u}, {"y", u}}.dump() << "\n";
   }
   auto src = server::MetricsExport({{"a", dir / "a.jsonl", -1}, {"b", dir / "b.jsonl", 4}}, true, 200);
-  std::string all, chunk;
+  std::string all;
   int chunks = 0;
-  for (bool more = true; more;) {
-    more = src->Next(chunk);
+  for (std::string chunk = src->Next(); !chunk.empty(); chunk = src->Next()) {
     EXPECT_LE(chunk.size(), 200u + 100u);
     all += chunk;
     ++chunks;
