@@ -9,7 +9,7 @@ import {
   initialRun, reduceRun, addCurveRows, CURVE_POINTS, plotValue, parseField, parseRoute, compareHash, landingRun,
   configDiff, overrides, setPath, filterSortRuns, runResult, runParams, sweepTable, sortRows, summaryOf, unitName, legendLabel,
 } from '../../web/js/state.js';
-import { ema, decimate, bestIndex, contrast, deuteranopeDistance, PALETTE, LAYER_COLORS, logTicks } from '../../web/js/series.js';
+import { ema, decimate, columnSpans, bestIndex, contrast, deuteranopeDistance, PALETTE, LAYER_COLORS, logTicks } from '../../web/js/series.js';
 
 const run = (status, done, total = 100, extra = {}) => ({ id: 'r1', scenario: 'gridworld', seed: 1, status,
   updated_at: '2026-01-01T00:00:00Z', progress: { units_done: done, units_total: total, fraction: done / total }, ...extra });
@@ -215,6 +215,29 @@ test('decimation keeps every pixel column\'s extremes', () => {
     assert.equal(klo, lo); assert.equal(khi, hi);
   }
   assert.equal(decimate(px.slice(0, 100), ys.slice(0, 100), pixels), null);
+});
+
+test('column spans cover every point and join neighbouring columns', () => {
+  const n = 10000, cols = 200;
+  const px = Float64Array.from({ length: n }, (_, i) => i / n * cols);
+  const py = Float64Array.from({ length: n }, (_, i) => 50 + 40 * Math.sin(i * 0.37) + (i === 5003 ? -45 : 0));
+  const { lo, hi } = columnSpans(px, py, cols);
+  const mapped = columnSpans(Array.from(px, x => x / 2), Array.from(py, y => (y - 1) / 3), cols, { ax: 2, bx: 0, ay: 3, by: 1 });
+  for (let c = 0; c < cols; ++c) assert.ok(Math.abs(mapped.lo[c] - lo[c]) < 1e-9 && Math.abs(mapped.hi[c] - hi[c]) < 1e-9, 'an affine map gives the same spans');
+  for (let i = 0; i < n; ++i) {
+    const c = Math.floor(px[i]);
+    assert.ok(lo[c] <= py[i] && py[i] <= hi[c], `point ${i} inside column ${c}`);
+  }
+  assert.ok(lo[Math.floor(px[5003])] <= 5.01, 'the single spike is kept');
+  // Sparse points (a log x axis' left end): the columns between two points are
+  // filled along the segment, so the drawn line has no holes.
+  const s = columnSpans([0.5, 10.5, NaN, 20.5, 30.5], [0, 100, 7, 50, 50], 40);
+  for (let c = 0; c <= 10; ++c) assert.ok(s.hi[c] >= s.lo[c] && s.lo[c] <= c * 10 + 5 && s.hi[c] >= c * 10 - 5, `column ${c} on the ramp`);
+  for (let c = 11; c < 20; ++c) assert.ok(s.lo[c] > s.hi[c], `column ${c} is in the gap`);
+  for (let c = 20; c <= 30; ++c) assert.ok(s.lo[c] === 50 && s.hi[c] === 50);
+  assert.ok(s.lo[35] > s.hi[35], 'no line after the last point');
+  const lg = columnSpans([1, 10, 100, 0], [1, 1, 1, 5], 4, { ax: 1, bx: 0.5, ay: 1, by: 0, logX: true });
+  assert.ok(lg.lo[0] === 1 && lg.hi[2] === 1 && lg.lo[3] > lg.hi[3], 'log x: decades one column apart; x <= 0 is left out');
 });
 
 test('log ticks are powers of ten (with 2 and 5 over few decades)', () => {

@@ -15,7 +15,7 @@ export class ChartPanel {
     this.unit = unit;
     this.opts = { smooth: 0, logX: false, logY: false, xBy: 'unit' };
     this.hoverX = null;
-    this.series = [];
+    this.series = null;  // what drawChart is given, built from `input`
     this.refs = [];
     const id = `chart-${++nextId}`;
     this.value = el('span', { class: 'val' });
@@ -67,11 +67,18 @@ export class ChartPanel {
   draw() {
     const col = this.column;
     const wall = this.opts.xBy === 'wall';
-    const series = (this.input || []).map(s => ({
-      label: s.label, color: s.color, dash: s.dash,
-      xs: s.rows.map(r => (wall ? r.wall_s : r.unit)),
-      ys: s.rows.map(r => s.value(r)),
-    }));
+    // The plotted arrays are rebuilt only when the data or the x axis
+    // change: the same array lets drawChart reuse its drawing on hover.
+    if (!this.series || this.seriesOf !== this.input || this.seriesX !== this.opts.xBy) {
+      this.series = (this.input || []).map(s => ({
+        label: s.label, color: s.color, dash: s.dash,
+        xs: s.rows.map(r => (wall ? r.wall_s : r.unit)),
+        ys: s.rows.map(r => s.value(r)),
+      }));
+      this.seriesOf = this.input;
+      this.seriesX = this.opts.xBy;
+    }
+    const series = this.series;
     const t0 = performance.now();
     const out = drawChart(this.canvas, series, {
       smooth: this.opts.smooth, logX: this.opts.logX, logY: this.opts.logY, best: betterIs(col), refs: this.refs,
@@ -82,7 +89,7 @@ export class ChartPanel {
     this.value.textContent = latest === undefined ? '' : formatNumber(latest);
     this.canvas.setAttribute('aria-label', `${col} against ${wall ? 'wall time' : this.unit}${latest !== undefined ? `; latest ${formatNumber(latest)}` : ''}`);
     const decimated = this.canvas.dataset.decimated === 'true';
-    this.note.textContent = [this.noteText, decimated ? 'drawn decimated (min/max per pixel)' : ''].filter(Boolean).join('; ');
+    this.note.textContent = [this.noteText, decimated ? (this.canvas.dataset.mode === 'columns' ? 'drawn decimated (min–max of every run per pixel column)' : 'drawn decimated (min/max per pixel)') : ''].filter(Boolean).join('; ');
     this.readout.replaceChildren(...out.hover.map(h => el('div', {},
       el('span', { class: 'sw', style: `background:${h.color}` }),
       `${h.label}: ${formatNumber(h.y)}${h.smoothed !== undefined ? ` (smoothed ${formatNumber(h.smoothed)})` : ''} at ${formatNumber(h.x)}`)));

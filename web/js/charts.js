@@ -4,7 +4,7 @@
 // parallel-coordinates plot. Every function takes a canvas and plain data
 // and redraws it completely at the canvas' CSS size times the device pixel
 // ratio; none keeps state between calls.
-import { ema, bestIndex, decimate, ticks, logTicks, LAYER_COLORS } from './series.js';
+import { ema, bestIndex, decimate, columnSpans, ticks, logTicks, hexRgb, LAYER_COLORS } from './series.js';
 
 const FONT = '11px system-ui, sans-serif';
 const GRID = '#e4e4e4';
@@ -54,30 +54,87 @@ function message(ctx, w, h, text) {
 // Lines of several runs on one chart.
 //   series: [{label, color, dash, xs, ys}] (xs ascending; NaN ys are gaps)
 //   opts: {smooth (EMA weight 0..0.99), logX, logY, best ('max'|'min'|null),
-//          refs: [{label, y, color}], xTitle, hoverX (data x or null), empty}
+//          refs: [{label, y, color}], xTitle, hoverX (data x or null), empty,
+//          mode: 'auto' | 'lines' | 'columns' (forces one way; for measuring),
+//          cache: false redraws everything even for the same series}
 // Returns {hover: [{label, color, x, y}]} and leaves on the canvas the
-// figures a test reads: data-points, data-drawn, data-decimated, data-ms.
+// figures a test reads: data-points, data-drawn, data-decimated, data-mode
+// ('lines' or 'columns'), data-cached, data-ms.
+//
+// Drawing is bounded by the canvas, not the data: a series with more than
+// about 4 points per pixel column is stroked through each column's first,
+// lowest, highest and last point, and a chart that would still stroke more
+// than STROKE_BUDGET vertices (many runs) is painted per pixel column
+// instead: each run fills, in every column, the y range its line passes
+// through there (columnSpans), written straight into the pixels. The drawing
+// without the hover overlay is kept per canvas, so moving the mouse over a
+// chart redraws only the overlay while `series` (the same array) and the
+// options stay the same; pass a new array for new data.
+export const STROKE_BUDGET = 20000;
+const snapshots = new WeakMap();  // canvas -> {series, key, image, geometry, smoothed}
+
 export function drawChart(canvas, series, opts = {}) {
   const t0 = performance.now();
   const { ctx, w, h } = prepare(canvas);
   const { smooth = 0, logX = false, logY = false, best = null, refs = [], xTitle = '', hoverX = null } = opts;
+  const key = JSON.stringify([smooth, logX, logY, best, refs, xTitle, opts.empty || '', opts.mode || 'auto', canvas.width, canvas.height, w, h]);
+  let snap = snapshots.get(canvas);
+  if (opts.cache !== false && snap && snap.series === series && snap.key === key) {
+    ctx.save(); ctx.setTransform(1, 0, 0, 1, 0, 0); ctx.drawImage(snap.image, 0, 0); ctx.restore();
+    canvas.dataset.cached = 'true';
+  } else {
+    const geometry = paintChart(canvas, ctx, w, h, series, { smooth, logX, logY, best, refs, xTitle, empty: opts.empty, mode: opts.mode || 'auto' });
+    let image = snap && snap.image;
+    if (!image || image.width !== canvas.width || image.height !== canvas.height) image = newLayer(canvas.width, canvas.height);
+    const ictx = image.getContext('2d');
+    ictx.clearRect(0, 0, image.width, image.height);
+    ictx.drawImage(canvas, 0, 0);
+    snap = { series, key, image, geometry, smoothed: geometry && geometry.smoothed };
+    snapshots.set(canvas, snap);
+    canvas.dataset.cached = 'false';
+  }
+  const hover = snap.geometry ? drawHover(ctx, snap, series, hoverX) : [];
+  // The inverse map for the view's mouse handler.
+  canvas.chartGeometry = snap.geometry && snap.geometry.inverse;
+  canvas.dataset.ms = (performance.now() - t0).toFixed(2);
+  return { hover };
+}
+
+function newLayer(width, height) {
+  if (typeof OffscreenCanvas !== 'undefined') return new OffscreenCanvas(width, height);
+  const c = document.createElement('canvas');
+  c.width = width; c.height = height;
+  return c;
+}
+
+// Everything but the hover overlay; returns the geometry (null when empty).
+function paintChart(canvas, ctx, w, h, series, { smooth, logX, logY, best, refs, xTitle, empty, mode }) {
   const fx = logX ? Math.log10 : x => x;
   const fy = logY ? Math.log10 : y => y;
   const okX = x => Number.isFinite(x) && (!logX || x > 0);
   const okY = y => Number.isFinite(y) && (!logY || y > 0);
+  // The extents of what is plotted (on transformed values), one plain loop.
   let x0 = Infinity, x1 = -Infinity, y0 = Infinity, y1 = -Infinity, points = 0;
-  for (const s of series) for (let i = 0; i < s.xs.length; ++i) {
-    if (!okX(s.xs[i]) || !okY(s.ys[i])) continue;
-    ++points;
-    const X = fx(s.xs[i]), Y = fy(s.ys[i]);
-    if (X < x0) x0 = X; if (X > x1) x1 = X;
-    if (Y < y0) y0 = Y; if (Y > y1) y1 = Y;
+  for (const s of series) {
+    const xs = s.xs, ys = s.ys;
+    for (let i = 0; i < xs.length; ++i) {
+      let X = xs[i], Y = ys[i];
+      if (!Number.isFinite(X) || !Number.isFinite(Y)) continue;
+      if (logX) { if (!(X > 0)) continue; X = Math.log10(X); }
+      if (logY) { if (!(Y > 0)) continue; Y = Math.log10(Y); }
+      ++points;
+      if (X < x0) x0 = X; if (X > x1) x1 = X;
+      if (Y < y0) y0 = Y; if (Y > y1) y1 = Y;
+    }
   }
   canvas.dataset.points = String(points);
   if (!points) {
     canvas.dataset.drawn = '0';
-    message(ctx, w, h, opts.empty || 'no data yet');
-    return { hover: [] };
+    canvas.dataset.decimated = 'false';
+    canvas.dataset.mode = 'lines';
+    canvas.dataset.best = '[]';
+    message(ctx, w, h, empty || 'no data yet');
+    return null;
   }
   for (const r of refs) if (okY(r.y)) { y0 = Math.min(y0, fy(r.y)); y1 = Math.max(y1, fy(r.y)); }
   if (x1 <= x0) x1 = x0 + 1;
@@ -113,83 +170,149 @@ export function drawChart(canvas, series, opts = {}) {
     ctx.fillText(r.label, L + 3, PY(fy(r.y)) - 1);
   }
 
-  // One polyline through the kept indices; NaN or off-axis values break it.
-  let drawn = 0, decimated = false;
-  const line = (px, py, idx) => {
-    ctx.beginPath();
-    let gap = true;
-    const n = idx ? idx.length : px.length;
-    for (let k = 0; k < n; ++k) {
-      const i = idx ? idx[k] : k;
-      if (!Number.isFinite(py[i]) || !Number.isFinite(px[i])) { gap = true; continue; }
-      if (gap) ctx.moveTo(px[i], py[i]); else ctx.lineTo(px[i], py[i]);
-      gap = false;
-      ++drawn;
-    }
-    ctx.stroke();
-  };
-  const project = (xs, ys) => {
-    const n = xs.length, px = new Float64Array(n), py = new Float64Array(n);
-    for (let i = 0; i < n; ++i) {
-      px[i] = okX(xs[i]) ? PX(fx(xs[i])) : NaN;
-      py[i] = okY(ys[i]) ? PY(fy(ys[i])) : NaN;
-    }
-    return { px, py };
-  };
+  const smoothed = smooth > 0 ? series.map(s => ema(s.ys, smooth)) : null;
+  const strokes = series.reduce((a, s) => a + Math.min(s.xs.length, 4 * pw) * (smooth > 0 ? 2 : 1), 0);
+  const columns = mode === 'columns' || (mode !== 'lines' && strokes > STROKE_BUDGET);
+  let drawn = 0, decimated = columns;
+
+  if (columns) {
+    // Per pixel column, straight into the pixels (device pixels).
+    const W = canvas.width, H = canvas.height, dpr = W / w;
+    const img = ctx.getImageData(0, 0, W, H);
+    const area = { W, c0: Math.max(0, Math.floor(L * dpr)), c1: Math.min(W - 1, Math.ceil((L + pw) * dpr)),
+      r0: Math.max(0, Math.floor(T * dpr)), r1: Math.min(H, Math.ceil((T + ph) * dpr)), dpr };
+    // PX, PY as one affine map per axis, in device pixels.
+    const map = { ax: pw / (x1 - x0) * dpr, bx: (L - x0 * pw / (x1 - x0)) * dpr,
+      ay: -ph / (y1 - y0) * dpr, by: (T + ph + y0 * ph / (y1 - y0)) * dpr, logX, logY };
+    series.forEach((s, k) => {
+      const rgb = hexRgb(s.color);
+      const dashed = Boolean(s.dash && s.dash.length);
+      if (smooth > 0) {
+        drawn += fillSpans(img.data, area, columnSpans(s.xs, s.ys, W, map), rgb, 0.22, 0.5 * dpr, dashed);
+        drawn += fillSpans(img.data, area, columnSpans(s.xs, smoothed[k], W, map), rgb, 1, 0.9 * dpr, dashed);
+      } else {
+        drawn += fillSpans(img.data, area, columnSpans(s.xs, s.ys, W, map), rgb, 1, 0.75 * dpr, dashed);
+      }
+    });
+    ctx.putImageData(img, 0, 0);
+  } else {
+    // Projection into reused buffers (CSS pixels; NaN where not plotted).
+    const maxN = Math.max(...series.map(s => s.xs.length));
+    const px = new Float64Array(maxN), py = new Float64Array(maxN);
+    const project = (xs, ys) => {
+      for (let i = 0; i < xs.length; ++i) {
+        px[i] = okX(xs[i]) ? PX(fx(xs[i])) : NaN;
+        py[i] = okY(ys[i]) ? PY(fy(ys[i])) : NaN;
+      }
+      return xs.length;
+    };
+    // One polyline through the kept indices; NaN or off-axis values break it.
+    const line = (n, idx) => {
+      ctx.beginPath();
+      let gap = true;
+      const m = idx ? idx.length : n;
+      for (let k = 0; k < m; ++k) {
+        const i = idx ? idx[k] : k;
+        if (!Number.isFinite(py[i]) || !Number.isFinite(px[i])) { gap = true; continue; }
+        if (gap) ctx.moveTo(px[i], py[i]); else ctx.lineTo(px[i], py[i]);
+        gap = false;
+        ++drawn;
+      }
+      ctx.stroke();
+    };
+    const thin = n => decimate(px.subarray(0, n), py.subarray(0, n), pw);
+    series.forEach((s, k) => {
+      ctx.setLineDash(s.dash || []);
+      ctx.strokeStyle = s.color;
+      let n = project(s.xs, s.ys);
+      let idx = thin(n);
+      decimated ||= idx !== null;
+      if (smooth > 0) {
+        // The raw curve stays as a faint envelope under the smoothed one.
+        ctx.globalAlpha = 0.22; ctx.lineWidth = 1;
+        line(n, idx);
+        ctx.globalAlpha = 1;
+        n = project(s.xs, smoothed[k]);
+        idx = thin(n);
+        ctx.lineWidth = 1.8;
+        line(n, idx);
+      } else {
+        ctx.lineWidth = 1.5;
+        line(n, idx);
+      }
+      ctx.setLineDash([]);
+    });
+  }
+
+  // A lone point, the best-so-far marker (on the raw values).
   const bests = [];
   for (const s of series) {
-    const raw = project(s.xs, s.ys);
-    const rawIdx = decimate(raw.px, raw.py, pw);
-    decimated ||= rawIdx !== null;
-    ctx.setLineDash(s.dash || []);
-    if (smooth > 0) {
-      // The raw curve stays as a faint envelope under the smoothed one.
-      ctx.globalAlpha = 0.22; ctx.strokeStyle = s.color; ctx.lineWidth = 1;
-      line(raw.px, raw.py, rawIdx);
-      ctx.globalAlpha = 1;
-      const sm = project(s.xs, ema(s.ys, smooth));
-      ctx.lineWidth = 1.8;
-      line(sm.px, sm.py, decimate(sm.px, sm.py, pw));
-    } else {
-      ctx.strokeStyle = s.color; ctx.lineWidth = 1.5;
-      line(raw.px, raw.py, rawIdx);
-    }
-    ctx.setLineDash([]);
+    const plotted = i => okX(s.xs[i]) && okY(s.ys[i]);
     let finite = 0, only = -1;
-    for (let i = 0; i < raw.px.length && finite < 2; ++i) if (Number.isFinite(raw.px[i]) && Number.isFinite(raw.py[i])) { ++finite; only = i; }
-    if (finite === 1) { ctx.fillStyle = s.color; ctx.fillRect(raw.px[only] - 2, raw.py[only] - 2, 4, 4); }
-    if (best) {
-      const b = bestIndex(s.ys.map((y, i) => (okX(s.xs[i]) && okY(y) ? y : NaN)), best);
-      if (b >= 0) {
-        ctx.strokeStyle = s.color; ctx.fillStyle = '#fff'; ctx.lineWidth = 2;
-        ctx.beginPath(); ctx.arc(raw.px[b], raw.py[b], 4, 0, 2 * Math.PI); ctx.fill(); ctx.stroke();
-        bests.push({ label: s.label, x: s.xs[b], y: s.ys[b] });
-      }
+    for (let i = 0; i < s.xs.length && finite < 2; ++i) if (plotted(i)) { ++finite; only = i; }
+    const b = best ? bestIndex(s.ys, best, logX || logY ? plotted : null) : -1;
+    if (finite === 1) { ctx.fillStyle = s.color; ctx.fillRect(PX(fx(s.xs[only])) - 2, PY(fy(s.ys[only])) - 2, 4, 4); }
+    if (b >= 0) {
+      ctx.strokeStyle = s.color; ctx.fillStyle = '#fff'; ctx.lineWidth = 2;
+      ctx.beginPath(); ctx.arc(PX(fx(s.xs[b])), PY(fy(s.ys[b])), 4, 0, 2 * Math.PI); ctx.fill(); ctx.stroke();
+      bests.push({ label: s.label, x: s.xs[b], y: s.ys[b] });
     }
   }
   canvas.dataset.drawn = String(drawn);
   canvas.dataset.decimated = String(decimated);
+  canvas.dataset.mode = columns ? 'columns' : 'lines';
   canvas.dataset.best = JSON.stringify(bests);
+  return { PX, PY, fx, fy, okX, okY, T, ph, smoothed, inverse: { L, pw, x0, x1, logX } };
+}
 
-  // Hover: a vertical rule and, per run, the value at the nearest x.
-  const hover = [];
-  if (hoverX !== null && okX(hoverX)) {
-    const hx = PX(fx(hoverX));
-    ctx.strokeStyle = '#333'; ctx.lineWidth = 1; ctx.setLineDash([3, 3]);
-    ctx.beginPath(); ctx.moveTo(hx, T); ctx.lineTo(hx, T + ph); ctx.stroke(); ctx.setLineDash([]);
-    const sm = smooth > 0;
-    for (const s of series) {
-      const i = nearest(s.xs, hoverX);
-      if (i < 0) continue;
-      const ys = sm ? ema(s.ys, smooth) : s.ys;
-      hover.push({ label: s.label, color: s.color, x: s.xs[i], y: s.ys[i], smoothed: sm ? ys[i] : undefined });
-      if (okY(ys[i])) { ctx.fillStyle = s.color; ctx.beginPath(); ctx.arc(PX(fx(s.xs[i])), PY(fy(ys[i])), 3, 0, 2 * Math.PI); ctx.fill(); }
+// Fills each column's span [lo - hw, hi + hw] of `area` with the colour at
+// `alpha` over what is there (non-premultiplied RGBA); a dashed series
+// skips 3 of every 9 CSS pixel columns. Returns the columns filled.
+function fillSpans(data, { W, c0, c1, r0, r1, dpr }, { lo, hi }, [r, g, b], alpha, hw, dashed) {
+  const px32 = new Uint32Array(data.buffer, data.byteOffset, data.length >> 2);
+  const opaque = (0xff << 24 | b << 16 | g << 8 | r) >>> 0;  // little-endian RGBA
+  let filled = 0;
+  for (let c = c0; c <= c1; ++c) {
+    if (!(lo[c] <= hi[c])) continue;
+    if (dashed && Math.floor(c / dpr) % 9 >= 6) continue;
+    const top = Math.max(r0, Math.floor(lo[c] - hw)), bottom = Math.min(r1, Math.ceil(hi[c] + hw));
+    if (alpha >= 1) {
+      for (let y = top; y < bottom; ++y) px32[y * W + c] = opaque;
+    } else {
+      for (let y = top; y < bottom; ++y) {
+        const k = (y * W + c) * 4, a8 = data[k + 3];
+        if (a8 === 255) {  // over an opaque pixel (the usual case: a line or the grid)
+          data[k] += (r - data[k]) * alpha; data[k + 1] += (g - data[k + 1]) * alpha; data[k + 2] += (b - data[k + 2]) * alpha;
+        } else if (a8 === 0) {
+          data[k] = r; data[k + 1] = g; data[k + 2] = b; data[k + 3] = alpha * 255;
+        } else {
+          const da = a8 / 255, oa = alpha + da * (1 - alpha), wd = da * (1 - alpha) / oa, ws = alpha / oa;
+          data[k] = r * ws + data[k] * wd; data[k + 1] = g * ws + data[k + 1] * wd; data[k + 2] = b * ws + data[k + 2] * wd;
+          data[k + 3] = oa * 255;
+        }
+      }
     }
+    ++filled;
   }
-  // The inverse map for the view's mouse handler.
-  canvas.chartGeometry = { L, pw, x0, x1, logX };
-  canvas.dataset.ms = (performance.now() - t0).toFixed(2);
-  return { hover };
+  return filled;
+}
+
+// Hover: a vertical rule and, per run, the value at the nearest x.
+function drawHover(ctx, snap, series, hoverX) {
+  const { PX, PY, fx, fy, okX, okY, T, ph } = snap.geometry;
+  const hover = [];
+  if (hoverX === null || !okX(hoverX)) return hover;
+  const hx = PX(fx(hoverX));
+  ctx.strokeStyle = '#333'; ctx.lineWidth = 1; ctx.setLineDash([3, 3]);
+  ctx.beginPath(); ctx.moveTo(hx, T); ctx.lineTo(hx, T + ph); ctx.stroke(); ctx.setLineDash([]);
+  series.forEach((s, k) => {
+    const i = nearest(s.xs, hoverX);
+    if (i < 0) return;
+    const ys = snap.smoothed ? snap.smoothed[k] : s.ys;
+    hover.push({ label: s.label, color: s.color, x: s.xs[i], y: s.ys[i], smoothed: snap.smoothed ? ys[i] : undefined });
+    if (okY(ys[i])) { ctx.fillStyle = s.color; ctx.beginPath(); ctx.arc(PX(fx(s.xs[i])), PY(fy(ys[i])), 3, 0, 2 * Math.PI); ctx.fill(); }
+  });
+  return hover;
 }
 
 // The data x under a mouse x (CSS pixels from the canvas' left), or null.

@@ -17,11 +17,12 @@ export function ema(ys, alpha) {
   return out;
 }
 
-// Index of the best value so far at the end ('max' or 'min'), or -1.
-export function bestIndex(ys, mode = 'max') {
+// Index of the best value so far at the end ('max' or 'min'), or -1;
+// only indices i with ok(i) count (a log axis leaves some values out).
+export function bestIndex(ys, mode = 'max', ok = null) {
   let best = -1;
   for (let i = 0; i < ys.length; ++i) {
-    if (!Number.isFinite(ys[i])) continue;
+    if (!Number.isFinite(ys[i]) || (ok && !ok(i))) continue;
     if (best < 0 || (mode === 'min' ? ys[i] < ys[best] : ys[i] > ys[best])) best = i;
   }
   return best;
@@ -56,6 +57,48 @@ export function decimate(px, ys, pixels) {
     for (let k = 0; k < 4; ++k) if (k === 0 || four[k] !== four[k - 1]) keep.push(four[k]);
   }
   return keep;
+}
+
+// The polyline through the points (xs[i], ys[i]), mapped to pixels by
+// `map` (x = ax * X + bx with X = log10(x) when logX, else x; y alike; NaN,
+// non-numbers and, on a log axis, values <= 0 break the line), as what it
+// covers in each pixel column c = floor(x) of [0, cols): the lowest and
+// highest pixel y it passes through there (lo[c] > hi[c] where it does not
+// pass). A segment crossing columns adds its y at each column boundary, so
+// consecutive columns join as the stroked line would, and every point's y
+// lies inside its column's span: no spike is lost however many points share
+// a column. One pass over the points plus the columns, no allocation per point.
+export const IDENTITY = { ax: 1, bx: 0, ay: 1, by: 0, logX: false, logY: false };
+export function columnSpans(xs, ys, cols, map = IDENTITY, n = xs.length) {
+  const { ax, bx, ay, by, logX, logY } = map;
+  const lo = new Float64Array(cols).fill(Infinity);
+  const hi = new Float64Array(cols).fill(-Infinity);
+  let x0 = NaN, y0 = NaN;
+  for (let i = 0; i < n; ++i) {
+    let x = xs[i], y = ys[i];
+    if (typeof x !== 'number' || typeof y !== 'number') { x0 = NaN; continue; }
+    if (logX) x = x > 0 ? Math.log10(x) : NaN;
+    if (logY) y = y > 0 ? Math.log10(y) : NaN;
+    x = ax * x + bx;
+    y = ay * y + by;
+    if (!Number.isFinite(x) || !Number.isFinite(y)) { x0 = NaN; continue; }
+    const c1 = Math.floor(x);
+    if (x0 === x0) {  // not NaN: a segment from the previous point
+      const c0 = Math.floor(x0);
+      if (c0 !== c1) {
+        const slope = (y - y0) / (x - x0);
+        const a = c0 < c1 ? c0 : c1, b = c0 < c1 ? c1 : c0;
+        for (let c = a + 1; c <= b; ++c) {
+          const yb = y0 + slope * (c - x0);
+          if (c - 1 >= 0 && c - 1 < cols) { if (yb < lo[c - 1]) lo[c - 1] = yb; if (yb > hi[c - 1]) hi[c - 1] = yb; }
+          if (c < cols) { if (yb < lo[c]) lo[c] = yb; if (yb > hi[c]) hi[c] = yb; }
+        }
+      }
+    }
+    if (c1 >= 0 && c1 < cols) { if (y < lo[c1]) lo[c1] = y; if (y > hi[c1]) hi[c1] = y; }
+    x0 = x; y0 = y;
+  }
+  return { lo, hi };
 }
 
 // "Nice" tick values covering [lo, hi].
