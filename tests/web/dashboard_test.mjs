@@ -91,7 +91,7 @@ async function waitFor(page, fn, arg, what, timeout = 30000) {
 
 const runIdOf = page => decodeURIComponent(new URL(page.url()).hash.replace('#/runs/', ''));
 
-async function fillRunForm(page, { scenario, budget, seed, params = {}, initFrom }) {
+async function fillRunForm(page, { scenario, budget, seed, params = {}, initFrom, json }) {
   await page.selectOption('#scenario', scenario);
   await page.fill('#seed', String(seed));
   if (budget !== undefined) await page.fill('[data-budget]', String(budget));
@@ -101,13 +101,20 @@ async function fillRunForm(page, { scenario, budget, seed, params = {}, initFrom
     else await page.fill(sel, String(v));
   }
   if (initFrom) await page.selectOption('#init-weights', initFrom);
+  if (json) {
+    // Fields outside the key parameters: through the JSON editor, as a user would.
+    if (!await page.$eval('#new-run details', d => d.open)) await page.click('#new-run details summary');
+    const cfg = JSON.parse(await page.inputValue('#config-json'));
+    json(cfg);
+    await page.fill('#config-json', JSON.stringify(cfg, null, 2));
+  }
 }
 
 async function startRunFromUi(page, opts) {
   await fillRunForm(page, opts);
   const before = page.url();
   await page.click('#start');
-  await page.waitForFunction(b => location.href !== b && /#\/runs\//.test(location.hash), before, { timeout: 15000 });
+  await page.waitForFunction(b => location.href !== b && /#\/runs\//.test(location.hash), before, { timeout: 30000 });
   const id = runIdOf(page);
   log(`started run ${id} (${opts.scenario}, budget ${opts.budget}, seed ${opts.seed})`);
   return id;
@@ -120,9 +127,34 @@ async function download(page, selector) {
   return { name: dl.suggestedFilename(), bytes: readFileSync(path) };
 }
 
-const RUN1_SWEEPS = 40000;
+// Run 1 only has to finish: what is checked while a run trains is checked
+// on run 4, whose budget no machine gets through during the test.
+const RUN1_SWEEPS = 6000;
+const LONG_SWEEPS = 10000000;
+// The status of the run the address names (the header's title ends with its id).
 const waitStatus = (page, status, what, timeout = 60000) =>
-  waitFor(page, s => document.querySelector('#run-status').textContent === s, status, what, timeout);
+  waitFor(page, s => {
+    const id = decodeURIComponent(location.hash.replace(/^#\/runs\//, ''));
+    return document.querySelector('#run-title').textContent.endsWith(` · ${id}`) && document.querySelector('#run-status').textContent === s;
+  }, status, what, timeout);
+// Resolves when fn(arg) (in the page) returns the same JSON for `quiet` ms in a row.
+async function waitStable(page, fn, arg, what, quiet = 600, timeout = 30000) {
+  const t1 = Date.now() + timeout;
+  let last = null, since = Date.now();
+  for (;;) {
+    const v = JSON.stringify(await page.evaluate(fn, arg));
+    if (v !== last) { last = v; since = Date.now(); } else if (Date.now() - since >= quiet) break;
+    if (Date.now() > t1) throw new Error(`timed out waiting for ${what} to settle (last ${last})`);
+    await page.waitForTimeout(100);
+  }
+  log(`ok: ${what}`);
+  return JSON.parse(last);
+}
+// Waits for the runs list to refresh `n` more times (it refreshes every 2 s; under load later).
+async function waitRefreshes(page, n) {
+  const r0 = await page.$eval('#runs', t => Number(t.dataset.renders || 0));
+  await page.waitForFunction(([r, k]) => Number(document.querySelector('#runs').dataset.renders || 0) >= r + k, [r0, n], { timeout: 30000, polling: 100 });
+}
 
 async function main() {
   server = await startServer(0);
@@ -226,18 +258,13 @@ async function main() {
   const run1 = runIdOf(page);
   await page.waitForTimeout(300);
   check(runPosts === 1 && (await getJson('runs')).length === 1, `a double click starts one run (${runPosts} POST)`);
-  await waitStatus(page, 'running', 'run 1 runs');
   await waitFor(page, () => Number(document.querySelector('canvas[data-column=sigma_v]')?.dataset.points || 0) > 0, null, 'the sigma_v curve has points');
-  const head1 = await text(page, '#run-progress-text');
-  const sum1 = await text(page, '#summary');
-  await waitFor(page, ([h, s]) => document.querySelector('#run-progress-text').textContent !== h && document.querySelector('#summary').textContent !== s &&
-    document.querySelector('#run-status').textContent === 'running', [head1, sum1], 'the header and the summary move while the run trains');
   await waitFor(page, () => Number(document.querySelector('#raster').dataset.spikes || 0) > 0, null, 'the raster shows spikes');
   check(/^action: (up|down|left|right) at/.test('action: ' + await page.$eval('#raster', c => c.dataset.action) + ' at'), 'the raster labels the action');
   // Keyboard focus survives the runs list's refresh.
   await page.focus(`a[data-key="open-${run1}"]`);
-  await page.waitForTimeout(2300);
-  check(await page.evaluate(() => document.activeElement.dataset.key) === `open-${run1}`, 'focus stays on the runs list link across a refresh');
+  await waitRefreshes(page, 2);
+  check(await page.evaluate(() => document.activeElement.dataset.key) === `open-${run1}`, 'focus stays on the runs list link across two refreshes');
   await page.click(`a[data-key="open-${run1}"]`);
   await page.keyboard.press('Tab');
   check(await page.evaluate(() => document.activeElement === [...document.querySelectorAll('#run-view .toolbar button, #run-view .toolbar a')]
@@ -251,13 +278,16 @@ async function main() {
   check(/latest 0$/.test(await page.$eval('canvas[data-column=latency]', c => c.getAttribute('aria-label'))), 'the final latency is 0');
 
   // One decimation: the live curve is the curve a reload gets.
-  const curveOf = () => page.$$eval('#curves canvas[data-column]', cs => Object.fromEntries(cs.map(c => [c.dataset.column, Number(c.dataset.points)])));
-  await page.waitForTimeout(400);
-  const live = await curveOf();
+  // The last rows reach the page after (or before) the status: wait for the
+  // header to show every sweep done and the curve to stop changing.
+  await waitFor(page, n => document.querySelector('#run-progress-text').textContent.startsWith(`${n} / ${n} `), RUN1_SWEEPS, 'run 1\'s header shows every sweep done');
+  const live = await waitStable(page, () => Object.fromEntries([...document.querySelectorAll('#curves canvas[data-column]')].map(c => [c.dataset.column, Number(c.dataset.points)])),
+    null, 'run 1\'s live curves');
   const note = await text(page, '#curves-note');
   await page.reload();
   await waitFor(page, () => Number(document.querySelector('canvas[data-column=sigma_v]')?.dataset.points || 0) > 0, null, 'the reloaded curve is drawn');
-  const reloaded = await curveOf();
+  const reloaded = await waitStable(page, () => Object.fromEntries([...document.querySelectorAll('#curves canvas[data-column]')].map(c => [c.dataset.column, Number(c.dataset.points)])),
+    null, 'run 1\'s reloaded curves');
   check(JSON.stringify(live) === JSON.stringify(reloaded) && /every \d+th iteration kept/.test(note),
     `live and reloaded curves have the same points (sigma_v ${live.sigma_v} / ${reloaded.sigma_v}; "${note}")`);
 
@@ -349,9 +379,16 @@ async function main() {
     'the server has the sweep (4 runs, the grid and seeds)');
   await page.screenshot({ path: join(OUT, 'sweep.png'), fullPage: false });
 
-  // ---------------------------------------------------------------- a ball run: kept views and replay
+  // ---------------------------------------------------------------- a window run (trains while the ball run does)
+  const win = await startRunFromUi(page, { scenario: 'window', budget: 8, seed: 2, params: { placements: 8 },
+    json: c => { c.training.episodes_per_batch = 4; c.training.raster_every = 1; } });
+
+  // ---------------------------------------------------------------- a ball run: kept views, reference levels, replay
   const ball = await startRunFromUi(page, { scenario: 'ball', budget: 16, seed: 2,
-    params: { 'training.episodes_per_batch': 8, 'training.validate_every': 1, 'training.validation_episodes': 4 } });
+    params: { 'training.episodes_per_batch': 8, 'training.validate_every': 1, 'training.validation_episodes': 4 },
+    // The final evaluation (with the oracle's and the blind plans' levels) on 16 throws, not 200:
+    // 200 took about 2 minutes on a loaded 2-core machine.
+    json: c => { c.training.eval_episodes = 16; } });
   await waitStatus(page, 'succeeded', 'the ball run succeeds', 120000);
   await page.reload();
   await waitFor(page, () => Number(document.querySelector('#raster').dataset.spikes || 0) > 0 && Number(document.querySelector('#hist').dataset.count || 0) > 0 &&
@@ -360,6 +397,23 @@ async function main() {
   // The reopened view fills from the snapshot and then the stream: wait for it rather than read it once.
   await waitFor(page, () => Number(document.querySelector('canvas[data-column=validation_success_rate]')?.dataset.points || 0) === 2,
     null, 'validation success rate: the 2 measured points');
+  // Reference levels: the oracle's and the best blind plan's on the return
+  // charts (the rows' levels), 1 and 0 on the score chart, the oracle's
+  // success rate (the final summary's) on the success charts.
+  const ballRun = await getJson(`runs/${encodeURIComponent(ball)}`);
+  const ballRows = (await (await fetch(`${server.url}/api/v1/runs/${encodeURIComponent(ball)}/metrics?format=jsonl`)).text())
+    .trim().split('\n').map(l => JSON.parse(l));
+  const level = k => ballRows.map(r => r[k]).filter(v => typeof v === 'number' && v !== -1).pop();
+  const refsOf = col => page.$eval(`canvas[data-column=${col}]`, c => JSON.parse(c.dataset.refs || '[]'));
+  const near = (a, b) => Math.abs(a - b) <= 1e-9 * Math.max(1, Math.abs(b));
+  const vr = await refsOf('validation_return'), tr = await refsOf('return');
+  const sr = await refsOf('validation_success_rate'), sc = await refsOf('validation_score');
+  check(vr.length === 2 && near(vr[0].y, level('oracle_return')) && near(vr[1].y, level('blind_best_return')) && vr[0].y > vr[1].y &&
+    JSON.stringify(tr) === JSON.stringify(vr) && /oracle/.test(vr[0].label) && /blind best/.test(vr[1].label),
+    `the return charts draw the oracle and blind-best levels (${JSON.stringify(vr)})`);
+  check(JSON.stringify(sc.map(r => r.y)) === '[1,0]', `the score chart draws the oracle at 1 and the best blind plan at 0 (${JSON.stringify(sc)})`);
+  check(sr.length === 1 && near(sr[0].y, ballRun.summary.oracle_success_rate) && JSON.stringify(await refsOf('success_rate')) === JSON.stringify(sr),
+    `the success charts draw the oracle's success rate of the final evaluation (${JSON.stringify(sr)})`);
   await page.selectOption('figure[data-column=return] [data-control=x]', 'wall');
   check(await dataNum(page, 'canvas[data-column=return]', 'points') === 2, 'a ball run\'s return plots against wall time');
   check(await page.$eval('figure[data-column=eval_success_rate]', f => f.hidden), 'a never-measured metric (-1 throughout) has no panel');
@@ -367,10 +421,10 @@ async function main() {
   await waitFor(page, () => Number(document.querySelector('#replay-scrub').max) > 5, null, 'the replay loads an episode');
   const i0 = await page.$eval('#replay-view', v => Number(v.dataset.index));
   await page.click('#replay-play');
-  await page.waitForTimeout(700);
+  await waitFor(page, i => Number(document.querySelector('#replay-view').dataset.index) > i, i0, 'play advances the frames');
   await page.click('#replay-play');
   const i1 = await page.$eval('#replay-view', v => Number(v.dataset.index));
-  check(i1 > i0, `play advances the frames (${i0} -> ${i1})`);
+  check(i1 > i0, `paused after ${i0} -> ${i1}`);
   const marks = await page.$eval('#replay-top', c => c.dataset.marks);
   const frameInfo = await text(page, '#replay-frame-info');
   const last = await page.$eval('#replay-scrub', s => Number(s.max));
@@ -380,6 +434,25 @@ async function main() {
   check(after.marks !== marks && after.info !== frameInfo && after.spikes > 0 && after.decision > 0,
     `the scrubber moves the top view, the event frame and the raster (${JSON.stringify(after)})`);
   await page.screenshot({ path: join(OUT, 'replay.png'), fullPage: false });
+
+  // ---------------------------------------------------------------- the window run's views, kept after it ends
+  await page.goto(`${server.url}/#/runs/${encodeURIComponent(win)}`);
+  await waitStatus(page, 'succeeded', 'the window run succeeds', 120000);
+  await page.reload();
+  await waitFor(page, () => Number(document.querySelector('#raster').dataset.spikes || 0) > 0 &&
+    !document.querySelector('#flight-panel').hidden && Number(document.querySelector('#flight-side').dataset.paths || 0) === 1 &&
+    Number(document.querySelector('#flight-top').dataset.paths || 0) === 1 &&
+    document.querySelector('#camera').dataset.image === '1' && document.querySelector('#episode-view').dataset.image === '1' &&
+    document.querySelectorAll('#decisions tbody tr').length > 0, null, 'reopened, the finished window run shows its raster, flight, camera image and decisions');
+  check(/^(up|down|left|right)$/.test(await page.$eval('#raster', c => c.dataset.action)), `the window raster names the actor's move (${await page.$eval('#raster', c => c.dataset.action)})`);
+  check(await inkedPixels(page, '#flight-side') > 500 && await inkedPixels(page, '#flight-top') > 500 && await inkedPixels(page, '#camera') > 5000,
+    'the side and top views of the flight and the camera image are painted');
+  check(await page.$eval('#polarity', p => p.hidden) && /camera image/.test(await text(page, '#episode-info')),
+    'the window\'s frame is the camera image (no event polarity legend)');
+  const decision = await page.$$eval('#decisions tbody tr:first-child td', tds => tds.map(t => t.textContent));
+  check(decision.length === 5 && /^(\[\d,\d\]|null)$/.test(decision[1]) && decision[3].length > 0 && Number.isFinite(Number(decision[4])),
+    `the latest decision: state, true state, action, confidence (${decision.join(' | ')})`);
+  await waitFor(page, () => Number(document.querySelector('canvas[data-column=success_rate]')?.dataset.points || 0) === 2, null, 'the window run\'s success rate has its 2 batches');
 
   // ---------------------------------------------------------------- landing
   await page.goto(server.url + '/');
@@ -401,6 +474,7 @@ async function main() {
   await page.setViewportSize({ width: 1280, height: 900 });
 
   // ---------------------------------------------------------------- drawing time, 50 runs x 10 000 points
+  // (tests/web/draw_bench.mjs measures more cases, against stroked lines.)
   const draw = await page.evaluate(async () => {
     const { drawChart } = await import('./js/charts.js');
     const { PALETTE } = await import('./js/series.js');
@@ -409,29 +483,41 @@ async function main() {
     document.body.append(c);
     let seed = 1;
     const rnd = () => (seed = (seed * 16807) % 2147483647) / 2147483647;
-    const series = Array.from({ length: 50 }, (_, k) => {
+    const data = Array.from({ length: 50 }, (_, k) => {
       const xs = new Array(10000), ys = new Array(10000);
       let y = 0;
       for (let i = 0; i < 10000; ++i) { xs[i] = i; y += rnd() - 0.5; ys[i] = y; }
-      return { label: `r${k}`, color: PALETTE[k % PALETTE.length], xs, ys };
+      return { label: `r${k}`, color: PALETTE[k % PALETTE.length], dash: k < PALETTE.length ? [] : [6, 3], xs, ys };
     });
-    const times = [];
-    for (let t = 0; t < 5; ++t) {
-      const t0 = performance.now();
-      drawChart(c, series, { smooth: t % 2 ? 0.6 : 0, best: 'max' });
-      times.push(performance.now() - t0);
-    }
-    const drawn = Number(c.dataset.drawn), points = Number(c.dataset.points);
+    // Each draw is flushed (getImageData makes Chromium rasterize what was recorded).
+    const timed = (series, opts) => { const t0 = performance.now(); drawChart(c, series, { best: 'max', ...opts }); c.getContext('2d').getImageData(0, 0, 1, 1); return performance.now() - t0; };
+    const median = a => a.slice().sort((x, y) => x - y)[a.length >> 1];
+    const full = [], hover = [];
+    for (let t = 0; t < 7; ++t) full.push(timed(data.map(x => ({ ...x })), { smooth: t % 2 ? 0.6 : 0 }));
+    const same = data.map(x => ({ ...x }));
+    timed(same, {});
+    for (let t = 0; t < 7; ++t) hover.push(timed(same, { hoverX: 1000 + 1000 * t }));
+    const out = { full: median(full), hover: median(hover), fullMax: Math.max(...full), mode: c.dataset.mode, cached: c.dataset.cached,
+      drawn: Number(c.dataset.drawn), points: Number(c.dataset.points), decimated: c.dataset.decimated };
     c.remove();
-    times.sort((a, b) => a - b);
-    return { median: times[2], min: times[0], max: times[4], drawn, points };
+    return out;
   });
-  log(`drawing 50 runs x 10000 points (${draw.points} points, ${draw.drawn} vertices drawn): median ${draw.median.toFixed(1)} ms (min ${draw.min.toFixed(1)}, max ${draw.max.toFixed(1)}) over 5 draws`);
-  check(draw.points === 500000 && draw.drawn < 50 * 4 * 640 * 2, 'the 500 000-point chart is drawn decimated');
+  log(`drawing 50 runs x 10000 points (${draw.points} points, ${draw.drawn} column spans): median ${draw.full.toFixed(1)} ms a full draw (max ${draw.fullMax.toFixed(1)}), ${draw.hover.toFixed(1)} ms a hover redraw`);
+  check(draw.points === 500000 && draw.mode === 'columns' && draw.decimated === 'true' && draw.cached === 'true' && draw.drawn <= 50 * 640,
+    'the 500 000-point chart is painted per pixel column, and hover redraws reuse it');
 
   // ---------------------------------------------------------------- stop, resume (views kept), delete
-  const run4 = await startRunFromUi(page, { scenario: 'gridworld', budget: 2000000, seed: 6, initFrom: run1 });
+  // Run 4 trains for longer than the test lasts: what is checked while a run trains is checked here.
+  const run4 = await startRunFromUi(page, { scenario: 'gridworld', budget: LONG_SWEEPS, seed: 6, initFrom: run1 });
   await waitStatus(page, 'running', 'run 4 runs');
+  await page.keyboard.press('Tab');
+  check(await page.evaluate(() => document.activeElement.id) === 'btn-stop', 'after opening a running run, the next Tab stop is Stop');
+  const moves = async what => {
+    const head = await text(page, '#run-progress-text'), sum = await text(page, '#summary');
+    await waitFor(page, ([h, s]) => document.querySelector('#run-progress-text').textContent !== h && document.querySelector('#summary').textContent !== s &&
+      document.querySelector('#run-status').textContent === 'running', [head, sum], what);
+  };
+  await moves('the header and the summary move while run 4 trains');
   await waitFor(page, () => Number(document.querySelector('#hist').dataset.count || 0) > 0, null, 'run 4 has a histogram');
   await page.click('#btn-stop');
   await waitStatus(page, 'stopped', 'Stop stops run 4');
@@ -439,6 +525,7 @@ async function main() {
   await page.click('#btn-resume');
   await waitStatus(page, 'running', 'Resume restarts run 4');
   check(await dataNum(page, '#hist', 'count') >= histBefore, 'Resume keeps the histogram');
+  await moves('the header and the summary move after Resume');
   await page.focus('#btn-stop');
   await page.keyboard.press('Enter');
   await waitStatus(page, 'stopped', 'Stop by keyboard');
@@ -458,10 +545,10 @@ async function main() {
   log(`server restarted on port ${port}`);
   await waitFor(page, () => document.querySelector('#stream-state').textContent === 'live' &&
     /connected/.test(document.querySelector('#connection').textContent), null, 'the page reconnects by itself', 20000);
+  await waitFor(page, () => Number(document.querySelector('canvas[data-column=sigma_v]')?.dataset.points || 0) > 0, null, 'the curve is back after the restart');
+  await waitFor(page, () => Number(document.querySelector('#raster').dataset.spikes || 0) > 0, null, 'the raster is back after the restart (kept with the run)');
   await page.waitForTimeout(300);
   serverDown = false;
-  check(await dataNum(page, 'canvas[data-column=sigma_v]', 'points') > 0, 'the curve is back after the restart');
-  check(await dataNum(page, '#raster', 'spikes') > 0, 'the raster is back after the restart (kept with the run)');
 
   check(errors.length === 0, `no page or console errors${errors.length ? `:\n  ${errors.join('\n  ')}` : ''}`);
 }

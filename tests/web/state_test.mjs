@@ -7,7 +7,7 @@ import test from 'node:test';
 import assert from 'node:assert/strict';
 import {
   initialRun, reduceRun, addCurveRows, CURVE_POINTS, plotValue, parseField, parseRoute, compareHash, landingRun,
-  configDiff, overrides, setPath, filterSortRuns, runResult, runParams, sweepTable, sortRows, summaryOf, unitName, legendLabel,
+  configDiff, overrides, setPath, filterSortRuns, runResult, runParams, sweepTable, sortRows, summaryOf, unitName, legendLabel, referenceLevels,
 } from '../../web/js/state.js';
 import { ema, decimate, columnSpans, bestIndex, contrast, deuteranopeDistance, PALETTE, LAYER_COLORS, logTicks } from '../../web/js/series.js';
 
@@ -238,6 +238,21 @@ test('column spans cover every point and join neighbouring columns', () => {
   assert.ok(s.lo[35] > s.hi[35], 'no line after the last point');
   const lg = columnSpans([1, 10, 100, 0], [1, 1, 1, 5], 4, { ax: 1, bx: 0.5, ay: 1, by: 0, logX: true });
   assert.ok(lg.lo[0] === 1 && lg.hi[2] === 1 && lg.lo[3] > lg.hi[3], 'log x: decades one column apart; x <= 0 is left out');
+});
+
+test('reference levels: oracle and blind best on the return, score and success charts of a ball run', () => {
+  const ball = [{ unit: 8, return: 0.1, validation_return: -1, oracle_return: -1, blind_best_return: -1 },
+    { unit: 16, return: 0.4, validation_return: 0.39, oracle_return: 2.97, blind_best_return: 2.66, validation_score: -7.2 }];
+  assert.deepEqual(referenceLevels('validation_return', ball).map(r => [r.key, r.y]), [['oracle', 2.97], ['blind_best', 2.66]]);
+  assert.deepEqual(referenceLevels('return', ball).map(r => r.y), [2.97, 2.66]);
+  assert.deepEqual(referenceLevels('validation_score', ball).map(r => r.y), [1, 0]);
+  assert.deepEqual(referenceLevels('validation_success_rate', ball, null, { oracle_success_rate: 0.98 }).map(r => r.y), [0.98]);
+  assert.deepEqual(referenceLevels('validation_success_rate', ball), [], 'no summary yet: no success level');
+  assert.deepEqual(referenceLevels('oracle_return', ball), [], 'the level itself is not a chart');
+  // Not measured yet (-1 everywhere) or another scenario: no lines.
+  assert.deepEqual(referenceLevels('validation_return', ball.slice(0, 1)), []);
+  assert.deepEqual(referenceLevels('validation_score', ball.slice(0, 1)), []);
+  assert.deepEqual(referenceLevels('return', [{ unit: 4, return: 0.9 }]), []);
 });
 
 test('log ticks are powers of ten (with 2 and 5 over few decades)', () => {

@@ -133,6 +133,7 @@ function paintChart(canvas, ctx, w, h, series, { smooth, logX, logY, best, refs,
     canvas.dataset.decimated = 'false';
     canvas.dataset.mode = 'lines';
     canvas.dataset.best = '[]';
+    canvas.dataset.refs = '[]';
     message(ctx, w, h, empty || 'no data yet');
     return null;
   }
@@ -161,6 +162,7 @@ function paintChart(canvas, ctx, w, h, series, { smooth, logX, logY, best, refs,
   }
   if (xTitle) { ctx.fillStyle = '#595959'; xLabel(ctx, xTitle, L + pw / 2, h - 13, w, 0); }
 
+  canvas.dataset.refs = JSON.stringify(refs.filter(r => okY(r.y)).map(r => ({ label: r.label, y: r.y })));
   for (const r of refs) {
     if (!okY(r.y)) continue;
     ctx.strokeStyle = r.color || '#555'; ctx.setLineDash([5, 4]); ctx.lineWidth = 1.2;

@@ -15,6 +15,30 @@ const PREFERRED = ['return', 'mean_return', 'validation_score', 'validation_retu
 const SPARSE = /^(eval_|validation_)|^(oracle_return|blind_best_return)$/;
 // Reference levels drawn as horizontal lines on the return curves, not as curves.
 export const REFERENCE_COLUMNS = ['oracle_return', 'blind_best_return'];
+// Reference levels drawn as dashed lines on a ball run's charts: on the
+// return charts the oracle's and the best blind plan's mean return on the
+// validation throws (the rows' oracle_return, blind_best_return); on the
+// score chart what the score means (score = (R - blind best) / (oracle -
+// blind best): the oracle is 1, the best blind plan 0); on the success charts
+// the oracle's success rate of the final evaluation (the summary's; the blind
+// plans' success rate is not reported). [] for every other chart and scenario.
+export function referenceLevels(column, rows, latest = null, summary = null) {
+  const lastOf = k => {
+    for (let i = rows.length - 1; i >= 0; --i) { const v = plotValue(k, rows[i][k]); if (Number.isFinite(v)) return v; }
+    return plotValue(k, latest ? latest[k] : undefined);
+  };
+  const oracle = lastOf('oracle_return'), blind = lastOf('blind_best_return');
+  if (/return/.test(column) && !REFERENCE_COLUMNS.includes(column)) {
+    return [Number.isFinite(oracle) ? { key: 'oracle', label: 'oracle', y: oracle } : null,
+      Number.isFinite(blind) ? { key: 'blind_best', label: 'blind best', y: blind } : null].filter(Boolean);
+  }
+  if (/score/.test(column) && Number.isFinite(oracle) && Number.isFinite(blind))
+    return [{ key: 'oracle', label: 'oracle = 1', y: 1 }, { key: 'blind_best', label: 'blind best = 0', y: 0 }];
+  const os = summary && typeof summary === 'object' ? summary.oracle_success_rate : undefined;
+  if (/success_rate/.test(column) && typeof os === 'number' && Number.isFinite(os))
+    return [{ key: 'oracle', label: 'oracle (final evaluation)', y: os }];
+  return [];
+}
 // The most points a curve keeps (the server's snapshot keeps the same number).
 export const CURVE_POINTS = 1000;
 export const MAX_DECISIONS = 5000;

@@ -7,7 +7,7 @@ import { ChartPanel } from './chart_panel.js';
 import { PALETTE, LAYER_COLORS } from './series.js';
 import {
   ACTIVE, RESUMABLE, plotValue, summaryOf, filterSortRuns, runResult, runParams, leaves, getPath, setPath,
-  overrides, parseField, fieldUnit, unitName, configDiff, legendLabel, formatValue, compareHash, REFERENCE_COLUMNS,
+  overrides, parseField, fieldUnit, unitName, configDiff, legendLabel, formatValue, compareHash, referenceLevels,
 } from './state.js';
 
 export const colorOf = i => PALETTE[i % PALETTE.length];
@@ -40,6 +40,7 @@ export class RunsList {
       });
     }
     this.runs = [];
+    this.renders = 0;
   }
 
   // Updates rows in place (the focused link or checkbox keeps the focus).
@@ -71,6 +72,8 @@ export class RunsList {
     });
     for (const [id, row] of this.rows) if (!seen.has(id)) { row.tr.remove(); if (!runs.some(r => r.id === id)) { this.rows.delete(id); this.selected.delete(id); } }
     $('#runs-empty').hidden = runs.length > 0;
+    // Counts the refreshes (the browser test waits for one instead of a duration).
+    $('#runs').dataset.renders = String(++this.renders);
     setText($('#runs-count'), runs.length ? `${shown.length} of ${runs.length}` : '');
     this.updateCompare();
   }
@@ -335,6 +338,11 @@ export class RunForm {
 
 // ------------------------------------------------------------------ run view
 
+// Actor neurons' actions, in order, where the raster does not name them
+// (the window's actor is the gridworld's: rows after the critic move up,
+// down, left, right; "forward" is decided by perception, not by a neuron).
+const GRID_ACTIONS = { gridworld: ['up', 'down', 'left', 'right'], window: ['up', 'down', 'left', 'right'] };
+
 
 export class RunView {
   constructor() {
@@ -349,6 +357,11 @@ export class RunView {
     $('#curves').replaceChildren();
     for (const s of ['#run-title', '#run-progress-text', '#run-error', '#raster-info', '#value-info', '#hist-info', '#stream-state', '#curves-note'])
       setText($(s), '');
+    // Nothing of the last run's header stays (its status would read as this run's).
+    const badge = $('#run-status');
+    setText(badge, '');
+    badge.className = 'badge';
+    $('#run-progress').value = 0;
     $('#value-panel').hidden = true;
     $('#episode-panel').hidden = true;
     $('#flight-panel').hidden = true;
@@ -368,7 +381,10 @@ export class RunView {
     const run = s.run;
     if (run && run !== last.run) this.header(s, unit);
     if (s.config !== last.config) setText($('#run-config'), s.config ? JSON.stringify(s.config, null, 2) : '');
-    if (s.rows !== last.rows || s.latest !== last.latest || s.columns !== last.columns || unit !== last.unit) this.curves(s, unit);
+    // The final summary's oracle success rate is a reference level of the success charts.
+    const oracleSuccess = run && run.summary ? run.summary.oracle_success_rate : undefined;
+    if (s.rows !== last.rows || s.latest !== last.latest || s.columns !== last.columns || unit !== last.unit ||
+        oracleSuccess !== last.oracleSuccess) this.curves(s, unit);
     if (s.raster !== last.raster || s.config !== last.config || (s.valueMap && !last.valueMap)) this.raster(s);
     if (s.valueMap !== last.valueMap) this.valueMap(s);
     if (s.episodeDecisionsMs !== last.ed || s.rasterDecisionsMs !== last.rd) this.histogram(s);
@@ -378,7 +394,8 @@ export class RunView {
     setText($('#stream-state'), { live: 'live', connecting: 'connecting to the stream…', reconnecting: 'stream closed — reconnecting…', closed: '' }[s.stream] || '');
     setText($('#run-error'), s.error || (run && run.error ? `error: ${run.error}` : ''));
     this.last = { run, config: s.config, rows: s.rows, latest: s.latest, columns: s.columns, unit, raster: s.raster, valueMap: s.valueMap,
-      ed: s.episodeDecisionsMs, rd: s.rasterDecisionsMs, episode: s.episode, flight: s.flight, camera: s.camera, decisions: s.decisions };
+      ed: s.episodeDecisionsMs, rd: s.rasterDecisionsMs, episode: s.episode, flight: s.flight, camera: s.camera, decisions: s.decisions,
+      oracleSuccess };
   }
 
   redraw(s, unit) { this.last = {}; this.render(s, unit); }
@@ -403,15 +420,9 @@ export class RunView {
   curves(s, unit) {
     const box = $('#curves');
     const latestRow = s.latest || {};
-    // Reference levels (oracle, blind best) ride on the return curves.
-    const refs = [];
-    const refColors = { oracle_return: '#117733', blind_best_return: '#aa3377' };
-    for (const k of REFERENCE_COLUMNS) {
-      let v = NaN;
-      for (let i = s.rows.length - 1; i >= 0 && !Number.isFinite(v); --i) v = plotValue(k, s.rows[i][k]);
-      if (!Number.isFinite(v)) v = plotValue(k, latestRow[k]);
-      if (Number.isFinite(v)) refs.push({ label: k.replace('_return', ''), y: v, color: refColors[k] });
-    }
+    // Reference levels (oracle, blind best) on the return, score and success charts.
+    const refColors = { oracle: '#117733', blind_best: '#aa3377' };
+    const summary = s.run && s.run.summary;
     for (const col of s.columns) {
       let c = this.charts.get(col);
       if (!c) { c = new ChartPanel(col, unit); this.charts.set(col, c); }
@@ -421,7 +432,8 @@ export class RunView {
       const measured = s.rows.some(r => Number.isFinite(plotValue(col, r[col])));
       c.fig.hidden = !measured && s.rows.length > 0 && s.run && !ACTIVE.has(s.run.status);
       c.set([{ label: s.id, color: PALETTE[0], rows: s.rows, value: r => plotValue(col, r[col]) }],
-        { refs: /return/.test(col) ? refs : [], latest: Number.isFinite(latest) ? latest : undefined });
+        { refs: referenceLevels(col, s.rows, latestRow, summary).map(r => ({ ...r, color: refColors[r.key] })),
+          latest: Number.isFinite(latest) ? latest : undefined });
     }
     // Keep the figures in the preferred order.
     s.columns.forEach((col, i) => { const f = this.charts.get(col).fig; if (box.children[i] !== f) box.insertBefore(f, box.children[i] || null); });
@@ -429,8 +441,10 @@ export class RunView {
   }
 
   raster(s) {
-    // The gridworld names its actions in the value map; a ball raster names its outputs.
-    drawRaster($('#raster'), s.raster, { actions: (s.valueMap && s.valueMap.actions) || null });
+    // The gridworld names its actions in the value map, a ball raster its
+    // outputs; the window flies the gridworld's actor (its moves in the plane).
+    const scenario = s.run && s.run.scenario;
+    drawRaster($('#raster'), s.raster, { actions: (s.valueMap && s.valueMap.actions) || GRID_ACTIONS[scenario] || null });
     const r = s.raster || {};
     const at = r.iteration !== undefined ? `iteration ${r.iteration}` : r.batch !== undefined ? `batch ${r.batch}` : '';
     setText($('#raster-info'), at ? `(${at}${r.state !== undefined ? `, state ${r.state}` : ''}, ${(r.spikes || []).length} spikes)` : '');
@@ -457,12 +471,24 @@ export class RunView {
     const hasFrame = s.raster && s.raster.frame;
     if (!d && !hasFrame) return;
     $('#episode-panel').hidden = false;
+    // The ball's frame is its input events; the window's is the camera image
+    // the sampled decision was taken on.
+    const image = hasFrame && Boolean(s.raster.frame.png_base64);
+    const view = $('#episode-view');
     if (hasFrame) {
-      drawEventFrame($('#episode-view'), s.raster);
-      setText($('#episode-info'), `(input events of the sampled decision, ${s.raster.frame.width}×${s.raster.frame.height})`);
+      if (image) {
+        view.dataset.events = '0';
+        drawCamera(view, s.raster.frame, null);
+        view.setAttribute('aria-label', 'camera image of the sampled decision');
+      } else {
+        delete view.dataset.image;
+        drawEventFrame(view, s.raster);
+        view.setAttribute('aria-label', 'input events of the sampled decision');
+      }
+      setText($('#episode-info'), `(${image ? 'camera image' : 'input events'} of the sampled decision, ${s.raster.frame.width}×${s.raster.frame.height})`);
     }
-    $('#episode-view').hidden = !hasFrame;
-    $('#polarity').hidden = !hasFrame;
+    view.hidden = !hasFrame;
+    $('#polarity').hidden = !hasFrame || image;
     kv($('#episode-fields'), Object.entries(d || {}).filter(([, v]) => typeof v !== 'object'),
       v => (typeof v === 'number' ? formatNumber(v) : String(v)));
   }
