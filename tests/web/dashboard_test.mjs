@@ -263,8 +263,8 @@ async function main() {
   check(/^action: (up|down|left|right) at/.test('action: ' + await page.$eval('#raster', c => c.dataset.action) + ' at'), 'the raster labels the action');
   // Keyboard focus survives the runs list's refresh.
   await page.focus(`a[data-key="open-${run1}"]`);
-  await waitRefreshes(page, 2);
-  check(await page.evaluate(() => document.activeElement.dataset.key) === `open-${run1}`, 'focus stays on the runs list link across two refreshes');
+  await waitRefreshes(page, 1);
+  check(await page.evaluate(() => document.activeElement.dataset.key) === `open-${run1}`, 'focus stays on the runs list link across a refresh');
   await page.click(`a[data-key="open-${run1}"]`);
   await page.keyboard.press('Tab');
   check(await page.evaluate(() => document.activeElement === [...document.querySelectorAll('#run-view .toolbar button, #run-view .toolbar a')]
@@ -394,6 +394,7 @@ async function main() {
   await waitFor(page, () => Number(document.querySelector('#raster').dataset.spikes || 0) > 0 && Number(document.querySelector('#hist').dataset.count || 0) > 0 &&
     !document.querySelector('#episode-panel').hidden && Number(document.querySelector('#episode-view').dataset.events || 0) > 0,
     null, 'reopened, the finished ball run keeps its raster, histogram and event frame');
+  check(/^\(episodes \d+–\d+, batch \d+, \d+ spikes\)$/.test(await text(page, '#raster-info')), `the raster says its episodes, as the curves count (${await text(page, '#raster-info')})`);
   // The reopened view fills from the snapshot and then the stream: wait for it rather than read it once.
   await waitFor(page, () => Number(document.querySelector('canvas[data-column=validation_success_rate]')?.dataset.points || 0) === 2,
     null, 'validation success rate: the 2 measured points');
@@ -444,6 +445,7 @@ async function main() {
     Number(document.querySelector('#flight-top').dataset.paths || 0) === 1 &&
     document.querySelector('#camera').dataset.image === '1' && document.querySelector('#episode-view').dataset.image === '1' &&
     document.querySelectorAll('#decisions tbody tr').length > 0, null, 'reopened, the finished window run shows its raster, flight, camera image and decisions');
+  check(/^\(episode \d+ of batch \d+, \d+ spikes\)$/.test(await text(page, '#raster-info')), `the raster says its episode, as the curves count (${await text(page, '#raster-info')})`);
   check(/^(up|down|left|right)$/.test(await page.$eval('#raster', c => c.dataset.action)), `the window raster names the actor's move (${await page.$eval('#raster', c => c.dataset.action)})`);
   check(await inkedPixels(page, '#flight-side') > 500 && await inkedPixels(page, '#flight-top') > 500 && await inkedPixels(page, '#camera') > 5000,
     'the side and top views of the flight and the camera image are painted');

@@ -3,7 +3,7 @@
 // in `page`; everything a view draws comes from there.
 import * as api from './api.js';
 import { $ } from './dom.js';
-import { initialRun, reduceRun, parseRoute, landingRun, unitName, compareHash, addCurveRows, CURVE_POINTS } from './state.js';
+import { initialRun, reduceRun, parseRoute, landingRun, unitName, compareHash } from './state.js';
 import { RunsList, RunForm, RunView, CompareView, showConnection } from './views.js';
 import { SweepForm, SweepView, SweepList, ReplayView } from './views_sweep.js';
 
@@ -276,5 +276,3 @@ function init() {
 
 init();
 
-// For the browser test's drawing-time measurement (50 runs x 10 000 points).
-export { addCurveRows, CURVE_POINTS };

@@ -20,19 +20,7 @@ export function setText(node, text) {
   if (node.textContent !== text) node.textContent = text;
 }
 
-// Replaces a container's children with `nodes`, keeping the element that has
-// the keyboard focus focused when an equivalent one (same data-key) is among
-// them.
-export function replaceKeepingFocus(container, nodes) {
-  const active = document.activeElement;
-  const key = active && container.contains(active) ? active.dataset.key : null;
-  container.replaceChildren(...nodes);
-  if (key) {
-    const again = container.querySelector(`[data-key="${CSS.escape(key)}"]`);
-    if (again) again.focus();
-  }
-}
-
+// Definition list of [key, value] entries.
 export function kv(container, entries, format) {
   container.replaceChildren(...entries.flatMap(([k, v]) => [el('dt', { text: k }), el('dd', { text: format(v) })]));
 }

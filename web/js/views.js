@@ -2,9 +2,9 @@
 // user did through callbacks; they hold no run state of their own (apart
 // from per-chart display options) and make no network calls.
 import { $, el, setText, kv } from './dom.js';
-import { drawRaster, drawValueMap, drawHistogram, drawEventFrame, drawProjection, drawCamera, formatNumber, POLARITY } from './charts.js';
+import { drawRaster, drawValueMap, drawHistogram, drawEventFrame, drawProjection, drawCamera, formatNumber } from './charts.js';
 import { ChartPanel } from './chart_panel.js';
-import { PALETTE, LAYER_COLORS } from './series.js';
+import { PALETTE } from './series.js';
 import {
   ACTIVE, RESUMABLE, plotValue, summaryOf, filterSortRuns, runResult, runParams, leaves, getPath, setPath,
   overrides, parseField, fieldUnit, unitName, configDiff, legendLabel, formatValue, compareHash, referenceLevels,
@@ -446,7 +446,12 @@ export class RunView {
     const scenario = s.run && s.run.scenario;
     drawRaster($('#raster'), s.raster, { actions: (s.valueMap && s.valueMap.actions) || GRID_ACTIONS[scenario] || null });
     const r = s.raster || {};
-    const at = r.iteration !== undefined ? `iteration ${r.iteration}` : r.batch !== undefined ? `batch ${r.batch}` : '';
+    // Said in the curves' unit (episodes for the ball and the window), the batch after it.
+    const epb = s.config && s.config.training && s.config.training.episodes_per_batch;
+    const at = r.iteration !== undefined ? `iteration ${r.iteration}`
+      : r.episode !== undefined ? `episode ${r.episode}${r.batch !== undefined ? ` of batch ${r.batch}` : ''}`
+      : r.batch !== undefined && epb > 0 ? `episodes ${(r.batch - 1) * epb + 1}–${r.batch * epb}, batch ${r.batch}`
+      : r.batch !== undefined ? `batch ${r.batch}` : '';
     setText($('#raster-info'), at ? `(${at}${r.state !== undefined ? `, state ${r.state}` : ''}, ${(r.spikes || []).length} spikes)` : '');
   }
 
@@ -576,6 +581,3 @@ export class CompareView {
 
   redraw() { for (const c of this.charts.values()) c.draw(); }
 }
-
-export function summaryOfRun(r) { return summaryOf(r); }
-export { LAYER_COLORS, POLARITY };
