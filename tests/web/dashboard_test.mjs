@@ -6,7 +6,8 @@
 //
 // Fails on any page error or console error (except the connection errors the
 // browser logs while the server is deliberately down for the restart check,
-// and the 4xx answers the test provokes). Writes screenshots to DIR.
+// and the 4xx answers the test provokes). Writes screenshots to DIR
+// (compare, sweep, replay, window, dashboard .png).
 import { spawn } from 'node:child_process';
 import { mkdtempSync, readFileSync, rmSync, mkdirSync } from 'node:fs';
 import { tmpdir } from 'node:os';
@@ -455,6 +456,8 @@ async function main() {
   check(decision.length === 5 && /^(\[\d,\d\]|null)$/.test(decision[1]) && decision[3].length > 0 && Number.isFinite(Number(decision[4])),
     `the latest decision: state, true state, action, confidence (${decision.join(' | ')})`);
   await waitFor(page, () => Number(document.querySelector('canvas[data-column=success_rate]')?.dataset.points || 0) === 2, null, 'the window run\'s success rate has its 2 batches');
+  await page.$eval('#raster', c => c.scrollIntoView());
+  await page.screenshot({ path: join(OUT, 'window.png'), fullPage: false });
 
   // ---------------------------------------------------------------- landing
   await page.goto(server.url + '/');

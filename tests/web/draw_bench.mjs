@@ -98,7 +98,7 @@ try {
       time(s, {});
       for (let k = 0; k < repeats; ++k) hover.push(time(s, { hoverX: (points * (k + 1)) / (repeats + 1) }));
       for (let k = 0; k < repeats; ++k) options.push(time(s, { logY: k % 2 === 0 }));
-      out.push({ runs, points, width, height, mode: c.dataset.mode, drawn: Number(c.dataset.drawn), cached: c.dataset.cached,
+      out.push({ runs, points, width, height, mode: mode === 'lines' ? 'baseline: lines' : `dashboard: ${c.dataset.mode}`, drawn: Number(c.dataset.drawn), cached: c.dataset.cached,
         full: median(full), smooth: median(smooth), hover: median(hover), options: median(options),
         fullMax: Math.max(...full), hoverMax: Math.max(...hover) });
       c.remove();
@@ -107,9 +107,9 @@ try {
   }, { cases, repeats: REPEATS });
   const f = v => v.toFixed(1).padStart(7);
   console.log(`chromium ${browser.version()}, headless, software canvas; medians of ${REPEATS} draws (ms), each flushed with getImageData`);
-  console.log('runs x points   canvas    drawn as         full   smooth    hover  log y on/off   (full max, hover max)');
+  console.log('runs x points   canvas    drawn as              full   smooth    hover  log y on/off   (full max, hover max)');
   for (const r of results)
-    console.log(`${String(r.runs).padStart(4)} x ${String(r.points).padEnd(6)} ${`${r.width}x${r.height}`.padEnd(9)} ${(r.mode + (r.mode === 'lines' ? ' (stroked)' : ' (pixels)')).padEnd(15)} ${f(r.full)}  ${f(r.smooth)}  ${f(r.hover)}  ${f(r.options)}       (${r.fullMax.toFixed(1)}, ${r.hoverMax.toFixed(1)})`);
+    console.log(`${String(r.runs).padStart(4)} x ${String(r.points).padEnd(6)} ${`${r.width}x${r.height}`.padEnd(9)} ${r.mode.padEnd(18)} ${f(r.full)}  ${f(r.smooth)}  ${f(r.hover)}  ${f(r.options)}       (${r.fullMax.toFixed(1)}, ${r.hoverMax.toFixed(1)})`);
 } catch (e) {
   failed = true;
   console.error(e.stack || e.message);
