@@ -456,7 +456,7 @@ async function main() {
   check(decision.length === 5 && /^(\[\d,\d\]|null)$/.test(decision[1]) && decision[3].length > 0 && Number.isFinite(Number(decision[4])),
     `the latest decision: state, true state, action, confidence (${decision.join(' | ')})`);
   await waitFor(page, () => Number(document.querySelector('canvas[data-column=success_rate]')?.dataset.points || 0) === 2, null, 'the window run\'s success rate has its 2 batches');
-  await page.$eval('#raster', c => c.scrollIntoView());
+  await page.$eval('#hist-panel', c => c.scrollIntoView());
   await page.screenshot({ path: join(OUT, 'window.png'), fullPage: false });
 
   // ---------------------------------------------------------------- landing
