@@ -490,7 +490,9 @@ export class RunView {
         drawEventFrame(view, s.raster);
         view.setAttribute('aria-label', 'input events of the sampled decision');
       }
-      setText($('#episode-info'), `(${image ? 'camera image' : 'input events'} of the sampled decision, ${s.raster.frame.width}×${s.raster.frame.height})`);
+      const size = `${s.raster.frame.width}×${s.raster.frame.height}`;
+      setText($('#episode-info'), image ? `(camera image of the sampled decision, ${size})`
+        : `(the ${view.dataset.events} input events of the sampled decision, ${size})`);
     }
     view.hidden = !hasFrame;
     $('#polarity').hidden = !hasFrame || image;
