@@ -266,17 +266,19 @@ async function main() {
   await page.focus(`a[data-key="open-${run1}"]`);
   await waitRefreshes(page, 1);
   check(await page.evaluate(() => document.activeElement.dataset.key) === `open-${run1}`, 'focus stays on the runs list link across a refresh');
+
+  await waitStatus(page, 'succeeded', 'run 1 succeeds', 240000);
+  // (Stop, while a run trains, is checked on run 4: here the run cannot end between the Tab and the check.)
   await page.click(`a[data-key="open-${run1}"]`);
   await page.keyboard.press('Tab');
   check(await page.evaluate(() => document.activeElement === [...document.querySelectorAll('#run-view .toolbar button, #run-view .toolbar a')]
-    .find(e => !e.disabled && !e.hidden)), 'after opening a run, the next Tab stop is its first action (Stop while it runs)');
-
-  await waitStatus(page, 'succeeded', 'run 1 succeeds', 240000);
+    .find(e => !e.disabled && !e.hidden)), `after opening a finished run, the next Tab stop is its first action (${await page.evaluate(() => document.activeElement.textContent)})`);
   await waitFor(page, () => !document.querySelector('#value-panel').hidden && /final/.test(document.querySelector('#value-info').textContent),
     null, 'the final value map is shown');
   check(await dataNum(page, '#value-map', 'cells') === 25, 'the value map has 5x5 cells');
   check(await dataNum(page, '#hist', 'count') > 0 && await dataNum(page, '#hist', 'yticks') >= 2, 'the decision-time histogram has counts and y ticks');
-  check(/latest 0$/.test(await page.$eval('canvas[data-column=latency]', c => c.getAttribute('aria-label'))), 'the final latency is 0');
+  // The status may come from the runs list before the stream's last rows: wait for them.
+  await waitFor(page, () => /latest 0$/.test(document.querySelector('canvas[data-column=latency]')?.getAttribute('aria-label') || ''), null, 'the final latency is 0');
 
   // One decimation: the live curve is the curve a reload gets.
   // The last rows reach the page after (or before) the status: wait for the
