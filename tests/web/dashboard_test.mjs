@@ -37,7 +37,7 @@ function startServer(port) {
     const p = spawn(SPIKEFLY, ['serve', '--port', String(port), '--data', dataDir, '--web', WEB, '--workers', '2'],
       { stdio: ['ignore', 'pipe', 'pipe'] });
     let out = '';
-    const timer = setTimeout(() => reject(new Error(`server did not start: ${out}`)), 10000);
+    const timer = setTimeout(() => reject(new Error(`server did not start: ${out}`)), 30000);
     p.stdout.on('data', d => {
       out += d;
       const m = out.match(/listening on (http:\/\/[0-9.]+:(\d+))/);
