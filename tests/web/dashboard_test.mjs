@@ -158,8 +158,8 @@ async function waitRefreshes(page, n) {
 }
 
 async function main() {
-  server = await startServer(0);
-  log(`server at ${server.url}`);
+  // The server and the browser start side by side.
+  const starting = startServer(0).then(s => { server = s; log(`server at ${s.url}`); });
   context = await chromium.launchPersistentContext(join(tmp, 'profile'), {
     executablePath: CHROMIUM,
     headless: true,
@@ -168,6 +168,8 @@ async function main() {
     viewport: { width: 1280, height: 900 },
     acceptDownloads: true,
   });
+  await starting;
+  log('browser up');
   const page = context.pages()[0] || await context.newPage();
   const errors = [];
   let serverDown = false;
