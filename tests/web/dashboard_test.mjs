@@ -502,6 +502,7 @@ async function main() {
     const timed = (series, opts) => { const t0 = performance.now(); drawChart(c, series, { best: 'max', ...opts }); c.getContext('2d').getImageData(0, 0, 1, 1); return performance.now() - t0; };
     const median = a => a.slice().sort((x, y) => x - y)[a.length >> 1];
     const full = [], hover = [];
+    for (let t = 0; t < 2; ++t) timed(data.map(x => ({ ...x })), {});  // warm-up (JIT)
     for (let t = 0; t < 7; ++t) full.push(timed(data.map(x => ({ ...x })), { smooth: t % 2 ? 0.6 : 0 }));
     const same = data.map(x => ({ ...x }));
     timed(same, {});
