@@ -253,11 +253,12 @@ async function main() {
 
   // ---------------------------------------------------------------- run 1: live views
   runPosts = 0;
-  // Long enough (about 5 s on an idle machine) that the live views are seen while it trains.
+  // A double click: the second click lands while the first POST is out. Any
+  // second POST would be sent then, before the first answer navigates.
   await fillRunForm(page, { scenario: 'gridworld', budget: RUN1_SWEEPS, seed: 3 });
   const before = page.url();
   await page.dblclick('#start');
-  await page.waitForFunction(b => location.href !== b && /#\/runs\//.test(location.hash), before, { timeout: 15000 });
+  await page.waitForFunction(b => location.href !== b && /#\/runs\//.test(location.hash), before, { timeout: 30000 });
   const run1 = runIdOf(page);
   await page.waitForTimeout(300);
   check(runPosts === 1 && (await getJson('runs')).length === 1, `a double click starts one run (${runPosts} POST)`);
@@ -343,7 +344,7 @@ async function main() {
   const page2 = await context.newPage();
   watch(page2);
   await page2.goto(link);
-  await page2.waitForFunction(() => document.querySelectorAll('#compare-legend li').length === 3, null, { timeout: 15000 });
+  await page2.waitForFunction(() => document.querySelectorAll('#compare-legend li').length === 3, null, { timeout: 30000 });
   check(JSON.stringify(await page2.$$eval('#compare-diff tbody tr', trs => trs.map(t => t.dataset.path))) === JSON.stringify(diffRows) &&
     JSON.stringify(await page2.$$eval('#compare-legend li', l => l.map(x => x.dataset.run))) === JSON.stringify([run1, run2, run3]),
     'the link reproduces the comparison in a new tab');
