@@ -237,6 +237,11 @@ test('column spans cover every point and join neighbouring columns', () => {
   for (let c = 20; c <= 30; ++c) assert.ok(s.lo[c] === 50 && s.hi[c] === 50);
   assert.ok(s.lo[35] > s.hi[35], 'no line after the last point');
   const lg = columnSpans([1, 10, 100, 0], [1, 1, 1, 5], 4, { ax: 1, bx: 0.5, ay: 1, by: 0, logX: true });
+  const walk = Array.from({ length: 3000 }, (_, i) => Math.sin(i / 40) * 30 + (i % 7) * 3 + (i === 1500 ? NaN : 0));
+  const xs = walk.map((_, i) => i / 15), m = { ax: 1, bx: 0, ay: 1, by: 0 };
+  const inline = columnSpans(xs, walk, cols, { ...m, smooth: 0.9 }), apart = columnSpans(xs, ema(walk, 0.9), cols, m);
+  for (let c = 0; c < cols; ++c) assert.ok((inline.lo[c] > inline.hi[c] && apart.lo[c] > apart.hi[c]) ||
+    (Math.abs(inline.lo[c] - apart.lo[c]) < 1e-9 && Math.abs(inline.hi[c] - apart.hi[c]) < 1e-9), `smoothed on the way = spans of ema(), column ${c}`);
   assert.ok(lg.lo[0] === 1 && lg.hi[2] === 1 && lg.lo[3] > lg.hi[3], 'log x: decades one column apart; x <= 0 is left out');
 });
 

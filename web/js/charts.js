@@ -89,7 +89,7 @@ export function drawChart(canvas, series, opts = {}) {
     const ictx = image.getContext('2d');
     ictx.clearRect(0, 0, image.width, image.height);
     ictx.drawImage(canvas, 0, 0);
-    snap = { series, key, image, geometry, smoothed: geometry && geometry.smoothed };
+    snap = { series, key, image, geometry, smoothed: null };  // smoothed values: made on the first hover
     snapshots.set(canvas, snap);
     canvas.dataset.cached = 'false';
   }
@@ -172,7 +172,6 @@ function paintChart(canvas, ctx, w, h, series, { smooth, logX, logY, best, refs,
     ctx.fillText(r.label, L + 3, PY(fy(r.y)) - 1);
   }
 
-  const smoothed = smooth > 0 ? series.map(s => ema(s.ys, smooth)) : null;
   const strokes = series.reduce((a, s) => a + Math.min(s.xs.length, 4 * pw) * (smooth > 0 ? 2 : 1), 0);
   const columns = mode === 'columns' || (mode !== 'lines' && strokes > STROKE_BUDGET);
   let drawn = 0, decimated = columns;
@@ -186,12 +185,12 @@ function paintChart(canvas, ctx, w, h, series, { smooth, logX, logY, best, refs,
     // PX, PY as one affine map per axis, in device pixels.
     const map = { ax: pw / (x1 - x0) * dpr, bx: (L - x0 * pw / (x1 - x0)) * dpr,
       ay: -ph / (y1 - y0) * dpr, by: (T + ph + y0 * ph / (y1 - y0)) * dpr, logX, logY };
-    series.forEach((s, k) => {
+    series.forEach(s => {
       const rgb = hexRgb(s.color);
       const dashed = Boolean(s.dash && s.dash.length);
       if (smooth > 0) {
         drawn += fillSpans(img.data, area, columnSpans(s.xs, s.ys, W, map), rgb, 0.22, 0.5 * dpr, dashed);
-        drawn += fillSpans(img.data, area, columnSpans(s.xs, smoothed[k], W, map), rgb, 1, 0.9 * dpr, dashed);
+        drawn += fillSpans(img.data, area, columnSpans(s.xs, s.ys, W, { ...map, smooth }), rgb, 1, 0.9 * dpr, dashed);
       } else {
         drawn += fillSpans(img.data, area, columnSpans(s.xs, s.ys, W, map), rgb, 1, 0.75 * dpr, dashed);
       }
@@ -234,7 +233,7 @@ function paintChart(canvas, ctx, w, h, series, { smooth, logX, logY, best, refs,
         ctx.globalAlpha = 0.22; ctx.lineWidth = 1;
         line(n, idx);
         ctx.globalAlpha = 1;
-        n = project(s.xs, smoothed[k]);
+        n = project(s.xs, ema(s.ys, smooth));
         idx = thin(n);
         ctx.lineWidth = 1.8;
         line(n, idx);
@@ -264,7 +263,7 @@ function paintChart(canvas, ctx, w, h, series, { smooth, logX, logY, best, refs,
   canvas.dataset.decimated = String(decimated);
   canvas.dataset.mode = columns ? 'columns' : 'lines';
   canvas.dataset.best = JSON.stringify(bests);
-  return { PX, PY, fx, fy, okX, okY, T, ph, smoothed, inverse: { L, pw, x0, x1, logX } };
+  return { PX, PY, fx, fy, okX, okY, T, ph, smooth, inverse: { L, pw, x0, x1, logX } };
 }
 
 // Fills each column's span [lo - hw, hi + hw] of `area` with the colour at
@@ -305,6 +304,7 @@ function drawHover(ctx, snap, series, hoverX) {
   const hover = [];
   if (hoverX === null || !okX(hoverX)) return hover;
   const hx = PX(fx(hoverX));
+  if (snap.geometry.smooth > 0 && !snap.smoothed) snap.smoothed = series.map(s => ema(s.ys, snap.geometry.smooth));
   ctx.strokeStyle = '#333'; ctx.lineWidth = 1; ctx.setLineDash([3, 3]);
   ctx.beginPath(); ctx.moveTo(hx, T); ctx.lineTo(hx, T + ph); ctx.stroke(); ctx.setLineDash([]);
   series.forEach((s, k) => {

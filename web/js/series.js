@@ -67,16 +67,25 @@ export function decimate(px, ys, pixels) {
 // pass). A segment crossing columns adds its y at each column boundary, so
 // consecutive columns join as the stroked line would, and every point's y
 // lies inside its column's span: no spike is lost however many points share
-// a column. One pass over the points plus the columns, no allocation per point.
-export const IDENTITY = { ax: 1, bx: 0, ay: 1, by: 0, logX: false, logY: false };
+// a column. `map.smooth` > 0 spans ema(ys, map.smooth) instead of ys,
+// computed on the way. One pass over the points plus the columns, no
+// allocation per point.
+export const IDENTITY = { ax: 1, bx: 0, ay: 1, by: 0, logX: false, logY: false, smooth: 0 };
 export function columnSpans(xs, ys, cols, map = IDENTITY, n = xs.length) {
   const { ax, bx, ay, by, logX, logY } = map;
+  const alpha = map.smooth > 0 ? map.smooth : 0;
+  let acc = 0, weight = 0;
   const lo = new Float64Array(cols).fill(Infinity);
   const hi = new Float64Array(cols).fill(-Infinity);
   let x0 = NaN, y0 = NaN;
   for (let i = 0; i < n; ++i) {
     let x = xs[i], y = ys[i];
     if (typeof x !== 'number' || typeof y !== 'number') { x0 = NaN; continue; }
+    if (alpha > 0 && Number.isFinite(y)) {  // as ema(): debiased, gaps skipped
+      acc = acc * alpha + (1 - alpha) * y;
+      weight = weight * alpha + (1 - alpha);
+      y = acc / weight;
+    }
     if (logX) x = x > 0 ? Math.log10(x) : NaN;
     if (logY) y = y > 0 ? Math.log10(y) : NaN;
     x = ax * x + bx;
