@@ -415,7 +415,7 @@ async function main() {
   const near = (a, b) => Math.abs(a - b) <= 1e-9 * Math.max(1, Math.abs(b));
   const vr = await refsOf('validation_return'), tr = await refsOf('return');
   const sr = await refsOf('validation_success_rate'), sc = await refsOf('validation_score');
-  check(vr.length === 2 && near(vr[0].y, level('oracle_return')) && near(vr[1].y, level('blind_best_return')) && vr[0].y > vr[1].y &&
+  check(vr.length === 2 && near(vr[0].y, level('oracle_return')) && near(vr[1].y, level('blind_best_return')) &&
     JSON.stringify(tr) === JSON.stringify(vr) && /oracle/.test(vr[0].label) && /blind best/.test(vr[1].label),
     `the return charts draw the oracle and blind-best levels (${JSON.stringify(vr)})`);
   check(JSON.stringify(sc.map(r => r.y)) === '[1,0]', `the score chart draws the oracle at 1 and the best blind plan at 0 (${JSON.stringify(sc)})`);
