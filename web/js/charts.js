@@ -57,9 +57,10 @@ function message(ctx, w, h, text) {
 //          refs: [{label, y, color}], xTitle, hoverX (data x or null), empty,
 //          mode: 'auto' | 'lines' | 'columns' (forces one way; for measuring),
 //          cache: false redraws everything even for the same series}
-// Returns {hover: [{label, color, x, y}]} and leaves on the canvas the
-// figures a test reads: data-points, data-drawn, data-decimated, data-mode
-// ('lines' or 'columns'), data-cached, data-ms.
+// Returns {hover: [{label, color, x, y, smoothed}]} and leaves on the canvas
+// the figures a test reads: data-points, data-drawn (vertices stroked or
+// column spans filled), data-decimated, data-mode ('lines' or 'columns'),
+// data-best, data-refs (the reference levels drawn), data-cached, data-ms.
 //
 // Drawing is bounded by the canvas, not the data: a series with more than
 // about 4 points per pixel column is stroked through each column's first,
