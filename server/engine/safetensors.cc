@@ -80,7 +80,8 @@ WeightsExport ReadSafetensors(std::string_view bytes) {
       }
       continue;
     }
-    if (!value.is_object() || value.value("dtype", "") != "F32")
+    // value("dtype", "") would throw on a dtype that is not a string.
+    if (!value.is_object() || !value.contains("dtype") || value["dtype"] != "F32")
       throw std::invalid_argument(key + ": only F32 tensors are supported");
     Tensor t;
     t.name = key;

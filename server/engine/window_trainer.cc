@@ -132,6 +132,8 @@ void Validate(const WindowTrainingParams& p) {
     Reject("offset_threshold_cells", p.offset_threshold_cells, "must be in (0, 0.5)");
   if (!(p.low_confidence >= 0 && p.low_confidence <= 1)) Reject("low_confidence", p.low_confidence, "must be in [0, 1]");
   if (p.init_gridworld != 0 && p.init_gridworld != 1) Reject("init_gridworld", p.init_gridworld, "must be 0 or 1");
+  if (p.gridworld_sweeps < 0 || p.gridworld_sweeps > 10'000'000)
+    Reject("gridworld_sweeps", p.gridworld_sweeps, "must be in [0, 10000000]");
   if (!(p.rate_end_scale > 0 && p.rate_end_scale <= 1)) Reject("rate_end_scale", p.rate_end_scale, "must be in (0, 1]");
   if (!(p.policy_temperature_ms > 0 && p.policy_temperature_ms < 1e6))
     Reject("policy_temperature_ms", p.policy_temperature_ms, "must be in (0, 1e6)");
@@ -257,7 +259,9 @@ WindowTrainer::WindowTrainer(std::uint64_t seed, const WindowConfig& config, std
     : seed_(seed),
       config_(config),
       episodes_(episodes),
-      grid_(seed, config.gridworld, GridworldDefaultIterations(config.gridworld.method)),
+      grid_(seed, config.gridworld,
+            config.training.gridworld_sweeps > 0 ? config.training.gridworld_sweeps
+                                                 : GridworldDefaultIterations(config.gridworld.method)),
       agent_(config.gridworld.lif, FlightAgent(config), WindowInputs(config.training.input_code), kMoves),
       pool_(config.training.threads),
       reducer_(std::make_unique<LocalReducer>()) {

@@ -49,6 +49,8 @@ struct WindowTrainingParams {
   double offset_threshold_cells = 0.2;  // code 1: a sub-cell neuron fires beyond this offset from the cell centre
   double low_confidence = 0.5;   // code 1: the low-confidence neuron fires below this perception confidence
   int init_gridworld = 1;        // 1: start from the gridworld-trained actor (transfer); 0: from scratch
+  int gridworld_sweeps = 0;           // sweeps of the gridworld actor trained first (transfer and the
+                                      // gridworld baseline); 0: the gridworld method's default
   double rate_end_scale = 0.3;   // learning rates decay geometrically to this fraction by the end
   double policy_temperature_ms = 5;  // the exploring policy's temperature in flight (pi ~ exp(-t_a / T))
   double temperature_start_ms = 0;  // > 0: the temperature anneals from this to policy_temperature_ms
@@ -71,6 +73,8 @@ void VisitFields(Params& p, Visitor&& v) {
   v("offset_threshold_cells", p.offset_threshold_cells, "code 1: sub-cell neurons fire beyond this offset (cells)");
   v("low_confidence", p.low_confidence, "code 1: the low-confidence neuron fires below this confidence");
   v("init_gridworld", p.init_gridworld, "1: start from the gridworld-trained actor (transfer); 0: from scratch");
+  v("gridworld_sweeps", p.gridworld_sweeps,
+    "sweeps of the gridworld actor trained first (transfer, gridworld baseline); 0: the method's default");
   v("rate_end_scale", p.rate_end_scale, "learning rates decay geometrically to this fraction by the end");
   v("policy_temperature_ms", p.policy_temperature_ms, "the exploring policy's temperature in flight: pi ~ exp(-t_a/T)");
   v("temperature_start_ms", p.temperature_start_ms, "> 0: the temperature anneals from this to policy_temperature_ms");

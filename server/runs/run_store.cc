@@ -241,7 +241,9 @@ std::uint64_t ForEachRowLine(const fs::path& path, std::int64_t max_unit, std::u
     if (in.eof()) break;  // no newline: torn
     pos += line.size() + 1;
     const auto unit = LineUnit(line);
-    if (!unit) continue;
+    // A row is a line ReadMetrics would parse: the unit scan first (cheap),
+    // then a validating pass without building the document.
+    if (!unit || !nlohmann::json::accept(line)) continue;
     if (*unit > max_unit) break;
     end = pos;
     fn(std::string_view(line), *unit);

@@ -14,6 +14,7 @@
 
 #include "server/engine/config_error.h"
 #include "server/engine/trainer.h"
+#include "tests/fuzz/cheap_config.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   using namespace spikefly::engine;
@@ -29,6 +30,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     budget = j.value("budget", nlohmann::json::object());
     if (j.contains("seed") && j["seed"].is_number_unsigned()) seed = j["seed"].get<std::uint64_t>();
   }
+  config = spikefly::fuzz::CheapConfig(scenario, config);
   std::unique_ptr<Trainer> t;
   try {
     t = MakeTrainer(scenario, seed, config, budget);

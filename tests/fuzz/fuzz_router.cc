@@ -26,6 +26,7 @@
 #include "server/engine/trainer.h"
 #include "server/http/api.h"
 #include "server/runs/run_manager.h"
+#include "tests/fuzz/cheap_config.h"
 
 namespace {
 
@@ -40,7 +41,9 @@ class Capped : public engine::Trainer {
   std::int64_t units_done() const override { return t_->units_done(); }
   std::int64_t units_total() const override { return std::min<std::int64_t>(t_->units_total(), 2); }
   nlohmann::json Advance(engine::EventSink& sink) override { return t_->Advance(sink); }
-  nlohmann::json Summary() const override { return t_->Summary(); }
+  // The real summary evaluates on hundreds of held-out throws (minutes
+  // under ASan); the API layer needs only an object.
+  nlohmann::json Summary() const override { return {{"units", t_->units_done()}}; }
   std::string SaveCheckpoint() const override { return t_->SaveCheckpoint(); }
   void LoadCheckpoint(std::string_view b) override { t_->LoadCheckpoint(b); }
   engine::WeightsExport ExportWeights() const override { return t_->ExportWeights(); }
@@ -62,7 +65,7 @@ struct World {
     hooks.scenarios = &engine::Scenarios;
     hooks.make_trainer = [](const std::string& s, std::uint64_t seed, const nlohmann::json& c, const nlohmann::json& b,
                             const engine::WeightsExport* init) -> std::unique_ptr<engine::Trainer> {
-      return std::make_unique<Capped>(engine::MakeTrainer(s, seed, c, b, init));
+      return std::make_unique<Capped>(engine::MakeTrainer(s, seed, fuzz::CheapConfig(s, c), b, init));
     };
     manager = std::make_unique<server::RunManager>(ro, hooks, &server::RunJson);
     api = std::make_unique<server::Api>(*manager, stats, server::ApiOptions{});
