@@ -4,6 +4,7 @@ add_library(spikefly_engine
   engine/ball_trainer.cc
   engine/gridworld_trainer.cc
   engine/registry.cc
+  engine/sweep.cc
   engine/thread_pool.cc
   engine/window_trainer.cc
   engine/weights_json.cc

@@ -16,7 +16,7 @@ add_executable(snn_f64_test snn/gradients_test.cc snn/network_test.cc snn/hidden
 target_link_libraries(snn_f64_test PRIVATE spikefly_snn_f64 GTest::gtest_main spikefly_options)
 gtest_discover_tests(snn_f64_test TEST_PREFIX f64. DISCOVERY_TIMEOUT 60)
 
-add_executable(engine_test engine/gridworld_trainer_test.cc engine/ball_trainer_test.cc)
+add_executable(engine_test engine/gridworld_trainer_test.cc engine/ball_trainer_test.cc engine/sweep_test.cc)
 target_link_libraries(engine_test PRIVATE spikefly_engine GTest::gtest_main spikefly_options)
 gtest_discover_tests(engine_test DISCOVERY_TIMEOUT 60)
 
