@@ -27,6 +27,12 @@ find_package(nlohmann_json 3.11 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(Boost 1.81 EXACT REQUIRED)
 find_package(Threads REQUIRED)
+# Data-parallel training over several processes/machines (server/engine/mpi_reducer.*);
+# only the engine's MPI library and the CLI link it.
+set(MPI_CXX_SKIP_MPICXX ON)  # the C API from C++; not the deprecated C++ bindings
+find_package(MPI REQUIRED COMPONENTS CXX)
+# PNG files (physics/png.h): libpng instead of OpenCV's imgcodecs and its GDAL/Mesa tail.
+find_package(PNG REQUIRED)
 
 # Every target includes from the repository root: #include "snn/lif.h".
 set(SPIKEFLY_ROOT ${CMAKE_CURRENT_SOURCE_DIR})

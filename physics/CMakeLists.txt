@@ -8,8 +8,9 @@ add_library(spikefly_physics
   camera.cc
   events.cc
   window_perception.cc
+  png.cc
 )
 target_include_directories(spikefly_physics PUBLIC ${SPIKEFLY_ROOT})
 target_link_libraries(spikefly_physics
   PUBLIC Eigen3::Eigen opencv::parts
-  PRIVATE PkgConfig::BULLET spikefly_options)
+  PRIVATE PkgConfig::BULLET PNG::PNG spikefly_options)

@@ -14,7 +14,9 @@ build_pkgs=(
   libboost1.81-dev
   nlohmann-json3-dev
   libcli11-dev
-  libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev
+  libopencv-core-dev libopencv-imgproc-dev
+  libpng-dev
+  openmpi-bin libopenmpi-dev
   libgtest-dev libgmock-dev libbenchmark-dev
 )
 # The browser test of the dashboard: Debian's chromium driven by playwright-core.
@@ -22,8 +24,10 @@ browser_pkgs=(chromium)
 # Node.js and npm run playwright-core; a machine that already has an npm
 # (for example nodesource's nodejs, which bundles it) keeps its own.
 command -v npm >/dev/null 2>&1 || browser_pkgs+=(nodejs npm)
+# openmpi-bin: mpirun, for data-parallel training and sweeps over several processes.
 runtime_pkgs=(
-  libbullet3.24 libopencv-core406 libopencv-imgproc406 libopencv-imgcodecs406
+  libbullet3.24 libopencv-core406 libopencv-imgproc406 libpng16-16
+  libopenmpi3 openmpi-bin
   ca-certificates curl
 )
 

@@ -2,6 +2,7 @@
 add_library(spikefly_engine
   engine/ball_agents.cc
   engine/ball_trainer.cc
+  engine/gradient_reduce.cc
   engine/gridworld_trainer.cc
   engine/registry.cc
   engine/sweep.cc
@@ -12,6 +13,11 @@ add_library(spikefly_engine
 target_include_directories(spikefly_engine PUBLIC ${SPIKEFLY_ROOT})
 target_link_libraries(spikefly_engine PUBLIC spikefly_snn spikefly_scenarios nlohmann_json::nlohmann_json
                       Threads::Threads PRIVATE spikefly_options)
+
+# The engine's MPI reduce backend: the one engine library that links MPI.
+add_library(spikefly_engine_mpi engine/mpi_reducer.cc)
+target_include_directories(spikefly_engine_mpi PUBLIC ${SPIKEFLY_ROOT})
+target_link_libraries(spikefly_engine_mpi PUBLIC spikefly_engine PRIVATE MPI::MPI_CXX spikefly_options)
 
 # Engine pieces that know no scenario: the safetensors weights format.
 add_library(spikefly_safetensors engine/safetensors.cc)
@@ -28,9 +34,12 @@ add_library(spikefly_cli
   cli/ball_commands.cc
   cli/physics_commands.cc
   cli/serve_command.cc
+  cli/sweep_command.cc
+  cli/io.cc
+  cli/run_driver.cc
 )
 target_include_directories(spikefly_cli PUBLIC ${SPIKEFLY_ROOT})
-target_link_libraries(spikefly_cli PUBLIC spikefly_engine spikefly_http spikefly_snn CLI11::CLI11
+target_link_libraries(spikefly_cli PUBLIC spikefly_engine spikefly_engine_mpi spikefly_http spikefly_snn CLI11::CLI11
                       nlohmann_json::nlohmann_json PRIVATE spikefly_options)
 target_link_libraries(spikefly_cli PRIVATE spikefly_scenarios)
 target_compile_definitions(spikefly_cli PRIVATE SPIKEFLY_DEFAULT_WEB_DIR="${SPIKEFLY_ROOT}/web")

@@ -7,6 +7,7 @@
 #include <CLI/CLI.hpp>
 
 #include "server/cli/commands.h"
+#include "server/cli/run_driver.h"
 
 int main(int argc, char** argv) {
   CLI::App app{"spikefly: train spiking actor-critic agents (temporal coding) for UAV decisions"};
@@ -16,6 +17,7 @@ int main(int argc, char** argv) {
   spikefly::cli::AddTrainCommands(app);
   spikefly::cli::AddBallCommands(app);
   spikefly::cli::AddPhysicsCommands(app);
+  spikefly::cli::AddSweepCommand(app);
   spikefly::cli::AddServeCommand(app);
   try {
     app.parse(argc, argv);
@@ -23,9 +25,11 @@ int main(int argc, char** argv) {
     return app.exit(e);
   } catch (const std::invalid_argument& e) {
     std::fprintf(stderr, "spikefly: error: %s\n", e.what());
+    spikefly::cli::Ranks::Get().AbortIfDistributed(2);  // the other ranks would wait for this one forever
     return 2;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "spikefly: failed: %s\n", e.what());
+    spikefly::cli::Ranks::Get().AbortIfDistributed(1);
     return 1;
   }
   return 0;

@@ -16,7 +16,8 @@ add_executable(snn_f64_test snn/gradients_test.cc snn/network_test.cc snn/hidden
 target_link_libraries(snn_f64_test PRIVATE spikefly_snn_f64 GTest::gtest_main spikefly_options)
 gtest_discover_tests(snn_f64_test TEST_PREFIX f64. DISCOVERY_TIMEOUT 60)
 
-add_executable(engine_test engine/gridworld_trainer_test.cc engine/ball_trainer_test.cc engine/sweep_test.cc)
+add_executable(engine_test engine/gridworld_trainer_test.cc engine/ball_trainer_test.cc engine/sweep_test.cc
+  engine/gradient_reduce_test.cc)
 target_link_libraries(engine_test PRIVATE spikefly_engine GTest::gtest_main spikefly_options)
 gtest_discover_tests(engine_test DISCOVERY_TIMEOUT 60)
 
@@ -29,10 +30,11 @@ add_executable(physics_test
   physics/events_test.cc
   physics/window_perception_test.cc
   physics/allocation_test.cc
+  physics/png_test.cc
   allocation_counter.cc
 )
 # The allocation test hooks Bullet's allocator, so this one links Bullet too.
-target_link_libraries(physics_test PRIVATE spikefly_physics PkgConfig::BULLET GTest::gtest_main spikefly_options)
+target_link_libraries(physics_test PRIVATE spikefly_physics PkgConfig::BULLET PNG::PNG GTest::gtest_main spikefly_options)
 gtest_discover_tests(physics_test DISCOVERY_TIMEOUT 60)
 
 # scenarios: the ball-avoidance and window-crossing environments, policies.
@@ -56,6 +58,11 @@ add_test(NAME cli.ball COMMAND ${CMAKE_COMMAND} -DSPIKEFLY=$<TARGET_FILE:spikefl
 add_test(NAME cli.physics COMMAND ${CMAKE_COMMAND}
          -DSPIKEFLY=$<TARGET_FILE:spikefly> -DOUT=${CMAKE_CURRENT_BINARY_DIR}/cli_physics_out
          -P ${CMAKE_CURRENT_SOURCE_DIR}/cli/physics_cli_test.cmake)
+
+# Data-parallel training, faults and resume, and a sweep under mpirun -np 2.
+add_test(NAME cli.mpi COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/mpi_cli_test.sh $<TARGET_FILE:spikefly>
+         ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties(cli.mpi PROPERTIES PROCESSORS 2 TIMEOUT 600)
 
 # Benchmarks: not tests. Run with build/tests/spikefly_bench.
 add_executable(spikefly_bench

@@ -13,6 +13,8 @@
 #include <nlohmann/json.hpp>
 
 #include "server/cli/commands.h"
+#include "server/cli/io.h"
+#include "server/cli/run_driver.h"
 #include "server/engine/ball_trainer.h"
 #include "server/engine/trainer.h"
 #include "server/engine/weights_json.h"
@@ -23,22 +25,6 @@ namespace {
 
 using nlohmann::json;
 
-void WriteText(const std::filesystem::path& path, const std::string& text) {
-  std::ofstream out(path, std::ios::binary);
-  out << text;
-  if (!out) throw std::runtime_error("cannot write " + path.string());
-}
-
-json ReadJson(const std::string& path, const char* field) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw std::invalid_argument(std::string(field) + ": cannot open \"" + path + "\"");
-  std::stringstream text;
-  text << in.rdbuf();
-  json j = json::parse(text.str(), nullptr, false);
-  if (j.is_discarded()) throw std::invalid_argument(std::string(field) + ": \"" + path + "\" is not JSON");
-  return j;
-}
-
 // --config: inline JSON, or @FILE.
 json ParseOverrides(const std::string& text) {
   if (text.empty()) return json::object();
@@ -46,21 +32,6 @@ json ParseOverrides(const std::string& text) {
   json j = json::parse(text, nullptr, false);
   if (j.is_discarded() || !j.is_object()) throw std::invalid_argument("config: must be a JSON object (or @FILE)");
   return j;
-}
-
-engine::WeightsExport LoadWeightsFile(const std::string& path) {
-  json j = ReadJson(path, "weights");
-  if (j.contains("weights") && !j.contains("tensors")) j = j["weights"];
-  return engine::WeightsFromJson(j);
-}
-
-std::string CsvLine(const json& row, bool header) {
-  std::string line;
-  for (const auto& [key, value] : row.items()) {
-    if (!line.empty()) line += ',';
-    line += header ? key : value.dump();
-  }
-  return line + "\n";
 }
 
 // Collects the per-episode events for metrics.csv.
@@ -87,7 +58,8 @@ void AddBall(CLI::App* train, CLI::App* eval) {
     int threads = 2;
     int batch = 0;
     int eval_every = 0;
-    std::string agent = "snn", out, config;
+    std::string agent = "snn", config;
+    TrainFlags run;
   };
   auto o = std::make_shared<Options>();
   CLI::App* cmd = train->add_subcommand("ball", "Train an actor-critic to dodge a thrown ball (paper 4.3)");
@@ -100,8 +72,10 @@ void AddBall(CLI::App* train, CLI::App* eval) {
   cmd->add_option("--batch", o->batch, "Episodes per batch (one weight snapshot, one update) [16]")->check(CLI::Range(1, 4096));
   cmd->add_option("--eval-every", o->eval_every, "Evaluate on the held-out throws every N batches (learning curve)")
       ->check(CLI::Range(0, 1000000));
-  cmd->add_option("--out", o->out, "Write metrics.csv (per episode), batches.csv (per batch), weights.json, final.json, "
-                                   "decision_hist.csv here");
+  cmd->add_option("--out", o->run.out, "Make this folder the run's: run.json, status.json, metrics.jsonl, checkpoint.bin "
+                                       "(the server's layout: `serve --data` on its parent lists it), metrics.csv (per "
+                                       "episode), batches.csv (per batch), weights.json, final.json, decision_hist.csv");
+  AddTrainFlags(cmd, o->run);
   cmd->add_option("--config", o->config,
                   "Overrides of the default config as JSON (or @FILE): {\"snn\": {\"beta\": 0.05}, \"training\": {...}, "
                   "\"scenario\": {\"ball\": {...}}}; `spikefly eval ball --defaults` prints every field");
@@ -113,35 +87,26 @@ void AddBall(CLI::App* train, CLI::App* eval) {
     if (o->eval_every > 0) overrides["training"]["eval_every"] = o->eval_every;
     json budget = json::object();
     if (o->episodes > 0) budget["episodes"] = o->episodes;
-    auto trainer = engine::MakeTrainer("ball", o->seed, overrides, budget);
     EpisodeSink sink;
-    std::string batches;
-    auto last_report = std::chrono::steady_clock::now();
-    while (!trainer->finished()) {
-      const json row = trainer->Advance(sink);
-      if (batches.empty()) batches = CsvLine(row, true);
-      batches += CsvLine(row, false);
-      const auto now = std::chrono::steady_clock::now();
-      if (now - last_report > std::chrono::seconds(5)) {
-        std::fprintf(stderr, "ball: %lld/%lld %s\n", static_cast<long long>(trainer->units_done()),
-                     static_cast<long long>(trainer->units_total()), row.dump().c_str());
-        last_report = now;
+    TrainResult r = RunTrainCommand({"ball", o->seed, overrides, budget}, o->run, sink,
+                                    [o](json& c) { c["training"]["threads"] = o->threads; });
+    // Every rank evaluates (the evaluation is split across them); rank 0 writes.
+    if (!o->run.out.empty() || !o->run.resume.empty()) {
+      json final_json = r.trainer->Evaluate(o->seed);
+      if (r.folder) {
+        const std::filesystem::path dir = r.folder->dir();
+        std::string batches;
+        for (const json& row : r.folder->Rows()) batches += (batches.empty() ? CsvLine(row, true) : "") + CsvLine(row, false);
+        WriteText(dir / "metrics.csv", sink.csv);
+        WriteText(dir / "batches.csv", batches);
+        WriteText(dir / "weights.json", engine::WeightsToJson(r.trainer->ExportWeights()).dump() + "\n");
+        WriteText(dir / "decision_hist.csv", HistogramCsv(final_json["decision_hist_ms"]));
+        final_json["summary"] = r.summary;
+        final_json["config"] = r.trainer->config();
+        WriteText(dir / "final.json", final_json.dump(1) + "\n");
       }
     }
-    json summary = trainer->Summary();
-    if (!o->out.empty()) {
-      const std::filesystem::path dir(o->out);
-      std::filesystem::create_directories(dir);
-      WriteText(dir / "metrics.csv", sink.csv);
-      WriteText(dir / "batches.csv", batches);
-      WriteText(dir / "weights.json", engine::WeightsToJson(trainer->ExportWeights()).dump() + "\n");
-      json final_json = trainer->Evaluate(o->seed);
-      WriteText(dir / "decision_hist.csv", HistogramCsv(final_json["decision_hist_ms"]));
-      final_json["summary"] = summary;
-      final_json["config"] = trainer->config();
-      WriteText(dir / "final.json", final_json.dump(1) + "\n");
-    }
-    std::printf("%s\n", summary.dump().c_str());
+    if (Ranks::Get().writer()) std::printf("%s\n", r.summary.dump().c_str());
   });
 
   struct EvalOptions {
@@ -167,7 +132,7 @@ void AddBall(CLI::App* train, CLI::App* eval) {
       return;
     }
     if (e->weights.empty()) throw std::invalid_argument("weights: --weights FILE is required");
-    const engine::WeightsExport w = LoadWeightsFile(e->weights);
+    const engine::WeightsExport w = LoadWeights(e->weights);
     if (w.metadata.value("scenario", "") != "ball")
       throw std::invalid_argument("weights: not ball weights (metadata.scenario = " +
                                   w.metadata.value("scenario", std::string("?")) + ")");
@@ -194,7 +159,8 @@ void AddWindow(CLI::App* train, CLI::App* eval) {
     std::uint64_t seed = 1;
     std::int64_t iterations = 0;
     int placements = 200;
-    std::string out, config;
+    std::string config;
+    TrainFlags run;
   };
   auto o = std::make_shared<Options>();
   CLI::App* cmd = train->add_subcommand(
@@ -203,26 +169,25 @@ void AddWindow(CLI::App* train, CLI::App* eval) {
   cmd->add_option("--iterations", o->iterations, "Gridworld sweeps [2000]")->check(CLI::Range(std::int64_t{1}, std::int64_t{10'000'000}));
   cmd->add_option("--placements", o->placements, "Window placements of the final evaluation")
       ->check(CLI::Range(1, 1000000))->capture_default_str();
-  cmd->add_option("--out", o->out, "Write weights.json and final.json here");
+  cmd->add_option("--out", o->run.out, "Make this folder the run's (the server's layout: run.json, status.json, "
+                                       "metrics.jsonl, checkpoint.bin) with weights.json and final.json");
+  AddTrainFlags(cmd, o->run);
   cmd->add_option("--config", o->config, "Overrides as JSON (or @FILE): {\"gridworld\": {...}, \"scenario\": {...}}");
   cmd->callback([o] {
     json overrides = ParseOverrides(o->config);
     overrides["placements"] = o->placements;
     json budget = json::object();
     if (o->iterations > 0) budget["iterations"] = o->iterations;
-    auto trainer = engine::MakeTrainer("window", o->seed, overrides, budget);
     EpisodeSink sink;
-    while (!trainer->finished()) trainer->Advance(sink);
-    const json summary = trainer->Summary();
-    if (!o->out.empty()) {
-      const std::filesystem::path dir(o->out);
-      std::filesystem::create_directories(dir);
-      WriteText(dir / "weights.json", engine::WeightsToJson(trainer->ExportWeights()).dump() + "\n");
-      json final_json = summary;
-      final_json["config"] = trainer->config();
+    TrainResult r = RunTrainCommand({"window", o->seed, overrides, budget}, o->run, sink, nullptr);
+    if (r.folder) {
+      const std::filesystem::path dir = r.folder->dir();
+      WriteText(dir / "weights.json", engine::WeightsToJson(r.trainer->ExportWeights()).dump() + "\n");
+      json final_json = r.summary;
+      final_json["config"] = r.trainer->config();
       WriteText(dir / "final.json", final_json.dump(1) + "\n");
     }
-    std::printf("%s\n", summary.dump().c_str());
+    if (Ranks::Get().writer()) std::printf("%s\n", r.summary.dump().c_str());
   });
 
   struct EvalOptions {
@@ -237,7 +202,7 @@ void AddWindow(CLI::App* train, CLI::App* eval) {
   ev->add_option("--placements", e->placements, "Window placements")->check(CLI::Range(1, 1000000))->capture_default_str();
   ev->add_option("--seed", e->seed, "Seed of the placements")->capture_default_str();
   ev->callback([e] {
-    const engine::WeightsExport w = LoadWeightsFile(e->weights);
+    const engine::WeightsExport w = LoadWeights(e->weights);
     const std::string scenario = w.metadata.value("scenario", std::string("?"));
     if (scenario != "window" && scenario != "gridworld")
       throw std::invalid_argument("weights: not gridworld/window weights (metadata.scenario = " + scenario + ")");

@@ -18,6 +18,9 @@ void AddTrainCommands(CLI::App& app);
 // `spikefly train|eval ball|window`, under the parents AddTrainCommands made.
 void AddBallCommands(CLI::App& app);
 
+// `spikefly sweep`: a grid of parameter values x seeds, over MPI ranks or a local pool.
+void AddSweepCommand(CLI::App& app);
+
 // `spikefly serve`: the HTTP/WebSocket training server.
 void AddServeCommand(CLI::App& app);
 

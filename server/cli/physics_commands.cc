@@ -11,28 +11,29 @@
 #include <vector>
 
 #include <nlohmann/json.hpp>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "physics/events.h"
+#include "physics/png.h"
 #include "scenarios/ball_avoidance.h"
 #include "scenarios/ball_policies.h"
 #include "scenarios/window_crossing.h"
 #include "server/cli/commands.h"
 #include "server/cli/param_flags.h"
+#include "server/engine/seeding.h"
 
 namespace spikefly::cli {
 namespace {
 
 using nlohmann::json;
 
-// The seed of episode i of a command run with `seed` (SplitMix64 of both).
-std::uint64_t EpisodeSeed(std::uint64_t seed, std::uint64_t i) {
-  std::uint64_t z = seed * 0x9E3779B97F4A7C15ull + i + 1;
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
+// Seed streams of these commands (server/engine/seeding.h). The baseline
+// uses the trainers' evaluation stream and policy salt, so `baseline ball`
+// flies the same held-out throws as `eval ball --baselines`.
+constexpr std::uint64_t kEvalStream = 2;
+constexpr std::uint64_t kRenderPolicyStream = 16;
+constexpr std::uint64_t kPerceiveStream = 17;
+constexpr std::uint64_t kPolicySalt = 0x5bd1e995ull;
 
 // One flag per field of every group: field `aim_noise_m` of group `ball` is
 // `--ball-aim-noise-m`, so that equal field names of different groups differ.
@@ -58,10 +59,10 @@ json ParamsJson(const Params& params) {
 
 json Vec(const Eigen::Vector3d& v) { return json::array({v.x(), v.y(), v.z()}); }
 
-void WritePng(const std::filesystem::path& path, const cv::Mat& image, int scale) {
+void WriteScaledPng(const std::filesystem::path& path, const cv::Mat& image, int scale) {
   cv::Mat out = image;
   if (scale > 1) cv::resize(image, out, cv::Size(), scale, scale, cv::INTER_NEAREST);
-  if (!cv::imwrite(path.string(), out)) throw std::runtime_error("cannot write " + path.string());
+  physics::WritePng(path, out);
 }
 
 std::filesystem::path PrepareOut(const std::string& dir) {
@@ -89,7 +90,7 @@ void RenderBall(const scenarios::BallAvoidanceParams& params, const std::string&
                 std::uint64_t seed, const std::filesystem::path& out, int scale) {
   scenarios::BallAvoidance env(params);
   auto policy = scenarios::MakeBallPolicy(policy_name, params);
-  policy->Reset(EpisodeSeed(seed, 1'000'000));
+  policy->Reset(engine::SeedFor(seed, kRenderPolicyStream, 0));
   scenarios::BallObservation obs = env.Reset(seed);
   scenarios::BallInfo info;
   const physics::Throw& th = env.current_throw();
@@ -100,9 +101,9 @@ void RenderBall(const scenarios::BallAvoidanceParams& params, const std::string&
     std::snprintf(name, sizeof name, "frame_%03d.png", o.frame_index);
     char ev[64];
     std::snprintf(ev, sizeof ev, "events_%03d.png", o.frame_index);
-    WritePng(out / name, env.frame(), scale);
+    WriteScaledPng(out / name, env.frame(), scale);
     physics::DrawEvents(o.events, env.camera().width(), env.camera().height(), event_image);
-    WritePng(out / ev, event_image, scale);
+    WriteScaledPng(out / ev, event_image, scale);
     frames.push_back({{"index", o.frame_index}, {"t_ms", o.frame_time_ms}, {"frame", name},
                       {"events", ev}, {"n_events", o.events.size()}});
   };
@@ -156,12 +157,12 @@ void RenderWindow(const scenarios::WindowCrossingParams& params, std::uint64_t s
     std::snprintf(name, sizeof name, "frame_%03d.png", index);
     std::snprintf(ev, sizeof ev, "events_%03d.png", index);
     std::snprintf(edges, sizeof edges, "edges_%03d.png", index);
-    WritePng(out / name, o.image, scale);
-    WritePng(out / edges, env.perception().edges(), scale);
+    WriteScaledPng(out / name, o.image, scale);
+    WriteScaledPng(out / edges, env.perception().edges(), scale);
     events.clear();
     if (!previous.empty()) physics::EncodeEvents(previous, o.image, physics::EventParams{}, events);
     physics::DrawEvents(events, o.image.cols, o.image.rows, event_image);
-    WritePng(out / ev, event_image, scale);
+    WriteScaledPng(out / ev, event_image, scale);
     o.image.copyTo(previous);
     json f{{"index", index}, {"t_ms", info.time_ms}, {"frame", name}, {"events", ev}, {"edges", edges},
            {"n_events", events.size()}, {"window_seen", o.window_seen},
@@ -216,9 +217,9 @@ json RunBaseline(const scenarios::BallAvoidanceParams& params, const std::string
   json failed = json::array();  // seeds of the first failed episodes, to render them
   double sum_return = 0.0, sum_ms = 0.0, sum_max_dev = 0.0;
   for (int e = 0; e < episodes; ++e) {
-    const std::uint64_t s = EpisodeSeed(seed, static_cast<std::uint64_t>(e));
+    const std::uint64_t s = engine::SeedFor(seed, kEvalStream, static_cast<std::uint64_t>(e));
     scenarios::BallObservation obs = env.Reset(s);
-    policy->Reset(s ^ 0x5bd1e995ull);
+    policy->Reset(engine::Mix64(s ^ kPolicySalt));
     scenarios::BallInfo info;
     info.uav = env.world().uav();
     info.ball = env.world().ball();
@@ -253,7 +254,7 @@ json RunPerceive(const scenarios::WindowCrossingParams& params, int placements, 
   scenarios::WindowCrossing env(params);
   int seen = 0, correct = 0;
   for (int i = 0; i < placements; ++i) {
-    const scenarios::WindowObservation obs = env.Reset(EpisodeSeed(seed, static_cast<std::uint64_t>(i)));
+    const scenarios::WindowObservation obs = env.Reset(engine::SeedFor(seed, kPerceiveStream, static_cast<std::uint64_t>(i)));
     const physics::Camera& cam = env.camera();
     const Eigen::Vector3d c_W = physics::WindowCentreW(env.params().wall, env.window_yz());
     const auto px = cam.Project(env.world().camera_W(), c_W);

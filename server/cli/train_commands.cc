@@ -14,6 +14,8 @@
 #include <nlohmann/json.hpp>
 
 #include "server/cli/commands.h"
+#include "server/cli/io.h"
+#include "server/cli/run_driver.h"
 #include "server/cli/param_flags.h"
 #include "server/engine/config_json.h"
 #include "server/engine/gridworld_trainer.h"
@@ -74,74 +76,12 @@ nlohmann::json AggregateSummaries(const std::vector<nlohmann::json>& rows) {
   return out;
 }
 
-void WriteFile(const std::filesystem::path& path, const std::string& text) {
-  std::ofstream out(path, std::ios::binary);
-  out << text;
-  if (!out) throw std::runtime_error("cannot write " + path.string());
-}
-
-std::string CsvRow(const nlohmann::json& row, bool header) {
-  std::string line;
-  for (const auto& [key, value] : row.items()) {
-    if (!line.empty()) line += ',';
-    line += header ? key : value.dump();
-  }
-  return line + "\n";
-}
-
-// Runs a trainer to its budget; progress on stderr when it takes long;
-// metrics.csv and final.json in `out` when given; summary on stdout.
-void RunTraining(engine::Trainer& trainer, const std::string& out_dir) {
-  DropSink sink;
-  std::string csv;
-  const auto start = std::chrono::steady_clock::now();
-  auto last_report = start;
-  while (!trainer.finished()) {
-    const nlohmann::json row = trainer.Advance(sink);
-    if (csv.empty()) csv = CsvRow(row, true);
-    csv += CsvRow(row, false);
-    const auto now = std::chrono::steady_clock::now();
-    if (now - last_report > std::chrono::seconds(2)) {
-      std::fprintf(stderr, "%s: %lld/%lld %s\n", trainer.scenario().c_str(),
-                   static_cast<long long>(trainer.units_done()), static_cast<long long>(trainer.units_total()),
-                   row.dump().c_str());
-      last_report = now;
-    }
-  }
-  const nlohmann::json summary = trainer.Summary();
-  if (!out_dir.empty()) {
-    std::filesystem::create_directories(out_dir);
-    WriteFile(std::filesystem::path(out_dir) / "metrics.csv", csv);
-    nlohmann::json final_json = trainer.Evaluate(0);
-    final_json["config"] = trainer.config();
-    final_json["weights"] = engine::WeightsToJson(trainer.ExportWeights());
-    WriteFile(std::filesystem::path(out_dir) / "final.json", final_json.dump(1) + "\n");
-  }
-  std::printf("%s\n", summary.dump().c_str());
-}
-
-nlohmann::json ReadJsonFile(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw std::invalid_argument("weights: cannot open \"" + path + "\"");
-  std::stringstream text;
-  text << in.rdbuf();
-  nlohmann::json j = nlohmann::json::parse(text.str(), nullptr, false);
-  if (j.is_discarded()) throw std::invalid_argument("weights: \"" + path + "\" is not JSON");
-  return j;
-}
-
-// A weights JSON export, or a final.json holding one under "weights".
-engine::WeightsExport LoadWeights(const std::string& path) {
-  nlohmann::json j = ReadJsonFile(path);
-  if (j.contains("weights") && !j.contains("tensors")) j = j["weights"];
-  return engine::WeightsFromJson(j);
-}
-
 void AddGridworld(CLI::App* train, CLI::App* eval) {
   struct Options {
     engine::GridworldConfig config = engine::GridworldPreset("spikefly");  // --help shows its defaults
     std::uint64_t seed = 1;
-    std::string method = "spikefly", destination, start, mode = "sweep", out;
+    std::string method = "spikefly", destination, start, mode = "sweep";
+    TrainFlags run;
     std::int64_t iterations = 0;
     std::string seeds;
   };
@@ -160,11 +100,14 @@ void AddGridworld(CLI::App* train, CLI::App* eval) {
                                      "episodic: episodes from random starts, online updates")
       ->check(CLI::IsMember({"sweep", "episodic"}))
       ->capture_default_str();
-  cmd->add_option("--out", o->out, "Write metrics.csv and final.json (values, policy, weights) here");
+  cmd->add_option("--out", o->run.out, "Make this folder the run's (the server's layout: run.json, status.json, "
+                                       "metrics.jsonl, checkpoint.bin) with metrics.csv and final.json (values, policy, weights)");
+  AddTrainFlags(cmd, o->run);
   cmd->add_option("--seeds", o->seeds,
                   "Train once per seed A-B instead (e.g. 1-10): one summary line per seed, then the "
                   "medians, minima and maxima over the seeds (the README's results table)")
-      ->excludes("--out");
+      ->excludes("--out")
+      ->excludes("--resume");
   AddParamFlags(cmd, o->config.lif, "Neuron parameters (lif)");
   AddParamFlags(cmd, o->config.agent, "Actor-critic parameters (agent)");
   AddParamFlags(cmd, o->config.gridworld, "Gridworld parameters", {"dest_row", "dest_col", "start_row", "start_col"});
@@ -190,10 +133,22 @@ void AddGridworld(CLI::App* train, CLI::App* eval) {
     nlohmann::json budget = nlohmann::json::object();
     if (o->iterations > 0) budget["iterations"] = o->iterations;
     if (o->seeds.empty()) {
-      auto trainer = engine::MakeTrainer("gridworld", o->seed, overrides, budget);
-      RunTraining(*trainer, o->out);
+      DropSink sink;
+      TrainResult r = RunTrainCommand({"gridworld", o->seed, overrides, budget}, o->run, sink, nullptr);
+      if (r.folder) {
+        const std::filesystem::path dir = r.folder->dir();
+        std::string csv;
+        for (const nlohmann::json& row : r.folder->Rows()) csv += (csv.empty() ? CsvLine(row, true) : "") + CsvLine(row, false);
+        WriteText(dir / "metrics.csv", csv);
+        nlohmann::json final_json = r.trainer->Evaluate(0);
+        final_json["config"] = r.trainer->config();
+        final_json["weights"] = engine::WeightsToJson(r.trainer->ExportWeights());
+        WriteText(dir / "final.json", final_json.dump(1) + "\n");
+      }
+      if (Ranks::Get().writer()) std::printf("%s\n", r.summary.dump().c_str());
       return;
     }
+    if (Ranks::Get().distributed()) throw std::invalid_argument("seeds: under mpirun use `spikefly sweep --seeds`");
     const auto range = ParseSeedRange(o->seeds);
     std::vector<nlohmann::json> rows;
     for (std::uint64_t seed = range.first; seed <= range.second; ++seed) {

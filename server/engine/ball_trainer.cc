@@ -68,6 +68,30 @@ BallEvaluation Aggregate(const std::vector<BallEpisodeResult>& results, std::siz
   return e;
 }
 
+// One episode's result as bytes for the ranks' gather (fixed fields, then the histogram).
+std::string EncodeResult(const BallEpisodeResult& r) {
+  nlohmann::json j = {r.success, r.hit, r.episode_return, r.decisions, r.decision_ms_sum, r.compute_us,
+                      r.hidden_active_sum, r.value_sum, r.duration_ms, r.decision_hist};
+  const std::vector<std::uint8_t> cbor = nlohmann::json::to_cbor(j);  // doubles stay exact
+  return std::string(cbor.begin(), cbor.end());
+}
+
+BallEpisodeResult DecodeResult(const std::string& bytes) {
+  const nlohmann::json j = nlohmann::json::from_cbor(bytes);
+  BallEpisodeResult r;
+  r.success = j[0].get<bool>();
+  r.hit = j[1].get<bool>();
+  r.episode_return = j[2].get<double>();
+  r.decisions = j[3].get<int>();
+  r.decision_ms_sum = j[4].get<double>();
+  r.compute_us = j[5].get<double>();
+  r.hidden_active_sum = j[6].get<int>();
+  r.value_sum = j[7].get<double>();
+  r.duration_ms = j[8].get<double>();
+  r.decision_hist = j[9].get<std::vector<int>>();
+  return r;
+}
+
 }  // namespace
 
 void Validate(const BallTrainingParams& p) {
@@ -318,17 +342,22 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
   if (tp.temperature_start_ms > 0)
     agent_->SetTemperature(tp.temperature_start_ms *
                            std::pow(config_.snn.policy_temperature_ms / tp.temperature_start_ms, progress));
-  pool_.Run(n, [&](int task, int worker) {
+  // This process's share of the batch (all of it without MPI); episode
+  // `share.begin + task` uses gradient slot `task`.
+  const Share share = reducer_->ShareOf(n);
+  pool_.Run(share.size(), [&](int task, int worker) {
     AgentGradient& g = grads_[static_cast<std::size_t>(task)];
     g.Clear();
-    const std::uint64_t s = SeedFor(seed_, kTrainStream, static_cast<std::uint64_t>(first + task));
-    results_[static_cast<std::size_t>(task)] =
+    const int episode = share.begin + task;
+    const std::uint64_t s = SeedFor(seed_, kTrainStream, static_cast<std::uint64_t>(first + episode));
+    results_[static_cast<std::size_t>(episode)] =
         RunBallEpisode(*agent_, *workers_[static_cast<std::size_t>(worker)], *envs_[static_cast<std::size_t>(worker)], s,
-                       tp.discount_horizon_ms, tp.lambda, &g, want_raster && task == 0 ? &raster : nullptr);
+                       tp.discount_horizon_ms, tp.lambda, &g, want_raster && episode == 0 ? &raster : nullptr);
   });
   std::vector<const AgentGradient*> parts;
-  for (int i = 0; i < n; ++i) parts.push_back(&grads_[static_cast<std::size_t>(i)]);
+  for (int i = 0; i < share.size(); ++i) parts.push_back(&grads_[static_cast<std::size_t>(i)]);
   reducer_->Reduce(parts, total_);
+  GatherResults(share, results_);
   double scale = std::pow(tp.rate_end_scale, progress) / n;
   const double norm = std::sqrt(total_.SquaredNorm()) * scale;
   if (agent_->max_grad_norm() > 0 && norm > agent_->max_grad_norm()) scale *= agent_->max_grad_norm() / norm;
@@ -410,13 +439,28 @@ BallEvaluation BallTrainer::EvaluateAgent(std::uint64_t seed, int episodes) cons
 
 BallEvaluation BallTrainer::EvaluateStream(std::uint64_t seed, std::uint64_t stream, int episodes) const {
   std::vector<BallEpisodeResult> results(static_cast<std::size_t>(episodes));
-  pool_.Run(episodes, [&](int task, int worker) {
-    const std::uint64_t s = SeedFor(seed, stream, static_cast<std::uint64_t>(task));
-    results[static_cast<std::size_t>(task)] =
+  const Share share = reducer_->ShareOf(episodes);
+  pool_.Run(share.size(), [&](int task, int worker) {
+    const int episode = share.begin + task;
+    const std::uint64_t s = SeedFor(seed, stream, static_cast<std::uint64_t>(episode));
+    results[static_cast<std::size_t>(episode)] =
         RunBallEpisode(*agent_, *workers_[static_cast<std::size_t>(worker)], *envs_[static_cast<std::size_t>(worker)], s,
                        config_.training.discount_horizon_ms, config_.training.lambda, nullptr);
   });
+  GatherResults(share, results);
   return Aggregate(results, results.size());
+}
+
+// Over MPI, every rank receives every episode's result of the batch (the
+// metrics row and the validation score are then the same on every rank).
+void BallTrainer::GatherResults(const Share& share, std::vector<BallEpisodeResult>& results) const {
+  if (reducer_->size() == 1) return;
+  std::vector<std::string> local;
+  for (int e = share.begin; e < share.end; ++e) local.push_back(EncodeResult(results[static_cast<std::size_t>(e)]));
+  const std::vector<std::string> all = reducer_->AllGather(std::move(local));
+  if (all.size() != results.size()) throw std::runtime_error("ball: gathered " + std::to_string(all.size()) +
+                                                             " episode results, expected " + std::to_string(results.size()));
+  for (std::size_t e = 0; e < all.size(); ++e) results[e] = DecodeResult(all[e]);
 }
 
 nlohmann::json BallTrainer::Summary() const {

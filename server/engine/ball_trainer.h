@@ -140,10 +140,14 @@ class BallTrainer final : public Trainer {
   void ImportWeights(const WeightsExport& w);
   const BallAgent& agent() const { return *agent_; }
   double wall_s() const { return wall_s_; }
-  // Replaces the reduce backend (e.g. a distributed one).
+  // Replaces the reduce backend (e.g. MPI: every rank of the job runs the
+  // same calls; each runs its share of every batch and evaluation).
   void SetReducer(std::unique_ptr<GradientReducer> r) { reducer_ = std::move(r); }
+  const GradientReducer& reducer() const { return *reducer_; }
 
  private:
+  void GatherResults(const Share& share, std::vector<BallEpisodeResult>& results) const;
+
   std::uint64_t seed_;
   BallConfig config_;
   std::int64_t episodes_;

@@ -1,22 +1,56 @@
-// How a batch's per-episode gradients become one update. The learner only
-// sees this interface: the local backend sums in episode order; a
-// distributed backend (MPI: each rank reduces its own episodes, then an
-// allreduce in rank order) drops in without touching the learner.
+// How a batch's per-episode gradients become one update, on one process or
+// several. The learner only sees this interface.
+//
+// The reduction is defined by episode index alone: total = g_0 + g_1 + ...
+// + g_{n-1}, summed in that order, starting from zero. One process sums its
+// episodes' gradients directly (LocalReducer). Several processes (MPI ranks,
+// server/engine/mpi_reducer.h) each run a contiguous share of the episodes
+// (rank r: ShareOf(n)), then every process gathers every episode's sparse
+// gradient and sums them in the same episode order (GatherReducer), so any
+// split over processes and threads gives the same bits. (An allreduce of
+// per-rank partial sums would not: floating-point addition is not
+// associative, and MPI_Allreduce fixes no order.)
 #ifndef SPIKEFLY_SERVER_ENGINE_GRADIENT_REDUCE_H_
 #define SPIKEFLY_SERVER_ENGINE_GRADIENT_REDUCE_H_
 
+#include <cstdint>
 #include <span>
+#include <string>
+#include <string_view>
+#include <vector>
 
 #include "server/engine/ball_agents.h"
+#include "snn/network.h"
 
 namespace spikefly::engine {
+
+// The units [begin, end) of a batch (episodes, gridworld states) one process runs.
+struct Share {
+  int begin = 0;
+  int end = 0;
+  int size() const { return end - begin; }
+};
 
 class GradientReducer {
  public:
   virtual ~GradientReducer() = default;
-  // total = parts[0] + parts[1] + ... in this order (total cleared first),
-  // so the result does not depend on which thread computed which part.
+
+  // Processes taking part (1 without MPI) and this one's index in [0, size()).
+  virtual int size() const { return 1; }
+  virtual int rank() const { return 0; }
+  // This process's share of n units: contiguous blocks in rank order, sizes
+  // differing by at most one. One process: all of them.
+  Share ShareOf(int n) const { return {n * rank() / size(), n * (rank() + 1) / size()}; }
+
+  // `parts`: the gradients of this process's share, in episode order.
+  // total = the sum over every process's parts in episode order (total
+  // cleared first), the same on every process.
   virtual void Reduce(std::span<const AgentGradient* const> parts, AgentGradient& total) = 0;
+
+  // Every process's records in rank order (rank 0's first), on every
+  // process: how per-unit results of a share reach everyone. One process:
+  // its own records.
+  virtual std::vector<std::string> AllGather(std::vector<std::string> local) = 0;
 };
 
 // One process: a fixed-order sum.
@@ -26,7 +60,42 @@ class LocalReducer final : public GradientReducer {
     total.Clear();
     for (const AgentGradient* g : parts) total.Add(*g);
   }
+  std::vector<std::string> AllGather(std::vector<std::string> local) override { return local; }
 };
+
+// Several processes whose transport is AllGather: the parts are encoded
+// (sparse: the touched columns of block 0, then the other blocks), gathered
+// and summed in episode order, exactly as LocalReducer sums them.
+class GatherReducer : public GradientReducer {
+ public:
+  void Reduce(std::span<const AgentGradient* const> parts, AgentGradient& total) override;
+
+  // What the reduces cost so far: count, gathered bytes (every episode's
+  // gradient, as each rank receives them) and wall seconds (encode, gather,
+  // decode and sum; waiting for the slowest rank included).
+  struct Stats {
+    std::int64_t reduces = 0;
+    double bytes = 0;
+    double seconds = 0;
+  };
+  const Stats& stats() const { return stats_; }
+
+ private:
+  AgentGradient scratch_;
+  Stats stats_;
+};
+
+// The sparse encoding of a gradient: touched column count and indices, the
+// touched columns of block 0, then every other block whole (raw Scalars).
+std::string EncodeGradient(const AgentGradient& g);
+// Decodes into `g` (shaped like the encoded gradient; cleared first).
+// Throws std::runtime_error if the bytes do not fit g's shape.
+void DecodeGradient(std::string_view bytes, AgentGradient& g);
+
+// Dense blocks (the gridworld's update) as raw Scalars, and back into
+// blocks of the same shapes.
+std::string EncodeBlocks(const std::vector<snn::Weights>& blocks);
+void DecodeBlocks(std::string_view bytes, std::vector<snn::Weights>& blocks);
 
 }  // namespace spikefly::engine
 

@@ -268,8 +268,31 @@ void GridworldTrainer::Sweep(std::mt19937_64& rng) {
       sweep_values_[static_cast<std::size_t>(s)] = agent_.Decide(st_next_, input, env_.Allowed(s)).value;
     }
   }
+  if (reducer_->size() == 1) {
+    for (int s = 0; s < env_.n_states(); ++s)
+      if (s != env_.destination()) Learn(s, rng);
+    agent_.ApplyUpdate(update_);
+    return;
+  }
+  // Over MPI the non-destination states are split across ranks. Each state
+  // draws exactly one number from the sweep's generator (its action), so a
+  // rank skips the draws of the states before its share. Each state has its
+  // own input neuron and writes only its own column of the update, so the
+  // ranks' partial updates have disjoint supports and their sum (in rank
+  // order) is bit for bit the one-process sequential sum.
+  std::vector<int> states;
   for (int s = 0; s < env_.n_states(); ++s)
-    if (s != env_.destination()) Learn(s, rng);
+    if (s != env_.destination()) states.push_back(s);
+  const Share share = reducer_->ShareOf(static_cast<int>(states.size()));
+  rng.discard(static_cast<unsigned long long>(share.begin));
+  for (int i = share.begin; i < share.end; ++i) Learn(states[static_cast<std::size_t>(i)], rng);
+  const std::vector<std::string> parts = reducer_->AllGather({EncodeBlocks(update_)});
+  std::vector<snn::Weights> part = update_;
+  for (snn::Weights& u : update_) u.setZero();
+  for (const std::string& bytes : parts) {
+    DecodeBlocks(bytes, part);
+    for (std::size_t b = 0; b < update_.size(); ++b) update_[b] += part[b];
+  }
   agent_.ApplyUpdate(update_);
 }
 

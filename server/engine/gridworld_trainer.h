@@ -14,6 +14,7 @@
 #include <nlohmann/json.hpp>
 
 #include "scenarios/gridworld.h"
+#include "server/engine/gradient_reduce.h"
 #include "server/engine/trainer.h"
 #include "snn/actor_critic.h"
 
@@ -110,6 +111,9 @@ class GridworldTrainer final : public Trainer {
   const scenarios::Gridworld& env() const { return env_; }
   // Loads weights exported by ExportWeights (shape and semantics checked).
   void ImportWeights(const WeightsExport& w);
+  // Replaces the reduce backend: over MPI (sweep mode) every rank learns its
+  // share of the states of each sweep; episodic mode stays on every rank whole.
+  void SetReducer(std::unique_ptr<GradientReducer> r) { reducer_ = std::move(r); }
 
  private:
   void Sweep(std::mt19937_64& rng);
@@ -133,6 +137,7 @@ class GridworldTrainer final : public Trainer {
   scenarios::Gridworld env_;
   snn::NetworkState st_, st_next_;
   std::vector<snn::Weights> update_;
+  std::unique_ptr<GradientReducer> reducer_ = std::make_unique<LocalReducer>();
 };
 
 }  // namespace spikefly::engine

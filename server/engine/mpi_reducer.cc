@@ -1,0 +1,108 @@
+#include "server/engine/mpi_reducer.h"
+
+#include <mpi.h>
+
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <stdexcept>
+
+namespace spikefly::engine {
+namespace {
+
+void Check(int rc, const char* call) {
+  if (rc == MPI_SUCCESS) return;
+  char text[MPI_MAX_ERROR_STRING];
+  int len = 0;
+  MPI_Error_string(rc, text, &len);
+  throw std::runtime_error(std::string(call) + " failed: " + std::string(text, static_cast<std::size_t>(len)) +
+                           " (did another rank die?)");
+}
+
+}  // namespace
+
+bool LaunchedByMpi() {
+  for (const char* var : {"OMPI_COMM_WORLD_SIZE", "PMIX_RANK", "PMI_RANK", "PMI_SIZE"})
+    if (std::getenv(var) != nullptr) return true;
+  return false;
+}
+
+MpiWorld::MpiWorld() {
+  int provided = 0;
+  Check(MPI_Init_thread(nullptr, nullptr, MPI_THREAD_FUNNELED, &provided), "MPI_Init_thread");
+  MPI_Comm_set_errhandler(MPI_COMM_WORLD, MPI_ERRORS_RETURN);
+  Check(MPI_Comm_rank(MPI_COMM_WORLD, &rank_), "MPI_Comm_rank");
+  Check(MPI_Comm_size(MPI_COMM_WORLD, &size_), "MPI_Comm_size");
+}
+
+MpiWorld::~MpiWorld() { MPI_Finalize(); }
+
+std::vector<std::string> MpiWorld::AllGather(const std::vector<std::string>& local) const {
+  // Per rank: record count, then each record's size, then the bytes.
+  std::vector<std::uint64_t> header{local.size()};
+  std::string bytes;
+  for (const std::string& r : local) {
+    header.push_back(r.size());
+    bytes += r;
+  }
+  const int n = size_;
+  std::vector<int> header_counts(static_cast<std::size_t>(n)), byte_counts(static_cast<std::size_t>(n));
+  const int my_header = static_cast<int>(header.size());
+  const std::uint64_t my_bytes_u = bytes.size();
+  if (my_bytes_u > static_cast<std::uint64_t>(INT32_MAX)) throw std::runtime_error("MPI gather: more than 2 GiB from one rank");
+  const int my_bytes = static_cast<int>(my_bytes_u);
+  int mine[2] = {my_header, my_bytes};
+  std::vector<int> counts(2 * static_cast<std::size_t>(n));
+  Check(MPI_Allgather(mine, 2, MPI_INT, counts.data(), 2, MPI_INT, MPI_COMM_WORLD), "MPI_Allgather");
+  std::vector<int> header_displs(static_cast<std::size_t>(n)), byte_displs(static_cast<std::size_t>(n));
+  int header_total = 0;
+  long long byte_total = 0;
+  for (int r = 0; r < n; ++r) {
+    header_counts[static_cast<std::size_t>(r)] = counts[2 * static_cast<std::size_t>(r)];
+    byte_counts[static_cast<std::size_t>(r)] = counts[2 * static_cast<std::size_t>(r) + 1];
+    header_displs[static_cast<std::size_t>(r)] = header_total;
+    byte_displs[static_cast<std::size_t>(r)] = static_cast<int>(byte_total);
+    header_total += header_counts[static_cast<std::size_t>(r)];
+    byte_total += byte_counts[static_cast<std::size_t>(r)];
+  }
+  if (byte_total > INT32_MAX) throw std::runtime_error("MPI gather: more than 2 GiB in one gather");
+  std::vector<std::uint64_t> all_header(static_cast<std::size_t>(header_total));
+  std::string all_bytes(static_cast<std::size_t>(byte_total), '\0');
+  Check(MPI_Allgatherv(header.data(), my_header, MPI_UINT64_T, all_header.data(), header_counts.data(),
+                       header_displs.data(), MPI_UINT64_T, MPI_COMM_WORLD),
+        "MPI_Allgatherv");
+  Check(MPI_Allgatherv(bytes.data(), my_bytes, MPI_BYTE, all_bytes.data(), byte_counts.data(), byte_displs.data(),
+                       MPI_BYTE, MPI_COMM_WORLD),
+        "MPI_Allgatherv");
+  std::vector<std::string> out;
+  std::size_t h = 0, at = 0;
+  for (int r = 0; r < n; ++r) {
+    const std::uint64_t records = all_header[h++];
+    for (std::uint64_t i = 0; i < records; ++i) {
+      const std::uint64_t len = all_header[h++];
+      out.push_back(all_bytes.substr(at, len));
+      at += len;
+    }
+  }
+  return out;
+}
+
+std::string MpiWorld::Broadcast(std::string bytes) const {
+  std::uint64_t len = bytes.size();
+  Check(MPI_Bcast(&len, 1, MPI_UINT64_T, 0, MPI_COMM_WORLD), "MPI_Bcast");
+  if (len > static_cast<std::uint64_t>(INT32_MAX)) throw std::runtime_error("MPI broadcast: more than 2 GiB");
+  bytes.resize(len);
+  Check(MPI_Bcast(bytes.data(), static_cast<int>(len), MPI_BYTE, 0, MPI_COMM_WORLD), "MPI_Bcast");
+  return bytes;
+}
+
+void MpiWorld::Barrier() const { Check(MPI_Barrier(MPI_COMM_WORLD), "MPI_Barrier"); }
+
+void MpiWorld::Abort(int code) const {
+  std::fflush(stdout);
+  std::fflush(stderr);
+  MPI_Abort(MPI_COMM_WORLD, code);
+  std::abort();
+}
+
+}  // namespace spikefly::engine
