@@ -78,6 +78,7 @@ target_link_libraries(spikefly_bench PRIVATE spikefly_scenarios spikefly_engine)
 add_executable(server_unit_test
   server/safetensors_test.cc
   server/run_store_test.cc
+  server/external_run_test.cc
 )
 target_link_libraries(server_unit_test PRIVATE spikefly_runs GTest::gtest_main spikefly_options)
 gtest_discover_tests(server_unit_test DISCOVERY_TIMEOUT 60)

@@ -53,7 +53,7 @@ void Distribute(engine::Trainer& trainer, const Ranks& ranks) {
 }
 
 RunFolder::RunFolder(const fs::path& dir)
-    : dir_(fs::absolute(dir).lexically_normal()), id_(dir_.filename().string()), store_(dir_.parent_path()) {}
+    : dir_(fs::absolute(dir).lexically_normal()), id_(dir_.filename().string()), store_(dir_.parent_path(), server::RunStore::Lock::kNone) {}
 
 std::unique_ptr<RunFolder> RunFolder::Create(const fs::path& dir, const RunRequest& request,
                                              const engine::Trainer& trainer) {
@@ -133,7 +133,7 @@ void RunFolder::Finish(const engine::Trainer& trainer, const json& summary) {
   store_.WriteCheckpoint(id_, {trainer.units_done(), trainer.SaveCheckpoint()});
   checkpoint_units_ = trainer.units_done();
   log_.Close();
-  WriteStatus("finished", trainer, summary);
+  WriteStatus("succeeded", trainer, summary);
 }
 
 std::vector<json> RunFolder::Rows() const {

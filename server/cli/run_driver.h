@@ -1,6 +1,6 @@
 // How the CLI drives a training run: on one process, or on every rank of an
 // MPI job (mpirun / srun) with the batches split across ranks, and the run
-// folder it writes (the server's layout, server/http/run_store.h), so that
+// folder it writes (the server's layout, server/runs/run_store.h), so that
 // `spikefly serve --data <parent>` lists it:
 //   run.json, status.json, metrics.jsonl ({"unit": n, ...}), checkpoint.bin
 // plus the scenario's own files (weights.json, final.json, CSVs). Over MPI
@@ -21,7 +21,7 @@
 
 #include "server/engine/mpi_reducer.h"
 #include "server/engine/trainer.h"
-#include "server/http/run_store.h"
+#include "server/runs/run_store.h"
 
 namespace spikefly::cli {
 

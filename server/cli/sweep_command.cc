@@ -27,7 +27,7 @@
 #include "server/engine/sweep.h"
 #include "server/engine/thread_pool.h"
 #include "server/engine/weights_json.h"
-#include "server/http/run_store.h"
+#include "server/runs/run_store.h"
 
 namespace spikefly::cli {
 namespace {

@@ -7,6 +7,7 @@
 #include <stdexcept>
 
 #include "server/engine/ball_trainer.h"
+#include "server/engine/config_error.h"
 #include "server/engine/gridworld_trainer.h"
 #include "server/engine/trainer.h"
 #include "server/engine/window_trainer.h"
@@ -16,9 +17,7 @@ namespace {
 
 using nlohmann::json;
 
-[[noreturn]] void Fail(const std::string& field, const std::string& why) {
-  throw std::invalid_argument(field + ": " + why);
-}
+[[noreturn]] void Fail(const std::string& field, const std::string& why) { throw ConfigError(field, why); }
 
 const ScenarioInfo& FindScenario(const std::string& name) {
   static const std::vector<ScenarioInfo> scenarios = Scenarios();
@@ -184,6 +183,8 @@ std::vector<SweepPoint> ExpandSweep(const SweepSpec& spec) {
   // names the field that caused it.
   try {
     ValidateConfig(spec.scenario, spec.config);
+  } catch (const ConfigError& e) {
+    throw e.Within("config");
   } catch (const std::invalid_argument& e) {
     Fail("config", e.what());
   }

@@ -50,8 +50,8 @@ inline constexpr std::size_t kMaxSweepRuns = 10000;
 // Parses a request {"scenario", "seeds": [..], "grid": {"snn.alpha": [..], ...}
 // (or [{"field": "snn.alpha", "values": [..]}, ...] to fix the axis order;
 // an object's axes come in key order), "config", "budget"}. Checks the shape
-// only; ExpandSweep validates the values. Bad input throws
-// std::invalid_argument "<field>: reason" (e.g. "grid.snn.alpha: ...").
+// only; ExpandSweep validates the values. Bad input throws ConfigError
+// (server/engine/config_error.h) naming the field, e.g. "grid.snn.alpha".
 SweepSpec SweepSpecFromJson(const nlohmann::json& request);
 // The request form of a spec (grid as the ordered array form).
 nlohmann::json ToJson(const SweepSpec& spec);

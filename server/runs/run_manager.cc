@@ -1,5 +1,10 @@
 #include "server/runs/run_manager.h"
 
+#include <signal.h>
+#include <unistd.h>
+
+#include <cerrno>
+
 #include <algorithm>
 #include <ctime>
 #include <iostream>
@@ -59,6 +64,78 @@ RunManager::RunManager(RunManagerOptions options, EngineHooks engine, RunRendere
       scheduler_(options_.workers) {
   scenarios_ = engine_.scenarios();
   for (StoredRun& s : store_.LoadAll()) Load(std::move(s));
+  follower_ = std::thread([this] { FollowExternal(); });
+}
+
+// --- runs written by other processes ---
+
+void RunManager::FollowExternal() {
+  std::unique_lock lock(follow_mu_);
+  while (!follow_stop_) {
+    lock.unlock();
+    try {
+      // New run folders (a sweep or a `train --out` into this directory).
+      for (const std::string& id : store_.RunIds()) {
+        if (registry_.TryFind(id)) continue;
+        // Its writer creates run.json, then status.json: until then it is not a run yet.
+        if (!std::filesystem::exists(store_.RunDir(id) / "status.json")) continue;
+        try {
+          if (auto s = store_.LoadOne(id)) Load(std::move(*s));
+        } catch (const std::exception&) {
+          // A folder being created: tried again on the next pass.
+        }
+      }
+      for (const auto& run : registry_.All()) Follow(*run);
+    } catch (const std::exception& e) {
+      std::cerr << "spikefly: following external runs: " << e.what() << "\n";
+    }
+    lock.lock();
+    follow_cv_.wait_for(lock, std::chrono::duration<double>(options_.follow_interval_s), [this] { return follow_stop_; });
+  }
+}
+
+void RunManager::Follow(Run& run) {
+  {
+    std::lock_guard lock(run.mu);
+    if (!run.external || run.deleted || !IsActive(run.status)) return;
+  }
+  const auto text = ReadFile(store_.RunDir(run.record.id) / "status.json");
+  const json st = text ? json::parse(*text, nullptr, false) : json();
+  std::int64_t done = 0;
+  {
+    std::lock_guard lock(run.mu);
+    done = run.units_done;
+  }
+  std::vector<json> rows = store_.ReadMetrics(run.record.id);
+  std::erase_if(rows, [&](const json& r) { return r.value("unit", std::int64_t{0}) <= done; });
+  for (const json& r : rows) run.stream.AddRow(r);
+  std::unique_lock lock(run.mu);
+  if (!rows.empty()) {
+    run.units_done = rows.back().value("unit", run.units_done);
+    run.latest = rows.back();
+  }
+  if (!st.is_object()) return;
+  run.units_total = st.value("units_total", run.units_total);
+  run.checkpoint_units = st.value("checkpoint_units", run.checkpoint_units);
+  const auto status = StatusFromString(st.value("status", std::string("running")));
+  std::string error = st.value("error", std::string());
+  RunStatus next = status.value_or(RunStatus::kRunning);
+  // A writer on this host that is gone (killed, crashed) will not finish the run.
+  const json writer = st.value("writer", json::object());
+  char host[256] = {0};
+  gethostname(host, sizeof host - 1);
+  if (IsActive(next) && writer.value("host", std::string()) == host && writer.contains("pid") &&
+      ::kill(writer["pid"].get<pid_t>(), 0) != 0 && errno == ESRCH) {
+    next = RunStatus::kInterrupted;
+    error = "its writer (pid " + writer["pid"].dump() + ") is gone; resume it with `spikefly train ... --resume`";
+  }
+  if (next != run.status) {
+    if (!IsActive(next)) {
+      run.summary = st.value("summary", json(nullptr));
+      run.units_per_s = 0.0;
+    }
+    Transition(run, lock, next, std::move(error));
+  }
 }
 
 RunManager::~RunManager() { Shutdown(std::chrono::seconds(10)); }
@@ -80,7 +157,16 @@ void RunManager::Load(StoredRun s) {
   run->stream.ResetCurve(rows);
   if (!rows.empty()) run->latest = rows.back();
   run->status = status;
-  if (IsActive(status)) {
+  // A run that another process (`spikefly train/sweep --out`) is writing:
+  // followed from its files (FollowExternal), its status left to its writer.
+  run->external = st.contains("writer");
+  if (run->external) {
+    run->units_done = std::max<std::int64_t>(run->units_done, st.value("units_done", std::int64_t{0}));
+    const auto all = store_.ReadMetrics(run->record.id);
+    run->stream.ResetCurve(all);
+    if (!all.empty()) run->latest = all.back();
+    lock.unlock();
+  } else if (IsActive(status)) {
     // The server went away while this run trained: it resumes from its last checkpoint.
     Transition(*run, lock, RunStatus::kInterrupted);
   } else {
@@ -267,6 +353,7 @@ void RunManager::Transition(Run& run, std::unique_lock<std::mutex>& lock, RunSta
   run.error = std::move(error);
   run.updated_at = NowIso();
   const std::uint64_t seq = ++run.status_seq;
+  const bool external = run.external;  // its writer owns status.json
   const json st{{"status", ToString(run.status)},
                 {"units_done", run.units_done},
                 {"units_total", run.units_total},
@@ -277,6 +364,7 @@ void RunManager::Transition(Run& run, std::unique_lock<std::mutex>& lock, RunSta
   run.stream.FlushRows();
   run.stream.Broadcast({{"type", "status"}, {"run", render_(run.ViewLocked())}});
   lock.unlock();
+  if (external) return;
   std::lock_guard file_lock(run.status_file_mu);
   if (run.files_gone || seq <= run.status_written) return;
   try {
@@ -302,6 +390,10 @@ RunView RunManager::Create(const CreateRequest& req) {
   if (sc == scenarios_.end())
     throw RunError(RunErrorKind::kUnknownScenario, "no scenario named '" + req.scenario + "'", "scenario");
   registry_.CheckRoom();
+  {
+    std::lock_guard lock(run->mu);
+    run->external = false;  // from now on this server writes its files
+  }
   std::optional<engine::WeightsExport> init;
   std::string init_bytes;
   if (!req.init_weights.empty()) {
@@ -403,6 +495,9 @@ RunView RunManager::Resume(const std::string& id) {
 RunView RunManager::Stop(const std::string& id) {
   const auto run = registry_.Find(id);
   std::unique_lock lock(run->mu);
+  if (run->external && IsActive(run->status))
+    throw RunError(RunErrorKind::kRunNotActive,
+                   "run " + id + " is trained by another process (external); stop it there", "status");
   if (run->status == RunStatus::kQueued || run->status == RunStatus::kRunning) {
     run->stop_requested = true;
     Transition(*run, lock, RunStatus::kStopping);
@@ -526,12 +621,18 @@ ManagerStats RunManager::Stats() const {
 }
 
 bool RunManager::Shutdown(std::chrono::milliseconds deadline) {
+  {
+    std::lock_guard lock(follow_mu_);
+    follow_stop_ = true;
+  }
+  follow_cv_.notify_all();
+  if (follower_.joinable()) follower_.join();
   const bool clean = scheduler_.Shutdown(deadline);
   for (const auto& run : registry_.All()) {
     std::unique_lock tl(run->trainer_mu, std::try_to_lock);
     {
       std::lock_guard lock(run->mu);
-      if (!IsActive(run->status)) continue;
+      if (!IsActive(run->status) || run->external) continue;
     }
     try {
       if (tl.owns_lock() && run->trainer && run->trainer->units_done() > run->checkpoint_units) Checkpoint(*run);

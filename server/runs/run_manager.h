@@ -13,12 +13,14 @@
 
 #include <atomic>
 #include <chrono>
+#include <condition_variable>
 #include <cstdint>
 #include <filesystem>
 #include <functional>
 #include <map>
 #include <memory>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -55,6 +57,7 @@ struct RunManagerOptions {
   std::size_t metrics_batch_rows = 20;      // at most this many rows per message (evenly thinned, last kept)
   double metrics_flush_s = 0.1;             // metrics.jsonl is flushed at least this often (and before checkpoints)
   std::size_t curve_points = 1000;          // learning-curve rows kept per run for snapshots
+  double follow_interval_s = 0.5;           // new run folders and external runs' files are read this often
 };
 
 // Counters for /metrics.
@@ -148,6 +151,10 @@ class RunManager {
   // stream, then writes status.json outside the lock.
   void Transition(Run& run, std::unique_lock<std::mutex>& lock, RunStatus status, std::string error = {});
   void Fail(Run& run, const std::string& error);     // trainer_mu held, mu not
+  // The follower thread: picks up run folders other processes create and
+  // follows the metrics.jsonl and status.json of external active runs.
+  void FollowExternal();
+  void Follow(Run& run);
 
   RunManagerOptions options_;
   EngineHooks engine_;
@@ -160,7 +167,11 @@ class RunManager {
   std::atomic<std::int64_t> units_total_{0};
   std::atomic<std::int64_t> checkpoints_total_{0};
   std::atomic<std::int64_t> checkpoint_ns_total_{0};
-  Scheduler scheduler_;  // last: its threads start once everything else exists
+  Scheduler scheduler_;  // its threads start once everything else exists
+  std::mutex follow_mu_;
+  std::condition_variable follow_cv_;
+  bool follow_stop_ = false;
+  std::thread follower_;  // started last, in the constructor body
 };
 
 }  // namespace spikefly::server

@@ -32,6 +32,7 @@ RunView Run::ViewLocked() const {
   v.latest = latest;
   v.summary = summary;
   v.error = error;
+  v.external = external;
   return v;
 }
 

@@ -50,6 +50,9 @@ struct Run {
   std::int64_t rate_units_start = 0;
   double units_per_s = 0.0;
   std::uint64_t status_seq = 0;  // bumped on every change that status.json records
+  // Written by another process (status.json names its "writer"): the
+  // manager follows its files and never writes them while it is active.
+  bool external = false;
 
   // status.json is written outside mu, newest first wins (lock order: mu,
   // then status_file_mu).

@@ -231,21 +231,37 @@ std::vector<StoredRun> RunStore::LoadAll() const {
     const std::string id = entry.path().filename().string();
     if (id.starts_with(".")) continue;
     try {
-      const auto run_json = ReadFile(entry.path() / "run.json");
-      if (!run_json) continue;  // a folder that is not (or not yet) a run
-      StoredRun s;
-      s.record = RunRecordFromJson(nlohmann::json::parse(*run_json));
-      if (s.record.id != id) throw std::runtime_error("id does not match its folder");
-      const auto status = ReadFile(entry.path() / "status.json");
-      s.status = status ? nlohmann::json::parse(*status, nullptr, false) : nlohmann::json::object();
-      if (!s.status.is_object()) s.status = nlohmann::json::object();
-      if (const auto ck = ReadCheckpoint(id)) s.checkpoint_units = ck->units_done;
-      runs.push_back(std::move(s));
+      if (auto s = LoadOne(id)) runs.push_back(std::move(*s));
     } catch (const std::exception& e) {
       std::cerr << "spikefly: skipping run folder " << entry.path() << ": " << e.what() << "\n";
     }
   }
   return runs;
+}
+
+std::optional<StoredRun> RunStore::LoadOne(const std::string& id) const {
+  const fs::path d = RunDir(id);
+  const auto run_json = ReadFile(d / "run.json");
+  if (!run_json) return std::nullopt;  // a folder that is not (or not yet) a run
+  StoredRun s;
+  s.record = RunRecordFromJson(nlohmann::json::parse(*run_json));
+  if (s.record.id != id) throw std::runtime_error("id does not match its folder");
+  const auto status = ReadFile(d / "status.json");
+  s.status = status ? nlohmann::json::parse(*status, nullptr, false) : nlohmann::json::object();
+  if (!s.status.is_object()) s.status = nlohmann::json::object();
+  if (const auto ck = ReadCheckpoint(id)) s.checkpoint_units = ck->units_done;
+  return s;
+}
+
+std::vector<std::string> RunStore::RunIds() const {
+  std::vector<std::string> ids;
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(dir_, ec)) {
+    const std::string id = entry.path().filename().string();
+    if (id.starts_with(".") || !entry.is_directory(ec)) continue;
+    if (fs::exists(entry.path() / "run.json", ec)) ids.push_back(id);
+  }
+  return ids;
 }
 
 void RunStore::Remove(const std::string& id) {

@@ -113,6 +113,11 @@ class RunStore {
   // with a message on stderr. Removes the tombstones of unfinished deletions
   // first.
   std::vector<StoredRun> LoadAll() const;
+  // One run folder as LoadAll reads it; nullopt if it holds no run.json
+  // (yet). Throws if its run.json is unreadable.
+  std::optional<StoredRun> LoadOne(const std::string& id) const;
+  // The names of the folders that hold a run.json.
+  std::vector<std::string> RunIds() const;
 
   // Removes a run's folder at once (a run that never became visible).
   void Remove(const std::string& id);

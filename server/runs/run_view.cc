@@ -47,7 +47,8 @@ nlohmann::json RunViewJson(const RunView& v) {
           {"eta_s", eta},
           {"latest_metrics", v.latest},
           {"summary", v.summary},
-          {"error", v.error.empty() ? json(nullptr) : json(v.error)}};
+          {"error", v.error.empty() ? json(nullptr) : json(v.error)},
+          {"external", v.external}};
 }
 
 }  // namespace spikefly::server

@@ -39,6 +39,8 @@ struct RunView {
   nlohmann::json latest = nullptr;   // the last metrics row
   nlohmann::json summary = nullptr;  // the trainer's summary once succeeded
   std::string error;             // why it failed or was interrupted, or ""
+  bool external = false;         // trained by another process (`spikefly train/sweep --out`):
+                                 // followed from its files, not stoppable here
 };
 
 // The view as JSON, the shape of the API's run resource minus its links.

@@ -33,7 +33,7 @@ for agent in snn ann; do
     [ -s "$work/ball_$agent/$f" ] || fail "ball $agent: rank 0 did not write $f"
   done
   [ "$(wc -l <"$work/ball_$agent/metrics.jsonl")" = 6 ] || fail "ball $agent: metrics.jsonl should have 6 rows"
-  grep -q '"status":"finished"' "$work/ball_$agent/status.json" || fail "ball $agent: status not finished"
+  grep -q '"status":"succeeded"' "$work/ball_$agent/status.json" || fail "ball $agent: status not succeeded"
   echo "ball $agent: $d1 (1 thread = 2 threads = 2 ranks)"
 done
 
@@ -65,7 +65,7 @@ kill -9 "$victim"
 rc=0
 wait "$job" || rc=$?
 [ "$rc" != 0 ] || fail "fault: the job succeeded although rank 1 was killed"
-grep -q "finished" "$run/status.json" && fail "fault: the run finished before rank 1 was killed"
+grep -q '"succeeded"' "$run/status.json" && fail "fault: the run finished before rank 1 was killed"
 grep -qi "rank 1" "$work/fault.err" || fail "fault: no message naming the dead rank: $(cat "$work/fault.err")"
 echo "fault: exit $rc, $(grep -i -m1 'rank 1' "$work/fault.err")"
 [ -f "$run/checkpoint.bin" ] || fail "fault: no checkpoint to resume from"
@@ -83,7 +83,7 @@ csv=$(sed -n 's/.*"sweep_csv":"\([^"]*\)".*/\1/p' <<<"$out")
 [ "$(wc -l <"$csv")" = 5 ] || fail "sweep: sweep.csv should have a header and 4 rows: $(cat "$csv")"
 head -1 "$csv" | grep -q '^snn.alpha,seed,run,' || fail "sweep: sweep.csv header: $(head -1 "$csv")"
 [ "$(ls "$data"/*/run.json | wc -l)" = 4 ] || fail "sweep: expected 4 run folders in $data"
-grep -l '"status":"finished"' "$data"/*/status.json | wc -l | grep -qx 4 || fail "sweep: not every run finished"
+grep -l '"status":"succeeded"' "$data"/*/status.json | wc -l | grep -qx 4 || fail "sweep: not every run finished"
 # A bad value is rejected before anything is created, naming the field.
 rc=0
 err=$("$spikefly" sweep --scenario ball --set snn.alpha=0.02,-1 --out "$work/bad" 2>&1 >/dev/null) || rc=$?

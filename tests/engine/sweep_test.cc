@@ -1,5 +1,7 @@
 #include "server/engine/sweep.h"
 
+#include "server/engine/config_error.h"
+
 #include <stdexcept>
 #include <string>
 
@@ -86,9 +88,20 @@ TEST(SweepTest, BadInputNamesTheField) {
   EXPECT_EQ(ErrorOf([&] { SweepSpecFromJson(with("budget", {{"iterations", 5}})); }).rfind("budget.iterations:", 0), 0u);
   EXPECT_EQ(ErrorOf([&] { SweepSpecFromJson(with("budget", {{"episodes", -5}})); }).rfind("budget.episodes:", 0), 0u);
   EXPECT_EQ(ErrorOf([&] { ExpandSweep(SweepSpecFromJson(with("config", {{"training", {{"threads", 0}}}}))); })
-                .rfind("config: training.threads:", 0),
+                .rfind("config.training.threads:", 0),
             0u);
   EXPECT_EQ(ErrorOf([&] { SweepSpecFromJson(with("seedz", {1})); }).rfind("seedz: unknown field", 0), 0u);
+}
+
+TEST(SweepTest, ErrorsAreConfigErrorsWithTheField) {
+  json r = Request();
+  r["grid"] = {{"snn.alpha", {0.02, -1.0}}};
+  try {
+    ExpandSweep(SweepSpecFromJson(r));
+    FAIL() << "a negative alpha was accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_EQ(e.field(), "grid.snn.alpha");
+  }
 }
 
 TEST(SweepTest, ParsesTheCliForms) {

@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# Throughput of data-parallel ball training: 1 rank x 1 thread vs
+# 2 ranks x 1 thread (mpirun), the same seed and batches (the weights are
+# the same bit for bit: the digests are printed), and the reduce's bytes
+# and time per batch. Not a test: it prints numbers.
+#   tests/bench/mpi_bench.sh build/server/spikefly [EPISODES] [BATCH] [AGENT]
+set -euo pipefail
+spikefly=$1
+episodes=${2:-256}
+batch=${3:-16}
+agent=${4:-snn}
+export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
+# Training only: no validation or learning-curve evaluation inside the timing.
+config='{"training": {"validate_every": 0, "eval_episodes": 16}}'
+args=(train ball --seed 1 --agent "$agent" --episodes "$episodes" --batch "$batch" --config "$config" --threads 1)
+field() { sed -n "s/.*\"$1\":\([0-9.e+-]*\).*/\1/p" <<<"$2"; }
+str() { sed -n "s/.*\"$1\":\"\([^\"]*\)\".*/\1/p" <<<"$2"; }
+echo "load before: $(uptime)"
+one=$("$spikefly" "${args[@]}" 2>/dev/null)
+two=$(mpirun -np 2 --oversubscribe --bind-to none "$spikefly" "${args[@]}" 2>/dev/null)
+echo "load after:  $(uptime)"
+w1=$(field wall_s "$one"); w2=$(field wall_s "$two")
+awk -v w1="$w1" -v w2="$w2" -v n="$episodes" -v b="$batch" -v bytes="$(field bytes_per_reduce "$two")" \
+    -v ms="$(field ms_per_reduce "$two")" -v d1="$(str weights_digest "$one")" -v d2="$(str weights_digest "$two")" 'BEGIN {
+  printf "ball %s episodes, batch %d: 1 rank x 1 thread %.2f s (%.1f episodes/s); 2 ranks x 1 thread %.2f s (%.1f episodes/s): %.2fx\n",
+         n, b, w1, n / w1, w2, n / w2, w1 / w2
+  printf "reduce per batch (2 ranks): %.0f bytes gathered (%.0f per episode), %.1f ms (incl. waiting for the slower rank)\n",
+         bytes, bytes / b, ms
+  printf "weights digest: 1 rank %s, 2 ranks %s (%s)\n", d1, d2, d1 == d2 ? "identical" : "DIFFERENT"
+}'
