@@ -28,7 +28,12 @@ RUN ctest --test-dir build --output-on-failure -j "${JOBS:-$(nproc)}" -LE browse
 FROM ${BASE}
 ENV DEBIAN_FRONTEND=noninteractive
 COPY scripts/install-deps.sh /tmp/install-deps.sh
+# Debian's libopencv-core406 depends on libglx0 (the GL dispatch library),
+# which pulls in Mesa's DRI drivers and LLVM (~160 MB); spikefly never opens
+# a GL context (libGLX only loads a vendor library when one is made), so the
+# drivers are removed. The runtime list has Open MPI (mpirun) and libpng.
 RUN SPIKEFLY_DEPS=runtime /tmp/install-deps.sh \
+ && dpkg --purge --force-depends libgl1-mesa-dri libllvm15 libz3-4 \
  && rm -rf /var/lib/apt/lists/* /tmp/install-deps.sh \
  && groupadd --system --gid 10001 spikefly \
  && useradd --system --uid 10001 --gid spikefly --home-dir /data --no-create-home \
@@ -39,7 +44,8 @@ COPY --from=build /src/web /usr/share/spikefly/web
 # The runtime package list must cover every shared library of the binary.
 RUN if ldd /usr/local/bin/spikefly | grep 'not found'; then \
       echo 'runtime libraries missing: extend runtime_pkgs in scripts/install-deps.sh' >&2; exit 1; fi \
- && spikefly --help >/dev/null
+ && spikefly --help >/dev/null \
+ && mpirun --version >/dev/null
 USER 10001:10001
 WORKDIR /data
 EXPOSE 8080
