@@ -390,10 +390,6 @@ RunView RunManager::Create(const CreateRequest& req) {
   if (sc == scenarios_.end())
     throw RunError(RunErrorKind::kUnknownScenario, "no scenario named '" + req.scenario + "'", "scenario");
   registry_.CheckRoom();
-  {
-    std::lock_guard lock(run->mu);
-    run->external = false;  // from now on this server writes its files
-  }
   std::optional<engine::WeightsExport> init;
   std::string init_bytes;
   if (!req.init_weights.empty()) {
@@ -460,6 +456,10 @@ RunView RunManager::Resume(const std::string& id) {
                      "status");
   }
   registry_.CheckRoom();
+  {
+    std::lock_guard lock(run->mu);
+    run->external = false;  // from now on this server writes its files
+  }
   // Always continue from the checkpoint, dropping metric rows written after it.
   run->trainer.reset();
   run->log.Close();
