@@ -7,6 +7,7 @@
 
 #include "server/engine/weights_json.h"
 #include "snn/gradients.h"
+#include "tests/allocation_counter.h"
 
 namespace spikefly::engine {
 namespace {
@@ -24,7 +25,7 @@ TEST(GridworldTrainerTest, LearnsValuesAndPolicyOnAFixedSeed) {
   NullSink sink;
   while (!t.finished()) t.Advance(sink);
   const GridworldMetrics m = EvaluateGridworld(t.agent(), t.env());
-  EXPECT_LE(m.sigma_v, 0.03);
+  EXPECT_LE(m.sigma_v, 0.005);
   EXPECT_EQ(m.latency, 0);
   EXPECT_EQ(m.optimal_states, 24);
   EXPECT_GE(m.optimal_mass, 0.9);
@@ -34,15 +35,52 @@ TEST(GridworldTrainerTest, LearnsValuesAndPolicyOnAFixedSeed) {
   EXPECT_GT(sink.count["raster"], 100);
 }
 
-// The paper's method, as given, learns a policy too but does not reach the
-// targets: the reason the spikefly preset exists (README, results table).
-TEST(GridworldTrainerTest, ReferenceMethodLearnsButMissesTheTargets) {
-  GridworldTrainer t(3, GridworldPreset("reference"), GridworldDefaultIterations("reference"));
+// The authors' algorithm (net3-3-3.py) reaches the authors' level: their
+// 0.05347 is sigma against gamma^d, the scale of sigma_v_paper.
+TEST(GridworldTrainerTest, ReferenceMethodReachesTheAuthorsLevel) {
+  GridworldTrainer t(4, GridworldPreset("reference"), 200);
   NullSink sink;
   while (!t.finished()) t.Advance(sink);
+  EXPECT_EQ(t.env().destination(), 12);
   const GridworldMetrics m = EvaluateGridworld(t.agent(), t.env());
-  EXPECT_GT(m.sigma_v, 0.1);
-  EXPECT_LT(m.optimal_mass, 0.9);
+  EXPECT_LE(m.sigma_v_paper, 0.04);
+  EXPECT_GE(m.optimal_states, 20);
+}
+
+// Whole training iterations (every decision, TD error and update of a
+// sweep or of a batch of episodes) allocate nothing once the first is done.
+TEST(GridworldTrainerTest, TrainingIterationsAllocateNothing) {
+  for (const char* method : {"spikefly", "reference"}) {
+    for (const int sweep : {1, 0}) {
+      GridworldConfig c = GridworldPreset(method);
+      c.training.sweep = sweep;
+      GridworldTrainer t(5, c, 40);
+      t.TrainIteration();
+      const long before = spikefly::HeapAllocations();
+      for (int i = 0; i < 20; ++i) t.TrainIteration();
+      EXPECT_EQ(spikefly::HeapAllocations() - before, 0) << method << " sweep=" << sweep;
+    }
+  }
+}
+
+// Schedules are defined in iterations: a run with a larger budget does the
+// same first iterations, then holds the end values, and ends no worse.
+TEST(GridworldTrainerTest, ALongerRunEndsNoWorseThanTheShortRun) {
+  GridworldConfig c = GridworldPreset("spikefly");
+  c.training.anneal_iterations = 300;
+  GridworldTrainer short_run(6, c, 300), long_run(6, c, 1500);
+  NullSink sink;
+  for (int i = 0; i < 300; ++i) {
+    short_run.Advance(sink);
+    long_run.Advance(sink);
+  }
+  EXPECT_EQ(short_run.agent().weights(), long_run.agent().weights());
+  while (!long_run.finished()) long_run.Advance(sink);
+  const GridworldMetrics a = EvaluateGridworld(short_run.agent(), short_run.env());
+  const GridworldMetrics b = EvaluateGridworld(long_run.agent(), long_run.env());
+  EXPECT_LE(b.sigma_v, a.sigma_v * 1.05 + 1e-3);
+  EXPECT_EQ(b.latency, 0);
+  EXPECT_GE(b.optimal_states, a.optimal_states);
 }
 
 TEST(GridworldTrainerTest, SameSeedGivesIdenticalWeights) {
@@ -89,15 +127,18 @@ TEST(GridworldTrainerTest, PositiveTdErrorRaisesTheValueOfTheVisitedState) {
   snn::NetworkState st = agent.MakeState();
   const int input[1] = {12};
   const std::array<std::uint8_t, 4> allowed{1, 1, 1, 1};
-  const snn::Decision d = agent.Decide(st, input, allowed);
+  snn::Decision d = agent.MakeDecision();
+  agent.Decide(st, input, allowed, d);
   ASSERT_GT(d.value, 0.0);
   for (const double delta : {0.2, -0.2}) {
     std::vector<snn::Weights> update = snn::ZeroGradients(agent.network());
-    agent.AccumulateUpdate(st, d, allowed, 0, delta, update);
+    const std::vector<double> deltas(static_cast<std::size_t>(c.agent.n_critic), delta);
+    agent.AccumulateUpdate(st, d, allowed, 0, deltas, update);
     snn::ActorCritic moved = agent;
     moved.ApplyUpdate(update);
     snn::NetworkState st2 = moved.MakeState();
-    const snn::Decision after = moved.Decide(st2, input, allowed);
+    snn::Decision after = moved.MakeDecision();
+    moved.Decide(st2, input, allowed, after);
     if (delta > 0) {
       EXPECT_GT(after.value, d.value);
       EXPECT_GT(after.policy[0], d.policy[0]);  // the taken action became likelier
