@@ -1,4 +1,4 @@
-// PNG files of camera, event and edge images, written with libpng (not
+// PNG files of camera, event and edge images (and their base64 for JSON), written with libpng (not
 // OpenCV's imgcodecs, whose Debian package pulls in GDAL, Mesa and more).
 #ifndef SPIKEFLY_PHYSICS_PNG_H_
 #define SPIKEFLY_PHYSICS_PNG_H_
@@ -18,6 +18,9 @@ std::string EncodePng(const cv::Mat& image);
 // Writes EncodePng(image) to `path`; throws std::runtime_error naming the
 // path if it cannot be written.
 void WritePng(const std::filesystem::path& path, const cv::Mat& image);
+
+// Standard base64 (RFC 4648, with padding) of bytes (PNG frames in JSON).
+std::string Base64(const std::string& bytes);
 
 }  // namespace spikefly::physics
 

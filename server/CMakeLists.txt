@@ -8,12 +8,13 @@ add_library(spikefly_engine
   engine/registry.cc
   engine/sweep.cc
   engine/thread_pool.cc
+  engine/task_pool.cc
   engine/window_trainer.cc
   engine/weights_json.cc
 )
 target_include_directories(spikefly_engine PUBLIC ${SPIKEFLY_ROOT})
-target_link_libraries(spikefly_engine PUBLIC spikefly_snn spikefly_scenarios nlohmann_json::nlohmann_json
-                      Threads::Threads PRIVATE spikefly_options)
+target_link_libraries(spikefly_engine PUBLIC spikefly_snn spikefly_scenarios spikefly_safetensors
+                      nlohmann_json::nlohmann_json Threads::Threads PRIVATE spikefly_options)
 
 # The engine's MPI reduce backend: the one engine library that links MPI.
 add_library(spikefly_engine_mpi engine/mpi_reducer.cc)
@@ -34,6 +35,7 @@ add_library(spikefly_cli
   cli/neuron_command.cc
   cli/train_commands.cc
   cli/ball_commands.cc
+  cli/window_commands.cc
   cli/physics_commands.cc
   cli/serve_command.cc
   cli/sweep_command.cc

@@ -91,6 +91,22 @@ class LifModel {
   // on-grid spike ages need no exp().
   double KernelAtSteps(int k) const { return kernel_table_[static_cast<std::size_t>(k)]; }
   double KernelSlopeAtSteps(int k) const { return slope_table_[static_cast<std::size_t>(k)]; }
+  // exp(-k dt / tau0) and exp(-k dt / tau1) for 0 <= k <= window_steps() + 1:
+  // a trace k steps after an event, without stepping (event-driven windows).
+  double Decay0Pow(int k) const { return decay0_pow_[static_cast<std::size_t>(k)]; }
+  double Decay1Pow(int k) const { return decay1_pow_[static_cast<std::size_t>(k)]; }
+  const double* decay0_pow() const { return decay0_pow_.data(); }
+  const double* decay1_pow() const { return decay1_pow_.data(); }
+  // exp(-age / tau0) and exp(-age / tau1) for a spike age 0 <= age <= dt (an
+  // interpolated spike seen at the end of its step), to double precision
+  // without calling exp() when age / tau is small.
+  double SubstepDecay0(double age_ms) const { return ExpNeg(age_ms / params_.tau0_ms); }
+  double SubstepDecay1(double age_ms) const { return ExpNeg(age_ms / tau1_ms()); }
+  // The same from the first: exp(-age / tau1) = exp(-age / tau0)^4.
+  static double SubstepDecay1From0(double decay0) {
+    const double d2 = decay0 * decay0;
+    return d2 * d2;
+  }
   // Response to one regular input train (spikes at steps 0, isi, 2 isi, ...)
   // through weight 1, for 0 <= n <= window_steps(): the potential tested at
   // step n, its running maximum, and the two traces after step n.
@@ -109,6 +125,15 @@ class LifModel {
   double Decode(double t_ms) const { return t_ms < 0.0 ? 0.0 : std::exp(-t_ms / params_.tau_v_ms); }
 
  private:
+  // exp(-x) for x >= 0: a Taylor polynomial to x^7 below 0.02 (error < 6e-17), else std::exp.
+  static double ExpNeg(double x) {
+    if (!(x < 0.02)) return std::exp(-x);
+    constexpr double kInv[] = {0.0, 1.0, 1.0 / 2, 1.0 / 3, 1.0 / 4, 1.0 / 5, 1.0 / 6, 1.0 / 7};
+    double r = 1.0;
+    for (int k = 7; k >= 1; --k) r = 1.0 - x * kInv[k] * r;
+    return r;
+  }
+
   LifParams params_;
   double kappa_ = 0.0;
   double rise_ms_ = 0.0;
@@ -120,6 +145,7 @@ class LifModel {
   int window_steps_ = 0;
   std::vector<double> kernel_table_;
   std::vector<double> slope_table_;
+  std::vector<double> decay0_pow_, decay1_pow_;
   std::vector<double> train_v_, train_vmax_, train_a_, train_b_;
   std::vector<double> dc_after_spike_;
 };

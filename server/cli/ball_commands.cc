@@ -1,14 +1,12 @@
-// `spikefly train ball|window` and `spikefly eval ball|window`: the Bullet
-// scenarios' trainers driven from the command line, registered under the
-// `train` and `eval` parents made by AddTrainCommands.
-#include <chrono>
+// `spikefly train ball` and `spikefly eval ball`: the ball trainer driven
+// from the command line, registered under the `train` and `eval` parents
+// made by AddTrainCommands (window: window_commands.cc).
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 #include <memory>
-#include <sstream>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -18,21 +16,13 @@
 #include "server/engine/ball_trainer.h"
 #include "server/engine/trainer.h"
 #include "server/engine/weights_json.h"
-#include "server/engine/window_trainer.h"
 
 namespace spikefly::cli {
 namespace {
 
 using nlohmann::json;
 
-// --config: inline JSON, or @FILE.
-json ParseOverrides(const std::string& text) {
-  if (text.empty()) return json::object();
-  if (text[0] == '@') return ReadJson(text.substr(1), "config");
-  json j = json::parse(text, nullptr, false);
-  if (j.is_discarded() || !j.is_object()) throw std::invalid_argument("config: must be a JSON object (or @FILE)");
-  return j;
-}
+json ParseOverrides(const std::string& text) { return ReadConfigArgument(text); }
 
 // Collects the per-episode events for metrics.csv.
 class EpisodeSink final : public engine::EventSink {
@@ -116,6 +106,7 @@ void AddBall(CLI::App* train, CLI::App* eval) {
     int threads = 2;
     bool baselines = false;
     bool defaults = false;
+    std::string config;
   };
   auto e = std::make_shared<EvalOptions>();
   CLI::App* ev = eval->add_subcommand("ball", "Evaluate saved ball weights on held-out throws (greedy: first spike)");
@@ -124,7 +115,11 @@ void AddBall(CLI::App* train, CLI::App* eval) {
   ev->add_option("--seed", e->seed, "Seed of the held-out throws")->capture_default_str();
   ev->add_option("--threads", e->threads, "Worker threads")->check(CLI::Range(1, 256))->capture_default_str();
   ev->add_option("--hist", e->hist, "Write the decision-time histogram (CSV decision_ms,count) here");
-  ev->add_flag("--baselines", e->baselines, "Also run hover, random and oracle on the same throws");
+  ev->add_flag("--baselines", e->baselines,
+               "Also run hover, random, left, right, oracle and blind-best on the same throws (with their score)");
+  ev->add_option("--config", e->config,
+                 "Evaluate on other throws: scenario overrides as JSON or @FILE, {\"scenario\": {\"ball\": {...}}} "
+                 "(scenario fields only; docs/scenarios.md: paper-easy)");
   ev->add_flag("--defaults", e->defaults, "Print the complete default configuration and exit");
   ev->callback([e] {
     if (e->defaults) {
@@ -137,89 +132,35 @@ void AddBall(CLI::App* train, CLI::App* eval) {
       throw std::invalid_argument("weights: not ball weights (metadata.scenario = " +
                                   w.metadata.value("scenario", std::string("?")) + ")");
     json config = w.metadata.value("config", json::object());
+    const json other = ParseOverrides(e->config);
+    for (const auto& [key, value] : other.items()) {
+      if (key != "scenario")
+        throw std::invalid_argument("config." + key + ": eval ball --config takes scenario fields only");
+      for (const auto& [group, fields] : value.items()) {
+        if (!fields.is_object()) throw std::invalid_argument("config.scenario." + group + ": must be a JSON object");
+        for (const auto& [field, v] : fields.items()) config["scenario"][group][field] = v;
+      }
+    }
     config["training"]["threads"] = e->threads;
     config["training"]["eval_episodes"] = e->episodes;
     auto trainer = engine::MakeTrainer("ball", w.metadata.value("seed", std::uint64_t{0}), config,
-                                       {{"episodes", 1}}, &w);  // not trained: the smallest valid budget
+                                       {{"episodes", 1}}, &w);  // evaluation only: the budget is never trained
     json result = trainer->Evaluate(e->seed);
     if (!e->hist.empty()) WriteText(e->hist, HistogramCsv(result["decision_hist_ms"]));
     result.erase("decision_hist_ms");
     result["seed"] = e->seed;
     if (e->baselines) {
       const engine::BallConfig c = engine::BallConfigFromJson(config);
-      for (const char* p : {"hover", "random", "oracle"})
-        result["baselines"][p] = engine::EvaluateBallPolicy(p, c.scenario, e->seed, e->episodes);
+      const std::vector<std::uint64_t> seeds = engine::BallThrowSeeds(e->seed, engine::kBallEvalStream, e->episodes);
+      engine::BallLevels levels;
+      levels.oracle_return = result["oracle_return"].get<double>();
+      levels.blind_best_return = result["blind_best_return"].get<double>();
+      for (const char* p : {"hover", "random", "left", "right", "oracle", "blind-best"}) {
+        json b = engine::RunBallPolicy(p, c.scenario, seeds, e->threads).ToJson();
+        b["score"] = levels.Score(b["mean_return"].get<double>());
+        result["baselines"][p] = b;
+      }
     }
-    std::printf("%s\n", result.dump().c_str());
-  });
-}
-
-void AddWindow(CLI::App* train, CLI::App* eval) {
-  struct Options {
-    std::uint64_t seed = 1;
-    std::int64_t iterations = 0;
-    int placements = 200;
-    std::string config;
-    TrainFlags run;
-  };
-  auto o = std::make_shared<Options>();
-  CLI::App* cmd = train->add_subcommand(
-      "window", "Train the spiking actor on the gridworld (destination the centre) and fly it through windows");
-  cmd->add_option("--seed", o->seed, "Run seed")->capture_default_str();
-  cmd->add_option("--iterations", o->iterations, "Gridworld sweeps [2000]")->check(CLI::Range(std::int64_t{1}, std::int64_t{10'000'000}));
-  cmd->add_option("--placements", o->placements, "Window placements of the final evaluation")
-      ->check(CLI::Range(1, 1000000))->capture_default_str();
-  cmd->add_option("--out", o->run.out, "Make this folder the run's (the server's layout: run.json, status.json, "
-                                       "metrics.jsonl, checkpoint.bin) with weights.json and final.json");
-  AddTrainFlags(cmd, o->run);
-  cmd->add_option("--config", o->config, "Overrides as JSON (or @FILE): {\"gridworld\": {...}, \"scenario\": {...}}");
-  cmd->callback([o] {
-    json overrides = ParseOverrides(o->config);
-    overrides["placements"] = o->placements;
-    json budget = json::object();
-    if (o->iterations > 0) budget["iterations"] = o->iterations;
-    EpisodeSink sink;
-    TrainResult r = RunTrainCommand({"window", o->seed, overrides, budget}, o->run, sink, nullptr);
-    if (r.folder) {
-      const std::filesystem::path dir = r.folder->dir();
-      WriteText(dir / "weights.json", engine::WeightsToJson(r.trainer->ExportWeights()).dump() + "\n");
-      json final_json = r.summary;
-      final_json["config"] = r.trainer->config();
-      WriteText(dir / "final.json", final_json.dump(1) + "\n");
-    }
-    if (Ranks::Get().writer()) std::printf("%s\n", r.summary.dump().c_str());
-  });
-
-  struct EvalOptions {
-    std::string weights;
-    int placements = 200;
-    std::uint64_t seed = 1;
-  };
-  auto e = std::make_shared<EvalOptions>();
-  CLI::App* ev = eval->add_subcommand("window", "Fly saved gridworld/window weights (destination (2,2)) through windows");
-  ev->add_option("--weights", e->weights, "weights.json of `train window --out`, or a gridworld final.json trained "
-                                          "with --destination 2,2")->required();
-  ev->add_option("--placements", e->placements, "Window placements")->check(CLI::Range(1, 1000000))->capture_default_str();
-  ev->add_option("--seed", e->seed, "Seed of the placements")->capture_default_str();
-  ev->callback([e] {
-    const engine::WeightsExport w = LoadWeights(e->weights);
-    const std::string scenario = w.metadata.value("scenario", std::string("?"));
-    if (scenario != "window" && scenario != "gridworld")
-      throw std::invalid_argument("weights: not gridworld/window weights (metadata.scenario = " + scenario + ")");
-    const json grid = w.metadata.value("gridworld", json::object());
-    if (grid.value("dest_row", -1) != 2 || grid.value("dest_col", -1) != 2)
-      throw std::invalid_argument("weights: the actor must be trained with destination (2, 2) (metadata.gridworld)");
-    json config = {{"gridworld",
-                    {{"method", w.metadata.value("method", std::string("spikefly"))},
-                     {"lif", w.metadata.value("lif", json::object())},
-                     {"agent", w.metadata.value("agent", json::object())},
-                     {"gridworld", grid},
-                     {"training", w.metadata.value("training", json::object())}}},
-                   {"placements", e->placements}};
-    auto trainer = engine::MakeTrainer("window", w.metadata.value("seed", std::uint64_t{0}), config,
-                                       {{"iterations", 1}}, &w);  // not trained: the smallest valid budget
-    json result = trainer->Evaluate(e->seed);
-    result["seed"] = e->seed;
     std::printf("%s\n", result.dump().c_str());
   });
 }
@@ -236,7 +177,6 @@ void AddBallCommands(CLI::App& app) {
   CLI::App* train = Parent(app, "train");
   CLI::App* eval = Parent(app, "eval");
   AddBall(train, eval);
-  AddWindow(train, eval);
 }
 
 }  // namespace spikefly::cli

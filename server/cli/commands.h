@@ -4,7 +4,10 @@
 #ifndef SPIKEFLY_SERVER_CLI_COMMANDS_H_
 #define SPIKEFLY_SERVER_CLI_COMMANDS_H_
 
+#include <string>
+
 #include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
 
 namespace spikefly::cli {
 
@@ -15,8 +18,10 @@ void AddPhysicsCommands(CLI::App& app);
 
 // `spikefly train <scenario>` and `spikefly eval <scenario>`.
 void AddTrainCommands(CLI::App& app);
-// `spikefly train|eval ball|window`, under the parents AddTrainCommands made.
+// `spikefly train|eval ball`, under the parents AddTrainCommands made.
 void AddBallCommands(CLI::App& app);
+// `spikefly train|eval window`, under the same parents.
+void AddWindowCommands(CLI::App& app);
 
 // `spikefly sweep`: a grid of parameter values x seeds, over MPI ranks or a local pool.
 void AddSweepCommand(CLI::App& app);

@@ -20,10 +20,22 @@ nlohmann::json ReadJson(const std::string& path, const char* field) {
   return j;
 }
 
-engine::WeightsExport LoadWeights(const std::string& path) {
-  nlohmann::json j = ReadJson(path, "weights");
+nlohmann::json ReadConfigArgument(const std::string& text) {
+  if (text.empty()) return nlohmann::json::object();
+  if (text[0] == '@') return ReadJson(text.substr(1), "config");
+  nlohmann::json j = nlohmann::json::parse(text, nullptr, false);
+  if (j.is_discarded() || !j.is_object()) throw std::invalid_argument("config: must be a JSON object (or @FILE)");
+  return j;
+}
+
+engine::WeightsExport LoadWeights(const std::string& path, const char* field) {
+  nlohmann::json j = ReadJson(path, field);
   if (j.contains("weights") && !j.contains("tensors")) j = j["weights"];
-  return engine::WeightsFromJson(j);
+  try {
+    return engine::WeightsFromJson(j);
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument(std::string(field) + ": " + e.what());
+  }
 }
 
 void WriteText(const std::filesystem::path& path, const std::string& text) {
@@ -35,6 +47,7 @@ void WriteText(const std::filesystem::path& path, const std::string& text) {
 std::string CsvLine(const nlohmann::json& row, bool header) {
   std::string line;
   for (const auto& [key, value] : row.items()) {
+    if (value.is_object() || value.is_array()) continue;
     if (!line.empty()) line += ',';
     line += header ? key : value.dump();
   }

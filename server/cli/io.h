@@ -16,14 +16,19 @@ namespace spikefly::cli {
 // std::invalid_argument naming `field` (the flag that named the file).
 nlohmann::json ReadJson(const std::string& path, const char* field);
 
+// A --config argument: inline JSON (an object) or @FILE; "" gives {}.
+// Throws std::invalid_argument naming "config".
+nlohmann::json ReadConfigArgument(const std::string& text);
+
 // A weights JSON export, or a final.json holding one under "weights"
-// (errors name the field "weights").
-engine::WeightsExport LoadWeights(const std::string& path);
+// (errors name `field`, the flag that named the file).
+engine::WeightsExport LoadWeights(const std::string& path, const char* field = "weights");
 
 // Writes `text` to `path` (replacing it); throws std::runtime_error on failure.
 void WriteText(const std::filesystem::path& path, const std::string& text);
 
-// A CSV line of a flat JSON row: its keys (header) or its values.
+// A CSV line of a JSON row: its keys (header) or its values; arrays and
+// objects (e.g. a value map) are left out.
 std::string CsvLine(const nlohmann::json& row, bool header);
 
 // A hex digest (FNV-1a 64) of the tensors' names, shapes and float bytes:

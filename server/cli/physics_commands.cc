@@ -19,7 +19,10 @@
 #include "scenarios/ball_policies.h"
 #include "scenarios/window_crossing.h"
 #include "server/cli/commands.h"
+#include "server/cli/io.h"
 #include "server/cli/param_flags.h"
+#include "server/engine/ball_trainer.h"
+#include "server/engine/config_json.h"
 #include "server/engine/seeding.h"
 
 namespace spikefly::cli {
@@ -27,13 +30,10 @@ namespace {
 
 using nlohmann::json;
 
-// Seed streams of these commands (server/engine/seeding.h). The baseline
-// uses the trainers' evaluation stream and policy salt, so `baseline ball`
-// flies the same held-out throws as `eval ball --baselines`.
-constexpr std::uint64_t kEvalStream = 2;
+// Seed streams of these commands (server/engine/seeding.h); `baseline ball`
+// flies the evaluation's throws through engine::EvaluateBallPolicy.
 constexpr std::uint64_t kRenderPolicyStream = 16;
 constexpr std::uint64_t kPerceiveStream = 17;
-constexpr std::uint64_t kPolicySalt = 0x5bd1e995ull;
 
 // One flag per field of every group: field `aim_noise_m` of group `ball` is
 // `--ball-aim-noise-m`, so that equal field names of different groups differ.
@@ -145,6 +145,7 @@ void RenderBall(const scenarios::BallAvoidanceParams& params, const std::string&
 void RenderWindow(const scenarios::WindowCrossingParams& params, std::uint64_t seed,
                   const std::filesystem::path& out, int scale) {
   scenarios::WindowCrossing env(params);
+  env.set_record_trajectory(true);
   scenarios::WindowObservation obs = env.Reset(seed);
   json frames = json::array(), trajectory = json::array(), contacts = json::array();
   cv::Mat previous, event_image;
@@ -188,7 +189,14 @@ void RenderWindow(const scenarios::WindowCrossingParams& params, std::uint64_t s
     if (step.terminated || step.truncated) break;
   }
   const Eigen::Vector2d w = env.window_yz();
+  // The whole path, every trajectory_every_ms (the frames' samples are per decision).
+  trajectory = json::array();
+  for (const auto& p : env.trajectory()) trajectory.push_back({{"t_ms", p[0]}, {"uav", {p[1], p[2], p[3]}}});
+  const Eigen::Vector3d wind = env.steady_wind();
   json episode{{"scenario", "window"},
+               {"steady_wind_mps", {wind.x(), wind.y(), wind.z()}},
+               {"window_side_m", env.wall().window_side_m},
+               {"wall_distance_m", env.wall().distance_m},
                {"seed", seed},
                {"policy", "greedy"},
                {"params", ParamsJson(env.params())},
@@ -208,44 +216,35 @@ void RenderWindow(const scenarios::WindowCrossingParams& params, std::uint64_t s
                            {"moves", info.moves}}.dump().c_str());
 }
 
-json RunBaseline(const scenarios::BallAvoidanceParams& params, const std::string& policy_name,
-                 int episodes, std::uint64_t seed) {
+// A reference policy on the throws `eval ball --seed N` uses, with its
+// score between blind-best (0) and the oracle (1) on the same throws.
+json RunBaseline(scenarios::BallAvoidanceParams params, const std::string& policy_name, int episodes,
+                 std::uint64_t seed, const std::string& config, int threads) {
   if (episodes < 1) throw std::invalid_argument("episodes: must be >= 1 (got " + std::to_string(episodes) + ")");
-  scenarios::BallAvoidance env(params);
-  auto policy = scenarios::MakeBallPolicy(policy_name, params);
-  int successes = 0, hits = 0, truncated = 0;
-  json failed = json::array();  // seeds of the first failed episodes, to render them
-  double sum_return = 0.0, sum_ms = 0.0, sum_max_dev = 0.0;
-  for (int e = 0; e < episodes; ++e) {
-    const std::uint64_t s = engine::SeedFor(seed, kEvalStream, static_cast<std::uint64_t>(e));
-    scenarios::BallObservation obs = env.Reset(s);
-    policy->Reset(engine::Mix64(s ^ kPolicySalt));
-    scenarios::BallInfo info;
-    info.uav = env.world().uav();
-    info.ball = env.world().ball();
-    scenarios::BallStep step;
-    double max_dev = 0.0;
-    do {
-      step = env.Step(policy->Act(obs, info));
-      obs = step.observation;
-      info = step.info;
-      max_dev = std::max(max_dev, info.distance_m);
-    } while (!step.terminated && !step.truncated);
-    successes += info.success;
-    if (!info.success && failed.size() < 10) failed.push_back(s);
-    hits += info.hit;
-    truncated += step.truncated;
-    sum_return += info.episode_return;
-    sum_ms += obs.time_ms;
-    sum_max_dev += max_dev;
+  if (!config.empty()) {
+    // Scenario overrides as in `train ball --config`: {"scenario": {"ball": {...}}} (or the groups alone).
+    json j = ReadConfigArgument(config);
+    if (!j.contains("scenario")) j = json{{"scenario", j}};
+    engine::BallConfig c = engine::BallDefaults("snn");
+    c.scenario = params;
+    for (const auto& item : j["scenario"].items()) {
+      // Named, not bound: clang 14 cannot capture structured bindings in a lambda.
+      const std::string& group = item.key();
+      const json& fields = item.value();
+      bool found = false;
+      VisitGroups(c.scenario, [&](const char* name, auto& sub) {
+        if (group != name) return;
+        found = true;
+        engine::UpdateFromJson(fields, sub, std::string("scenario.") + name);
+      });
+      if (!found) throw std::invalid_argument("scenario." + group + ": unknown group");
+    }
+    params = c.scenario;
   }
-  const double n = episodes;
-  return {{"scenario", "ball"},       {"policy", policy_name},
-          {"episodes", episodes},     {"seed", seed},
-          {"success_rate", successes / n}, {"hit_rate", hits / n},
-          {"truncated_rate", truncated / n}, {"mean_return", sum_return / n},
-          {"mean_duration_ms", sum_ms / n}, {"mean_max_distance_m", sum_max_dev / n},
-          {"failed_seeds", failed}};
+  scenarios::Validate(params);
+  json j = engine::EvaluateBallPolicy(policy_name, params, seed, episodes, threads);
+  j["scenario"] = "ball";
+  return j;
 }
 
 json RunPerceive(const scenarios::WindowCrossingParams& params, int placements, std::uint64_t seed) {
@@ -255,12 +254,8 @@ json RunPerceive(const scenarios::WindowCrossingParams& params, int placements, 
   int seen = 0, correct = 0;
   for (int i = 0; i < placements; ++i) {
     const scenarios::WindowObservation obs = env.Reset(engine::SeedFor(seed, kPerceiveStream, static_cast<std::uint64_t>(i)));
-    const physics::Camera& cam = env.camera();
-    const Eigen::Vector3d c_W = physics::WindowCentreW(env.params().wall, env.window_yz());
-    const auto px = cam.Project(env.world().camera_W(), c_W);
-    const physics::GridState truth = px ? env.perception().StateOf(*px) : physics::GridState{};
     seen += obs.window_seen;
-    correct += obs.window_seen && px && obs.state == truth;
+    correct += env.info().perception_correct;
   }
   const double n = placements;
   return {{"scenario", "window"}, {"placements", placements}, {"seed", seed},
@@ -308,14 +303,21 @@ void AddPhysicsCommands(CLI::App& app) {
     auto params = std::make_shared<scenarios::BallAvoidanceParams>();
     CLI::App* base = app.add_subcommand("baseline", "Reference policies of a scenario");
     base->require_subcommand(1);
+    auto config = std::make_shared<std::string>();
+    auto threads = std::make_shared<int>(2);
     CLI::App* cmd = base->add_subcommand(
-        "ball", "Run the ball task with a reference policy; prints a JSON summary "
-                "(success_rate, episodes, mean_return, ...)");
-    cmd->add_option("--policy", *policy, "hover, random or oracle")->capture_default_str();
+        "ball", "Run the ball task with a reference policy on the throws of `eval ball --seed N`; prints JSON "
+                "(success_rate, mean_return, score, hit_rate_threatening, stay_rate_harmless, oracle_return, "
+                "blind_best_return, ...)");
+    cmd->add_option("--policy", *policy, "hover, random, left, right, oracle or blind-best")->capture_default_str();
+    cmd->add_option("--config", *config,
+                    "Scenario overrides as JSON or @FILE: {\"scenario\": {\"ball\": {...}, \"episode\": {...}}} "
+                    "(docs/scenarios.md: paper-easy)");
+    cmd->add_option("--threads", *threads, "Worker threads (the result does not depend on it)")->capture_default_str();
     cmd->add_option("--episodes", *episodes, "Number of throws")->capture_default_str();
     cmd->add_option("--seed", *seed, "Run seed (episode i uses a seed derived from it)")->capture_default_str();
     AddGroupFlags(cmd, *params);
-    cmd->callback([=] { std::printf("%s\n", RunBaseline(*params, *policy, *episodes, *seed).dump().c_str()); });
+    cmd->callback([=] { std::printf("%s\n", RunBaseline(*params, *policy, *episodes, *seed, *config, *threads).dump().c_str()); });
   }
   {
     auto seed = std::make_shared<std::uint64_t>(1);

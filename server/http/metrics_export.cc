@@ -30,12 +30,13 @@ class Export final : public BodySource {
   Export(std::vector<ExportRun> runs, bool csv, std::size_t chunk_bytes)
       : runs_(std::move(runs)), csv_(csv), chunk_bytes_(chunk_bytes) {}
 
-  bool Next(std::string& chunk) override {
-    chunk.clear();
+  // The next chunk (at most about chunk_bytes); empty at the end.
+  std::string Next() override {
+    std::string chunk;
     if (csv_ && !header_done_) WriteHeader(chunk);
     while (chunk.size() < chunk_bytes_) {
       if (!reader_) {
-        if (next_run_ >= runs_.size()) return false;
+        if (next_run_ >= runs_.size()) return chunk;
         reader_ = std::make_unique<LineReader>(runs_[next_run_].metrics_jsonl);
         ++next_run_;
       }
@@ -63,7 +64,7 @@ class Export final : public BodySource {
         chunk += '\n';
       }
     }
-    return next_run_ < runs_.size() || reader_ != nullptr;
+    return chunk;
   }
 
  private:

@@ -160,11 +160,12 @@ void RunManager::Load(StoredRun s) {
   run->summary = st.value("summary", json(nullptr));
   run->error = st.value("error", "");
   run->updated_at = st.value("updated_at", "");
-  const auto rows = store_.ReadMetrics(run->record.id, run->units_done);
-  run->stream.ResetCurve(rows);
+  // An index, not a parse of every row: start-up stays fast for long runs.
+  const MetricsIndex ix = store_.IndexMetrics(run->record.id, run->units_done, options_.curve_points);
+  run->stream.ResetCurve(ix.curve, ix.curve_stride);
+  run->latest = ix.last;
   if (const auto views = ReadFile(store_.RunDir(run->record.id) / "views.json"))
     run->stream.RestoreViews(json::parse(*views, nullptr, false));
-  if (!rows.empty()) run->latest = rows.back();
   run->status = status;
   // A run that another process (`spikefly train/sweep --out`) is writing:
   // followed from its files (FollowExternal), its status left to its writer.
@@ -289,7 +290,9 @@ void RunManager::EndUnit(const std::shared_ptr<Run>& run, json row) {
 
 std::unique_ptr<engine::Trainer> RunManager::MakeTrainer(const RunRecord& r, const engine::WeightsExport* init) const {
   try {
-    return engine_.make_trainer(r.scenario, r.seed, r.config, r.budget, init);
+    auto trainer = engine_.make_trainer(r.scenario, r.seed, r.config, r.budget, init);
+    trainer->UseExecutor(&scheduler_.episodes());  // the server's one episode pool
+    return trainer;
   } catch (const engine::ConfigError& e) {
     if (e.field() == "scenario") throw RunError(RunErrorKind::kUnknownScenario, e.what(), e.field());
     throw RunError(RunErrorKind::kInvalidConfig, e.what(), e.field());
@@ -567,12 +570,12 @@ RunView RunManager::Resume(const std::string& id) {
     Fail(*run, std::string("cannot restore the run: ") + e.what());
     throw RunError(RunErrorKind::kCheckpointUnusable, std::string("cannot resume: ") + e.what());
   }
-  const auto rows = store_.ReadMetrics(id, units);
-  run->stream.ResetCurve(rows);
+  const MetricsIndex ix = store_.IndexMetrics(id, units, options_.curve_points);
+  run->stream.ResetCurve(ix.curve, ix.curve_stride);
   RunView view;
   {
     std::unique_lock lock(run->mu);
-    run->latest = rows.empty() ? json(nullptr) : rows.back();
+    run->latest = ix.last;
     run->units_done = run->trainer->units_done();
     run->units_total = run->trainer->units_total();
     run->checkpoint_units = units;
@@ -661,6 +664,18 @@ std::string RunManager::MetricsJsonl(const std::string& id) const {
   return text;
 }
 
+MetricsReader RunManager::OpenMetrics(const std::string& id) const {
+  const auto run = registry_.Find(id);
+  std::int64_t units = 0;
+  {
+    std::lock_guard lock(run->mu);
+    units = run->units_done;
+  }
+  return store_.OpenMetrics(id, units);
+}
+
+bool RunManager::SubmitFile(std::function<void()> job) { return files_.Submit(std::move(job)); }
+
 std::vector<RunView> RunManager::List() const {
   std::vector<RunView> out;
   for (const auto& run : registry_.All()) {
@@ -722,6 +737,7 @@ bool RunManager::Shutdown(std::chrono::milliseconds deadline) {
   follow_cv_.notify_all();
   if (follower_.joinable()) follower_.join();
   const bool clean = scheduler_.Shutdown(deadline);
+  files_.Shutdown(std::chrono::seconds(1));
   for (const auto& run : registry_.All()) {
     std::unique_lock tl(run->trainer_mu, std::try_to_lock);
     {

@@ -47,7 +47,7 @@ struct EngineHooks {
 
 struct RunManagerOptions {
   std::filesystem::path data_dir = "runs";  // one folder per run
-  int workers = 1;                          // training threads shared by all runs
+  int workers = 1;                          // training threads shared by all runs (and their episodes)
   int max_active_runs = 16;                 // queued + running + stopping; more is 429
   double checkpoint_interval_s = 2.0;       // shortest time between periodic checkpoints of a running run
   double checkpoint_max_share = 0.05;       // longer, so that writing checkpoints takes at most this share of training time
@@ -128,6 +128,13 @@ class RunManager {
   nlohmann::json Episodes(const std::string& id) const;
   // One record as stored (JSON text); RunError kRunNotFound (field "n") if none.
   std::string EpisodeText(const std::string& id, std::int64_t n) const;
+  // A reader of the stored rows (those the run's progress covers), for a
+  // download streamed a chunk at a time. Run it and its Next() on the file
+  // thread (SubmitFile).
+  MetricsReader OpenMetrics(const std::string& id) const;
+  // Queues file work (downloads) on the one file thread, which never trains
+  // and never waits for a trainer. Returns false when shutting down.
+  bool SubmitFile(std::function<void()> job);
 
   // --- fast ---
   std::vector<RunView> List() const;
@@ -187,6 +194,7 @@ class RunManager {
   std::atomic<std::int64_t> units_total_{0};
   std::atomic<std::int64_t> checkpoints_total_{0};
   std::atomic<std::int64_t> checkpoint_ns_total_{0};
+  Scheduler files_{1};   // reads for downloads
   Scheduler scheduler_;  // its threads start once everything else exists
   std::mutex follow_mu_;
   std::condition_variable follow_cv_;

@@ -7,6 +7,7 @@ namespace spikefly::server {
 
 Scheduler::Scheduler(int workers) : workers_(workers) {
   if (workers < 1) throw std::invalid_argument("workers: must be at least 1 (got " + std::to_string(workers) + ")");
+  episodes_ = std::make_unique<engine::TaskPool>(workers);
   running_ = workers;
   for (int i = 0; i < workers; ++i) threads_.emplace_back([this] { Loop(); });
 }

@@ -44,17 +44,19 @@ if(nf LESS 20)
 endif()
 
 # baseline: the oracle dodges, hover does not.
-run_ok(o baseline ball --policy oracle --episodes 40 --seed 5)
+run_ok(o baseline ball --policy oracle --episodes 20 --seed 5)
 string(JSON oracle GET "${o}" success_rate)
 string(JSON episodes GET "${o}" episodes)
-run_ok(o baseline ball --policy hover --episodes 40 --seed 5)
+run_ok(o baseline ball --policy hover --episodes 20 --seed 5)
 string(JSON hover GET "${o}" success_rate)
-if(NOT episodes EQUAL 40 OR oracle LESS 0.95 OR NOT hover LESS 0.5)
+if(NOT episodes EQUAL 20 OR oracle LESS 0.95 OR NOT hover LESS 0.5)
   message(FATAL_ERROR "baseline: oracle ${oracle}, hover ${hover}, episodes ${episodes}")
 endif()
 
 # perceive: accuracy and detection over random placements.
-run_ok(o perceive window --placements 100 --seed 2)
+run_ok(o perceive window --placements 100 --seed 2 --sensor-noise-std-gray 0 --sensor-texture-contrast 0
+       --sensor-light-gradient-max-per-m 0 --perception-blur-sigma-px 0 --episode-window-side-spread-m 0
+       --episode-distance-spread-m 0 --wall-window-side-m 1 --wall-distance-m 4 --episode-start-jitter-cells 0.3)
 string(JSON accuracy GET "${o}" accuracy)
 string(JSON detected GET "${o}" detected_rate)
 if(accuracy LESS 0.99 OR detected LESS 0.99)

@@ -54,5 +54,13 @@ TEST(PngTest, OtherTypesAreRejected) {
   EXPECT_THROW(EncodePng(cv::Mat()), std::invalid_argument);
 }
 
+TEST(PngTest, Base64MatchesTheRfcVectors) {
+  EXPECT_EQ(Base64(""), "");
+  EXPECT_EQ(Base64("f"), "Zg==");
+  EXPECT_EQ(Base64("fo"), "Zm8=");
+  EXPECT_EQ(Base64("foo"), "Zm9v");
+  EXPECT_EQ(Base64("foobar"), "Zm9vYmFy");
+}
+
 }  // namespace
 }  // namespace spikefly::physics
