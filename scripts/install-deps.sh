@@ -14,7 +14,9 @@ build_pkgs=(
   libboost1.81-dev
   nlohmann-json3-dev
   libcli11-dev
-  libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev
+  libopencv-core-dev libopencv-imgproc-dev
+  libpng-dev
+  openmpi-bin libopenmpi-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libpng-dev
 )
@@ -25,8 +27,10 @@ browser_pkgs=(chromium)
 command -v npm >/dev/null 2>&1 || browser_pkgs+=(nodejs npm)
 # make fuzz (and the short fuzz runs of make test): clang's libFuzzer.
 fuzz_pkgs=(clang-14 libclang-rt-14-dev)
+# openmpi-bin: mpirun, for data-parallel training and sweeps over several processes.
 runtime_pkgs=(
-  libbullet3.24 libopencv-core406 libopencv-imgproc406 libopencv-imgcodecs406 libpng16-16
+  libbullet3.24 libopencv-core406 libopencv-imgproc406 libpng16-16
+  libopenmpi3 openmpi-bin
   ca-certificates curl
 )
 

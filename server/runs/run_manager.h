@@ -13,12 +13,14 @@
 
 #include <atomic>
 #include <chrono>
+#include <condition_variable>
 #include <cstdint>
 #include <filesystem>
 #include <functional>
 #include <map>
 #include <memory>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -56,6 +58,7 @@ struct RunManagerOptions {
   double metrics_flush_s = 0.1;             // metrics.jsonl is flushed at least this often (and before checkpoints)
   std::size_t curve_points = 1000;          // learning-curve rows kept per run for snapshots
   std::int64_t episode_records = 10;        // replay records kept per run, the newest (~140 KB each)
+  double follow_interval_s = 0.5;           // new run folders and external runs' files are read this often
 };
 
 // Counters for /metrics.
@@ -175,6 +178,10 @@ class RunManager {
   // Writes a replay record into <run>/episodes/<n>.json, keeping the newest
   // options.episode_records (trainer_mu held).
   void KeepEpisodeRecord(Run& run, nlohmann::json record);
+  // The follower thread: picks up run folders other processes create and
+  // follows the metrics.jsonl and status.json of external active runs.
+  void FollowExternal();
+  void Follow(Run& run);
 
   RunManagerOptions options_;
   EngineHooks engine_;
@@ -188,7 +195,11 @@ class RunManager {
   std::atomic<std::int64_t> checkpoints_total_{0};
   std::atomic<std::int64_t> checkpoint_ns_total_{0};
   Scheduler files_{1};   // reads for downloads
-  Scheduler scheduler_;  // last: its threads start once everything else exists
+  Scheduler scheduler_;  // its threads start once everything else exists
+  std::mutex follow_mu_;
+  std::condition_variable follow_cv_;
+  bool follow_stop_ = false;
+  std::thread follower_;  // started last, in the constructor body
 };
 
 }  // namespace spikefly::server
