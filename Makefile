@@ -12,6 +12,9 @@ JOBS ?= $(shell nproc)
 CMAKE_FLAGS ?=
 FUZZ_SECONDS ?= 60
 FUZZ_TEST_SECONDS ?= 8
+# make test fuzzes from a fixed seed, so that a clean clone mutates the same
+# inputs in the same order (a CI failure reproduces); make fuzz explores.
+FUZZ_FLAGS ?=
 FUZZ_TARGETS = router config safetensors weights_json checkpoint metrics
 CLANG ?= clang-14
 CLANGXX ?= clang++-14
@@ -35,7 +38,7 @@ run: build
 test: build
 	ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS)
 	@if command -v $(CLANGXX) >/dev/null 2>&1; then \
-	  $(MAKE) --no-print-directory fuzz FUZZ_SECONDS=$(FUZZ_TEST_SECONDS); \
+	  $(MAKE) --no-print-directory fuzz FUZZ_SECONDS=$(FUZZ_TEST_SECONDS) FUZZ_FLAGS=-seed=1; \
 	else echo "make test: $(CLANGXX) not installed, libFuzzer runs skipped (the corpus replays ran)"; fi
 
 bench: build
@@ -54,7 +57,7 @@ fuzz: fuzz-build
 	@set -e; for t in $(FUZZ_TARGETS); do \
 	  mkdir -p build-fuzz/corpus/$$t; \
 	  echo "fuzz_$$t: $(FUZZ_SECONDS) s"; \
-	  ASAN_OPTIONS=detect_leaks=0 build-fuzz/tests/fuzz/fuzz_$$t -max_total_time=$(FUZZ_SECONDS) -rss_limit_mb=3072 \
+	  ASAN_OPTIONS=detect_leaks=0 build-fuzz/tests/fuzz/fuzz_$$t -max_total_time=$(FUZZ_SECONDS) $(FUZZ_FLAGS) -rss_limit_mb=3072 \
 	    -timeout=60 -print_final_stats=1 -artifact_prefix=build-fuzz/crashes/$$t- \
 	    build-fuzz/corpus/$$t tests/fuzz/corpus/$$t 2>build-fuzz/fuzz_$$t.log \
 	    || { tail -40 build-fuzz/fuzz_$$t.log; exit 1; }; \

@@ -193,22 +193,6 @@ std::optional<std::string> RunStore::ReadInitWeights(const std::string& id) cons
   return ReadFile(RunDir(id) / "init.safetensors");
 }
 
-std::vector<nlohmann::json> RunStore::ReadMetrics(const std::string& id, std::int64_t max_unit) const {
-  std::vector<nlohmann::json> rows;
-  std::ifstream in(RunDir(id) / "metrics.jsonl");
-  std::string line;
-  while (std::getline(in, line)) {
-    if (in.eof()) break;  // no newline: a line torn by a crash
-    const auto unit = LineUnit(line);
-    if (!unit) continue;
-    if (*unit > max_unit) break;
-    nlohmann::json row = nlohmann::json::parse(line, nullptr, false);
-    if (!row.is_object() || !row.contains("unit") || !row["unit"].is_number_integer()) continue;
-    rows.push_back(std::move(row));
-  }
-  return rows;
-}
-
 std::optional<std::int64_t> LineUnit(std::string_view line) {
   if (line.size() < 10 || line.front() != '{' || line.back() != '}') return std::nullopt;
   const auto at = line.find("\"unit\":");
@@ -240,11 +224,12 @@ std::uint64_t ForEachRowLine(const fs::path& path, std::int64_t max_unit, std::u
   while (pos < limit && std::getline(in, line)) {
     if (in.eof()) break;  // no newline: torn
     pos += line.size() + 1;
+    // A row line: a unit by the cheap scan, then valid JSON (checked
+    // without building the document). Rows past max_unit end the rows.
     const auto unit = LineUnit(line);
-    // A row is a line ReadMetrics would parse: the unit scan first (cheap),
-    // then a validating pass without building the document.
-    if (!unit || !nlohmann::json::accept(line)) continue;
+    if (!unit) continue;
     if (*unit > max_unit) break;
+    if (!nlohmann::json::accept(line)) continue;
     end = pos;
     fn(std::string_view(line), *unit);
   }
@@ -253,24 +238,41 @@ std::uint64_t ForEachRowLine(const fs::path& path, std::int64_t max_unit, std::u
 
 }  // namespace
 
+// The rows are exactly the lines IndexMetrics counts and a download
+// serves (ForEachRowLine), each filed under the unit its line was found by.
+std::vector<nlohmann::json> RunStore::ReadMetrics(const std::string& id, std::int64_t max_unit) const {
+  std::vector<nlohmann::json> rows;
+  ForEachRowLine(RunDir(id) / "metrics.jsonl", max_unit, UINT64_MAX, [&](std::string_view line, std::int64_t unit) {
+    nlohmann::json row = nlohmann::json::parse(line);
+    row["unit"] = unit;
+    rows.push_back(std::move(row));
+  });
+  return rows;
+}
+
 MetricsIndex RunStore::IndexMetrics(const std::string& id, std::int64_t max_unit, std::size_t curve_points) const {
   MetricsIndex ix;
   const fs::path path = RunDir(id) / "metrics.jsonl";
   std::string last;
-  ix.end_offset = ForEachRowLine(path, max_unit, UINT64_MAX, [&](std::string_view line, std::int64_t) {
+  std::int64_t last_unit = 0;
+  ix.end_offset = ForEachRowLine(path, max_unit, UINT64_MAX, [&](std::string_view line, std::int64_t unit) {
     ++ix.rows;
     last.assign(line);
+    last_unit = unit;
   });
   const auto points = static_cast<std::int64_t>(std::max<std::size_t>(curve_points, 2));
   while (ix.rows / ix.curve_stride >= points) ix.curve_stride *= 2;
-  ForEachRowLine(path, max_unit, ix.end_offset, [&](std::string_view line, std::int64_t unit) {
-    if (unit % ix.curve_stride != 0) return;
+  // Every curve_stride-th row (by position: a damaged file may repeat or
+  // reorder units, and the curve must stay within curve_points).
+  std::int64_t k = 0;
+  ForEachRowLine(path, max_unit, ix.end_offset, [&](std::string_view line, std::int64_t) {
+    if (++k % ix.curve_stride != 0) return;
     auto row = nlohmann::json::parse(line, nullptr, false);
     if (row.is_object()) ix.curve.push_back(std::move(row));
   });
   if (!last.empty()) {
-    ix.last = nlohmann::json::parse(last, nullptr, false);
-    if (!ix.last.is_object()) ix.last = nullptr;
+    ix.last = nlohmann::json::parse(last);  // a row line: valid JSON
+    ix.last["unit"] = last_unit;
   }
   return ix;
 }
