@@ -147,7 +147,7 @@ void ActorCritic::TdErrors(const Decision& d, double reward, const Decision* nex
 
 void ActorCritic::AccumulateUpdate(NetworkState& state, Decision& d, std::span<const std::uint8_t> allowed,
                                    int action, std::span<const double> critic_deltas, std::vector<Weights>& update,
-                                   std::span<const double> action_deltas) const {
+                                   std::span<const double> action_deltas, double actor_baseline) const {
   assert(critic_deltas.size() == static_cast<std::size_t>(params_.n_critic));
   const int nc = params_.n_critic;
   const double tau_v = model_.params().tau_v_ms;
@@ -173,6 +173,7 @@ void ActorCritic::AccumulateUpdate(NetworkState& state, Decision& d, std::span<c
     if (v >= 1.0) continue;
     c[o] = alpha * delta_c * (-v / tau_v);
   }
+  delta -= actor_baseline;
   // Actor: z_b = -t_b / T; dlog pi(a)/dz_b = 1[a=b] - pi_b; dH/dz_b = -pi_b (log pi_b + H).
   double entropy = 0.0;
   for (const double p : d.policy)

@@ -147,10 +147,13 @@ class ActorCritic {
   //   beta * sum_a pi_a delta_a dlog pi_a/dtheta
   // (all-action / expected policy gradient): no sampling noise, so equally
   // good actions are not driven apart. The critic step stays the sampled one.
+  // `actor_baseline` is subtracted from the actor's delta (not the critic's):
+  // a constant baseline leaves the expected policy gradient unchanged but
+  // removes the drift a biased critic causes where weights sit at a clip.
   // Uses d's scratch; allocates nothing.
   void AccumulateUpdate(NetworkState& state, Decision& d, std::span<const std::uint8_t> allowed, int action,
                         std::span<const double> critic_deltas, std::vector<Weights>& update,
-                        std::span<const double> action_deltas = {}) const;
+                        std::span<const double> action_deltas = {}, double actor_baseline = 0.0) const;
 
   // A training schedule: learning rates alpha, beta scaled by rate_scale,
   // and the policy temperature (0 = the parameters' own).

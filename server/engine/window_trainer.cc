@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <optional>
 #include <sstream>
 #include <stdexcept>
 
@@ -59,15 +60,20 @@ int Greedy(const std::vector<double>& policy) {
 }
 
 // The input neurons driven by an observation (see WindowTrainingParams::input_code).
-int Encode(const scenarios::WindowObservation& obs, const WindowTrainingParams& tp, bool gridworld, int* out) {
+// `remembered`: code 2's dead-reckoned cell (the last perceived cell moved by
+// the moves flown since), nullptr when there is none.
+int Encode(const scenarios::WindowObservation& obs, const WindowTrainingParams& tp, bool gridworld,
+           const physics::GridState* remembered, int* out) {
   if (!obs.window_seen) {
     if (gridworld) return 0;
-    out[0] = kCells;
-    return 1;
+    int n = 0;
+    out[n++] = kCells;
+    if (tp.input_code == 2 && remembered) out[n++] = remembered->index();
+    return n;
   }
   int n = 0;
   out[n++] = obs.state.index();
-  if (gridworld || tp.input_code == 0) return n;
+  if (gridworld || tp.input_code != 1) return n;
   // Where the window sits inside its cell (offsets from the nearest cell centre).
   const double fx = obs.offset_cells.x() - std::round(obs.offset_cells.x());
   const double fy = obs.offset_cells.y() - std::round(obs.offset_cells.y());
@@ -117,6 +123,10 @@ nlohmann::json DecisionJson(const scenarios::WindowObservation& obs, const scena
 snn::ActorCriticParams FlightAgent(const WindowConfig& c) {
   snn::ActorCriticParams p = c.gridworld.agent;
   p.uniform_prior = c.training.uniform_prior;
+  p.recruit = c.training.recruit;
+  p.silent_actor_slope = c.training.silent_actor_slope;
+  p.silent_critic_slope = c.training.silent_critic_slope;
+  p.per_neuron_td = c.training.per_neuron_td != 0;
   return p;
 }
 
@@ -127,7 +137,7 @@ void Validate(const WindowTrainingParams& p) {
   if (p.episodes_per_batch < 1 || p.episodes_per_batch > 4096)
     Reject("episodes_per_batch", p.episodes_per_batch, "must be in [1, 4096]");
   if (p.threads < 1 || p.threads > 256) Reject("threads", p.threads, "must be in [1, 256]");
-  if (p.input_code != 0 && p.input_code != 1) Reject("input_code", p.input_code, "must be 0 or 1");
+  if (p.input_code < 0 || p.input_code > 2) Reject("input_code", p.input_code, "must be 0, 1 or 2");
   if (!(p.offset_threshold_cells > 0 && p.offset_threshold_cells < 0.5))
     Reject("offset_threshold_cells", p.offset_threshold_cells, "must be in (0, 0.5)");
   if (!(p.low_confidence >= 0 && p.low_confidence <= 1)) Reject("low_confidence", p.low_confidence, "must be in [0, 1]");
@@ -138,13 +148,25 @@ void Validate(const WindowTrainingParams& p) {
   if (!(p.temperature_start_ms >= 0 && p.temperature_start_ms < 1e6))
     Reject("temperature_start_ms", p.temperature_start_ms, "must be in [0, 1e6)");
   if (!(p.uniform_prior >= 0 && p.uniform_prior < 10)) Reject("uniform_prior", p.uniform_prior, "must be in [0, 10)");
+  if (!(p.recruit >= 0 && p.recruit < 1)) Reject("recruit", p.recruit, "must be in [0, 1)");
+  if (!(p.silent_actor_slope >= 0 && p.silent_actor_slope < 100))
+    Reject("silent_actor_slope", p.silent_actor_slope, "must be in [0, 100)");
+  if (!(p.silent_critic_slope >= 0 && p.silent_critic_slope < 100))
+    Reject("silent_critic_slope", p.silent_critic_slope, "must be in [0, 100)");
+  if (p.bootstrap_truncated != 0 && p.bootstrap_truncated != 1)
+    Reject("bootstrap_truncated", p.bootstrap_truncated, "must be 0 or 1");
+  if (p.per_neuron_td != 0 && p.per_neuron_td != 1) Reject("per_neuron_td", p.per_neuron_td, "must be 0 or 1");
+  if (!(p.td_baseline_rate >= 0 && p.td_baseline_rate <= 1))
+    Reject("td_baseline_rate", p.td_baseline_rate, "must be in [0, 1]");
   if (!(p.update_scale > 0 && p.update_scale < 1e3)) Reject("update_scale", p.update_scale, "must be in (0, 1000)");
   if (!(p.max_update_norm >= 0 && p.max_update_norm < 1e6)) Reject("max_update_norm", p.max_update_norm, "must be in [0, 1e6)");
+  if (!(p.max_weight_step >= 0 && p.max_weight_step < 1e6))
+    Reject("max_weight_step", p.max_weight_step, "must be in [0, 1e6)");
   if (p.raster_every < 0) Reject("raster_every", p.raster_every, "must be >= 0");
   if (p.eval_every < 0) Reject("eval_every", p.eval_every, "must be >= 0");
 }
 
-int WindowInputs(int input_code) { return input_code == 0 ? kCells + 1 : kCells + 6; }
+int WindowInputs(int input_code) { return input_code == 1 ? kCells + 6 : kCells + 1; }
 
 std::int64_t WindowDefaultEpisodes() { return 1600; }
 
@@ -217,15 +239,35 @@ nlohmann::json WindowEvaluation::ToJson() const {
           {"perception_error_rate", perception_error_rate},
           {"mean_return", mean_return},
           {"mean_duration_ms", mean_duration_ms},
-          {"mean_decision_ms", mean_decision_ms}};
+          {"mean_decision_ms", mean_decision_ms},
+          {"mean_reversals", mean_reversals},
+          {"mean_not_found_decisions", mean_not_found_decisions},
+          {"value_rmse", value_rmse},
+          {"success_first_value", success_first_value},
+          {"success_first_return", success_first_return},
+          {"success_last_td", success_last_td},
+          {"failure_first_value", failure_first_value},
+          {"failure_first_return", failure_first_return},
+          {"failure_last_td", failure_last_td}};
 }
 
 WindowEvaluation Aggregate(std::span<const WindowFlight> flights) {
   WindowEvaluation e;
   e.episodes = static_cast<int>(flights.size());
   if (flights.empty()) return e;
-  double moves = 0, optimal = 0, looks = 0, errors = 0, decisions = 0, decision_ms = 0;
+  double moves = 0, optimal = 0, looks = 0, errors = 0, decisions = 0, decision_ms = 0, closed = 0;
+  double n_success = 0, n_failure = 0;
   for (const WindowFlight& f : flights) {
+    e.mean_reversals += f.reversals;
+    e.mean_not_found_decisions += f.not_found_decisions;
+    e.value_rmse += f.value_error_sq;
+    closed += f.decisions;
+    if (f.decisions > 0) {
+      (f.success ? n_success : n_failure) += 1;
+      (f.success ? e.success_first_value : e.failure_first_value) += f.first_value;
+      (f.success ? e.success_first_return : e.failure_first_return) += f.first_return;
+      (f.success ? e.success_last_td : e.failure_last_td) += f.last_td;
+    }
     e.success_rate += f.success;
     e.contact_rate += f.contact;
     e.lost_rate += f.lost;
@@ -250,6 +292,12 @@ WindowEvaluation Aggregate(std::span<const WindowFlight> flights) {
   e.mean_return /= n;
   e.mean_duration_ms /= n;
   e.mean_decision_ms = decisions > 0 ? decision_ms / decisions : 0.0;
+  e.mean_reversals /= n;
+  e.mean_not_found_decisions /= n;
+  e.value_rmse = closed > 0 ? std::sqrt(e.value_rmse / closed) : 0.0;
+  const auto mean = [](double& x, double k) { x = k > 0 ? x / k : 0.0; };
+  for (double* x : {&e.success_first_value, &e.success_first_return, &e.success_last_td}) mean(*x, n_success);
+  for (double* x : {&e.failure_first_value, &e.failure_first_return, &e.failure_last_td}) mean(*x, n_failure);
   return e;
 }
 
@@ -336,19 +384,29 @@ WindowFlight WindowTrainer::Fly(WindowPilot pilot, int worker, std::uint64_t see
   } pending;
   int slot = 0;
   std::vector<double> critic_deltas;
-  const auto close = [&](double v_next) {
-    if (!pending.live || !g) return;
-    // One TD error of the mean value for every critic neuron (the flights' rule).
-    critic_deltas.assign(static_cast<std::size_t>(net->params().n_critic),
-                         pending.reward + gamma * v_next - pending.d.value);
-    net->AccumulateUpdate((*st)[static_cast<std::size_t>(pending.slot)], pending.d, pending.allowed, pending.action,
-                          critic_deltas, g->blocks);
+  // (V(s_i), r_i) of every closed transition, for the critic's diagnostics.
+  std::vector<std::pair<double, double>> trace;
+  // Closes the pending transition on the next decision (nullptr: the end of the flight, V = 0).
+  const auto close = [&](const snn::Decision* next) {
+    if (!pending.live) return;
+    f.last_td = pending.reward + gamma * (next ? next->value : 0.0) - pending.d.value;
+    f.td_sum += f.last_td;
+    ++f.transitions;
+    trace.emplace_back(pending.d.value, pending.reward);
     pending.live = false;
+    if (!g) return;
+    critic_deltas.resize(static_cast<std::size_t>(net->params().n_critic));
+    net->TdErrors(pending.d, pending.reward, next, critic_deltas);
+    net->AccumulateUpdate((*st)[static_cast<std::size_t>(pending.slot)], pending.d, pending.allowed, pending.action,
+                          critic_deltas, g->blocks, {}, tp.td_baseline_rate > 0 ? td_baseline_ : 0.0);
   };
   scenarios::WindowStep step;
   bool ended = false;
   int relooks = 0;
+  int previous_move = -1;
+  std::optional<physics::GridState> remembered;  // code 2: the dead-reckoned cell
   while (!ended) {
+    if (obs.window_seen) remembered = obs.state;
     ++f.looks;
     if (!obs.window_seen || !(obs.state == info.true_state)) ++f.perception_errors;
     const bool centred = obs.window_seen && obs.state == physics::GridState{2, 2};
@@ -390,7 +448,7 @@ WindowFlight WindowTrainer::Fly(WindowPilot pilot, int worker, std::uint64_t see
         break;
       }
       int inputs[8];
-      const int n_in = Encode(obs, tp, gridworld, inputs);
+      const int n_in = Encode(obs, tp, gridworld, remembered ? &*remembered : nullptr, inputs);
       std::array<std::uint8_t, kMoves> allowed{};
       bool any = false;
       for (int a = 0; a < kMoves; ++a) {
@@ -406,10 +464,19 @@ WindowFlight WindowTrainer::Fly(WindowPilot pilot, int worker, std::uint64_t see
       net->Decide(s, std::span<const int>(inputs, static_cast<std::size_t>(n_in)), allowed, d);
       ++f.decisions;
       if (d.decision_step >= 0) f.decision_ms_sum += d.decision_step * net->model().params().dt_ms;
-      close(d.value);
+      close(&d);
       int a = explore ? SampleAction(d.policy, *explore) : Greedy(d.policy);
       if (a < 0) a = 0;
       while (!allowed[static_cast<std::size_t>(a)]) a = (a + 1) % kMoves;
+      if (!obs.window_seen) ++f.not_found_decisions;
+      if (previous_move >= 0 && (a ^ 1) == previous_move) ++f.reversals;
+      previous_move = a;
+      if (remembered) {
+        // Dead reckoning: the cell the move should lead to (up = row - 1, left = col - 1).
+        const int dr = a == 0 ? -1 : a == 1 ? 1 : 0, dc = a == 2 ? -1 : a == 3 ? 1 : 0;
+        remembered->row = std::clamp(remembered->row + dr, 0, 4);
+        remembered->col = std::clamp(remembered->col + dc, 0, 4);
+      }
       if (sample && sample->raster.is_null()) sample->raster = RasterOf(*net, s);
       action_name = scenarios::WindowActionName(static_cast<scenarios::WindowAction>(a));
       if (sample) sample->decisions.push_back(DecisionJson(obs, info, action_name, true));
@@ -424,7 +491,28 @@ WindowFlight WindowTrainer::Fly(WindowPilot pilot, int worker, std::uint64_t see
     obs = step.observation;
     info = step.info;
   }
-  close(0.0);  // the end of a flight: crossed, touched, lost or out of moves (V = 0)
+  if (pending.live && step.truncated && !step.terminated && tp.bootstrap_truncated) {
+    // Out of moves: the flight did not end in the world, so the last move's
+    // target is r + gamma V(s'), not r (a truncation is not a terminal state).
+    snn::NetworkState& s = (*st)[static_cast<std::size_t>(slot)];
+    snn::Decision d = net->MakeDecision();
+    int inputs[8];
+    const int n_in = Encode(obs, tp, gridworld, remembered ? &*remembered : nullptr, inputs);
+    std::array<std::uint8_t, kMoves> allowed{};
+    allowed.fill(1);
+    net->Decide(s, std::span<const int>(inputs, static_cast<std::size_t>(n_in)), allowed, d);
+    close(&d);
+  }
+  close(nullptr);  // the end of a flight: crossed, touched or lost (V = 0)
+  double ret = 0;
+  for (auto it = trace.rbegin(); it != trace.rend(); ++it) {
+    ret = it->second + gamma * ret;
+    f.value_error_sq += (it->first - ret) * (it->first - ret);
+  }
+  if (!trace.empty()) {
+    f.first_value = trace.front().first;
+    f.first_return = ret;
+  }
   info = env.info();
   f.success = info.success;
   f.contact = info.wall_contact;
@@ -472,7 +560,19 @@ nlohmann::json WindowTrainer::Advance(EventSink& sink) {
   const double norm = std::sqrt(total_.SquaredNorm());
   if (tp.max_update_norm > 0 && norm > tp.max_update_norm)
     total_.blocks[0] *= static_cast<snn::Scalar>(tp.max_update_norm / norm);
+  if (tp.max_weight_step > 0) {
+    const auto m = static_cast<snn::Scalar>(tp.max_weight_step);
+    total_.blocks[0] = total_.blocks[0].cwiseMax(-m).cwiseMin(m);
+  }
   agent_.ApplyUpdate(total_.blocks);
+  double td_sum = 0, transitions = 0;
+  for (const WindowFlight& f : results_) {
+    td_sum += f.td_sum;
+    transitions += f.transitions;
+  }
+  const double batch_td = transitions > 0 ? td_sum / transitions : 0.0;
+  if (tp.td_baseline_rate > 0 && transitions > 0)
+    td_baseline_ += std::min(1.0, tp.td_baseline_rate) * (batch_td - td_baseline_);
   episodes_done_ += n;
   ++batches_;
   wall_s_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -522,6 +622,17 @@ nlohmann::json WindowTrainer::Advance(EventSink& sink) {
                         {"perception_error_rate", train.perception_error_rate},
                         {"mean_decision_ms", train.mean_decision_ms},
                         {"mean_duration_ms", train.mean_duration_ms},
+                        {"mean_reversals", train.mean_reversals},
+                        {"mean_not_found_decisions", train.mean_not_found_decisions},
+                        {"value_rmse", train.value_rmse},
+                        {"success_first_value", train.success_first_value},
+                        {"success_first_return", train.success_first_return},
+                        {"success_last_td", train.success_last_td},
+                        {"failure_first_value", train.failure_first_value},
+                        {"failure_first_return", train.failure_first_return},
+                        {"failure_last_td", train.failure_last_td},
+                        {"mean_td", batch_td},
+                        {"td_baseline", td_baseline_},
                         {"update_norm", norm},
                         {"eval_success_rate", eval_success},
                         {"wall_s", wall_s_}};
@@ -588,8 +699,12 @@ WeightsExport WindowTrainer::ExportWeights() const {
                 {"layers", {{{"name", kWeightsName}, {"shape", {m.rows(), m.cols()}},
                              {"inputs", config_.training.input_code == 0
                                             ? "25 perceived cells (row * 5 + col), then not-found"
-                                            : "25 perceived cells, not-found, window right/left/below/above of the "
-                                              "cell centre, low confidence"},
+                                            : config_.training.input_code == 2
+                                                  ? "25 cells (row * 5 + col), then not-found; when not found the "
+                                                    "dead-reckoned cell (last perceived cell moved by the moves since) "
+                                                    "fires with not-found"
+                                                  : "25 perceived cells, not-found, window right/left/below/above of "
+                                                    "the cell centre, low confidence"},
                              {"outputs", "rows [0, n_critic): critic; then moves up, down, left, right"}}}},
                 {"decoding", {{"value", "min(1, exp(-(t - value_one_ms)/tau_v_ms)), mean over the critic rows"},
                               {"value_one_ms", agent_.params().value_one_ms},
@@ -628,6 +743,7 @@ std::string WindowTrainer::SaveCheckpoint() const {
   nlohmann::json j = {{"episodes_done", episodes_done_},
                       {"batches", batches_},
                       {"wall_s", wall_s_},
+                      {"td_baseline", td_baseline_},
                       {"weights", WeightsToJson(ExportWeights())},
                       {"gridworld", grid_.SaveCheckpoint()}};
   return j.dump();
@@ -642,6 +758,7 @@ void WindowTrainer::LoadCheckpoint(std::string_view bytes) {
   episodes_done_ = j["episodes_done"].get<std::int64_t>();
   batches_ = j.value("batches", std::int64_t{0});
   wall_s_ = j.value("wall_s", 0.0);
+  td_baseline_ = j.value("td_baseline", 0.0);
 }
 
 }  // namespace spikefly::engine

@@ -45,7 +45,8 @@ struct WindowTrainingParams {
   int episodes_per_batch = 16;   // flights against one weight snapshot, then one update
   int threads = 2;               // worker threads (the results do not depend on it)
   int input_code = 1;            // 0: the perceived cell (one-hot) + "not found"; 1: also where in its cell
-                                 // the window is (4 neurons) and "low confidence" (1)
+                                 // the window is (4 neurons) and "low confidence" (1); 2: code 0, and when
+                                 // not found the dead-reckoned cell fires with "not found" 
   double offset_threshold_cells = 0.2;  // code 1: a sub-cell neuron fires beyond this offset from the cell centre
   double low_confidence = 0.5;   // code 1: the low-confidence neuron fires below this perception confidence
   int init_gridworld = 1;        // 1: start from the gridworld-trained actor (transfer); 0: from scratch
@@ -54,9 +55,17 @@ struct WindowTrainingParams {
   double temperature_start_ms = 0;  // > 0: the temperature anneals from this to policy_temperature_ms
   double uniform_prior = 0.0;    // the flight agent's pull towards the uniform policy (the gridworld preset's 0.005
                                  // flattens the policy when flights give no all-action gradient to balance it)
+  double recruit = 0.01;         // the flight agent's push on silent neurons per visit (the gridworld preset's 0.01)
+  int per_neuron_td = 0;         // 1: each critic neuron learns from its own TD error (the authors'); 0: the mean's
+  double silent_actor_slope = 0;  // the flight agent's stand-in dlog pi/dW of a silent chosen actor (authors': 1)
+  double silent_critic_slope = 0;  // the flight agent's stand-in dv/dW of a silent critic neuron (authors': 2.5)
+  int bootstrap_truncated = 1;   // 1: a flight out of moves bootstraps on V(last state); 0: treats it as terminal
+  double td_baseline_rate = 0;   // > 0: the actor's delta is the TD error minus a running mean of past batches'
+                                 // TD errors (this rate per batch); 0: the TD error itself
   double update_scale = 0.05;    // a batch's summed update is applied times this * 16 / episodes_per_batch
   double max_update_norm = 0.05;  // > 0: a batch's update is scaled down to at most this L2 norm (first-spike
                                   // gradients blow up where a neuron barely reaches threshold)
+  double max_weight_step = 0;    // > 0: each weight moves by at most this per batch (after max_update_norm)
   int raster_every = 5;          // publish a raster and a sampled flight's decisions every N batches (0 = never)
   int eval_every = 0;            // evaluate on held-out placements every N batches (0 = never)
 };
@@ -67,7 +76,8 @@ void VisitFields(Params& p, Visitor&& v) {
   v("episodes_per_batch", p.episodes_per_batch, "flights against one weight snapshot, then one update");
   v("threads", p.threads, "worker threads (the results do not depend on it)");
   v("input_code", p.input_code,
-    "0: perceived cell one-hot + not-found; 1: + where in the cell the window is (4) + low confidence (1)");
+    "0: perceived cell one-hot + not-found; 1: + where in the cell the window is (4) + low confidence (1); "
+    "2: code 0, and when not found the dead-reckoned cell (last perceived, moved by the moves since) fires too");
   v("offset_threshold_cells", p.offset_threshold_cells, "code 1: sub-cell neurons fire beyond this offset (cells)");
   v("low_confidence", p.low_confidence, "code 1: the low-confidence neuron fires below this confidence");
   v("init_gridworld", p.init_gridworld, "1: start from the gridworld-trained actor (transfer); 0: from scratch");
@@ -75,8 +85,19 @@ void VisitFields(Params& p, Visitor&& v) {
   v("policy_temperature_ms", p.policy_temperature_ms, "the exploring policy's temperature in flight: pi ~ exp(-t_a/T)");
   v("temperature_start_ms", p.temperature_start_ms, "> 0: the temperature anneals from this to policy_temperature_ms");
   v("uniform_prior", p.uniform_prior, "the flight agent's pull towards the uniform policy (gridworld.agent's is not used)");
+  v("recruit", p.recruit, "the flight agent's push on silent critic and allowed actor neurons per visit (0 = off)");
+  v("per_neuron_td", p.per_neuron_td, "1: each critic neuron learns from its own TD error (the authors'); 0: the mean's");
+  v("silent_actor_slope", p.silent_actor_slope,
+    "the flight agent's stand-in dlog pi/dW of a chosen actor when every allowed actor was silent (authors': 1)");
+  v("silent_critic_slope", p.silent_critic_slope,
+    "the flight agent's stand-in dv/dW of a silent critic neuron, times alpha * its TD error (authors': 2.5)");
+  v("bootstrap_truncated", p.bootstrap_truncated,
+    "1: a flight out of moves bootstraps on the value of its last state; 0: treats it as terminal (V = 0)");
+  v("td_baseline_rate", p.td_baseline_rate,
+    "> 0: the actor learns from the TD error minus a running mean of past batches' TD errors (this rate per batch)");
   v("update_scale", p.update_scale, "a batch's summed update is applied times this * 16 / episodes_per_batch");
   v("max_update_norm", p.max_update_norm, "> 0: a batch's update is scaled down to at most this L2 norm");
+  v("max_weight_step", p.max_weight_step, "> 0: each weight moves by at most this per batch (0 = unbounded)");
   v("raster_every", p.raster_every, "publish a raster and a sampled flight every N batches (0 = never)");
   v("eval_every", p.eval_every, "evaluate on held-out placements every N batches (0 = never)");
 }
@@ -118,6 +139,15 @@ struct WindowFlight {
   double decision_ms_sum = 0;
   double episode_return = 0;
   double duration_ms = 0;      // simulated flight time to the end
+  // Diagnostics of the spiking pilot's critic and moves (docs/results.md).
+  int not_found_decisions = 0;  // decisions taken with the window not found
+  int reversals = 0;            // moves that undo the previous move (up after down, ...)
+  double first_value = 0;       // V(s_0) at the first decision
+  double first_return = 0;      // the discounted return that followed it
+  double value_error_sq = 0;    // sum over decisions of (V(s_i) - G_i)^2
+  double last_td = 0;           // TD error of the flight's last transition
+  double td_sum = 0;            // sum of the (mean-value) TD errors of its transitions
+  int transitions = 0;          // ... and their number
 };
 
 // What a sampled flight shows on the live stream.
@@ -133,6 +163,11 @@ struct WindowEvaluation {
   int episodes = 0;
   double success_rate = 0, contact_rate = 0, lost_rate = 0, moves_ratio = 0, mean_moves = 0, mean_optimal_moves = 0;
   double perception_error_rate = 0, mean_return = 0, mean_duration_ms = 0, mean_decision_ms = 0;
+  double mean_reversals = 0, mean_not_found_decisions = 0;
+  // The critic against the returns that followed (spiking pilots): by outcome.
+  double value_rmse = 0;                                  // over all decisions
+  double success_first_value = 0, success_first_return = 0, success_last_td = 0;
+  double failure_first_value = 0, failure_first_return = 0, failure_last_td = 0;
   nlohmann::json ToJson() const;
 };
 WindowEvaluation Aggregate(std::span<const WindowFlight> flights);
@@ -179,6 +214,7 @@ class WindowTrainer final : public Trainer {
   std::int64_t episodes_done_ = 0;
   std::int64_t batches_ = 0;
   double wall_s_ = 0;
+  double td_baseline_ = 0;      // the running mean TD error the actor's delta is taken against
   double grid_wall_s_ = 0;
   GridworldTrainer grid_;
   snn::ActorCritic agent_;
