@@ -170,7 +170,11 @@ void ActorCritic::AccumulateUpdate(NetworkState& state, Decision& d, std::span<c
       continue;
     }
     const double v = d.values[static_cast<std::size_t>(o)];
-    if (v >= 1.0) continue;
+    if (v >= 1.0) {
+      // At the clip: no gradient, unless the TD error asks for a later spike.
+      if (params_.learn_saturated && delta_c < 0.0) c[o] = alpha * delta_c * (-1.0 / tau_v);
+      continue;
+    }
     c[o] = alpha * delta_c * (-v / tau_v);
   }
   delta -= actor_baseline;

@@ -49,6 +49,8 @@ struct ActorCriticParams {
   double entropy_bonus = 0;          // weight of the policy-entropy gradient in the actor update
   double uniform_prior = 0;          // weight of the pull towards the uniform policy over the
                                      // allowed actions, sum_a u_a log pi_a (= -KL(u || pi) + c)
+  bool learn_saturated = false;      // a critic neuron decoded at the clip (value 1) whose TD error asks
+                                     // for less takes the unclipped slope -1/tau_v (false: no gradient there)
 };
 
 template <class Params, class Visitor>
@@ -81,6 +83,8 @@ void VisitFields(Params& p, Visitor&& v) {
   v("entropy_bonus", p.entropy_bonus, "weight of the policy-entropy gradient in the actor update");
   v("uniform_prior", p.uniform_prior,
     "weight of the pull towards the uniform policy, sum_a u_a log pi_a: keeps equally good moves alive");
+  v("learn_saturated", p.learn_saturated,
+    "a critic neuron decoded at 1 (before value_one_ms) whose TD error asks for less takes the slope -1/tau_v");
 }
 
 // Throws std::invalid_argument "<field>: ..." for unusable parameters.

@@ -21,6 +21,9 @@ constexpr std::uint64_t kEvalStream = 2;
 constexpr std::uint64_t kTrainStream = 3;
 constexpr std::uint64_t kExploreStream = 4;
 constexpr int kMoves = 4;
+constexpr int kLook = 4;        // the flight agent's optional fifth action: hover and look again
+constexpr int kMaxActions = 5;
+constexpr int kCentreCell = 12;  // (2, 2)
 constexpr int kCells = 25;
 constexpr const char* kWeightsName = "output.weight";
 
@@ -124,6 +127,8 @@ snn::ActorCriticParams FlightAgent(const WindowConfig& c) {
   snn::ActorCriticParams p = c.gridworld.agent;
   p.uniform_prior = c.training.uniform_prior;
   p.recruit = c.training.recruit;
+  p.alpha *= c.training.critic_rate_scale;
+  p.learn_saturated = c.training.learn_saturated != 0;
   p.silent_actor_slope = c.training.silent_actor_slope;
   p.silent_critic_slope = c.training.silent_critic_slope;
   p.per_neuron_td = c.training.per_neuron_td != 0;
@@ -162,6 +167,12 @@ void Validate(const WindowTrainingParams& p) {
   if (!(p.max_update_norm >= 0 && p.max_update_norm < 1e6)) Reject("max_update_norm", p.max_update_norm, "must be in [0, 1e6)");
   if (!(p.max_weight_step >= 0 && p.max_weight_step < 1e6))
     Reject("max_weight_step", p.max_weight_step, "must be in [0, 1e6)");
+  if (!(p.critic_rate_scale > 0 && p.critic_rate_scale < 1e4))
+    Reject("critic_rate_scale", p.critic_rate_scale, "must be in (0, 10000)");
+  if (p.learn_saturated != 0 && p.learn_saturated != 1) Reject("learn_saturated", p.learn_saturated, "must be 0 or 1");
+  if (p.look_action != 0 && p.look_action != 1) Reject("look_action", p.look_action, "must be 0 or 1");
+  if (p.freeze_transferred != 0 && p.freeze_transferred != 1)
+    Reject("freeze_transferred", p.freeze_transferred, "must be 0 or 1");
   if (p.raster_every < 0) Reject("raster_every", p.raster_every, "must be >= 0");
   if (p.eval_every < 0) Reject("eval_every", p.eval_every, "must be >= 0");
 }
@@ -242,6 +253,7 @@ nlohmann::json WindowEvaluation::ToJson() const {
           {"mean_decision_ms", mean_decision_ms},
           {"mean_reversals", mean_reversals},
           {"mean_not_found_decisions", mean_not_found_decisions},
+          {"mean_relooks", mean_relooks},
           {"value_rmse", value_rmse},
           {"success_first_value", success_first_value},
           {"success_first_return", success_first_return},
@@ -260,6 +272,7 @@ WindowEvaluation Aggregate(std::span<const WindowFlight> flights) {
   for (const WindowFlight& f : flights) {
     e.mean_reversals += f.reversals;
     e.mean_not_found_decisions += f.not_found_decisions;
+    e.mean_relooks += f.relooks;
     e.value_rmse += f.value_error_sq;
     closed += f.decisions;
     if (f.decisions > 0) {
@@ -294,6 +307,7 @@ WindowEvaluation Aggregate(std::span<const WindowFlight> flights) {
   e.mean_decision_ms = decisions > 0 ? decision_ms / decisions : 0.0;
   e.mean_reversals /= n;
   e.mean_not_found_decisions /= n;
+  e.mean_relooks /= n;
   e.value_rmse = closed > 0 ? std::sqrt(e.value_rmse / closed) : 0.0;
   const auto mean = [](double& x, double k) { x = k > 0 ? x / k : 0.0; };
   for (double* x : {&e.success_first_value, &e.success_first_return, &e.success_last_td}) mean(*x, n_success);
@@ -306,7 +320,8 @@ WindowTrainer::WindowTrainer(std::uint64_t seed, const WindowConfig& config, std
       config_(config),
       episodes_(episodes),
       grid_(seed, config.gridworld, GridworldDefaultIterations(config.gridworld.method)),
-      agent_(config.gridworld.lif, FlightAgent(config), WindowInputs(config.training.input_code), kMoves),
+      agent_(config.gridworld.lif, FlightAgent(config), WindowInputs(config.training.input_code),
+             kMoves + config.training.look_action),
       pool_(config.training.threads),
       reducer_(std::make_unique<LocalReducer>()) {
   if (episodes < 0 || episodes > 100'000'000)
@@ -339,10 +354,18 @@ void WindowTrainer::InitFromGridworld() {
   snn::Weights w = agent_.weights();
   const snn::Weights& g = grid_.agent().weights();
   const auto& ap = agent_.params();
-  w.leftCols(kCells) = g;
+  w.topLeftCorner(g.rows(), kCells) = g;
   for (int c = kCells; c < w.cols(); ++c) {
     w.col(c).head(ap.n_critic).setConstant(static_cast<snn::Scalar>(ap.critic_w_min));
-    w.col(c).tail(kMoves).setConstant(static_cast<snn::Scalar>(ap.actor_w_min));
+    w.col(c).segment(ap.n_critic, kMoves).setConstant(static_cast<snn::Scalar>(ap.actor_w_min));
+  }
+  if (config_.training.look_action) {
+    // "Look again" is new: at the lower clip on every input but the centre
+    // cell, where the gridworld actor was never trained (its destination is
+    // terminal; a flight decides there only when the window is lost after
+    // reaching it). There it starts as a competitor (the initial range's top).
+    w.row(ap.n_critic + kLook).setConstant(static_cast<snn::Scalar>(ap.actor_w_min));
+    w(ap.n_critic + kLook, kCentreCell) = static_cast<snn::Scalar>(ap.actor_init_max);
   }
   agent_.SetWeights(w);
 }
@@ -372,13 +395,14 @@ WindowFlight WindowTrainer::Fly(WindowPilot pilot, int worker, std::uint64_t see
     st = &local;
   }
   const double gamma = net->params().gamma;
+  const int n_act = net->n_actions();
   const WindowTrainingParams& tp = config_.training;
   // The decision awaiting its TD update (its state stays in (*st)[pending_slot]).
   struct Pending {
     bool live = false;
     int slot = 0;
     snn::Decision d;
-    std::array<std::uint8_t, kMoves> allowed{};
+    std::array<std::uint8_t, kMaxActions> allowed{};
     int action = 0;
     double reward = 0;
   } pending;
@@ -449,38 +473,41 @@ WindowFlight WindowTrainer::Fly(WindowPilot pilot, int worker, std::uint64_t see
       }
       int inputs[8];
       const int n_in = Encode(obs, tp, gridworld, remembered ? &*remembered : nullptr, inputs);
-      std::array<std::uint8_t, kMoves> allowed{};
+      std::array<std::uint8_t, kMaxActions> allowed{};
       bool any = false;
       for (int a = 0; a < kMoves; ++a) {
         allowed[static_cast<std::size_t>(a)] = info.allowed[static_cast<std::size_t>(a)] ? 1 : 0;
         any = any || allowed[static_cast<std::size_t>(a)];
       }
+      if (n_act > kMoves) allowed[kLook] = 1;
       if (!any) {
         f.truncated = true;
         break;
       }
       snn::NetworkState& s = (*st)[static_cast<std::size_t>(slot)];
       snn::Decision d = net->MakeDecision();
-      net->Decide(s, std::span<const int>(inputs, static_cast<std::size_t>(n_in)), allowed, d);
+      net->Decide(s, std::span<const int>(inputs, static_cast<std::size_t>(n_in)),
+                  std::span<const std::uint8_t>(allowed.data(), static_cast<std::size_t>(n_act)), d);
       ++f.decisions;
       if (d.decision_step >= 0) f.decision_ms_sum += d.decision_step * net->model().params().dt_ms;
       close(&d);
       int a = explore ? SampleAction(d.policy, *explore) : Greedy(d.policy);
       if (a < 0) a = 0;
-      while (!allowed[static_cast<std::size_t>(a)]) a = (a + 1) % kMoves;
+      while (!allowed[static_cast<std::size_t>(a)]) a = (a + 1) % n_act;
       if (!obs.window_seen) ++f.not_found_decisions;
       if (previous_move >= 0 && (a ^ 1) == previous_move) ++f.reversals;
       previous_move = a;
-      if (remembered) {
+      if (a == kLook) ++f.relooks;
+      if (remembered && a != kLook) {
         // Dead reckoning: the cell the move should lead to (up = row - 1, left = col - 1).
         const int dr = a == 0 ? -1 : a == 1 ? 1 : 0, dc = a == 2 ? -1 : a == 3 ? 1 : 0;
         remembered->row = std::clamp(remembered->row + dr, 0, 4);
         remembered->col = std::clamp(remembered->col + dc, 0, 4);
       }
       if (sample && sample->raster.is_null()) sample->raster = RasterOf(*net, s);
-      action_name = scenarios::WindowActionName(static_cast<scenarios::WindowAction>(a));
+      action_name = a == kLook ? "look again" : scenarios::WindowActionName(static_cast<scenarios::WindowAction>(a));
       if (sample) sample->decisions.push_back(DecisionJson(obs, info, action_name, true));
-      step = env.Step(a);
+      step = a == kLook ? env.StepOffset(Eigen::Vector2d::Zero()) : env.Step(a);
       pending = {true, slot, std::move(d), allowed, a, step.reward};
       slot = 1 - slot;
     }
@@ -498,9 +525,10 @@ WindowFlight WindowTrainer::Fly(WindowPilot pilot, int worker, std::uint64_t see
     snn::Decision d = net->MakeDecision();
     int inputs[8];
     const int n_in = Encode(obs, tp, gridworld, remembered ? &*remembered : nullptr, inputs);
-    std::array<std::uint8_t, kMoves> allowed{};
+    std::array<std::uint8_t, kMaxActions> allowed{};
     allowed.fill(1);
-    net->Decide(s, std::span<const int>(inputs, static_cast<std::size_t>(n_in)), allowed, d);
+    net->Decide(s, std::span<const int>(inputs, static_cast<std::size_t>(n_in)),
+                std::span<const std::uint8_t>(allowed.data(), static_cast<std::size_t>(n_act)), d);
     close(&d);
   }
   close(nullptr);  // the end of a flight: crossed, touched or lost (V = 0)
@@ -555,14 +583,24 @@ nlohmann::json WindowTrainer::Advance(EventSink& sink) {
   std::vector<const AgentGradient*> parts;
   for (int i = 0; i < n; ++i) parts.push_back(&grads_[static_cast<std::size_t>(i)]);
   reducer_->Reduce(parts, total_);
+  if (tp.freeze_transferred && tp.init_gridworld)
+  {
+    // The transferred policy: the moves on the 25 cells but the centre (the gridworld's terminal state, untrained).
+    snn::Weights& u = total_.blocks[0];
+    const snn::Scalar keep[kMoves] = {u(agent_.params().n_critic + 0, kCentreCell), u(agent_.params().n_critic + 1, kCentreCell),
+                                      u(agent_.params().n_critic + 2, kCentreCell), u(agent_.params().n_critic + 3, kCentreCell)};
+    u.block(agent_.params().n_critic, 0, kMoves, kCells).setZero();
+    for (int a = 0; a < kMoves; ++a) u(agent_.params().n_critic + a, kCentreCell) = keep[a];
+  }
   const double scale = tp.update_scale * 16.0 / tp.episodes_per_batch;
   total_.blocks[0] *= static_cast<snn::Scalar>(scale);
   const double norm = std::sqrt(total_.SquaredNorm());
   if (tp.max_update_norm > 0 && norm > tp.max_update_norm)
     total_.blocks[0] *= static_cast<snn::Scalar>(tp.max_update_norm / norm);
-  if (tp.max_weight_step > 0) {
+  if (tp.max_weight_step > 0) {  // the actor's rows
     const auto m = static_cast<snn::Scalar>(tp.max_weight_step);
-    total_.blocks[0] = total_.blocks[0].cwiseMax(-m).cwiseMin(m);
+    auto actor = total_.blocks[0].bottomRows(agent_.n_actions());
+    actor = actor.cwiseMax(-m).cwiseMin(m);
   }
   agent_.ApplyUpdate(total_.blocks);
   double td_sum = 0, transitions = 0;
@@ -624,6 +662,7 @@ nlohmann::json WindowTrainer::Advance(EventSink& sink) {
                         {"mean_duration_ms", train.mean_duration_ms},
                         {"mean_reversals", train.mean_reversals},
                         {"mean_not_found_decisions", train.mean_not_found_decisions},
+                        {"mean_relooks", train.mean_relooks},
                         {"value_rmse", train.value_rmse},
                         {"success_first_value", train.success_first_value},
                         {"success_first_return", train.success_first_return},
@@ -705,7 +744,9 @@ WeightsExport WindowTrainer::ExportWeights() const {
                                                     "fires with not-found"
                                                   : "25 perceived cells, not-found, window right/left/below/above of "
                                                     "the cell centre, low confidence"},
-                             {"outputs", "rows [0, n_critic): critic; then moves up, down, left, right"}}}},
+                             {"outputs", config_.training.look_action
+                                             ? "rows [0, n_critic): critic; then moves up, down, left, right, look again"
+                                             : "rows [0, n_critic): critic; then moves up, down, left, right"}}}},
                 {"decoding", {{"value", "min(1, exp(-(t - value_one_ms)/tau_v_ms)), mean over the critic rows"},
                               {"value_one_ms", agent_.params().value_one_ms},
                               {"policy_temperature_ms", agent_.temperature_ms()},
@@ -719,6 +760,14 @@ WeightsExport WindowTrainer::ExportWeights() const {
 void WindowTrainer::ImportWeights(const WeightsExport& w) {
   const std::string scenario = w.metadata.value("scenario", std::string("?"));
   if (scenario == "gridworld") {
+    // Only an actor trained to reach the centre transfers (the window is centred at (2, 2)).
+    const nlohmann::json grid = w.metadata.value("gridworld", nlohmann::json::object());
+    if (!grid.is_object() || grid.value("dest_row", -1) != 2 || grid.value("dest_col", -1) != 2)
+      throw std::invalid_argument("init_weights: the gridworld actor must be trained with destination (2, 2) (got " +
+                                  (grid.is_object() ? nlohmann::json{grid.value("dest_row", -1),
+                                                                     grid.value("dest_col", -1)}.dump()
+                                                    : std::string("no metadata.gridworld")) +
+                                  ")");
     grid_.ImportWeights(w);
     if (config_.training.init_gridworld) InitFromGridworld();
     return;

@@ -44,7 +44,7 @@ namespace spikefly::engine {
 struct WindowTrainingParams {
   int episodes_per_batch = 16;   // flights against one weight snapshot, then one update
   int threads = 2;               // worker threads (the results do not depend on it)
-  int input_code = 1;            // 0: the perceived cell (one-hot) + "not found"; 1: also where in its cell
+  int input_code = 2;            // 0: the perceived cell (one-hot) + "not found"; 1: also where in its cell
                                  // the window is (4 neurons) and "low confidence" (1); 2: code 0, and when
                                  // not found the dead-reckoned cell fires with "not found" 
   double offset_threshold_cells = 0.2;  // code 1: a sub-cell neuron fires beyond this offset from the cell centre
@@ -55,17 +55,22 @@ struct WindowTrainingParams {
   double temperature_start_ms = 0;  // > 0: the temperature anneals from this to policy_temperature_ms
   double uniform_prior = 0.0;    // the flight agent's pull towards the uniform policy (the gridworld preset's 0.005
                                  // flattens the policy when flights give no all-action gradient to balance it)
-  double recruit = 0.01;         // the flight agent's push on silent neurons per visit (the gridworld preset's 0.01)
+  double recruit = 0;         // the flight agent's push on silent neurons per visit (the gridworld preset's 0.01)
   int per_neuron_td = 0;         // 1: each critic neuron learns from its own TD error (the authors'); 0: the mean's
   double silent_actor_slope = 0;  // the flight agent's stand-in dlog pi/dW of a silent chosen actor (authors': 1)
-  double silent_critic_slope = 0;  // the flight agent's stand-in dv/dW of a silent critic neuron (authors': 2.5)
+  double silent_critic_slope = 2.5;  // the flight agent's stand-in dv/dW of a silent critic neuron (authors': 2.5)
   int bootstrap_truncated = 1;   // 1: a flight out of moves bootstraps on V(last state); 0: treats it as terminal
-  double td_baseline_rate = 0;   // > 0: the actor's delta is the TD error minus a running mean of past batches'
+  double td_baseline_rate = 0.3;   // > 0: the actor's delta is the TD error minus a running mean of past batches'
                                  // TD errors (this rate per batch); 0: the TD error itself
   double update_scale = 0.05;    // a batch's summed update is applied times this * 16 / episodes_per_batch
-  double max_update_norm = 0.05;  // > 0: a batch's update is scaled down to at most this L2 norm (first-spike
+  double max_update_norm = 0;  // > 0: a batch's update is scaled down to at most this L2 norm (first-spike
                                   // gradients blow up where a neuron barely reaches threshold)
-  double max_weight_step = 0;    // > 0: each weight moves by at most this per batch (after max_update_norm)
+  double max_weight_step = 0.004;    // > 0: each weight moves by at most this per batch (after max_update_norm)
+  double critic_rate_scale = 20;  // the flight critic's learning rate is gridworld.agent.alpha times this
+  int learn_saturated = 1;       // 1: critic neurons decoded at the clip (value 1) can learn a lower value
+  int look_action = 1;           // 1: the agent has a fifth action, hover and look again (counts as a move)
+  int freeze_transferred = 1;    // 1 (with init_gridworld): the transferred actor weights (moves x cells) stay
+                                 // fixed; the critic, the extra inputs and "look again" learn
   int raster_every = 5;          // publish a raster and a sampled flight's decisions every N batches (0 = never)
   int eval_every = 0;            // evaluate on held-out placements every N batches (0 = never)
 };
@@ -98,6 +103,11 @@ void VisitFields(Params& p, Visitor&& v) {
   v("update_scale", p.update_scale, "a batch's summed update is applied times this * 16 / episodes_per_batch");
   v("max_update_norm", p.max_update_norm, "> 0: a batch's update is scaled down to at most this L2 norm");
   v("max_weight_step", p.max_weight_step, "> 0: each weight moves by at most this per batch (0 = unbounded)");
+  v("critic_rate_scale", p.critic_rate_scale, "the flight critic's learning rate is gridworld.agent.alpha times this");
+  v("learn_saturated", p.learn_saturated, "1: critic neurons decoded at the clip (value 1) can learn a lower value");
+  v("look_action", p.look_action, "1: a fifth action, hover and look again (counts as a move)");
+  v("freeze_transferred", p.freeze_transferred,
+    "1 (with init_gridworld): the transferred actor weights stay fixed; critic, extra inputs and look-again learn");
   v("raster_every", p.raster_every, "publish a raster and a sampled flight every N batches (0 = never)");
   v("eval_every", p.eval_every, "evaluate on held-out placements every N batches (0 = never)");
 }
@@ -141,6 +151,7 @@ struct WindowFlight {
   double duration_ms = 0;      // simulated flight time to the end
   // Diagnostics of the spiking pilot's critic and moves (docs/results.md).
   int not_found_decisions = 0;  // decisions taken with the window not found
+  int relooks = 0;              // "look again" decisions
   int reversals = 0;            // moves that undo the previous move (up after down, ...)
   double first_value = 0;       // V(s_0) at the first decision
   double first_return = 0;      // the discounted return that followed it
@@ -163,7 +174,7 @@ struct WindowEvaluation {
   int episodes = 0;
   double success_rate = 0, contact_rate = 0, lost_rate = 0, moves_ratio = 0, mean_moves = 0, mean_optimal_moves = 0;
   double perception_error_rate = 0, mean_return = 0, mean_duration_ms = 0, mean_decision_ms = 0;
-  double mean_reversals = 0, mean_not_found_decisions = 0;
+  double mean_reversals = 0, mean_not_found_decisions = 0, mean_relooks = 0;
   // The critic against the returns that followed (spiking pilots): by outcome.
   double value_rmse = 0;                                  // over all decisions
   double success_first_value = 0, success_first_return = 0, success_last_td = 0;

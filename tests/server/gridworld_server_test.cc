@@ -177,5 +177,57 @@ TEST(GridworldServer, TwoRunsAtOnceAndTheSameWeightsWithOneOrTwoWorkers) {
   EXPECT_NE(one.first, one.second);
 }
 
+// A window run starts from a gridworld run's weights over REST (init_weights):
+// the flight agent's 25 cell columns are the gridworld actor's; a window run
+// started from that window run (no flight training) has its weights and
+// evaluates alike; an actor trained for another destination is refused
+// naming init_weights.
+TEST(GridworldServer, WindowRunsStartFromGridworldOrWindowWeights) {
+  TestServer s(RealEngine());
+  const std::string runs = "/api/v1/runs";
+  json grid = Gridworld(11, 300);
+  grid["config"] = {{"gridworld", {{"dest_row", 2}, {"dest_col", 2}}}};
+  const std::string gid = s.Post(runs, grid).Json()["id"];
+  WaitForStatus(s.port, gid, {"succeeded"});
+  const engine::WeightsExport g = engine::ReadSafetensors(s.Get(runs + "/" + gid + "/weights").body);
+
+  const json window = {{"scenario", "window"},
+                       {"seed", 3},
+                       {"config", {{"training", {{"input_code", 2}, {"threads", 1}}}, {"placements", 4},
+                                   {"scenario", {{"clean", true}}}}},
+                       {"budget", {{"episodes", 0}}},
+                       {"init_weights", gid}};
+  const Response created = s.Post(runs, window);
+  ASSERT_EQ(created.status, 201) << created.body;
+  const std::string wid = created.Json()["id"];
+  WaitForStatus(s.port, wid, {"succeeded"});
+  const engine::WeightsExport w = engine::ReadSafetensors(s.Get(runs + "/" + wid + "/weights").body);
+  ASSERT_EQ(w.metadata["scenario"], "window");
+  ASSERT_EQ(g.tensors[0].shape, (std::vector<std::int64_t>{14, 25}));
+  ASSERT_EQ(w.tensors[0].shape, (std::vector<std::int64_t>{14, 26}));
+  for (int r = 0; r < 14; ++r)
+    for (int c = 0; c < 25; ++c)
+      ASSERT_EQ(w.tensors[0].data[static_cast<std::size_t>(r * 26 + c)],
+                g.tensors[0].data[static_cast<std::size_t>(r * 25 + c)])
+          << "row " << r << ", cell " << c;
+
+  json again = window;
+  again["init_weights"] = wid;
+  const std::string cid = s.Post(runs, again).Json()["id"];
+  WaitForStatus(s.port, cid, {"succeeded"});
+  EXPECT_EQ(engine::ReadSafetensors(s.Get(runs + "/" + cid + "/weights").body).tensors[0].data, w.tensors[0].data);
+  const json ep = s.Post(runs + "/" + wid + "/evaluate", {{"seed", 5}}).Json()["result"];
+  const json ec = s.Post(runs + "/" + cid + "/evaluate", {{"seed", 5}}).Json()["result"];
+  for (const char* k : {"success_rate", "moves_ratio", "mean_moves"}) EXPECT_EQ(ep[k], ec[k]) << k;
+
+  json corner = Gridworld(12, 50);
+  corner["config"] = {{"gridworld", {{"dest_row", 0}, {"dest_col", 0}}}};
+  const std::string kid = s.Post(runs, corner).Json()["id"];
+  WaitForStatus(s.port, kid, {"succeeded"});
+  json bad = window;
+  bad["init_weights"] = kid;
+  ExpectField(s.Post(runs, bad), 422, "invalid_config", "init_weights");
+}
+
 }  // namespace
 }  // namespace spikefly::testing
