@@ -178,7 +178,8 @@ TEST(GridworldServer, TwoRunsAtOnceAndTheSameWeightsWithOneOrTwoWorkers) {
 }
 
 // A window run starts from a gridworld run's weights over REST (init_weights):
-// the flight agent's 25 cell columns are the gridworld actor's; a window run
+// the flight agent's 25 cell columns are the gridworld actor's (critic and
+// moves); a window run
 // started from that window run (no flight training) has its weights and
 // evaluates alike; an actor trained for another destination is refused
 // naming init_weights.
@@ -204,7 +205,8 @@ TEST(GridworldServer, WindowRunsStartFromGridworldOrWindowWeights) {
   const engine::WeightsExport w = engine::ReadSafetensors(s.Get(runs + "/" + wid + "/weights").body);
   ASSERT_EQ(w.metadata["scenario"], "window");
   ASSERT_EQ(g.tensors[0].shape, (std::vector<std::int64_t>{14, 25}));
-  ASSERT_EQ(w.tensors[0].shape, (std::vector<std::int64_t>{14, 26}));
+  // 10 critic + 4 moves + "look again" over 25 cells + "not found".
+  ASSERT_EQ(w.tensors[0].shape, (std::vector<std::int64_t>{15, 26}));
   for (int r = 0; r < 14; ++r)
     for (int c = 0; c < 25; ++c)
       ASSERT_EQ(w.tensors[0].data[static_cast<std::size_t>(r * 26 + c)],
