@@ -4,15 +4,14 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 #include <memory>
-#include <sstream>
 #include <stdexcept>
 #include <string>
 
 #include <nlohmann/json.hpp>
 
 #include "server/cli/commands.h"
+#include "server/cli/io.h"
 #include "server/engine/trainer.h"
 #include "server/engine/weights_json.h"
 #include "server/engine/window_trainer.h"
@@ -22,51 +21,7 @@ namespace {
 
 using nlohmann::json;
 
-void WriteText(const std::filesystem::path& path, const std::string& text) {
-  std::ofstream out(path, std::ios::binary);
-  out << text;
-  if (!out) throw std::runtime_error("cannot write " + path.string());
-}
-
-json ReadJson(const std::string& path, const char* field) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw std::invalid_argument(std::string(field) + ": cannot open \"" + path + "\"");
-  std::stringstream text;
-  text << in.rdbuf();
-  json j = json::parse(text.str(), nullptr, false);
-  if (j.is_discarded()) throw std::invalid_argument(std::string(field) + ": \"" + path + "\" is not JSON");
-  return j;
-}
-
-// --config: inline JSON, or @FILE.
-json ParseOverrides(const std::string& text) {
-  if (text.empty()) return json::object();
-  if (text[0] == '@') return ReadJson(text.substr(1), "config");
-  json j = json::parse(text, nullptr, false);
-  if (j.is_discarded() || !j.is_object()) throw std::invalid_argument("config: must be a JSON object (or @FILE)");
-  return j;
-}
-
-// weights.json of `train window|gridworld --out`, or a final.json holding "weights".
-engine::WeightsExport LoadWeightsFile(const std::string& path, const char* field) {
-  json j = ReadJson(path, field);
-  if (j.contains("weights") && !j.contains("tensors")) j = j["weights"];
-  try {
-    return engine::WeightsFromJson(j);
-  } catch (const std::invalid_argument& e) {
-    throw std::invalid_argument(std::string(field) + ": " + e.what());
-  }
-}
-
-std::string CsvLine(const json& row, bool header) {
-  std::string line;
-  for (const auto& [key, value] : row.items()) {
-    if (value.is_object() || value.is_array()) continue;
-    if (!line.empty()) line += ',';
-    line += header ? key : value.dump();
-  }
-  return line + "\n";
-}
+json ParseOverrides(const std::string& text) { return ReadConfigArgument(text); }
 
 // Collects the per-flight events for metrics.csv.
 class FlightSink final : public engine::EventSink {
@@ -125,7 +80,7 @@ void AddWindowCommands(CLI::App& app) {
     json budget = json::object();
     if (o->episodes >= 0) budget["episodes"] = o->episodes;
     std::unique_ptr<engine::WeightsExport> init;
-    if (!o->init.empty()) init = std::make_unique<engine::WeightsExport>(LoadWeightsFile(o->init, "init"));
+    if (!o->init.empty()) init = std::make_unique<engine::WeightsExport>(LoadWeights(o->init, "init"));
     auto trainer = engine::MakeTrainer("window", o->seed, overrides, budget, init.get());
     FlightSink sink;
     std::string batches;
@@ -185,7 +140,7 @@ void AddWindowCommands(CLI::App& app) {
       return;
     }
     if (e->weights.empty()) throw std::invalid_argument("weights: --weights FILE is required");
-    const engine::WeightsExport w = LoadWeightsFile(e->weights, "weights");
+    const engine::WeightsExport w = LoadWeights(e->weights, "weights");
     const std::string scenario = w.metadata.value("scenario", std::string("?"));
     json config = json::object();
     if (scenario == "window") {

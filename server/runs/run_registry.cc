@@ -34,6 +34,7 @@ RunView Run::ViewLocked() const {
   v.error = error;
   v.sweep = record.sweep;
   v.request_config = record.config;
+  v.external = external;
   return v;
 }
 

@@ -241,7 +241,9 @@ std::uint64_t ForEachRowLine(const fs::path& path, std::int64_t max_unit, std::u
     if (in.eof()) break;  // no newline: torn
     pos += line.size() + 1;
     const auto unit = LineUnit(line);
-    if (!unit) continue;
+    // A row is a line ReadMetrics would parse: the unit scan first (cheap),
+    // then a validating pass without building the document.
+    if (!unit || !nlohmann::json::accept(line)) continue;
     if (*unit > max_unit) break;
     end = pos;
     fn(std::string_view(line), *unit);
@@ -355,21 +357,37 @@ std::vector<StoredRun> RunStore::LoadAll() const {
     for (const auto& f : fs::directory_iterator(entry.path(), ec))
       if (f.path().extension() == ".tmp") fs::remove(f.path(), ec);
     try {
-      const auto run_json = ReadFile(entry.path() / "run.json");
-      if (!run_json) continue;  // a folder that is not (or not yet) a run
-      StoredRun s;
-      s.record = RunRecordFromJson(nlohmann::json::parse(*run_json));
-      if (s.record.id != id) throw std::runtime_error("id does not match its folder");
-      const auto status = ReadFile(entry.path() / "status.json");
-      s.status = status ? nlohmann::json::parse(*status, nullptr, false) : nlohmann::json::object();
-      if (!s.status.is_object()) s.status = nlohmann::json::object();
-      if (const auto ck = ReadCheckpoint(id)) s.checkpoint_units = ck->units_done;
-      runs.push_back(std::move(s));
+      if (auto s = LoadOne(id)) runs.push_back(std::move(*s));
     } catch (const std::exception& e) {
       std::cerr << "spikefly: skipping run folder " << entry.path() << ": " << e.what() << "\n";
     }
   }
   return runs;
+}
+
+std::optional<StoredRun> RunStore::LoadOne(const std::string& id) const {
+  const fs::path d = RunDir(id);
+  const auto run_json = ReadFile(d / "run.json");
+  if (!run_json) return std::nullopt;  // a folder that is not (or not yet) a run
+  StoredRun s;
+  s.record = RunRecordFromJson(nlohmann::json::parse(*run_json));
+  if (s.record.id != id) throw std::runtime_error("id does not match its folder");
+  const auto status = ReadFile(d / "status.json");
+  s.status = status ? nlohmann::json::parse(*status, nullptr, false) : nlohmann::json::object();
+  if (!s.status.is_object()) s.status = nlohmann::json::object();
+  if (const auto ck = ReadCheckpoint(id)) s.checkpoint_units = ck->units_done;
+  return s;
+}
+
+std::vector<std::string> RunStore::RunIds() const {
+  std::vector<std::string> ids;
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(dir_, ec)) {
+    const std::string id = entry.path().filename().string();
+    if (id.starts_with(".") || !entry.is_directory(ec)) continue;
+    if (fs::exists(entry.path() / "run.json", ec)) ids.push_back(id);
+  }
+  return ids;
 }
 
 void RunStore::Remove(const std::string& id) {
