@@ -79,6 +79,7 @@ add_executable(spikefly_bench
   bench/snn_bench.cc
   bench/physics_bench.cc
   bench/ball_bench.cc
+  bench/window_bench.cc
 )
 target_link_libraries(spikefly_bench PRIVATE spikefly_snn benchmark::benchmark spikefly_options)
 target_link_libraries(spikefly_bench PRIVATE spikefly_scenarios spikefly_engine)

@@ -83,6 +83,29 @@ TEST(WindowTrainerTest, ShortTrainingFromScratchBeatsTheUntrainedActor) {
   EXPECT_GE(after["success_rate"].get<double>(), before + 0.3);
 }
 
+TEST(WindowTrainerTest, FlightTrainingFromTheGridworldStartKeepsItsSuccessOnWindyFlights) {
+  // The default windy task. With the earlier rules (recruit on silent
+  // neurons, no TD baseline, a critic stuck at 1, the transferred policy
+  // free) 320 flights took held-out success from 99% to 75%.
+  const nlohmann::json c = {{"training", {{"threads", 2}, {"raster_every", 0}}}, {"placements", 40}};
+  auto untrained = MakeTrainer("window", 1, c, {{"episodes", 0}});
+  const nlohmann::json before = untrained->Evaluate(11);
+  auto t = MakeTrainer("window", 1, c, {{"episodes", 96}});
+  Collect sink;
+  nlohmann::json row;
+  while (!t->finished()) row = t->Advance(sink);
+  const nlohmann::json after = t->Evaluate(11);
+  std::printf("window, gridworld start: success %.3f -> %.3f, moves ratio %.2f -> %.2f after 96 flights\n",
+              before["success_rate"].get<double>(), after["success_rate"].get<double>(),
+              before["moves_ratio"].get<double>(), after["moves_ratio"].get<double>());
+  EXPECT_GE(after["success_rate"].get<double>(), before["success_rate"].get<double>() - 0.026);
+  EXPECT_LE(after["moves_ratio"].get<double>(), before["moves_ratio"].get<double>() + 0.1);
+  // The diagnostics ride on every batch row.
+  for (const char* k : {"value_rmse", "success_first_value", "success_first_return", "failure_last_td", "mean_td",
+                        "td_baseline", "mean_reversals", "mean_not_found_decisions", "mean_relooks"})
+    EXPECT_TRUE(row.contains(k)) << k;
+}
+
 TEST(WindowTrainerTest, GridworldActorCrossesCleanWindowsEndToEnd) {
   // The paper's clean task, no flight training: the gridworld actor as flown before issue 12.
   auto t = MakeTrainer("window", 1, {{"scenario", {{"clean", true}}}, {"placements", 8}}, {{"episodes", 0}});
