@@ -587,14 +587,17 @@ nlohmann::json WindowTrainer::Advance(EventSink& sink) {
   std::vector<const AgentGradient*> parts;
   for (int i = 0; i < n; ++i) parts.push_back(&grads_[static_cast<std::size_t>(i)]);
   reducer_->Reduce(parts, total_);
-  if (tp.freeze_transferred && tp.init_gridworld)
-  {
-    // The transferred policy: the moves on the 25 cells but the centre (the gridworld's terminal state, untrained).
+  if (tp.freeze_transferred && tp.init_gridworld) {
+    // The moves keep the transferred policy on every input (the extra inputs
+    // are shared by many states: their weights would random-walk up from the
+    // lower clip) but the centre cell, the gridworld's terminal state, where
+    // its actor never learned; the critic and "look again" learn everywhere.
     snn::Weights& u = total_.blocks[0];
-    const snn::Scalar keep[kMoves] = {u(agent_.params().n_critic + 0, kCentreCell), u(agent_.params().n_critic + 1, kCentreCell),
-                                      u(agent_.params().n_critic + 2, kCentreCell), u(agent_.params().n_critic + 3, kCentreCell)};
-    u.block(agent_.params().n_critic, 0, kMoves, kCells).setZero();
-    for (int a = 0; a < kMoves; ++a) u(agent_.params().n_critic + a, kCentreCell) = keep[a];
+    const int n_critic = agent_.params().n_critic;
+    snn::Scalar keep[kMoves];
+    for (int a = 0; a < kMoves; ++a) keep[a] = u(n_critic + a, kCentreCell);
+    u.middleRows(n_critic, kMoves).setZero();
+    for (int a = 0; a < kMoves; ++a) u(n_critic + a, kCentreCell) = keep[a];
   }
   const double scale = tp.update_scale * 16.0 / tp.episodes_per_batch;
   total_.blocks[0] *= static_cast<snn::Scalar>(scale);

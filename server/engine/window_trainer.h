@@ -71,8 +71,8 @@ struct WindowTrainingParams {
   double critic_rate_scale = 20;  // the flight critic's learning rate is gridworld.agent.alpha times this
   int learn_saturated = 1;       // 1: critic neurons decoded at the clip (value 1) can learn a lower value
   int look_action = 1;           // 1: the agent has a fifth action, hover and look again (counts as a move)
-  int freeze_transferred = 1;    // 1 (with init_gridworld): the transferred actor weights (moves x cells) stay
-                                 // fixed; the critic, the extra inputs and "look again" learn
+  int freeze_transferred = 1;    // 1 (with init_gridworld): the moves' weights stay the transferred ones (but on
+                                 // the centre cell, the gridworld's terminal); the critic and "look again" learn
   int raster_every = 5;          // publish a raster and a sampled flight's decisions every N batches (0 = never)
   int eval_every = 0;            // evaluate on held-out placements every N batches (0 = never)
 };
@@ -111,7 +111,7 @@ void VisitFields(Params& p, Visitor&& v) {
   v("learn_saturated", p.learn_saturated, "1: critic neurons decoded at the clip (value 1) can learn a lower value");
   v("look_action", p.look_action, "1: a fifth action, hover and look again (counts as a move)");
   v("freeze_transferred", p.freeze_transferred,
-    "1 (with init_gridworld): the transferred actor weights stay fixed; critic, extra inputs and look-again learn");
+    "1 (with init_gridworld): the moves keep the transferred weights (but on the centre cell); critic and look-again learn");
   v("raster_every", p.raster_every, "publish a raster and a sampled flight every N batches (0 = never)");
   v("eval_every", p.eval_every, "evaluate on held-out placements every N batches (0 = never)");
 }
