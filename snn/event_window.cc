@@ -27,7 +27,7 @@ constexpr int kBlock = 16;
 // max(a, 0) - b. The bound is loosened by the traces' rounding so that it
 // never skips a neuron the search would find. Element-wise arithmetic only,
 // so every target gives the same result.
-[[gnu::target_clones("avx512f", "avx2", "default")]]
+SPIKEFLY_CLONES
 void FirstCrossings(const Scalar* __restrict a, const Scalar* __restrict b, std::int32_t* __restrict found, int m,
                     const double* t0, const double* t1, int k_lo, int k_hi, Scalar inv_kappa, Scalar theta,
                     Scalar c) {
@@ -231,8 +231,225 @@ void MaterializeInputs(const LifModel& model, InputState& in, int n) {
   }
 }
 
+// For each of the m summed weights w, the first step n in [1, n_hi] with
+// w * r[n] > theta, or kNever: the first layer's crossings under one regular
+// train (r = LifModel::train_response). With rmax its running maximum,
+// w * rmax[n] (rounded as the products are) is non-decreasing in n and
+// first exceeds theta exactly where w * r[n] first does, so the crossing is
+// 1 + the number of steps with w * rmax[n] <= theta: counted for all
+// neurons at once over a short range (vectorised, no branch), found by
+// bisection over a long one.
+SPIKEFLY_CLONES
+void FirstTrainCrossings(const Scalar* __restrict w, std::int32_t* __restrict found, int m, const double* rmax,
+                         int n_hi, Scalar theta) {
+  if (n_hi <= 64) {
+    for (int j = 0; j < m; ++j) found[j] = 1;
+    for (int n = 1; n <= n_hi; ++n) {
+      const auto x = static_cast<Scalar>(rmax[n]);
+      for (int j = 0; j < m; ++j) found[j] += w[j] * x <= theta ? 1 : 0;
+    }
+  } else {
+    for (int j = 0; j < m; ++j) {
+      int lo = 1, len = n_hi;
+      while (len > 0) {
+        const int half = len / 2;
+        if (w[j] * static_cast<Scalar>(rmax[lo + half]) <= theta) {
+          lo += half + 1;
+          len -= half + 1;
+        } else {
+          len = half;
+        }
+      }
+      found[j] = lo;
+    }
+  }
+  for (int j = 0; j < m; ++j) found[j] = found[j] > n_hi ? kNever : found[j];
+}
+
+// The records of first-layer neurons crossing at steps found[i] (kNever: not
+// in range) under V_i(n) = w_i r[n]: interpolated time, potentials around
+// the crossing, trace factors at the end of the step (SubstepDecay0's
+// polynomial, valid when dt / tau0 < 0.02). Written for every neuron (a
+// silent neuron's entries are never read), so the arithmetic is one
+// vectorised pass.
+void TrainCrossingRecords(const Vector& w, const std::int32_t* found, const double* r, const LifParams& p,
+                          LayerState& s) {
+  const auto n = static_cast<int>(w.size());
+  auto step = s.adjoint.array();  // scratch until the backward pass
+  for (int i = 0; i < n; ++i) {
+    const int k = found[i] == kNever ? 1 : found[i];
+    const auto wi = static_cast<double>(w[i]);
+    s.v_before[i] = wi * r[k - 1];
+    s.v_at[i] = wi * r[k];
+    step[i] = k;
+  }
+  const auto vb = s.v_before.array(), va = s.v_at.array();
+  s.first_ms.array() = ((step - 1.0) + (p.theta - vb) / (va - vb)) * p.dt_ms;
+  auto x = s.decay1_at.array();  // age / tau0, then exp(-age / tau1)
+  x = (step * p.dt_ms - s.first_ms.array()) / p.tau0_ms;
+  constexpr double kInv[] = {0.0, 1.0, 1.0 / 2, 1.0 / 3, 1.0 / 4, 1.0 / 5, 1.0 / 6, 1.0 / 7};
+  auto e = s.decay0_at.array();
+  e.setOnes();
+  for (int q = 7; q >= 1; --q) e = 1.0 - x * kInv[q] * e;
+  x = e.square().square();
+}
+
+// Sums the columns of the driven inputs into the first layer's `add` (in
+// IntegrateInputs' order and arithmetic) and keeps them as its cached set.
+void SumDrivenColumns(const Weights& w, LayerState& s, std::span<const std::int32_t> driven) {
+  const Scalar* cols[16];
+  const auto n = static_cast<int>(s.add.size());
+  std::size_t k = 0;
+  if (driven.empty()) s.add.setZero();
+  for (bool first = true; k < driven.size(); first = false) {
+    int m = 0;
+    for (; m < 16 && k < driven.size(); ++m, ++k) cols[m] = w.col(driven[k]).data();
+    if (first) {
+      detail::SumColumns(s.add.data(), cols, m, n);
+    } else {
+      detail::SumColumns(s.v_new.data(), cols, m, n);
+      s.add += s.v_new;
+    }
+  }
+  std::copy(driven.begin(), driven.end(), s.sum_cols.begin());
+  s.n_sum_cols = static_cast<std::int32_t>(driven.size());
+}
+
+// Step n of a layer above the first as StepLayer computes it (decay, test,
+// first spikes), then the presynaptic first spikes `pre` of step n enter its
+// traces with their trace factors.
+void StepAbove(const LifModel& model, const Weights& w, const LayerState& below, LayerState& s, int n,
+               std::span<const Spike> pre) {
+  const auto n_out = static_cast<std::int32_t>(s.u0.size());
+  if (s.n_fired == n_out) return;
+  const LifParams& p = model.params();
+  const auto d0 = static_cast<Scalar>(model.decay0());
+  const auto d1 = static_cast<Scalar>(model.decay1());
+  const auto inv_kappa = static_cast<Scalar>(1.0 / model.kappa());
+  const auto theta = static_cast<Scalar>(p.theta);
+  for (std::int32_t i = 0; i < n_out; ++i) {
+    s.u0[i] *= d0;
+    s.u1[i] *= d1;
+    const Scalar v_new = (s.u0[i] - s.u1[i]) * inv_kappa;
+    if (s.silent[i] != Scalar{0} && v_new > theta) {
+      const auto v = static_cast<double>(v_new);
+      const auto v_prev = static_cast<double>(s.v[i]);
+      const double t_ms = (n - 1 + (p.theta - v_prev) / (v - v_prev)) * p.dt_ms;
+      s.first_step[static_cast<std::size_t>(i)] = n;
+      s.first_ms[i] = t_ms;
+      s.v_before[i] = v_prev;
+      s.v_at[i] = v;
+      s.decay0_at[i] = model.SubstepDecay0(n * p.dt_ms - t_ms);
+      s.decay1_at[i] = model.SubstepDecay1From0(s.decay0_at[i]);
+      s.silent[i] = 0;
+      s.spikes.push_back({i, n, t_ms});
+      ++s.n_fired;
+    }
+    s.v[i] = v_new;
+  }
+  IntegrateSpikes(w, below, s, pre);
+}
+
+// A fresh window whose driven inputs all fire one regular train from step 0
+// (nothing switched since): neuron i of the first layer then sees
+// V_i(n) = W_i R(n), W_i the sum of its weights from the driven inputs and R
+// the response to one train (LifModel::TrainResponse), so its first crossing
+// and interpolated time need no stepping. The layers above are stepped on
+// those first spikes (cheap: they are small). Same grid semantics and the
+// same state afterwards (records, traces, inputs) as stepping.
+int RunSynchronousStart(const LifModel& model, const Network& net, NetworkState& s, int last_step,
+                        const WindowStop& stop) {
+  const LifParams& p = model.params();
+  InputState& in = s.input;
+  LayerState& l0 = s.layers[0];
+  const auto n0 = static_cast<int>(l0.u0.size());
+  SumDrivenColumns(net.layers[0], l0, in.active);
+
+  // Every neuron's crossing up to last_step, then the records of those that cross.
+  const double* r = model.train_response();
+  const double dt = p.dt_ms;
+  FirstTrainCrossings(l0.add.data(), l0.search_k.data(), n0, model.train_response_max(), last_step,
+                      static_cast<Scalar>(p.theta));
+  if (dt / p.tau0_ms < 0.02) {
+    TrainCrossingRecords(l0.add, l0.search_k.data(), r, p, l0);
+  } else {
+    for (int i = 0; i < n0; ++i) {
+      const std::int32_t k = l0.search_k[static_cast<std::size_t>(i)];
+      if (k == kNever) continue;
+      const auto wi = static_cast<double>(l0.add[i]);
+      const double v_prev = wi * r[k - 1], v = wi * r[k];
+      const double t_ms = (k - 1 + (p.theta - v_prev) / (v - v_prev)) * dt;
+      l0.first_ms[i] = t_ms;
+      l0.v_before[i] = v_prev;
+      l0.v_at[i] = v;
+      l0.decay0_at[i] = model.SubstepDecay0(k * dt - t_ms);
+      l0.decay1_at[i] = LifModel::SubstepDecay1From0(l0.decay0_at[i]);
+    }
+  }
+  int count = 0;
+  std::fill(l0.bucket.begin(), l0.bucket.begin() + last_step + 2, 0);
+  for (int i = 0; i < n0; ++i) {
+    const std::int32_t k = l0.search_k[static_cast<std::size_t>(i)];
+    if (k == kNever) continue;
+    ++l0.bucket[static_cast<std::size_t>(k)];
+    ++count;
+  }
+  // Counting sort by step, stable in the neuron index (stepping's order).
+  for (int b = 1; b <= last_step + 1; ++b) l0.bucket[static_cast<std::size_t>(b)] += l0.bucket[static_cast<std::size_t>(b - 1)];
+  for (int i = n0; i-- > 0;) {
+    const std::int32_t k = l0.search_k[static_cast<std::size_t>(i)];
+    if (k == kNever) continue;
+    l0.cand_neuron[static_cast<std::size_t>(--l0.bucket[static_cast<std::size_t>(k)])] = i;
+  }
+
+  // Step by step: the first layer's spikes of step n are recorded, the
+  // layers above stepped on them.
+  const std::size_t n_layers = net.layers.size();
+  int pos = 0, n = 0;
+  for (;; ++n) {
+    const std::size_t mark0 = l0.spikes.size();
+    while (pos < count) {
+      const std::int32_t i = l0.cand_neuron[static_cast<std::size_t>(pos)];
+      if (l0.search_k[static_cast<std::size_t>(i)] != n) break;
+      ++pos;
+      l0.first_step[static_cast<std::size_t>(i)] = n;
+      l0.silent[i] = 0;
+      l0.spikes.push_back({i, n, l0.first_ms[i]});
+      ++l0.n_fired;
+    }
+    std::span<const Spike> pre(l0.spikes.data() + mark0, l0.spikes.size() - mark0);
+    for (std::size_t l = 1; l < n_layers; ++l) {
+      LayerState& layer = s.layers[l];
+      const std::size_t mark = layer.spikes.size();
+      StepAbove(model, net.layers[l], s.layers[l - 1], layer, n, pre);
+      pre = std::span<const Spike>(layer.spikes.data() + mark, layer.spikes.size() - mark);
+    }
+    if (n == last_step || StopHolds(s, stop)) break;
+  }
+
+  // The state after step n, as stepping leaves it. A layer whose neurons
+  // have all fired stopped at the step of its last spike.
+  const int end0 = l0.n_fired == n0 ? l0.spikes.back().step : n;
+  l0.u0 = l0.add * static_cast<Scalar>(model.TrainTrace0(end0));
+  l0.u1 = l0.add * static_cast<Scalar>(model.TrainTrace1(end0));
+  l0.v = l0.add * static_cast<Scalar>(model.TrainResponse(end0));
+  const int isi = model.isi_steps();
+  for (int k = 0; k <= n; k += isi)
+    for (const std::int32_t j : in.active) in.spikes.push_back({j, k, k * dt});
+  const int last_fire = (n / isi) * isi;
+  for (const std::int32_t j : in.active) {
+    const auto u = static_cast<std::size_t>(j);
+    in.v[j] = model.DcAfterSpike(n - last_fire);
+    in.since[u] = n;
+    in.train_start[u] = last_fire;
+  }
+  s.step = n;
+  return n + 1;
+}
+
 int RunEventDriven(const LifModel& model, const Network& net, NetworkState& s, int last_step,
                    const WindowStop& stop) {
+  if (s.step == -1 && s.input.synchronous) return RunSynchronousStart(model, net, s, last_step, stop);
   const LifParams& p = model.params();
   const int start = s.step;
   InputState& in = s.input;

@@ -114,6 +114,8 @@ class LifModel {
   double TrainResponseMax(int n) const { return train_vmax_[static_cast<std::size_t>(n)]; }
   double TrainTrace0(int n) const { return train_a_[static_cast<std::size_t>(n)]; }
   double TrainTrace1(int n) const { return train_b_[static_cast<std::size_t>(n)]; }
+  const double* train_response() const { return train_v_.data(); }
+  const double* train_response_max() const { return train_vmax_.data(); }
   // First step n >= 1 of the window at which w * TrainResponse(n) > theta,
   // or -1 (w <= 0 never fires).
   int FirstTrainCrossing(double w) const;

@@ -179,18 +179,7 @@ void ResetLayer(LayerState& s) {
 
 namespace {
 
-// The two inner loops of a layer step, compiled for AVX-512, AVX2 and the
-// baseline and picked at load time. Element-wise arithmetic only (no
-// reductions, no FMA contraction in ISO C++ mode), so every variant gives
-// bit-identical results.
-
-// SPIKEFLY_NO_TARGET_CLONES (CMake SPIKEFLY_TARGET_CLONES=OFF, as for
-// ThreadSanitizer and the fuzz build): one variant only.
-#if defined(SPIKEFLY_NO_TARGET_CLONES)
-#define SPIKEFLY_CLONES
-#else
-#define SPIKEFLY_CLONES [[gnu::target_clones("avx512f", "avx2", "default")]]
-#endif
+// The two inner loops of a layer step (kernels.h: SPIKEFLY_CLONES).
 
 // Decays the traces, writes v = (u0 - u1) / kappa; returns whether some
 // still-silent neuron crossed theta.
