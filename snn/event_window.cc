@@ -183,19 +183,31 @@ void IntegrateInputs(const Weights& w, LayerState& s, std::span<const Spike> pre
 }
 
 // Adds first spikes of the layer below (interpolated, each already decayed
-// by its age at the end of its step).
-void IntegrateSpikes(const Weights& w, const LayerState& below, LayerState& s, std::span<const Spike> pre) {
-  const Eigen::Index n_out = s.u0.size();
+// by its age at the end of its step). N > 0: a layer of exactly N neurons
+// (unrolled; the ball's output layer has 4).
+template <int N>
+void IntegrateSpikesN(const Weights& w, const LayerState& below, LayerState& s, std::span<const Spike> pre) {
+  const auto n_out = N > 0 ? N : static_cast<int>(s.u0.size());
+  Scalar* u0 = s.u0.data();
+  Scalar* u1 = s.u1.data();
   for (const Spike& sp : pre) {
     const Scalar* col = w.col(sp.neuron).data();
     const auto r0 = static_cast<Scalar>(below.decay0_at[sp.neuron]);
     const auto r1 = static_cast<Scalar>(below.decay1_at[sp.neuron]);
-    Scalar* u0 = s.u0.data();
-    Scalar* u1 = s.u1.data();
-    for (Eigen::Index i = 0; i < n_out; ++i) {
+    for (int i = 0; i < n_out; ++i) {
       u0[i] += r0 * col[i];
       u1[i] += r1 * col[i];
     }
+  }
+}
+
+void IntegrateSpikes(const Weights& w, const LayerState& below, LayerState& s, std::span<const Spike> pre) {
+  switch (s.u0.size()) {
+    case 1: return IntegrateSpikesN<1>(w, below, s, pre);
+    case 2: return IntegrateSpikesN<2>(w, below, s, pre);
+    case 3: return IntegrateSpikesN<3>(w, below, s, pre);
+    case 4: return IntegrateSpikesN<4>(w, below, s, pre);
+    default: return IntegrateSpikesN<0>(w, below, s, pre);
   }
 }
 

@@ -4,26 +4,6 @@
 #include <cassert>
 
 namespace spikefly::snn {
-namespace {
-
-struct KernelPair {
-  double k = 0.0;      // K(age)
-  double slope = 0.0;  // K'(age)
-};
-
-// K and K' at step `step` of a presynaptic spike whose two trace factors at
-// the end of its own step were r0, r1 (1 for on-grid spikes): its age is
-// (step - pre.step) * dt plus its age at the end of its step, so both
-// exponentials are a table entry times r. No exp() per pair.
-KernelPair KernelOf(const LifModel& model, const Spike& pre, double r0, double r1, int step) {
-  if (pre.step >= step) return {};
-  const int k = step - pre.step;
-  const double e0 = model.Decay0Pow(k) * r0, e1 = model.Decay1Pow(k) * r1;
-  const double inv_kappa = 1.0 / model.kappa();
-  return {(e0 - e1) * inv_kappa, (e1 / model.tau1_ms() - e0 / model.params().tau0_ms) * inv_kappa};
-}
-
-}  // namespace
 
 std::vector<Weights> ZeroGradients(const Network& net) {
   std::vector<Weights> g;
@@ -32,47 +12,88 @@ std::vector<Weights> ZeroGradients(const Network& net) {
   return g;
 }
 
+namespace {
+
+// The crossing of each first spike of `post` that has an adjoint:
+// f = (theta - V(n-1)) / dV and scale = adjoint * dt / max(dV, min_dV), so
+// that dL/dW_j = -scale * K_j(t) and dL/dt_j = scale * W_j K'_j(t) with K,
+// K' interpolated between the steps n-1 and n by f.
+void CrossingTerms(const LifParams& p, LayerState& post) {
+  const double min_dv = p.min_slope_per_ms * p.dt_ms;
+  for (const Spike& sp : post.spikes) {
+    const int i = sp.neuron;
+    const double dv = post.v_at[i] - post.v_before[i];
+    post.back_f[i] = (p.theta - post.v_before[i]) / dv;
+    post.back_scale[i] = post.adjoint[i] * p.dt_ms / std::max(dv, min_dv);
+  }
+}
+
+// Whether the input spikes [a, a_end) and [b, b_end) are the same neurons.
+bool SameNeurons(const std::vector<Spike>& s, std::size_t a, std::size_t a_end, std::size_t b, std::size_t b_end) {
+  if (a_end - a != b_end - b) return false;
+  for (; a < a_end; ++a, ++b)
+    if (s[a].neuron != s[b].neuron) return false;
+  return true;
+}
+
+}  // namespace
+
 void AccumulateSpikeTimeGradient(const LifModel& model, const Network& net, NetworkState& s,
                                  const Eigen::Ref<const Eigen::VectorXd>& dloss_dt,
                                  std::vector<Weights>& grads) {
   assert(grads.size() == net.layers.size());
   assert(dloss_dt.size() == net.n_outputs());
   const LifParams& p = model.params();
-  const double min_dv = p.min_slope_per_ms * p.dt_ms;
+  const double inv_kappa = 1.0 / model.kappa();
+  const double d0 = model.decay0(), d1 = model.decay1();
+  const double inv_tau0 = 1.0 / p.tau0_ms, inv_tau1 = 1.0 / model.tau1_ms();
 
   s.layers.back().adjoint = dloss_dt;
   for (std::size_t l = net.layers.size(); l-- > 0;) {
     LayerState& post = s.layers[l];
     const Weights& w = net.layers[l];
+    CrossingTerms(p, post);
     if (l == 0) {
       // Inputs fire on the grid, many at the same steps: per input step m
       // the column dL/dW[:, j] is the same vector for every input j that
       // fired at m, built once over the post spikes (only those with an
-      // adjoint; only neurons that fired have one).
+      // adjoint; only neurons that fired have one). Consecutive input steps
+      // at which the same inputs fire (a synchronous train) are summed
+      // before the columns are written.
       const std::vector<Spike>& pre = s.input.spikes;
       Vector& g = post.back_col;
+      bool pending = false;
+      std::size_t ga = 0, gb = 0;  // the input spikes whose columns g is for
+      auto flush = [&] {
+        if (pending)
+          for (std::size_t q = ga; q < gb; ++q) grads[0].col(pre[q].neuron) -= g;
+        pending = false;
+      };
       for (std::size_t a = 0; a < pre.size();) {
         const int m = pre[a].step;
         std::size_t b = a;
         while (b < pre.size() && pre[b].step == m) ++b;
-        g.setZero();
+        if (pending && !SameNeurons(pre, ga, gb, a, b)) flush();
+        if (!pending) g.setZero();
         bool any = false;
         for (const Spike& sp : post.spikes) {
           const int i = sp.neuron;
-          const double c = post.adjoint[i];
+          const double c = post.back_scale[i];
           if (c == 0.0 || sp.step <= m) continue;
-          const double dv = post.v_at[i] - post.v_before[i];
-          const double f = (p.theta - post.v_before[i]) / dv;
-          const double scale = p.dt_ms / std::max(dv, min_dv);
+          const double f = post.back_f[i];
           const int k = sp.step - m;
           const double kern = (1.0 - f) * model.KernelAtSteps(k - 1) + f * model.KernelAtSteps(k);
-          g[i] = static_cast<Scalar>(c * scale * kern);
+          g[i] += static_cast<Scalar>(c * kern);
           any = true;
         }
-        if (any)
-          for (std::size_t q = a; q < b; ++q) grads[0].col(pre[q].neuron) -= g;
+        if (any && !pending) {
+          pending = true;
+          ga = a;
+          gb = b;
+        }
         a = b;
       }
+      flush();
       continue;
     }
     const LayerState& below = s.layers[l - 1];
@@ -82,21 +103,30 @@ void AccumulateSpikeTimeGradient(const LifModel& model, const Network& net, Netw
 
     for (const Spike& sp : post.spikes) {
       const int i = sp.neuron;
-      const double c = post.adjoint[i];
+      const double c = post.back_scale[i];
       if (c == 0.0) continue;
       const int n = sp.step;
-      const double dv = post.v_at[i] - post.v_before[i];
-      const double f = (p.theta - post.v_before[i]) / dv;
-      const double scale = p.dt_ms / std::max(dv, min_dv);
+      const double f = post.back_f[i];
+      // With e0, e1 the two exponentials of a presynaptic spike at step
+      // n - 1 (table entry times its trace factor), they are e0 d0, e1 d1 at
+      // step n, so the interpolated K and K' are linear in (e0, e1). A spike
+      // of step n - 1 itself entered the traces after step n - 1 was
+      // tested: only its term at step n counts.
+      const double a0 = 1.0 - f * (1.0 - d0), a1 = 1.0 - f * (1.0 - d1);
+      const double k0 = c * inv_kappa * a0, k1 = c * inv_kappa * a1;
+      const double s0 = k0 * inv_tau0, s1 = k1 * inv_tau1;
+      const double k0_last = c * inv_kappa * f * d0, k1_last = c * inv_kappa * f * d1;
+      const double s0_last = k0_last * inv_tau0, s1_last = k1_last * inv_tau1;
       for (const Spike& q : pre) {
         if (q.step >= n) break;  // spikes are in time order
-        const double r0 = below.decay0_at[q.neuron], r1 = below.decay1_at[q.neuron];
-        const KernelPair before = KernelOf(model, q, r0, r1, n - 1);
-        const KernelPair at = KernelOf(model, q, r0, r1, n);
-        const double k = (1.0 - f) * before.k + f * at.k;
-        grads[l](i, q.neuron) -= static_cast<Scalar>(c * scale * k);
-        const double slope = (1.0 - f) * before.slope + f * at.slope;
-        pre_adjoint[q.neuron] += c * scale * static_cast<double>(w(i, q.neuron)) * slope;
+        const int k = n - 1 - q.step;
+        const double e0 = model.Decay0Pow(k) * below.decay0_at[q.neuron];
+        const double e1 = model.Decay1Pow(k) * below.decay1_at[q.neuron];
+        const bool last = k == 0;
+        const double kern = last ? k0_last * e0 - k1_last * e1 : k0 * e0 - k1 * e1;
+        const double slope = last ? s1_last * e1 - s0_last * e0 : s1 * e1 - s0 * e0;
+        grads[l](i, q.neuron) -= static_cast<Scalar>(kern);
+        pre_adjoint[q.neuron] += static_cast<double>(w(i, q.neuron)) * slope;
       }
     }
   }

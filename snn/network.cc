@@ -159,6 +159,8 @@ LayerState MakeLayerState(int n_out, int n_pre, int window_steps) {
   s.v_at = Eigen::VectorXd::Zero(n_out);
   s.adjoint = Eigen::VectorXd::Zero(n_out);
   s.back_col = Vector::Zero(n_out);
+  s.back_f = Eigen::VectorXd::Zero(n_out);
+  s.back_scale = Eigen::VectorXd::Zero(n_out);
   s.spikes.reserve(static_cast<std::size_t>(n_out));
   return s;
 }

@@ -9,36 +9,91 @@
 
 #include "server/engine/ball_agents.h"
 #include "server/engine/ball_trainer.h"
+#include "server/engine/seeding.h"
+#include "scenarios/ball_avoidance.h"
 
 namespace spikefly::engine {
 namespace {
 
-class DropSink final : public EventSink {
+// Sums the simulated time of the episodes a batch reports.
+class EpisodeSink final : public EventSink {
  public:
-  void Publish(Event) override {}
+  void Publish(Event e) override {
+    if (e.type == "episode") simulated_ms += e.data.value("duration_ms", 0.0);
+  }
+  double simulated_ms = 0.0;
 };
+
+// The training run of the batch benchmarks: the default ball configuration,
+// seed 1, 16 throws per batch, no validation or raster (they are not the
+// training loop).
+BallConfig BatchConfig(bool event_driven, int threads) {
+  BallConfig c = BallDefaults("snn");
+  c.snn.event_driven = event_driven ? 1 : 0;
+  c.training.threads = threads;
+  c.training.episodes_per_batch = 16;
+  c.training.raster_every = 0;
+  c.training.validate_every = 0;
+  c.training.eval_every = 0;
+  return c;
+}
 
 // One batch of 16 episodes (physics, network, TD(lambda) updates, reduce,
 // apply) per iteration; arg = worker threads.
 void BallTrainingBatch(benchmark::State& state, bool event_driven) {
-  BallConfig c = BallDefaults("snn");
-  c.snn.event_driven = event_driven ? 1 : 0;
-  c.training.threads = static_cast<int>(state.range(0));
-  c.training.episodes_per_batch = 16;
-  c.training.raster_every = 0;
-  BallTrainer t(1, c, 1'000'000);
-  DropSink sink;
+  BallTrainer t(1, BatchConfig(event_driven, static_cast<int>(state.range(0))), 1'000'000);
+  EpisodeSink sink;
   t.Advance(sink);  // warm-up
+  sink.simulated_ms = 0.0;
   for (auto _ : state) benchmark::DoNotOptimize(t.Advance(sink));
+  const double episodes = static_cast<double>(state.iterations() * 16);
   state.SetItemsProcessed(state.iterations() * 16);
-  state.counters["episodes_per_s"] = benchmark::Counter(static_cast<double>(state.iterations() * 16),
-                                                        benchmark::Counter::kIsRate);
+  state.counters["episodes_per_s"] = benchmark::Counter(episodes, benchmark::Counter::kIsRate);
+  state.counters["sim_ms_per_episode"] = sink.simulated_ms / episodes;
 }
 void BM_BallTrainingBatch(benchmark::State& state) { BallTrainingBatch(state, true); }
 BENCHMARK(BM_BallTrainingBatch)->ArgName("threads")->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
 // The same with the stepped reference solver (snn.event_driven 0).
 void BM_BallTrainingBatchStepped(benchmark::State& state) { BallTrainingBatch(state, false); }
 BENCHMARK(BM_BallTrainingBatchStepped)->ArgName("threads")->Arg(1)->UseRealTime()->Unit(benchmark::kMillisecond);
+
+// The bare environment of the same batches: the throws the training
+// benchmark's batches fly (the trainer's seeds of run 1, stream 1 =
+// training, one after the other), physics at 1 kHz, camera, event coding
+// and input encoding, the UAV hovering; no network. The baseline of the
+// training loop's overhead (target: a training batch <= 2x this).
+void BM_BallBareBatch(benchmark::State& state) {
+  const BallConfig c = BatchConfig(true, 1);
+  scenarios::BallAvoidance env(c.scenario);
+  BallInputEncoder encoder(c.input, c.scenario.camera.width_px * c.scenario.camera.height_px);
+  std::int64_t next = 16;  // the warm-up batch of the training benchmark took throws 0..15
+  double simulated_ms = 0.0;
+  for (auto _ : state) {
+    for (std::int64_t e = next; e < next + 16; ++e) {
+      scenarios::BallObservation obs = env.Reset(SeedFor(1, 1, static_cast<std::uint64_t>(e)));
+      const double y0 = env.start_W().y();
+      encoder.Reset();
+      encoder.PushFrame(obs.events);
+      for (;;) {
+        const scenarios::BallStep step = env.Step(scenarios::BallAction::kHover);
+        if (step.observation.frame_ready) {
+          encoder.PushFrame(step.observation.events);
+          benchmark::DoNotOptimize(encoder.Encode(step.info.uav.p_W.y() - y0, step.info.uav.v_W.y()).size());
+        }
+        if (step.terminated || step.truncated) {
+          simulated_ms += step.observation.time_ms;
+          break;
+        }
+      }
+    }
+    next += 16;
+  }
+  const double episodes = static_cast<double>(state.iterations() * 16);
+  state.SetItemsProcessed(state.iterations() * 16);
+  state.counters["episodes_per_s"] = benchmark::Counter(episodes, benchmark::Counter::kIsRate);
+  state.counters["sim_ms_per_episode"] = simulated_ms / episodes;
+}
+BENCHMARK(BM_BallBareBatch)->UseRealTime()->Unit(benchmark::kMillisecond);
 
 // One greedy decision on a frame of 40 event pixels (the median frame of a
 // throw has 10-60): the spiking window solved to its first actor spike
