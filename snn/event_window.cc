@@ -187,16 +187,38 @@ void IntegrateInputs(const Weights& w, LayerState& s, std::span<const Spike> pre
 // (unrolled; the ball's output layer has 4).
 template <int N>
 void IntegrateSpikesN(const Weights& w, const LayerState& below, LayerState& s, std::span<const Spike> pre) {
-  const auto n_out = N > 0 ? N : static_cast<int>(s.u0.size());
-  Scalar* u0 = s.u0.data();
-  Scalar* u1 = s.u1.data();
-  for (const Spike& sp : pre) {
-    const Scalar* col = w.col(sp.neuron).data();
-    const auto r0 = static_cast<Scalar>(below.decay0_at[sp.neuron]);
-    const auto r1 = static_cast<Scalar>(below.decay1_at[sp.neuron]);
-    for (int i = 0; i < n_out; ++i) {
-      u0[i] += r0 * col[i];
-      u1[i] += r1 * col[i];
+  if constexpr (N > 0) {
+    // The traces stay in registers over the spikes.
+    Scalar u0[N], u1[N];
+    for (int i = 0; i < N; ++i) {
+      u0[i] = s.u0[i];
+      u1[i] = s.u1[i];
+    }
+    for (const Spike& sp : pre) {
+      const Scalar* col = w.col(sp.neuron).data();
+      const auto r0 = static_cast<Scalar>(below.decay0_at[sp.neuron]);
+      const auto r1 = static_cast<Scalar>(below.decay1_at[sp.neuron]);
+      for (int i = 0; i < N; ++i) {
+        u0[i] += r0 * col[i];
+        u1[i] += r1 * col[i];
+      }
+    }
+    for (int i = 0; i < N; ++i) {
+      s.u0[i] = u0[i];
+      s.u1[i] = u1[i];
+    }
+  } else {
+    const auto n_out = static_cast<int>(s.u0.size());
+    Scalar* u0 = s.u0.data();
+    Scalar* u1 = s.u1.data();
+    for (const Spike& sp : pre) {
+      const Scalar* col = w.col(sp.neuron).data();
+      const auto r0 = static_cast<Scalar>(below.decay0_at[sp.neuron]);
+      const auto r1 = static_cast<Scalar>(below.decay1_at[sp.neuron]);
+      for (int i = 0; i < n_out; ++i) {
+        u0[i] += r0 * col[i];
+        u1[i] += r1 * col[i];
+      }
     }
   }
 }
@@ -398,32 +420,25 @@ int RunSynchronousStart(const LifModel& model, const Network& net, NetworkState&
       l0.decay1_at[i] = LifModel::SubstepDecay1From0(l0.decay0_at[i]);
     }
   }
-  int count = 0;
-  std::fill(l0.bucket.begin(), l0.bucket.begin() + last_step + 2, 0);
-  for (int i = 0; i < n0; ++i) {
-    const std::int32_t k = l0.search_k[static_cast<std::size_t>(i)];
-    if (k == kNever) continue;
-    ++l0.bucket[static_cast<std::size_t>(k)];
-    ++count;
-  }
-  // Counting sort by step, stable in the neuron index (stepping's order).
-  for (int b = 1; b <= last_step + 1; ++b) l0.bucket[static_cast<std::size_t>(b)] += l0.bucket[static_cast<std::size_t>(b - 1)];
+  // Per step, the neurons that cross then, ascending: lists threaded
+  // through cand_neuron (next neuron of the same step, -1 = end), built
+  // from the last neuron down.
+  std::fill(l0.bucket.begin(), l0.bucket.begin() + last_step + 2, -1);
   for (int i = n0; i-- > 0;) {
     const std::int32_t k = l0.search_k[static_cast<std::size_t>(i)];
     if (k == kNever) continue;
-    l0.cand_neuron[static_cast<std::size_t>(--l0.bucket[static_cast<std::size_t>(k)])] = i;
+    l0.cand_neuron[static_cast<std::size_t>(i)] = l0.bucket[static_cast<std::size_t>(k)];
+    l0.bucket[static_cast<std::size_t>(k)] = i;
   }
 
   // Step by step: the first layer's spikes of step n are recorded, the
   // layers above stepped on them.
   const std::size_t n_layers = net.layers.size();
-  int pos = 0, n = 0;
+  int n = 0;
   for (;; ++n) {
     const std::size_t mark0 = l0.spikes.size();
-    while (pos < count) {
-      const std::int32_t i = l0.cand_neuron[static_cast<std::size_t>(pos)];
-      if (l0.search_k[static_cast<std::size_t>(i)] != n) break;
-      ++pos;
+    for (std::int32_t i = l0.bucket[static_cast<std::size_t>(n)]; i >= 0;
+         i = l0.cand_neuron[static_cast<std::size_t>(i)]) {
       l0.first_step[static_cast<std::size_t>(i)] = n;
       l0.silent[i] = 0;
       l0.spikes.push_back({i, n, l0.first_ms[i]});
