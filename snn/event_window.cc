@@ -188,24 +188,37 @@ void IntegrateInputs(const Weights& w, LayerState& s, std::span<const Spike> pre
 template <int N>
 void IntegrateSpikesN(const Weights& w, const LayerState& below, LayerState& s, std::span<const Spike> pre) {
   if constexpr (N > 0) {
-    // The traces stay in registers over the spikes.
-    Scalar u0[N], u1[N];
-    for (int i = 0; i < N; ++i) {
-      u0[i] = s.u0[i];
-      u1[i] = s.u1[i];
+    // The sums stay in registers, four partial sums each so that the
+    // additions do not wait on one another.
+    constexpr int kWays = 4;
+    Scalar a0[kWays][N] = {}, a1[kWays][N] = {};
+    const std::size_t m = pre.size();
+    std::size_t k = 0;
+    for (; k + kWays <= m; k += kWays) {
+      for (int q = 0; q < kWays; ++q) {
+        const std::int32_t j = pre[k + static_cast<std::size_t>(q)].neuron;
+        const Scalar* col = w.col(j).data();
+        const auto r0 = static_cast<Scalar>(below.decay0_at[j]);
+        const auto r1 = static_cast<Scalar>(below.decay1_at[j]);
+        for (int i = 0; i < N; ++i) {
+          a0[q][i] += r0 * col[i];
+          a1[q][i] += r1 * col[i];
+        }
+      }
     }
-    for (const Spike& sp : pre) {
-      const Scalar* col = w.col(sp.neuron).data();
-      const auto r0 = static_cast<Scalar>(below.decay0_at[sp.neuron]);
-      const auto r1 = static_cast<Scalar>(below.decay1_at[sp.neuron]);
+    for (; k < m; ++k) {
+      const std::int32_t j = pre[k].neuron;
+      const Scalar* col = w.col(j).data();
+      const auto r0 = static_cast<Scalar>(below.decay0_at[j]);
+      const auto r1 = static_cast<Scalar>(below.decay1_at[j]);
       for (int i = 0; i < N; ++i) {
-        u0[i] += r0 * col[i];
-        u1[i] += r1 * col[i];
+        a0[0][i] += r0 * col[i];
+        a1[0][i] += r1 * col[i];
       }
     }
     for (int i = 0; i < N; ++i) {
-      s.u0[i] = u0[i];
-      s.u1[i] = u1[i];
+      s.u0[i] += (a0[0][i] + a0[1][i]) + (a0[2][i] + a0[3][i]);
+      s.u1[i] += (a1[0][i] + a1[1][i]) + (a1[2][i] + a1[3][i]);
     }
   } else {
     const auto n_out = static_cast<int>(s.u0.size());
@@ -434,17 +447,26 @@ int RunSynchronousStart(const LifModel& model, const Network& net, NetworkState&
   // Step by step: the first layer's spikes of step n are recorded, the
   // layers above stepped on them.
   const std::size_t n_layers = net.layers.size();
+  // The first layer's records are written through raw pointers: its spike
+  // list is sized for every neuron here (reserved: no allocation) and cut
+  // to the spikes recorded at the end.
+  l0.spikes.resize(static_cast<std::size_t>(n0));
+  std::int32_t* first_step = l0.first_step.data();
+  Scalar* silent = l0.silent.data();
+  const double* first_ms = l0.first_ms.data();
+  const std::int32_t* next = l0.cand_neuron.data();
+  Spike* out = l0.spikes.data();
+  std::size_t fired = 0;
   int n = 0;
   for (;; ++n) {
-    const std::size_t mark0 = l0.spikes.size();
-    for (std::int32_t i = l0.bucket[static_cast<std::size_t>(n)]; i >= 0;
-         i = l0.cand_neuron[static_cast<std::size_t>(i)]) {
-      l0.first_step[static_cast<std::size_t>(i)] = n;
-      l0.silent[i] = 0;
-      l0.spikes.push_back({i, n, l0.first_ms[i]});
-      ++l0.n_fired;
+    const std::size_t mark0 = fired;
+    for (std::int32_t i = l0.bucket[static_cast<std::size_t>(n)]; i >= 0; i = next[i]) {
+      first_step[i] = n;
+      silent[i] = 0;
+      out[fired++] = {i, n, first_ms[i]};
     }
-    std::span<const Spike> pre(l0.spikes.data() + mark0, l0.spikes.size() - mark0);
+    l0.n_fired = static_cast<std::int32_t>(fired);
+    std::span<const Spike> pre(out + mark0, fired - mark0);
     for (std::size_t l = 1; l < n_layers; ++l) {
       LayerState& layer = s.layers[l];
       const std::size_t mark = layer.spikes.size();
@@ -453,6 +475,7 @@ int RunSynchronousStart(const LifModel& model, const Network& net, NetworkState&
     }
     if (n == last_step || StopHolds(s, stop)) break;
   }
+  l0.spikes.resize(fired);
 
   // The state after step n, as stepping leaves it. A layer whose neurons
   // have all fired stopped at the step of its last spike.
