@@ -14,6 +14,9 @@ std::vector<Weights> ZeroGradients(const Network& net) {
 
 namespace {
 
+// Doubles per post spike in LayerState::back_terms.
+constexpr int kTerms = 6;
+
 // The crossing of each first spike of `post` that has an adjoint:
 // f = (theta - V(n-1)) / dV and scale = adjoint * dt / max(dV, min_dV), so
 // that dL/dW_j = -scale * K_j(t) and dL/dt_j = scale * W_j K'_j(t) with K,
@@ -101,33 +104,52 @@ void AccumulateSpikeTimeGradient(const LifModel& model, const Network& net, Netw
     Eigen::VectorXd& pre_adjoint = s.layers[l - 1].adjoint;
     pre_adjoint.setZero();
 
+    // Per post spike with an adjoint, the coefficients of its K and K' in
+    // a presynaptic spike's two exponentials e0, e1 at step n - 1 (table
+    // entry times the spike's trace factor): at step n they are e0 d0,
+    // e1 d1, so the interpolated K and K' are linear in (e0, e1). A spike of
+    // step n - 1 itself entered the traces after step n - 1 was tested:
+    // only its term at step n counts ("last").
+    int n_terms = 0;
+    double* terms = post.back_terms.data();
     for (const Spike& sp : post.spikes) {
       const int i = sp.neuron;
       const double c = post.back_scale[i];
       if (c == 0.0) continue;
-      const int n = sp.step;
       const double f = post.back_f[i];
-      // With e0, e1 the two exponentials of a presynaptic spike at step
-      // n - 1 (table entry times its trace factor), they are e0 d0, e1 d1 at
-      // step n, so the interpolated K and K' are linear in (e0, e1). A spike
-      // of step n - 1 itself entered the traces after step n - 1 was
-      // tested: only its term at step n counts.
       const double a0 = 1.0 - f * (1.0 - d0), a1 = 1.0 - f * (1.0 - d1);
-      const double k0 = c * inv_kappa * a0, k1 = c * inv_kappa * a1;
-      const double s0 = k0 * inv_tau0, s1 = k1 * inv_tau1;
-      const double k0_last = c * inv_kappa * f * d0, k1_last = c * inv_kappa * f * d1;
-      const double s0_last = k0_last * inv_tau0, s1_last = k1_last * inv_tau1;
-      for (const Spike& q : pre) {
-        if (q.step >= n) break;  // spikes are in time order
+      double* t = terms + kTerms * n_terms++;
+      t[0] = i;
+      t[1] = sp.step;
+      t[2] = c * inv_kappa * a0;          // K: k0 e0 - k1 e1
+      t[3] = c * inv_kappa * a1;
+      t[4] = c * inv_kappa * f * d0;      // the same for "last"
+      t[5] = c * inv_kappa * f * d1;
+    }
+    if (n_terms == 0) continue;
+    // Presynaptic spikes outside, so that a spike's gradient column and
+    // weight column are contiguous.
+    for (const Spike& q : pre) {
+      const double r0 = below.decay0_at[q.neuron], r1 = below.decay1_at[q.neuron];
+      Scalar* g_col = grads[l].col(q.neuron).data();
+      const Scalar* w_col = w.col(q.neuron).data();
+      double adj = 0.0;
+      bool later = false;
+      for (int t = 0; t < n_terms; ++t) {
+        const double* c = terms + kTerms * t;
+        const int n = static_cast<int>(c[1]);
+        if (q.step >= n) continue;
+        later = true;
         const int k = n - 1 - q.step;
-        const double e0 = model.Decay0Pow(k) * below.decay0_at[q.neuron];
-        const double e1 = model.Decay1Pow(k) * below.decay1_at[q.neuron];
+        const double e0 = model.Decay0Pow(k) * r0, e1 = model.Decay1Pow(k) * r1;
         const bool last = k == 0;
-        const double kern = last ? k0_last * e0 - k1_last * e1 : k0 * e0 - k1 * e1;
-        const double slope = last ? s1_last * e1 - s0_last * e0 : s1 * e1 - s0 * e0;
-        grads[l](i, q.neuron) -= static_cast<Scalar>(kern);
-        pre_adjoint[q.neuron] += static_cast<double>(w(i, q.neuron)) * slope;
+        const double k0 = last ? c[4] : c[2], k1 = last ? c[5] : c[3];
+        const auto i = static_cast<int>(c[0]);
+        g_col[i] -= static_cast<Scalar>(k0 * e0 - k1 * e1);
+        adj += static_cast<double>(w_col[i]) * (k1 * inv_tau1 * e1 - k0 * inv_tau0 * e0);
       }
+      if (!later) break;  // spikes are in time order: none after this one acts
+      pre_adjoint[q.neuron] += adj;
     }
   }
 }

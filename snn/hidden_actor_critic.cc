@@ -264,10 +264,16 @@ void HiddenActorCritic::AccumulateUpdate(HiddenWindow& w, const HiddenDecision& 
   const InputState& in = w.net.input;
   if (p.recruit_hidden > 0.0 && hidden.n_fired < 2 * h) {
     const auto r = static_cast<Scalar>(p.recruit_hidden);
-    for (int i = 0; i < 2 * h; ++i) {
-      if (hidden.first_step[static_cast<std::size_t>(i)] >= 0) continue;
-      for (const std::int32_t j : w.pixels) grads[0](i, j) += r;
-      if (p.bias_input) grads[0](i, n_pixels_) += r;
+    if (8 * (2 * h - hidden.n_fired) > 2 * h) {
+      // Many silent: whole columns, r times the silent mask (1 silent, 0 fired).
+      for (const std::int32_t j : w.pixels) grads[0].col(j) += r * hidden.silent;
+      if (p.bias_input) grads[0].col(n_pixels_) += r * hidden.silent;
+    } else {
+      for (int i = 0; i < 2 * h; ++i) {
+        if (hidden.first_step[static_cast<std::size_t>(i)] >= 0) continue;
+        for (const std::int32_t j : w.pixels) grads[0](i, j) += r;
+        if (p.bias_input) grads[0](i, n_pixels_) += r;
+      }
     }
   }
   if (p.recruit_output > 0.0) {

@@ -161,6 +161,7 @@ LayerState MakeLayerState(int n_out, int n_pre, int window_steps) {
   s.back_col = Vector::Zero(n_out);
   s.back_f = Eigen::VectorXd::Zero(n_out);
   s.back_scale = Eigen::VectorXd::Zero(n_out);
+  s.back_terms.assign(8 * n, 0.0);
   s.spikes.reserve(static_cast<std::size_t>(n_out));
   return s;
 }

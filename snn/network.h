@@ -84,6 +84,7 @@ struct LayerState {
   Vector back_col;                 // (n_out) scratch of the backward pass: one column of dL/dW
   Eigen::VectorXd back_f;          // (n_out) scratch of the backward pass: crossing fraction f of each first spike
   Eigen::VectorXd back_scale;      // (n_out) ... adjoint * dt / max(dV, min_dV)
+  std::vector<double> back_terms;  // (8 n_out) scratch of the backward pass: per-spike kernel coefficients
   // exp(-(step * dt - time_ms) / tau0) and the same for tau1 of each first
   // spike: how much of it a downstream trace has lost when it is integrated
   // at the end of its step (1 for on-grid spikes). Valid if fired.
