@@ -134,23 +134,13 @@ void Materialize(const LifModel& model, LayerState& s, int n) {
 
 // Fires the layer's candidates that cross at step n.
 void FireAt(const LifModel& model, LayerState& s, int n) {
-  const LifParams& p = model.params();
   const auto inv_kappa = static_cast<Scalar>(1.0 / model.kappa());
   while (s.cand_pos < s.cand_count && s.cand_step[static_cast<std::size_t>(s.cand_pos)] == n) {
     const std::int32_t i = s.cand_neuron[static_cast<std::size_t>(s.cand_pos++)];
     const int k = n - s.ref_step;
     const auto v = static_cast<double>(PotentialAt(model, s, i, k, inv_kappa));
     const auto v_prev = static_cast<double>(k == 1 ? s.v[i] : PotentialAt(model, s, i, k - 1, inv_kappa));
-    const double t_ms = (n - 1 + (p.theta - v_prev) / (v - v_prev)) * p.dt_ms;
-    s.first_step[static_cast<std::size_t>(i)] = n;
-    s.first_ms[i] = t_ms;
-    s.v_before[i] = v_prev;
-    s.v_at[i] = v;
-    s.decay0_at[i] = model.SubstepDecay0(n * p.dt_ms - t_ms);
-    s.decay1_at[i] = model.SubstepDecay1From0(s.decay0_at[i]);
-    s.silent[i] = 0;
-    s.spikes.push_back({i, n, t_ms});
-    ++s.n_fired;
+    detail::RecordFirstSpike(model, s, i, n, v_prev, v);
   }
 }
 
@@ -379,18 +369,7 @@ void StepAbove(const LifModel& model, const Weights& w, const LayerState& below,
     s.u1[i] *= d1;
     const Scalar v_new = (s.u0[i] - s.u1[i]) * inv_kappa;
     if (s.silent[i] != Scalar{0} && v_new > theta) {
-      const auto v = static_cast<double>(v_new);
-      const auto v_prev = static_cast<double>(s.v[i]);
-      const double t_ms = (n - 1 + (p.theta - v_prev) / (v - v_prev)) * p.dt_ms;
-      s.first_step[static_cast<std::size_t>(i)] = n;
-      s.first_ms[i] = t_ms;
-      s.v_before[i] = v_prev;
-      s.v_at[i] = v;
-      s.decay0_at[i] = model.SubstepDecay0(n * p.dt_ms - t_ms);
-      s.decay1_at[i] = model.SubstepDecay1From0(s.decay0_at[i]);
-      s.silent[i] = 0;
-      s.spikes.push_back({i, n, t_ms});
-      ++s.n_fired;
+      detail::RecordFirstSpike(model, s, i, n, static_cast<double>(s.v[i]), static_cast<double>(v_new));
     }
     s.v[i] = v_new;
   }

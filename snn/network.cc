@@ -247,18 +247,7 @@ void StepLayer(const LifModel& model, const Weights& w, LayerState& s, int step,
                    static_cast<Scalar>(1.0 / model.kappa()), theta)) {
     for (std::int32_t i = 0; i < n_out; ++i) {
       if (s.silent[i] == Scalar{0} || !(s.v_new[i] > theta)) continue;
-      const auto v = static_cast<double>(s.v_new[i]);
-      const auto v_prev = static_cast<double>(s.v[i]);
-      const double t_ms = (step - 1 + (p.theta - v_prev) / (v - v_prev)) * p.dt_ms;
-      s.first_step[static_cast<std::size_t>(i)] = step;
-      s.first_ms[i] = t_ms;
-      s.v_before[i] = v_prev;
-      s.v_at[i] = v;
-      s.decay0_at[i] = model.SubstepDecay0(step * p.dt_ms - t_ms);
-      s.decay1_at[i] = model.SubstepDecay1From0(s.decay0_at[i]);
-      s.silent[i] = 0;
-      s.spikes.push_back({i, step, t_ms});
-      ++s.n_fired;
+      detail::RecordFirstSpike(model, s, i, step, static_cast<double>(s.v[i]), static_cast<double>(s.v_new[i]));
     }
   }
   s.v.swap(s.v_new);
@@ -388,18 +377,7 @@ int RunSynchronousWindow(const LifModel& model, const Network& net, NetworkState
       end = last_step;
       continue;
     }
-    const double v_prev = w_sum * model.TrainResponse(n - 1);
-    const double v = w_sum * model.TrainResponse(n);
-    const double t_ms = (n - 1 + (p.theta - v_prev) / (v - v_prev)) * p.dt_ms;
-    out.first_step[static_cast<std::size_t>(i)] = n;
-    out.first_ms[i] = t_ms;
-    out.v_before[i] = v_prev;
-    out.v_at[i] = v;
-    out.decay0_at[i] = model.SubstepDecay0(n * p.dt_ms - t_ms);
-    out.decay1_at[i] = model.SubstepDecay1From0(out.decay0_at[i]);
-    out.silent[i] = 0;
-    out.spikes.push_back({i, n, t_ms});
-    ++out.n_fired;
+    detail::RecordFirstSpike(model, out, i, n, w_sum * model.TrainResponse(n - 1), w_sum * model.TrainResponse(n));
     end = std::max(end, n);
   }
   // In time order (step, then neuron), as stepping records them.
