@@ -23,9 +23,8 @@ void AddBallCommands(CLI::App& app);
 // `spikefly train|eval window`, under the same parents.
 void AddWindowCommands(CLI::App& app);
 
-// A --config argument: inline JSON (an object) or @FILE; "" gives {}.
-// Throws std::invalid_argument naming "config".
-nlohmann::json ReadConfigArgument(const std::string& text);
+// `spikefly sweep`: a grid of parameter values x seeds, over MPI ranks or a local pool.
+void AddSweepCommand(CLI::App& app);
 
 // `spikefly serve`: the HTTP/WebSocket training server.
 void AddServeCommand(CLI::App& app);

@@ -201,10 +201,14 @@ class BallTrainer final : public Trainer {
   // (measured once) and on evaluation throws of (seed, episodes) (cached).
   const BallLevels& ValidationLevels() const;
   const BallLevels& EvaluationLevels(std::uint64_t seed, int episodes) const;
-  // Replaces the reduce backend (e.g. a distributed one).
+  // Replaces the reduce backend (e.g. MPI: every rank of the job runs the
+  // same calls; each runs its share of every batch and evaluation).
   void SetReducer(std::unique_ptr<GradientReducer> r) { reducer_ = std::move(r); }
+  const GradientReducer& reducer() const { return *reducer_; }
 
  private:
+  void GatherResults(const Share& share, std::vector<BallEpisodeResult>& results) const;
+
   // The first checkpoint format (weights as JSON text), still readable.
   void LoadJsonCheckpoint(std::string_view bytes);
   std::uint64_t seed_;

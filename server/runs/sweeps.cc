@@ -6,6 +6,7 @@
 #include <random>
 #include <stdexcept>
 
+#include "server/engine/config_error.h"
 
 namespace spikefly::server {
 namespace {
@@ -83,6 +84,10 @@ json SweepService::Create(const json& request) {
   try {
     spec = engine::SweepSpecFromJson(request);
     points = engine::ExpandSweep(spec);
+  } catch (const engine::ConfigError& e) {
+    const std::string& field = e.field();
+    throw RunError(field == "scenario" ? RunErrorKind::kUnknownScenario : RunErrorKind::kInvalidSweep, e.what(),
+                   field.empty() ? "body" : field);
   } catch (const std::invalid_argument& e) {
     const std::string field = FieldOf(e.what());
     throw RunError(field == "scenario" ? RunErrorKind::kUnknownScenario : RunErrorKind::kInvalidSweep, e.what(),
