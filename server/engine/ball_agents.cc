@@ -357,19 +357,24 @@ void Validate(const MlpParams& p) {
 void Validate(const BallInputParams& p) {
   if (p.frames < 1 || p.frames > 16) Reject("frames", p.frames, "must be in [1, 16]");
   if (p.polarity != 0 && p.polarity != 1) Reject("polarity", p.polarity, "must be 0 or 1");
+  if (p.pool_px < 1 || p.pool_px > 64) Reject("pool_px", p.pool_px, "must be in [1, 64]");
   if (p.odometry_bins < 0 || p.odometry_bins > 1000) Reject("odometry_bins", p.odometry_bins, "must be in [0, 1000]");
   snn::check::Positive("odometry_range_m", p.odometry_range_m);
   NonNegative("odometry_speed_mps", p.odometry_speed_mps);
 }
 
-BallInputEncoder::BallInputEncoder(const BallInputParams& p, int n_pixels) : p_(p), n_pixels_(n_pixels) {
+BallInputEncoder::BallInputEncoder(const BallInputParams& p, int width_px, int height_px)
+    : p_(p), width_(width_px), n_pixels_(width_px * height_px) {
   Validate(p);
-  if (n_pixels < 1) Reject("n_pixels", n_pixels, "must be >= 1");
-  odometry_first_ = n_pixels * p.frames * (p.polarity ? 2 : 1);
+  if (width_px < 1 || height_px < 1) Reject("n_pixels", n_pixels_, "the camera must have at least one pixel");
+  cells_x_ = (width_px + p.pool_px - 1) / p.pool_px;
+  n_cells_ = cells_x_ * ((height_px + p.pool_px - 1) / p.pool_px);
+  odometry_first_ = n_cells_ * p.frames * (p.polarity ? 2 : 1);
   n_inputs_ = odometry_first_ + (p.odometry_bins > 0 ? p.odometry_bins + 2 : 0);
   history_.resize(static_cast<std::size_t>(p.frames));
-  for (auto& h : history_) h.reserve(static_cast<std::size_t>(n_pixels));
+  for (auto& h : history_) h.reserve(static_cast<std::size_t>(n_pixels_));
   active_.reserve(static_cast<std::size_t>(n_inputs_));
+  seen_.assign(static_cast<std::size_t>(n_inputs_), 0);
 }
 
 void BallInputEncoder::Reset() {
@@ -392,9 +397,15 @@ std::span<const std::int32_t> BallInputEncoder::Encode(double y_m, double v_mps)
     const auto& h = history_[static_cast<std::size_t>((newest_ - age + p_.frames) % p_.frames)];
     for (const physics::PixelEvent& e : h) {
       const int copy = age * copies + (p_.polarity && e.polarity < 0 ? 1 : 0);
-      active_.push_back(copy * n_pixels_ + e.pixel);
+      const int cell = p_.pool_px == 1 ? e.pixel
+                                       : (e.pixel / width_) / p_.pool_px * cells_x_ + (e.pixel % width_) / p_.pool_px;
+      const std::int32_t i = copy * n_cells_ + cell;
+      if (seen_[static_cast<std::size_t>(i)]) continue;  // a pooled cell drives its neuron once
+      seen_[static_cast<std::size_t>(i)] = 1;
+      active_.push_back(i);
     }
   }
+  for (const std::int32_t i : active_) seen_[static_cast<std::size_t>(i)] = 0;
   if (p_.odometry_bins > 0) {
     const double u = (y_m + p_.odometry_range_m) / (2.0 * p_.odometry_range_m);
     const int bin = std::clamp(static_cast<int>(std::floor(u * p_.odometry_bins)), 0, p_.odometry_bins - 1);

@@ -38,7 +38,9 @@ namespace spikefly::engine {
 // What both agents perceive, as indices of active input neurons (each
 // DC-driven for the spiking agent, 1 for the conventional one):
 //  * the camera's events of the newest `frames` frames, each frame age on its
-//    own copy of the pixel grid (age 0 = the newest), and, with `polarity`,
+//    own copy of the pixel grid (age 0 = the newest; with pool_px > 1 the
+//    grid of pool_px x pool_px cells: a cell's neuron is driven when any of
+//    its pixels has an event, a coarser event camera), and, with `polarity`,
 //    brightening and darkening events on separate copies: motion and its
 //    direction are then visible within one window;
 //  * with odometry_bins > 0, the UAV's own lateral offset from its start
@@ -49,6 +51,7 @@ namespace spikefly::engine {
 struct BallInputParams {
   int frames = 1;                  // camera frames on the input, newest first
   int polarity = 0;                // 1: on and off events on separate neurons
+  int pool_px = 1;                 // events pooled into pool_px x pool_px cells, one input neuron per cell
   int odometry_bins = 0;           // bins of the lateral offset (0 = no odometry input)
   double odometry_range_m = 1.0;   // the bins span +-this (outer bins open)
   double odometry_speed_mps = 0.3;  // lateral speed above this drives a direction neuron
@@ -59,6 +62,8 @@ template <class Params, class Visitor>
 void VisitFields(Params& p, Visitor&& v) {
   v("frames", p.frames, "camera frames on the input (newest first), each age on its own neurons");
   v("polarity", p.polarity, "1: brightening and darkening events on separate neurons");
+  v("pool_px", p.pool_px,
+    "events pooled into pool_px x pool_px pixel cells, one input neuron per cell (1 = one per pixel)");
   v("odometry_bins", p.odometry_bins, "one-hot bins of the UAV's lateral offset from its start (0 = none)");
   v("odometry_range_m", p.odometry_range_m, "the odometry bins span +-this (outer bins open)");
   v("odometry_speed_mps", p.odometry_speed_mps, "lateral speed above this drives a direction neuron");
@@ -69,9 +74,13 @@ void Validate(const BallInputParams& p);
 // allocates nothing after construction.
 class BallInputEncoder {
  public:
-  BallInputEncoder(const BallInputParams& p, int n_pixels);
+  // A camera of width_px x height_px (pixel index row * width_px + col).
+  BallInputEncoder(const BallInputParams& p, int width_px, int height_px);
+  // A camera of one row of n_pixels.
+  BallInputEncoder(const BallInputParams& p, int n_pixels) : BallInputEncoder(p, n_pixels, 1) {}
   int n_inputs() const { return n_inputs_; }
   int n_pixels() const { return n_pixels_; }
+  int n_cells() const { return n_cells_; }  // input neurons per frame age and polarity
   // Forgets the frames (a new episode).
   void Reset();
   // A new frame's events.
@@ -81,7 +90,8 @@ class BallInputEncoder {
 
  private:
   BallInputParams p_;
-  int n_pixels_, n_inputs_, odometry_first_;
+  int width_, n_pixels_, cells_x_, n_cells_, n_inputs_, odometry_first_;
+  std::vector<std::uint8_t> seen_;  // (n_inputs) marks while encoding: each input once
   std::vector<std::vector<physics::PixelEvent>> history_;  // ring of `frames` frames
   int newest_ = 0, stored_ = 0;
   std::vector<std::int32_t> active_;

@@ -42,7 +42,7 @@ int Sample(const std::vector<double>& p, std::mt19937_64& rng) {
 }
 
 std::unique_ptr<BallAgent> MakeAgent(const BallConfig& c) {
-  const int n_inputs = BallInputEncoder(c.input, c.scenario.camera.width_px * c.scenario.camera.height_px).n_inputs();
+  const int n_inputs = BallInputEncoder(c.input, c.scenario.camera.width_px, c.scenario.camera.height_px).n_inputs();
   if (c.agent == "snn") return MakeSpikingBallAgent(c.lif, c.snn, n_inputs);
   return MakeMlpBallAgent(c.ann, n_inputs);
 }
@@ -51,18 +51,25 @@ BallEvaluation Aggregate(const std::vector<BallEpisodeResult>& results, std::siz
   BallEvaluation e;
   e.episodes = static_cast<int>(n);
   e.decision_hist.assign(kHistBins, 0);
-  double decisions = 0, ms = 0, us = 0, f2a = 0;
+  double decisions = 0, ms = 0, us = 0, f2a = 0, value = 0, to_go = 0, sq_error = 0;
   int threatening = 0, harmless = 0;
   for (std::size_t i = 0; i < n; ++i) {
     const BallEpisodeResult& r = results[i];
     e.success_rate += r.success ? 1.0 : 0.0;
     f2a += r.frame_to_action_ms_sum;
+    value += r.values_measured ? r.value_sum : 0.0;
+    to_go += r.return_to_go_sum;
+    sq_error += r.value_sq_error_sum;
+    e.mean_final_distance_m += r.final_distance_m;
+    e.mean_max_distance_m += r.max_distance_m;
     if (r.harmless) {
       ++harmless;
       e.stay_rate_harmless += r.max_distance_m < r.stay_radius_m ? 1.0 : 0.0;
+      e.mean_return_harmless += r.episode_return;
     } else {
       ++threatening;
       e.hit_rate_threatening += r.hit ? 1.0 : 0.0;
+      e.mean_return_threatening += r.episode_return;
     }
     e.mean_return += r.episode_return;
     decisions += r.decisions;
@@ -74,9 +81,25 @@ BallEvaluation Aggregate(const std::vector<BallEpisodeResult>& results, std::siz
     e.success_rate /= static_cast<double>(n);
     e.mean_return /= static_cast<double>(n);
     e.decisions_per_episode = decisions / static_cast<double>(n);
+    e.mean_final_distance_m /= static_cast<double>(n);
+    e.mean_max_distance_m /= static_cast<double>(n);
   }
-  if (harmless > 0) e.stay_rate_harmless /= harmless;
-  if (threatening > 0) e.hit_rate_threatening /= threatening;
+  if (harmless > 0) {
+    e.stay_rate_harmless /= harmless;
+    e.mean_return_harmless /= harmless;
+  }
+  if (threatening > 0) {
+    e.hit_rate_threatening /= threatening;
+    e.mean_return_threatening /= threatening;
+  }
+  int valued = 0;
+  for (std::size_t i = 0; i < n; ++i) valued += results[i].values_measured;
+  e.value_measured = valued > 0;
+  if (valued > 0) {
+    e.mean_value = value / valued;
+    e.mean_return_to_go = to_go / valued;
+    e.value_rmse = std::sqrt(sq_error / valued);
+  }
   if (decisions > 0) {
     e.frame_to_action_ms = f2a / decisions;
     e.mean_decision_ms = ms / decisions;
@@ -176,7 +199,14 @@ nlohmann::json BallEvaluation::ToJson() const {
           {"hit_rate_threatening", hit_rate_threatening},
           {"stay_rate_harmless", stay_rate_harmless},
           {"decisions_per_episode", decisions_per_episode},
-          {"compute_us_per_decision", compute_us_per_decision}};
+          {"compute_us_per_decision", compute_us_per_decision},
+          {"mean_return_threatening", mean_return_threatening},
+          {"mean_return_harmless", mean_return_harmless},
+          {"mean_final_distance_m", mean_final_distance_m},
+          {"mean_max_distance_m", mean_max_distance_m},
+          {"mean_value", value_measured ? nlohmann::json(mean_value) : nlohmann::json(nullptr)},
+          {"mean_return_to_go", value_measured ? nlohmann::json(mean_return_to_go) : nlohmann::json(nullptr)},
+          {"value_rmse", value_measured ? nlohmann::json(value_rmse) : nlohmann::json(nullptr)}};
 }
 
 BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker, BallInputEncoder& encoder,
@@ -202,6 +232,11 @@ BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker
   };
   std::vector<Pending> chunk;
   chunk.reserve(static_cast<std::size_t>(capacity));
+  // For the critic's diagnosis: each ms's reward and each decision's (ms, V).
+  std::vector<double> rewards;
+  rewards.reserve(static_cast<std::size_t>(env.params().episode.time_limit_ms / env.params().world.dt_ms) + 2);
+  std::vector<std::pair<std::size_t, double>> values;
+  values.reserve(rewards.capacity() / 4);
   // TD(lambda) advantages backwards over the chunk; the last entry is
   // terminal (V(end) = 0) or, when not, kept for the next chunk.
   auto flush = [&](bool terminal) {
@@ -257,6 +292,8 @@ BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker
       ++r.decisions;
       r.hidden_active_sum += d.hidden_active;
       r.value_sum += d.value;
+      // The spiking critic's value is complete only when the window ran on (learning).
+      if (learning) values.emplace_back(rewards.size(), d.value);
       if (raster && r.decisions == raster_at) *raster = worker.Raster();
       if (learning) {
         chunk.push_back({slot, next, d.value, 0.0, 1.0});
@@ -272,6 +309,7 @@ BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker
       compute_s += std::chrono::duration<double>(Clock::now() - t0).count();
     }
     const scenarios::BallStep step = env.Step(action);
+    rewards.push_back(step.reward);
     if (!chunk.empty()) {
       Pending& p = chunk.back();
       p.reward += p.discount * step.reward;
@@ -286,6 +324,7 @@ BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker
     if (step.terminated || step.truncated) {
       if (learning && !chunk.empty()) flush(true);
       r.max_distance_m = step.info.max_distance_m;
+      r.final_distance_m = step.info.distance_m;
       r.success = step.info.success;
       r.hit = step.info.hit;
       r.episode_return = step.info.episode_return;
@@ -294,6 +333,18 @@ BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker
     }
   }
   r.compute_us = compute_s * 1e6;
+  // The discounted return from each ms on, backwards; each decision's error.
+  double to_go = 0.0;
+  std::size_t next = values.size();
+  for (std::size_t k = rewards.size(); k-- > 0;) {
+    to_go = rewards[k] + gamma_ms * to_go;
+    while (next > 0 && values[next - 1].first == k) {
+      --next;
+      r.return_to_go_sum += to_go;
+      r.value_sq_error_sum += (values[next].second - to_go) * (values[next].second - to_go);
+      ++r.values_measured;
+    }
+  }
   return r;
 }
 
@@ -446,7 +497,7 @@ void BallTrainer::UseExecutor(Executor* executor) {
     envs_.push_back(std::make_unique<scenarios::BallAvoidance>(config_.scenario));
     workers_.push_back(agent_->MakeWorker(config_.training.decision_slots));
     encoders_.push_back(std::make_unique<BallInputEncoder>(
-        config_.input, config_.scenario.camera.width_px * config_.scenario.camera.height_px));
+        config_.input, config_.scenario.camera.width_px, config_.scenario.camera.height_px));
   }
 }
 
@@ -488,11 +539,12 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
   ++batches_;
 
   const BallEvaluation train = Aggregate(results_, results_.size());
-  double hidden = 0, value = 0, hits = 0;
+  double hidden = 0, value = 0, hits = 0, sq_error = 0;
   int decisions = 0;
   for (const BallEpisodeResult& r : results_) {
     hidden += r.hidden_active_sum;
     value += r.value_sum;
+    sq_error += r.value_sq_error_sum;
     decisions += r.decisions;
     hits += r.hit ? 1 : 0;
     sink.Publish({"episode", {{"episode", first + (&r - results_.data())},
@@ -547,6 +599,10 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
                         {"decisions_per_episode", train.decisions_per_episode},
                         {"hidden_active", decisions ? hidden / decisions : 0.0},
                         {"mean_value", decisions ? value / decisions : 0.0},
+                        {"value_rmse", decisions ? std::sqrt(sq_error / decisions) : 0.0},
+                        {"return_threatening", train.mean_return_threatening},
+                        {"return_harmless", train.mean_return_harmless},
+                        {"final_distance_m", train.mean_final_distance_m},
                         {"update_norm", norm},
                         {"eval_success_rate", eval_success},
                         {"eval_mean_decision_ms", eval_ms},

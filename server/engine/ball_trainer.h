@@ -105,6 +105,7 @@ struct BallEpisodeResult {
   bool hit = false;
   bool harmless = false;           // the throw was aimed beside the UAV
   double max_distance_m = 0.0;     // farthest from the start
+  double final_distance_m = 0.0;   // from the start when the episode ended
   double stay_radius_m = 0.2;      // the scenario's stay radius (for stay_rate_harmless)
   double frame_to_action_ms_sum = 0.0;  // per decision: newest frame the window saw -> action
   double episode_return = 0.0;
@@ -113,6 +114,13 @@ struct BallEpisodeResult {
   double compute_us = 0.0;        // wall time of the agent's decisions (forward only when evaluating)
   int hidden_active_sum = 0;
   double value_sum = 0.0;
+  // Critic diagnosis: per decision, the discounted return that followed it
+  // (the critic's target, same per-ms discount) and the squared error of V.
+  // Only when learning: the spiking window then runs on until the critic
+  // fired; a greedy decision stops at the first actor spike.
+  int values_measured = 0;
+  double return_to_go_sum = 0.0;
+  double value_sq_error_sum = 0.0;
   double duration_ms = 0.0;
   std::vector<int> decision_hist;  // decisions per 1 ms bin of decision time
 };
@@ -128,6 +136,16 @@ struct BallEvaluation {
   double stay_rate_harmless = 0.0;
   double decisions_per_episode = 0.0;
   double compute_us_per_decision = 0.0;
+  // Diagnosis: the mean return on each kind of throw, where the UAV ended,
+  // and the critic against the discounted return that followed each decision.
+  double mean_return_threatening = 0.0;
+  double mean_return_harmless = 0.0;
+  double mean_final_distance_m = 0.0;   // from the start at the episode's end
+  double mean_max_distance_m = 0.0;
+  bool value_measured = false;          // learning episodes only (else the three below are null in JSON)
+  double mean_value = 0.0;              // V(s) over the decisions
+  double mean_return_to_go = 0.0;       // the discounted return that followed them
+  double value_rmse = 0.0;              // sqrt(mean (V - return_to_go)^2)
   std::vector<int> decision_hist;
   nlohmann::json ToJson() const;
 };

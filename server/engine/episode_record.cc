@@ -26,7 +26,7 @@ nlohmann::json RecordBallEpisode(const BallAgent& agent, const scenarios::BallAv
                                  const BallInputParams& input, std::uint64_t seed, const EpisodeRecordParams& record) {
   scenarios::BallAvoidance env(params);
   auto worker = agent.MakeWorker(1);
-  BallInputEncoder encoder(input, params.camera.width_px * params.camera.height_px);
+  BallInputEncoder encoder(input, params.camera.width_px, params.camera.height_px);
   scenarios::BallObservation obs = env.Reset(seed);
   encoder.Reset();
   encoder.PushFrame(obs.events);

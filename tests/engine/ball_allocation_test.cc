@@ -39,8 +39,9 @@ TEST(BallAllocationTest, TrainingEpisodesAllocateOnlyTheirResultBuffers) {
       const BallEpisodeResult r = RunBallEpisode(*agent, *worker, encoder, env, seed, horizon, lambda, &g);
       const long episode = HeapAllocations() - before;
       EXPECT_GT(r.decisions, 20) << kind;
-      // The decision-time histogram and the pending-decision list.
-      EXPECT_LE(episode - reset, 2) << kind << " seed " << seed << ": " << r.decisions << " decisions";
+      // The decision-time histogram, the pending-decision list and the
+      // critic diagnosis's reward and value lists.
+      EXPECT_LE(episode - reset, 4) << kind << " seed " << seed << ": " << r.decisions << " decisions";
     }
   }
 }

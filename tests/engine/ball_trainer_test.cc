@@ -102,6 +102,30 @@ TEST(BallReferenceTest, InputEncoderPutsFrameAgesPolarityAndOdometryOnTheirOwnNe
   }
 }
 
+TEST(BallReferenceTest, InputEncoderPoolsEventsIntoCellsOnce) {
+  BallInputParams p;
+  p.polarity = 1;
+  p.pool_px = 2;
+  BallInputEncoder enc(p, 4, 3);  // 4 x 3 pixels -> 2 x 2 cells (the last row of cells half full)
+  EXPECT_EQ(enc.n_cells(), 4);
+  EXPECT_EQ(enc.n_inputs(), 4 * 2);
+  // Pixels (0,0) and (0,1) share cell 0; (2,3) is cell 3, darkening; (1,2) is cell 1.
+  const physics::PixelEvent e[] = {{0, 1}, {1, 1}, {11, -1}, {6, 1}};
+  enc.PushFrame(e);
+  const auto in = enc.Encode(0.0, 0.0);
+  EXPECT_EQ(std::vector<std::int32_t>(in.begin(), in.end()), (std::vector<std::int32_t>{0, 4 + 3, 1}));
+  // The marks are cleared: the same frame encodes the same way again.
+  const auto again = enc.Encode(0.0, 0.0);
+  EXPECT_EQ(std::vector<std::int32_t>(again.begin(), again.end()), (std::vector<std::int32_t>{0, 4 + 3, 1}));
+  p.pool_px = 0;
+  try {
+    BallInputEncoder bad(p, 4, 3);
+    FAIL();
+  } catch (const std::invalid_argument& ex) {
+    EXPECT_EQ(std::string(ex.what()).rfind("pool_px: ", 0), 0u) << ex.what();
+  }
+}
+
 TEST(BallTrainerTest, SameSeedSameWeightsWithOneAndTwoThreads) {
   for (const char* agent : {"snn", "ann"}) {
     BallTrainer one(11, SmallRun(agent, 1), 16), two(11, SmallRun(agent, 2), 16);
