@@ -125,6 +125,7 @@ void Validate(const BallTrainingParams& p) {
   InRange("validation_episodes", p.validation_episodes, 1, 1000000);
   if (p.keep_best != 0 && p.keep_best != 1) Reject("keep_best", p.keep_best, "must be 0 or 1");
   if (p.reference_levels != 0 && p.reference_levels != 1) Reject("reference_levels", p.reference_levels, "must be 0 or 1");
+  NonNegative("curriculum_episodes", static_cast<double>(p.curriculum_episodes));
 }
 
 BallConfig BallDefaults(const std::string& agent) {
@@ -141,11 +142,35 @@ BallConfig BallDefaults(const std::string& agent) {
 std::int64_t BallDefaultEpisodes(const std::string& agent) { return agent == "ann" ? 4000 : 4000; }
 
 nlohmann::json ToJson(const BallConfig& c) {
-  nlohmann::json scenario = nlohmann::json::object();
+  nlohmann::json scenario = nlohmann::json::object(), curriculum = nlohmann::json::object();
   VisitGroups(c.scenario, [&](const char* name, const auto& group) { scenario[name] = ToJson(group); });
+  VisitGroups(c.curriculum, [&](const char* name, const auto& group) { curriculum[name] = ToJson(group); });
   return {{"agent", c.agent},        {"lif", ToJson(c.lif)},      {"snn", ToJson(c.snn)},
-          {"ann", ToJson(c.ann)},    {"input", ToJson(c.input)},  {"scenario", scenario},      {"training", ToJson(c.training)}};
+          {"ann", ToJson(c.ann)},    {"input", ToJson(c.input)},  {"scenario", scenario},
+          {"curriculum", curriculum}, {"training", ToJson(c.training)}};
 }
+
+namespace {
+
+// {"ball": {...}, "episode": {...}, ...} onto p; errors name `section.group.field`.
+void UpdateScenario(const nlohmann::json& value, scenarios::BallAvoidanceParams& p, const std::string& section) {
+  if (!value.is_object()) throw ConfigError(section, "must be a JSON object of groups");
+  for (const auto& item : value.items()) {
+    // Named, not bound: clang 14 cannot capture structured bindings in a lambda.
+    const std::string& group = item.key();
+    const auto& fields = item.value();
+    bool found = false;
+    VisitGroups(p, [&](const char* name, auto& sub) {
+      if (group != name) return;
+      found = true;
+      UpdateFromJson(fields, sub, section + "." + name);
+    });
+    if (!found)
+      throw ConfigError(section + "." + group, "unknown group (known: world, uav, ball, camera, events, episode, reward)");
+  }
+}
+
+}  // namespace
 
 BallConfig BallConfigFromJson(const nlohmann::json& overrides) {
   if (!overrides.is_null() && !overrides.is_object()) throw ConfigError("", "must be a JSON object");
@@ -162,31 +187,23 @@ BallConfig BallConfigFromJson(const nlohmann::json& overrides) {
     else if (key == "ann") UpdateFromJson(value, c.ann, "ann");
     else if (key == "input") UpdateFromJson(value, c.input, "input");
     else if (key == "training") UpdateFromJson(value, c.training, "training");
-    else if (key == "scenario") {
-      if (!value.is_object()) throw ConfigError("scenario", "must be a JSON object of groups");
-      for (const auto& item : value.items()) {
-        // Named, not bound: clang 14 cannot capture structured bindings in a lambda.
-        const std::string& group = item.key();
-        const auto& fields = item.value();
-        bool found = false;
-        VisitGroups(c.scenario, [&](const char* name, auto& sub) {
-          if (group != name) return;
-          found = true;
-          UpdateFromJson(fields, sub, std::string("scenario.") + name);
-        });
-        if (!found)
-          throw ConfigError("scenario." + group, "unknown group (known: world, uav, ball, camera, events, episode, reward)");
-      }
-    } else {
-      throw ConfigError(key, "unknown section (known: agent, lif, snn, ann, input, scenario, training)");
-    }
+    else if (key == "scenario") UpdateScenario(value, c.scenario, "scenario");
+    else if (key == "curriculum") continue;  // below: it starts from the scenario
+    else
+      throw ConfigError(key, "unknown section (known: agent, lif, snn, ann, input, scenario, curriculum, training)");
   }
+  c.curriculum = c.scenario;
+  if (overrides.contains("curriculum")) UpdateScenario(overrides["curriculum"], c.curriculum, "curriculum");
   ValidateAs(c.lif, "lif");
   ValidateAs(c.snn, "snn");
   ValidateAs(c.ann, "ann");
   ValidateAs(c.input, "input");
   ValidateAs(c.training, "training");
   WithinField("scenario", [&] { scenarios::Validate(c.scenario); });
+  WithinField("curriculum", [&] { scenarios::Validate(c.curriculum); });
+  if (c.curriculum.camera.width_px != c.scenario.camera.width_px ||
+      c.curriculum.camera.height_px != c.scenario.camera.height_px)
+    throw ConfigError("curriculum.camera", "must have the scenario's image size (the agent's input)");
   return c;
 }
 
@@ -493,6 +510,8 @@ void BallTrainer::UseExecutor(Executor* executor) {
     if (!own_pool_) own_pool_ = std::make_unique<ThreadPool>(config_.training.threads);
     exec_ = own_pool_.get();
   }
+  while (config_.training.curriculum_episodes > 0 && static_cast<int>(curriculum_envs_.size()) < exec_->slots())
+    curriculum_envs_.push_back(std::make_unique<scenarios::BallAvoidance>(config_.curriculum));
   while (static_cast<int>(envs_.size()) < exec_->slots()) {
     envs_.push_back(std::make_unique<scenarios::BallAvoidance>(config_.scenario));
     workers_.push_back(agent_->MakeWorker(config_.training.decision_slots));
@@ -524,9 +543,12 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
     AgentGradient& g = grads_[static_cast<std::size_t>(task)];
     g.Clear();
     const std::uint64_t s = SeedFor(seed_, kTrainStream, static_cast<std::uint64_t>(first + task));
+    const bool curriculum = first + task < tp.curriculum_episodes;
+    scenarios::BallAvoidance& env =
+        curriculum ? *curriculum_envs_[static_cast<std::size_t>(worker)] : *envs_[static_cast<std::size_t>(worker)];
     results_[static_cast<std::size_t>(task)] =
         RunBallEpisode(*agent_, *workers_[static_cast<std::size_t>(worker)], *encoders_[static_cast<std::size_t>(worker)],
-                       *envs_[static_cast<std::size_t>(worker)], s, tp.discount_horizon_ms, tp.lambda, &g, want_raster && task == 0 ? &raster : nullptr);
+                       env, s, tp.discount_horizon_ms, tp.lambda, &g, want_raster && task == 0 ? &raster : nullptr);
   });
   std::vector<const AgentGradient*> parts;
   for (int i = 0; i < n; ++i) parts.push_back(&grads_[static_cast<std::size_t>(i)]);

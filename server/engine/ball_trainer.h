@@ -55,6 +55,7 @@ struct BallTrainingParams {
   int validation_episodes = 100;      // throws of a validation
   int keep_best = 1;                  // 1: the run ends on the weights that validated best (early stopping)
   int reference_levels = 1;           // 1: measure the oracle and blind-best on the validation throws (score)
+  std::int64_t curriculum_episodes = 0;  // the first N training throws come from the `curriculum` scenario
 };
 
 template <class Params, class Visitor>
@@ -78,6 +79,8 @@ void VisitFields(Params& p, Visitor&& v) {
   v("keep_best", p.keep_best, "1: the run ends on the weights that validated best (early stopping); 0: the last");
   v("reference_levels", p.reference_levels,
     "1: the oracle's and blind-best's returns on the validation throws give validation_score (measured once)");
+  v("curriculum_episodes", p.curriculum_episodes,
+    "the first N training throws are drawn from the `curriculum` scenario (validation and evaluation never are)");
 }
 void Validate(const BallTrainingParams& p);
 
@@ -89,6 +92,9 @@ struct BallConfig {
   MlpParams ann;
   BallInputParams input;       // what both agents perceive
   scenarios::BallAvoidanceParams scenario;
+  // The throws of the first training.curriculum_episodes training episodes:
+  // the scenario with the "curriculum" section's overrides (same groups).
+  scenarios::BallAvoidanceParams curriculum;
   BallTrainingParams training;
 };
 nlohmann::json ToJson(const BallConfig& c);
@@ -96,7 +102,8 @@ nlohmann::json ToJson(const BallConfig& c);
 BallConfig BallDefaults(const std::string& agent = "snn");
 std::int64_t BallDefaultEpisodes(const std::string& agent = "snn");
 // Defaults overridden by {"agent": ..., "lif": {...}, "snn": {...}, "ann": {...},
-// "scenario": {"ball": {...}, ...}, "training": {...}}; validated, errors name the field.
+// "scenario": {"ball": {...}, ...}, "curriculum": {"ball": {...}, ...}, "training": {...}};
+// the curriculum starts from the (overridden) scenario. Validated, errors name the field.
 BallConfig BallConfigFromJson(const nlohmann::json& overrides);
 
 // What one episode gave.
@@ -237,6 +244,7 @@ class BallTrainer final : public Trainer {
   std::unique_ptr<GradientReducer> reducer_;
   // One environment and agent worker per thread; one gradient per batch slot.
   mutable std::vector<std::unique_ptr<scenarios::BallAvoidance>> envs_;
+  std::vector<std::unique_ptr<scenarios::BallAvoidance>> curriculum_envs_;  // when curriculum_episodes > 0
   mutable std::vector<std::unique_ptr<BallAgentWorker>> workers_;
   mutable std::vector<std::unique_ptr<BallInputEncoder>> encoders_;
   std::vector<AgentGradient> grads_;

@@ -83,6 +83,9 @@ nlohmann::json BallHelp(const BallConfig& c) {
   AddHelp(h, "input.", Describe(c.input));
   AddHelp(h, "training.", Describe(c.training));
   VisitGroups(c.scenario, [&](const char* name, const auto& group) { AddHelp(h, std::string("scenario.") + name + ".", Describe(group)); });
+  VisitGroups(c.curriculum, [&](const char* name, const auto& group) {
+    AddHelp(h, std::string("curriculum.") + name + ".", Describe(group));
+  });
   return h;
 }
 
