@@ -157,7 +157,8 @@ void AddBall(CLI::App* train, CLI::App* eval) {
                "Also run hover, random, left, right, oracle and blind-best on the same throws (with their score)");
   ev->add_option("--config", e->config,
                  "Evaluate on other throws: scenario overrides as JSON or @FILE, {\"scenario\": {\"ball\": {...}}} "
-                 "(scenario fields only; docs/scenarios.md: paper-easy)");
+                 "(scenario fields only, and {\"ann\": {\"sparse_input\": 0}} for the conventional dense forward pass; "
+                 "docs/scenarios.md: paper-easy)");
   ev->add_flag("--defaults", e->defaults, "Print the complete default configuration and exit");
   ev->callback([e] {
     if (e->defaults) {
@@ -172,8 +173,13 @@ void AddBall(CLI::App* train, CLI::App* eval) {
     json config = w.metadata.value("config", json::object());
     const json other = ParseOverrides(e->config);
     for (const auto& [key, value] : other.items()) {
+      if (key == "ann" && value.is_object() && value.size() == 1 && value.contains("sparse_input")) {
+        config["ann"]["sparse_input"] = value["sparse_input"];  // how the forward pass computes, not what it decides
+        continue;
+      }
       if (key != "scenario")
-        throw std::invalid_argument("config." + key + ": eval ball --config takes scenario fields only");
+        throw std::invalid_argument("config." + key +
+                                    ": eval ball --config takes scenario fields (and ann.sparse_input) only");
       for (const auto& [group, fields] : value.items()) {
         if (!fields.is_object()) throw std::invalid_argument("config.scenario." + group + ": must be a JSON object");
         for (const auto& [field, v] : fields.items()) config["scenario"][group][field] = v;

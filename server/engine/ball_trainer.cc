@@ -136,10 +136,31 @@ BallConfig BallDefaults(const std::string& agent) {
   // Ball windows are short: decisions in tens of ms, values decoded over them.
   c.lif.window_ms = 60.0;
   c.lif.tau_v_ms = 20.0;
+  // The recipe on the throws that need eyes (docs/results.md): the last two
+  // frames with on/off polarity on their own neurons and the UAV's odometry
+  // (so that it can fly back), input weights that matter beside the bias
+  // (std 1, not 0.3), a policy that anneals to near-greedy (3 -> 0.3 ms, so
+  // the first spike flies what training sampled), a 1 s horizon with
+  // lambda 0.95 (a dodge pays back over the second after the ball), and
+  // frequent validation on 100 throws with early stopping (the greedy
+  // policy's return swings between batches).
+  c.input.frames = 2;
+  c.input.polarity = 1;
+  c.input.odometry_bins = 8;
+  c.snn.init_in_std = 1.0;
+  c.snn.policy_temperature_ms = 0.3;
+  c.training.discount_horizon_ms = 1000.0;
+  c.training.lambda = 0.95;
+  c.training.validate_every = 5;
+  c.training.validation_episodes = 100;
+  // The conventional agent trains on the exact sparse sum of its active
+  // input columns; `eval ball --config '{"ann": {"sparse_input": 0}}'` times
+  // the dense product a conventional network does (same decisions).
+  c.ann.sparse_input = 1;
   return c;
 }
 
-std::int64_t BallDefaultEpisodes(const std::string& agent) { return agent == "ann" ? 4000 : 4000; }
+std::int64_t BallDefaultEpisodes(const std::string&) { return 3000; }
 
 nlohmann::json ToJson(const BallConfig& c) {
   nlohmann::json scenario = nlohmann::json::object(), curriculum = nlohmann::json::object();

@@ -25,8 +25,21 @@ class NullSink final : public EventSink {
   int episodes = 0;
 };
 
-BallConfig SmallRun(const std::string& agent, int threads) {
+// The first recipe (one frame, no odometry, 400 ms horizon): the tests of
+// the engine's mechanics and the paper-easy learning tests run on it.
+BallConfig FirstRecipe(const std::string& agent) {
   BallConfig c = BallDefaults(agent);
+  c.input = BallInputParams{};
+  c.snn.init_in_std = 0.3;
+  c.snn.policy_temperature_ms = 1.0;
+  c.training.discount_horizon_ms = 400.0;
+  c.training.lambda = 0.9;
+  c.training.validate_every = 25;
+  return c;
+}
+
+BallConfig SmallRun(const std::string& agent, int threads) {
+  BallConfig c = FirstRecipe(agent);
   c.training.threads = threads;
   c.training.episodes_per_batch = 8;
   c.training.eval_episodes = 40;
