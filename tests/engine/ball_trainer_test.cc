@@ -3,6 +3,7 @@
 // and window crossing end to end.
 #include "server/engine/ball_trainer.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <string>
 #include <vector>
@@ -56,6 +57,11 @@ BallConfig EasyRun(const std::string& agent, int threads) {
   c.scenario = scenarios::PaperEasyBallParams();
   return c;
 }
+
+// The short run of DefaultRecipeWaitsForTheThrowWithItsEyes.
+constexpr std::uint64_t kShortRunSeed = 1;
+constexpr int kShortRunThrows = 960;
+constexpr double kShortRunMargin = 0.5;
 
 void Train(Trainer& t, NullSink& sink) {
   while (!t.finished()) t.Advance(sink);
@@ -188,6 +194,36 @@ TEST(BallTrainerTest, SpikingAgentLearnsToDodgeInAShortRun) {
   EXPECT_LE(after.mean_decision_ms, c.lif.window_ms + 1);
 }
 
+// The default recipe on the default throws, briefly: a fixed seed, the
+// greedy agent on the 40 fixed throws of the blind-ceiling test above,
+// against the blind policies on the same throws. An agent with no clock can
+// only tell that the ball has left the hand from the camera's events, so a
+// return well above every constant blind policy (the best of them flies
+// away at once) is the agent waiting for the throw with its eyes. The full
+// run and blind-best's level are in docs/results.md.
+TEST(BallTrainerTest, DefaultRecipeWaitsForTheThrowWithItsEyes) {
+  BallConfig c = BallDefaults("snn");
+  c.training.threads = 2;
+  c.training.reference_levels = 0;
+  c.training.validation_episodes = 50;
+  BallTrainer t(kShortRunSeed, c, kShortRunThrows);
+  NullSink sink;
+  Train(t, sink);
+  const std::vector<std::uint64_t> seeds = BallThrowSeeds(7, kBallEvalStream, 40);
+  const BallEvaluation agent = t.EvaluateAgent(7, 40);
+  double best_constant = -1e9;
+  for (const char* p : {"left", "right", "hover"})
+    best_constant = std::max(best_constant, RunBallPolicy(p, c.scenario, seeds, 2).mean_return);
+  const BallPolicyResult blind = RunBallPolicy("blind-best", c.scenario, seeds, 2);
+  std::printf("%d throws: agent return %.3f (success %.3f, threatening %.3f, harmless %.3f, ends %.2f m away), "
+              "best constant %.3f, blind-best %.3f (%s)\n",
+              kShortRunThrows, agent.mean_return, agent.success_rate, agent.mean_return_threatening,
+              agent.mean_return_harmless, agent.mean_final_distance_m, best_constant, blind.mean_return,
+              blind.plan.c_str());
+  EXPECT_GE(agent.success_rate, 0.9);
+  EXPECT_GT(agent.mean_return, best_constant + kShortRunMargin) << "it waits for the release";
+}
+
 TEST(BallTrainerTest, ConventionalBaselineLearnsToo) {
   BallConfig c = EasyRun("ann", 2);
   c.training.episodes_per_batch = 16;
@@ -247,7 +283,35 @@ TEST(BallTrainerTest, BadConfigIsRejectedNamingTheField) {
   EXPECT_EQ(message({{"scenario", {{"reward", {{"hit_penalty_factor", 0.5}}}}}}).rfind("scenario.hit_penalty_factor", 0), 0u);
   EXPECT_EQ(message({{"scenario", {{"nope", nlohmann::json::object()}}}}).rfind("scenario.nope: ", 0), 0u);
   EXPECT_EQ(message({{"lif", {{"tau0_ms", 10.0}}}}).rfind("lif.", 0), 0u);
+  EXPECT_EQ(message({{"input", {{"pool_px", 0}}}}).rfind("input.pool_px: ", 0), 0u);
+  EXPECT_EQ(message({{"training", {{"curriculum_episodes", -1}}}}).rfind("training.curriculum_episodes: ", 0), 0u);
+  EXPECT_EQ(message({{"curriculum", {{"reward", {{"hit_penalty_factor", 0.5}}}}}}).rfind("curriculum.hit_penalty_factor", 0),
+            0u);
+  EXPECT_EQ(message({{"curriculum", {{"nope", nlohmann::json::object()}}}}).rfind("curriculum.nope: ", 0), 0u);
+  EXPECT_EQ(message({{"curriculum", {{"camera", {{"width_px", 32}}}}}}).rfind("curriculum.camera: ", 0), 0u);
   EXPECT_THROW(MakeTrainer("ball", 1, nlohmann::json::object(), {{"iterations", 3}}), std::invalid_argument);
+  // The curriculum starts from the scenario's overrides and adds its own.
+  const BallConfig c = BallConfigFromJson({{"scenario", {{"ball", {{"harmless_fraction", 0.5}}}}},
+                                           {"curriculum", {{"ball", {{"release_time_max_ms", 0}, {"release_time_min_ms", 0}}}}}});
+  EXPECT_EQ(c.curriculum.ball.harmless_fraction, 0.5);
+  EXPECT_EQ(c.curriculum.ball.release_time_max_ms, 0.0);
+  EXPECT_EQ(c.scenario.ball.release_time_max_ms, scenarios::BallAvoidanceParams{}.ball.release_time_max_ms);
+  EXPECT_EQ(BallConfigFromJson(ToJson(c)).curriculum.ball.release_time_max_ms, 0.0) << "round trip";
+}
+
+// The first curriculum_episodes training throws come from the curriculum:
+// a curriculum equal to the scenario trains the very same weights.
+TEST(BallTrainerTest, CurriculumThrowsAreTheFirstTrainingThrows) {
+  BallConfig same = SmallRun("snn", 2), other = SmallRun("snn", 2);
+  same.training.curriculum_episodes = other.training.curriculum_episodes = 8;
+  other.curriculum.ball.release_time_min_ms = other.curriculum.ball.release_time_max_ms = 0.0;
+  BallTrainer plain(5, SmallRun("snn", 2), 16), a(5, same, 16), b(5, other, 16);
+  NullSink sink;
+  Train(plain, sink);
+  Train(a, sink);
+  Train(b, sink);
+  EXPECT_EQ(plain.ExportWeights().tensors[0].data, a.ExportWeights().tensors[0].data);
+  EXPECT_NE(plain.ExportWeights().tensors[0].data, b.ExportWeights().tensors[0].data);
 }
 
 }  // namespace
