@@ -21,7 +21,7 @@ gtest_discover_tests(snn_f64_test TEST_PREFIX f64. DISCOVERY_TIMEOUT 60)
 
 add_executable(engine_test engine/gridworld_trainer_test.cc engine/ball_trainer_test.cc engine/ball_checkpoint_test.cc
                engine/episode_record_test.cc engine/registry_test.cc engine/sweep_test.cc engine/window_trainer_test.cc
-               engine/ball_allocation_test.cc engine/task_pool_test.cc allocation_counter.cc)
+               engine/ball_allocation_test.cc engine/task_pool_test.cc engine/gradient_reduce_test.cc allocation_counter.cc)
 target_link_libraries(engine_test PRIVATE spikefly_engine GTest::gtest_main spikefly_options)
 gtest_discover_tests(engine_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS engine)
 
@@ -36,6 +36,7 @@ add_executable(physics_test
   physics/wind_test.cc
   physics/png_test.cc
   physics/allocation_test.cc
+  physics/png_test.cc
   allocation_counter.cc
 )
 # The allocation test hooks Bullet's allocator, so this one links Bullet too.
@@ -68,6 +69,11 @@ add_test(NAME cli.physics COMMAND ${CMAKE_COMMAND}
          -P ${CMAKE_CURRENT_SOURCE_DIR}/cli/physics_cli_test.cmake)
 set_tests_properties(cli.neuron cli.train_gridworld cli.ball cli.physics PROPERTIES LABELS cli)
 
+# Data-parallel training, faults and resume, and a sweep under mpirun -np 2.
+add_test(NAME cli.mpi COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/mpi_cli_test.sh $<TARGET_FILE:spikefly>
+         ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties(cli.mpi PROPERTIES PROCESSORS 2 TIMEOUT 600)
+
 # Benchmarks: not tests. Run with build/tests/spikefly_bench.
 add_executable(spikefly_bench
   bench/snn_bench.cc
@@ -82,6 +88,7 @@ target_link_libraries(spikefly_bench PRIVATE spikefly_scenarios spikefly_engine)
 add_executable(server_unit_test
   server/safetensors_test.cc
   server/run_store_test.cc
+  server/external_run_test.cc
 )
 target_link_libraries(server_unit_test PRIVATE spikefly_runs GTest::gtest_main spikefly_options)
 gtest_discover_tests(server_unit_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS server)

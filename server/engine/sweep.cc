@@ -7,6 +7,7 @@
 #include <stdexcept>
 
 #include "server/engine/ball_trainer.h"
+#include "server/engine/config_error.h"
 #include "server/engine/gridworld_trainer.h"
 #include "server/engine/trainer.h"
 #include "server/engine/window_trainer.h"
@@ -16,9 +17,7 @@ namespace {
 
 using nlohmann::json;
 
-[[noreturn]] void Fail(const std::string& field, const std::string& why) {
-  throw std::invalid_argument(field + ": " + why);
-}
+[[noreturn]] void Fail(const std::string& field, const std::string& why) { throw ConfigError(field, why); }
 
 const ScenarioInfo& FindScenario(const std::string& name) {
   static const std::vector<ScenarioInfo> scenarios = Scenarios();
@@ -71,15 +70,16 @@ void ValidateConfig(const std::string& scenario, const json& config) {
   else FindScenario(scenario);
 }
 
-// Every budget field must be one of the scenario's, a non-negative integer.
+// Every budget field must be one of the scenario's, a positive integer (a
+// budget of 0 would train nothing).
 void ValidateBudget(const ScenarioInfo& s, const json& budget) {
   if (!budget.is_object()) Fail("budget", "must be a JSON object");
   std::string known;
   for (const auto& [key, value] : s.default_budget.items()) known += known.empty() ? key : ", " + key;
   for (const auto& [key, value] : budget.items()) {
     if (!s.default_budget.contains(key)) Fail("budget." + key, "unknown field (known: " + known + ")");
-    if (!value.is_number_integer() || value.get<std::int64_t>() < 0)
-      Fail("budget." + key, "must be a non-negative integer (got " + value.dump() + ")");
+    if (!value.is_number_integer() || value.get<std::int64_t>() <= 0)
+      Fail("budget." + key, "must be a positive integer (got " + value.dump() + ")");
   }
 }
 
@@ -184,6 +184,8 @@ std::vector<SweepPoint> ExpandSweep(const SweepSpec& spec) {
   // names the field that caused it.
   try {
     ValidateConfig(spec.scenario, spec.config);
+  } catch (const ConfigError& e) {
+    throw e.Within("config");
   } catch (const std::invalid_argument& e) {
     Fail("config", e.what());
   }

@@ -49,7 +49,8 @@ nlohmann::json RunViewJson(const RunView& v) {
           {"summary", v.summary},
           {"error", v.error.empty() ? json(nullptr) : json(v.error)},
           {"sweep", v.sweep.empty() ? json(nullptr) : json(v.sweep)},
-          {"request", {{"config", v.request_config}}}};
+          {"request", {{"config", v.request_config}}},
+          {"external", v.external}};
 }
 
 }  // namespace spikefly::server

@@ -41,6 +41,8 @@ struct RunView {
   std::string error;             // why it failed or was interrupted, or ""
   std::string sweep;             // the sweep it belongs to, or ""
   nlohmann::json request_config = nlohmann::json::object();  // the config overrides asked for
+  bool external = false;         // trained by another process (`spikefly train/sweep --out`):
+                                 // followed from its files, not stoppable here
 };
 
 // The view as JSON, the shape of the API's run resource minus its links.
