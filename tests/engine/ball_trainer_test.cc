@@ -266,7 +266,8 @@ TEST(BallTrainerTest, CheckpointRoundTripAndRegistry) {
   EXPECT_EQ(made->units_total(), 8);
   const WeightsExport w = made->ExportWeights();
   EXPECT_EQ(w.metadata["agent"], "ann");
-  EXPECT_EQ(FindTensor(w, "hidden.weight").shape[1], 64 * 48);
+  // The default input: 2 frames x on/off events per pixel, then 8 odometry bins and 2 direction neurons.
+  EXPECT_EQ(FindTensor(w, "hidden.weight").shape[1], 64 * 48 * 2 * 2 + 8 + 2);
 }
 
 TEST(BallTrainerTest, BadConfigIsRejectedNamingTheField) {
