@@ -26,6 +26,7 @@ void BallTrainingBatch(benchmark::State& state, bool event_driven) {
   c.training.threads = static_cast<int>(state.range(0));
   c.training.episodes_per_batch = 16;
   c.training.raster_every = 0;
+  c.training.validate_every = 0;  // the training loop alone (the default validates every 5 batches)
   BallTrainer t(1, c, 1'000'000);
   DropSink sink;
   t.Advance(sink);  // warm-up

@@ -15,8 +15,9 @@ namespace spikefly::engine {
 namespace {
 
 std::unique_ptr<BallAgent> Agent(const BallConfig& c) {
-  const int n_pixels = c.scenario.camera.width_px * c.scenario.camera.height_px;
-  auto a = MakeSpikingBallAgent(c.lif, c.snn, n_pixels);
+  // Sized by the input encoder (frames, polarity, odometry), as the trainer does.
+  const int n_inputs = BallInputEncoder(c.input, c.scenario.camera.width_px, c.scenario.camera.height_px).n_inputs();
+  auto a = MakeSpikingBallAgent(c.lif, c.snn, n_inputs);
   std::mt19937_64 rng(7);
   a->InitWeights(rng);
   return a;
