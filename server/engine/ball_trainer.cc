@@ -42,7 +42,7 @@ int Sample(const std::vector<double>& p, std::mt19937_64& rng) {
 }
 
 std::unique_ptr<BallAgent> MakeAgent(const BallConfig& c) {
-  const int n_inputs = BallInputEncoder(c.input, c.scenario.camera.width_px * c.scenario.camera.height_px).n_inputs();
+  const int n_inputs = BallInputEncoder(c.input, c.scenario.camera.width_px, c.scenario.camera.height_px).n_inputs();
   if (c.agent == "snn") return MakeSpikingBallAgent(c.lif, c.snn, n_inputs);
   return MakeMlpBallAgent(c.ann, n_inputs);
 }
@@ -51,18 +51,25 @@ BallEvaluation Aggregate(const std::vector<BallEpisodeResult>& results, std::siz
   BallEvaluation e;
   e.episodes = static_cast<int>(n);
   e.decision_hist.assign(kHistBins, 0);
-  double decisions = 0, ms = 0, us = 0, f2a = 0;
+  double decisions = 0, ms = 0, us = 0, f2a = 0, value = 0, to_go = 0, sq_error = 0;
   int threatening = 0, harmless = 0;
   for (std::size_t i = 0; i < n; ++i) {
     const BallEpisodeResult& r = results[i];
     e.success_rate += r.success ? 1.0 : 0.0;
     f2a += r.frame_to_action_ms_sum;
+    value += r.values_measured ? r.value_sum : 0.0;
+    to_go += r.return_to_go_sum;
+    sq_error += r.value_sq_error_sum;
+    e.mean_final_distance_m += r.final_distance_m;
+    e.mean_max_distance_m += r.max_distance_m;
     if (r.harmless) {
       ++harmless;
       e.stay_rate_harmless += r.max_distance_m < r.stay_radius_m ? 1.0 : 0.0;
+      e.mean_return_harmless += r.episode_return;
     } else {
       ++threatening;
       e.hit_rate_threatening += r.hit ? 1.0 : 0.0;
+      e.mean_return_threatening += r.episode_return;
     }
     e.mean_return += r.episode_return;
     decisions += r.decisions;
@@ -74,9 +81,25 @@ BallEvaluation Aggregate(const std::vector<BallEpisodeResult>& results, std::siz
     e.success_rate /= static_cast<double>(n);
     e.mean_return /= static_cast<double>(n);
     e.decisions_per_episode = decisions / static_cast<double>(n);
+    e.mean_final_distance_m /= static_cast<double>(n);
+    e.mean_max_distance_m /= static_cast<double>(n);
   }
-  if (harmless > 0) e.stay_rate_harmless /= harmless;
-  if (threatening > 0) e.hit_rate_threatening /= threatening;
+  if (harmless > 0) {
+    e.stay_rate_harmless /= harmless;
+    e.mean_return_harmless /= harmless;
+  }
+  if (threatening > 0) {
+    e.hit_rate_threatening /= threatening;
+    e.mean_return_threatening /= threatening;
+  }
+  int valued = 0;
+  for (std::size_t i = 0; i < n; ++i) valued += results[i].values_measured;
+  e.value_measured = valued > 0;
+  if (valued > 0) {
+    e.mean_value = value / valued;
+    e.mean_return_to_go = to_go / valued;
+    e.value_rmse = std::sqrt(sq_error / valued);
+  }
   if (decisions > 0) {
     e.frame_to_action_ms = f2a / decisions;
     e.mean_decision_ms = ms / decisions;
@@ -89,7 +112,8 @@ BallEvaluation Aggregate(const std::vector<BallEpisodeResult>& results, std::siz
 std::string EncodeResult(const BallEpisodeResult& r) {
   nlohmann::json j = {r.success, r.hit, r.episode_return, r.decisions, r.decision_ms_sum, r.compute_us,
                       r.hidden_active_sum, r.value_sum, r.duration_ms, r.decision_hist,
-                      r.harmless, r.max_distance_m, r.stay_radius_m, r.frame_to_action_ms_sum};
+                      r.harmless, r.max_distance_m, r.stay_radius_m, r.frame_to_action_ms_sum,
+                      r.final_distance_m, r.values_measured, r.return_to_go_sum, r.value_sq_error_sum};
   const std::vector<std::uint8_t> cbor = nlohmann::json::to_cbor(j);  // doubles stay exact
   return std::string(cbor.begin(), cbor.end());
 }
@@ -111,6 +135,10 @@ BallEpisodeResult DecodeResult(const std::string& bytes) {
   r.max_distance_m = j[11].get<double>();
   r.stay_radius_m = j[12].get<double>();
   r.frame_to_action_ms_sum = j[13].get<double>();
+  r.final_distance_m = j[14].get<double>();
+  r.values_measured = j[15].get<int>();
+  r.return_to_go_sum = j[16].get<double>();
+  r.value_sq_error_sum = j[17].get<double>();
   return r;
 }
 
@@ -131,6 +159,7 @@ void Validate(const BallTrainingParams& p) {
   InRange("validation_episodes", p.validation_episodes, 1, 1000000);
   if (p.keep_best != 0 && p.keep_best != 1) Reject("keep_best", p.keep_best, "must be 0 or 1");
   if (p.reference_levels != 0 && p.reference_levels != 1) Reject("reference_levels", p.reference_levels, "must be 0 or 1");
+  NonNegative("curriculum_episodes", static_cast<double>(p.curriculum_episodes));
 }
 
 BallConfig BallDefaults(const std::string& agent) {
@@ -141,17 +170,62 @@ BallConfig BallDefaults(const std::string& agent) {
   // Ball windows are short: decisions in tens of ms, values decoded over them.
   c.lif.window_ms = 60.0;
   c.lif.tau_v_ms = 20.0;
+  // The recipe on the throws that need eyes (docs/results.md): the last two
+  // frames with on/off polarity on their own neurons and the UAV's odometry
+  // (so that it can fly back), input weights that matter beside the bias
+  // (std 1, not 0.3), a policy that anneals to near-greedy (3 -> 0.3 ms, so
+  // the first spike flies what training sampled), a 1 s horizon with
+  // lambda 0.95 (a dodge pays back over the second after the ball), and
+  // frequent validation on 100 throws with early stopping (the greedy
+  // policy's return swings between batches).
+  c.input.frames = 2;
+  c.input.polarity = 1;
+  c.input.odometry_bins = 8;
+  c.snn.init_in_std = 1.0;
+  c.snn.policy_temperature_ms = 0.3;
+  c.training.discount_horizon_ms = 1000.0;
+  c.training.lambda = 0.95;
+  c.training.validate_every = 5;
+  c.training.validation_episodes = 100;
+  // The conventional agent trains on the exact sparse sum of its active
+  // input columns; `eval ball --config '{"ann": {"sparse_input": 0}}'` times
+  // the dense product a conventional network does (same decisions).
+  c.ann.sparse_input = 1;
   return c;
 }
 
-std::int64_t BallDefaultEpisodes(const std::string& agent) { return agent == "ann" ? 4000 : 4000; }
+std::int64_t BallDefaultEpisodes(const std::string&) { return 3000; }
 
 nlohmann::json ToJson(const BallConfig& c) {
-  nlohmann::json scenario = nlohmann::json::object();
+  nlohmann::json scenario = nlohmann::json::object(), curriculum = nlohmann::json::object();
   VisitGroups(c.scenario, [&](const char* name, const auto& group) { scenario[name] = ToJson(group); });
+  VisitGroups(c.curriculum, [&](const char* name, const auto& group) { curriculum[name] = ToJson(group); });
   return {{"agent", c.agent},        {"lif", ToJson(c.lif)},      {"snn", ToJson(c.snn)},
-          {"ann", ToJson(c.ann)},    {"input", ToJson(c.input)},  {"scenario", scenario},      {"training", ToJson(c.training)}};
+          {"ann", ToJson(c.ann)},    {"input", ToJson(c.input)},  {"scenario", scenario},
+          {"curriculum", curriculum}, {"training", ToJson(c.training)}};
 }
+
+namespace {
+
+// {"ball": {...}, "episode": {...}, ...} onto p; errors name `section.group.field`.
+void UpdateScenario(const nlohmann::json& value, scenarios::BallAvoidanceParams& p, const std::string& section) {
+  if (!value.is_object()) throw ConfigError(section, "must be a JSON object of groups");
+  for (const auto& item : value.items()) {
+    // Named, not bound: clang 14 cannot capture structured bindings in a lambda.
+    const std::string& group = item.key();
+    const auto& fields = item.value();
+    bool found = false;
+    VisitGroups(p, [&](const char* name, auto& sub) {
+      if (group != name) return;
+      found = true;
+      UpdateFromJson(fields, sub, section + "." + name);
+    });
+    if (!found)
+      throw ConfigError(section + "." + group, "unknown group (known: world, uav, ball, camera, events, episode, reward)");
+  }
+}
+
+}  // namespace
 
 BallConfig BallConfigFromJson(const nlohmann::json& overrides) {
   if (!overrides.is_null() && !overrides.is_object()) throw ConfigError("", "must be a JSON object");
@@ -168,31 +242,23 @@ BallConfig BallConfigFromJson(const nlohmann::json& overrides) {
     else if (key == "ann") UpdateFromJson(value, c.ann, "ann");
     else if (key == "input") UpdateFromJson(value, c.input, "input");
     else if (key == "training") UpdateFromJson(value, c.training, "training");
-    else if (key == "scenario") {
-      if (!value.is_object()) throw ConfigError("scenario", "must be a JSON object of groups");
-      for (const auto& item : value.items()) {
-        // Named, not bound: clang 14 cannot capture structured bindings in a lambda.
-        const std::string& group = item.key();
-        const auto& fields = item.value();
-        bool found = false;
-        VisitGroups(c.scenario, [&](const char* name, auto& sub) {
-          if (group != name) return;
-          found = true;
-          UpdateFromJson(fields, sub, std::string("scenario.") + name);
-        });
-        if (!found)
-          throw ConfigError("scenario." + group, "unknown group (known: world, uav, ball, camera, events, episode, reward)");
-      }
-    } else {
-      throw ConfigError(key, "unknown section (known: agent, lif, snn, ann, input, scenario, training)");
-    }
+    else if (key == "scenario") UpdateScenario(value, c.scenario, "scenario");
+    else if (key == "curriculum") continue;  // below: it starts from the scenario
+    else
+      throw ConfigError(key, "unknown section (known: agent, lif, snn, ann, input, scenario, curriculum, training)");
   }
+  c.curriculum = c.scenario;
+  if (overrides.contains("curriculum")) UpdateScenario(overrides["curriculum"], c.curriculum, "curriculum");
   ValidateAs(c.lif, "lif");
   ValidateAs(c.snn, "snn");
   ValidateAs(c.ann, "ann");
   ValidateAs(c.input, "input");
   ValidateAs(c.training, "training");
   WithinField("scenario", [&] { scenarios::Validate(c.scenario); });
+  WithinField("curriculum", [&] { scenarios::Validate(c.curriculum); });
+  if (c.curriculum.camera.width_px != c.scenario.camera.width_px ||
+      c.curriculum.camera.height_px != c.scenario.camera.height_px)
+    throw ConfigError("curriculum.camera", "must have the scenario's image size (the agent's input)");
   return c;
 }
 
@@ -205,7 +271,14 @@ nlohmann::json BallEvaluation::ToJson() const {
           {"hit_rate_threatening", hit_rate_threatening},
           {"stay_rate_harmless", stay_rate_harmless},
           {"decisions_per_episode", decisions_per_episode},
-          {"compute_us_per_decision", compute_us_per_decision}};
+          {"compute_us_per_decision", compute_us_per_decision},
+          {"mean_return_threatening", mean_return_threatening},
+          {"mean_return_harmless", mean_return_harmless},
+          {"mean_final_distance_m", mean_final_distance_m},
+          {"mean_max_distance_m", mean_max_distance_m},
+          {"mean_value", value_measured ? nlohmann::json(mean_value) : nlohmann::json(nullptr)},
+          {"mean_return_to_go", value_measured ? nlohmann::json(mean_return_to_go) : nlohmann::json(nullptr)},
+          {"value_rmse", value_measured ? nlohmann::json(value_rmse) : nlohmann::json(nullptr)}};
 }
 
 BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker, BallInputEncoder& encoder,
@@ -231,6 +304,11 @@ BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker
   };
   std::vector<Pending> chunk;
   chunk.reserve(static_cast<std::size_t>(capacity));
+  // For the critic's diagnosis: each ms's reward and each decision's (ms, V).
+  std::vector<double> rewards;
+  rewards.reserve(static_cast<std::size_t>(env.params().episode.time_limit_ms / env.params().world.dt_ms) + 2);
+  std::vector<std::pair<std::size_t, double>> values;
+  values.reserve(rewards.capacity() / 4);
   // TD(lambda) advantages backwards over the chunk; the last entry is
   // terminal (V(end) = 0) or, when not, kept for the next chunk.
   auto flush = [&](bool terminal) {
@@ -286,6 +364,8 @@ BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker
       ++r.decisions;
       r.hidden_active_sum += d.hidden_active;
       r.value_sum += d.value;
+      // The spiking critic's value is complete only when the window ran on (learning).
+      if (learning) values.emplace_back(rewards.size(), d.value);
       if (raster && r.decisions == raster_at) *raster = worker.Raster();
       if (learning) {
         chunk.push_back({slot, next, d.value, 0.0, 1.0});
@@ -301,6 +381,7 @@ BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker
       compute_s += std::chrono::duration<double>(Clock::now() - t0).count();
     }
     const scenarios::BallStep step = env.Step(action);
+    rewards.push_back(step.reward);
     if (!chunk.empty()) {
       Pending& p = chunk.back();
       p.reward += p.discount * step.reward;
@@ -315,6 +396,7 @@ BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker
     if (step.terminated || step.truncated) {
       if (learning && !chunk.empty()) flush(true);
       r.max_distance_m = step.info.max_distance_m;
+      r.final_distance_m = step.info.distance_m;
       r.success = step.info.success;
       r.hit = step.info.hit;
       r.episode_return = step.info.episode_return;
@@ -323,6 +405,18 @@ BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker
     }
   }
   r.compute_us = compute_s * 1e6;
+  // The discounted return from each ms on, backwards; each decision's error.
+  double to_go = 0.0;
+  std::size_t next = values.size();
+  for (std::size_t k = rewards.size(); k-- > 0;) {
+    to_go = rewards[k] + gamma_ms * to_go;
+    while (next > 0 && values[next - 1].first == k) {
+      --next;
+      r.return_to_go_sum += to_go;
+      r.value_sq_error_sum += (values[next].second - to_go) * (values[next].second - to_go);
+      ++r.values_measured;
+    }
+  }
   return r;
 }
 
@@ -471,11 +565,13 @@ void BallTrainer::UseExecutor(Executor* executor) {
     if (!own_pool_) own_pool_ = std::make_unique<ThreadPool>(config_.training.threads);
     exec_ = own_pool_.get();
   }
+  while (config_.training.curriculum_episodes > 0 && static_cast<int>(curriculum_envs_.size()) < exec_->slots())
+    curriculum_envs_.push_back(std::make_unique<scenarios::BallAvoidance>(config_.curriculum));
   while (static_cast<int>(envs_.size()) < exec_->slots()) {
     envs_.push_back(std::make_unique<scenarios::BallAvoidance>(config_.scenario));
     workers_.push_back(agent_->MakeWorker(config_.training.decision_slots));
     encoders_.push_back(std::make_unique<BallInputEncoder>(
-        config_.input, config_.scenario.camera.width_px * config_.scenario.camera.height_px));
+        config_.input, config_.scenario.camera.width_px, config_.scenario.camera.height_px));
   }
 }
 
@@ -506,10 +602,12 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
     g.Clear();
     const int episode = share.begin + task;
     const std::uint64_t s = SeedFor(seed_, kTrainStream, static_cast<std::uint64_t>(first + episode));
+    const bool curriculum = first + episode < tp.curriculum_episodes;
+    scenarios::BallAvoidance& env =
+        curriculum ? *curriculum_envs_[static_cast<std::size_t>(worker)] : *envs_[static_cast<std::size_t>(worker)];
     results_[static_cast<std::size_t>(episode)] =
         RunBallEpisode(*agent_, *workers_[static_cast<std::size_t>(worker)], *encoders_[static_cast<std::size_t>(worker)],
-                       *envs_[static_cast<std::size_t>(worker)], s, tp.discount_horizon_ms, tp.lambda, &g,
-                       want_raster && episode == 0 ? &raster : nullptr);
+                       env, s, tp.discount_horizon_ms, tp.lambda, &g, want_raster && episode == 0 ? &raster : nullptr);
   });
   std::vector<const AgentGradient*> parts;
   for (int i = 0; i < share.size(); ++i) parts.push_back(&grads_[static_cast<std::size_t>(i)]);
@@ -523,11 +621,12 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
   ++batches_;
 
   const BallEvaluation train = Aggregate(results_, results_.size());
-  double hidden = 0, value = 0, hits = 0;
+  double hidden = 0, value = 0, hits = 0, sq_error = 0;
   int decisions = 0;
   for (const BallEpisodeResult& r : results_) {
     hidden += r.hidden_active_sum;
     value += r.value_sum;
+    sq_error += r.value_sq_error_sum;
     decisions += r.decisions;
     hits += r.hit ? 1 : 0;
     sink.Publish({"episode", {{"episode", first + (&r - results_.data())},
@@ -582,6 +681,10 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
                         {"decisions_per_episode", train.decisions_per_episode},
                         {"hidden_active", decisions ? hidden / decisions : 0.0},
                         {"mean_value", decisions ? value / decisions : 0.0},
+                        {"value_rmse", decisions ? std::sqrt(sq_error / decisions) : 0.0},
+                        {"return_threatening", train.mean_return_threatening},
+                        {"return_harmless", train.mean_return_harmless},
+                        {"final_distance_m", train.mean_final_distance_m},
                         {"update_norm", norm},
                         {"eval_success_rate", eval_success},
                         {"eval_mean_decision_ms", eval_ms},

@@ -55,6 +55,7 @@ struct BallTrainingParams {
   int validation_episodes = 100;      // throws of a validation
   int keep_best = 1;                  // 1: the run ends on the weights that validated best (early stopping)
   int reference_levels = 1;           // 1: measure the oracle and blind-best on the validation throws (score)
+  std::int64_t curriculum_episodes = 0;  // the first N training throws come from the `curriculum` scenario
 };
 
 template <class Params, class Visitor>
@@ -78,6 +79,8 @@ void VisitFields(Params& p, Visitor&& v) {
   v("keep_best", p.keep_best, "1: the run ends on the weights that validated best (early stopping); 0: the last");
   v("reference_levels", p.reference_levels,
     "1: the oracle's and blind-best's returns on the validation throws give validation_score (measured once)");
+  v("curriculum_episodes", p.curriculum_episodes,
+    "the first N training throws are drawn from the `curriculum` scenario (validation and evaluation never are)");
 }
 void Validate(const BallTrainingParams& p);
 
@@ -89,6 +92,9 @@ struct BallConfig {
   MlpParams ann;
   BallInputParams input;       // what both agents perceive
   scenarios::BallAvoidanceParams scenario;
+  // The throws of the first training.curriculum_episodes training episodes:
+  // the scenario with the "curriculum" section's overrides (same groups).
+  scenarios::BallAvoidanceParams curriculum;
   BallTrainingParams training;
 };
 nlohmann::json ToJson(const BallConfig& c);
@@ -96,7 +102,8 @@ nlohmann::json ToJson(const BallConfig& c);
 BallConfig BallDefaults(const std::string& agent = "snn");
 std::int64_t BallDefaultEpisodes(const std::string& agent = "snn");
 // Defaults overridden by {"agent": ..., "lif": {...}, "snn": {...}, "ann": {...},
-// "scenario": {"ball": {...}, ...}, "training": {...}}; validated, errors name the field.
+// "scenario": {"ball": {...}, ...}, "curriculum": {"ball": {...}, ...}, "training": {...}};
+// the curriculum starts from the (overridden) scenario. Validated, errors name the field.
 BallConfig BallConfigFromJson(const nlohmann::json& overrides);
 
 // What one episode gave.
@@ -105,6 +112,7 @@ struct BallEpisodeResult {
   bool hit = false;
   bool harmless = false;           // the throw was aimed beside the UAV
   double max_distance_m = 0.0;     // farthest from the start
+  double final_distance_m = 0.0;   // from the start when the episode ended
   double stay_radius_m = 0.2;      // the scenario's stay radius (for stay_rate_harmless)
   double frame_to_action_ms_sum = 0.0;  // per decision: newest frame the window saw -> action
   double episode_return = 0.0;
@@ -113,6 +121,13 @@ struct BallEpisodeResult {
   double compute_us = 0.0;        // wall time of the agent's decisions (forward only when evaluating)
   int hidden_active_sum = 0;
   double value_sum = 0.0;
+  // Critic diagnosis: per decision, the discounted return that followed it
+  // (the critic's target, same per-ms discount) and the squared error of V.
+  // Only when learning: the spiking window then runs on until the critic
+  // fired; a greedy decision stops at the first actor spike.
+  int values_measured = 0;
+  double return_to_go_sum = 0.0;
+  double value_sq_error_sum = 0.0;
   double duration_ms = 0.0;
   std::vector<int> decision_hist;  // decisions per 1 ms bin of decision time
 };
@@ -128,6 +143,16 @@ struct BallEvaluation {
   double stay_rate_harmless = 0.0;
   double decisions_per_episode = 0.0;
   double compute_us_per_decision = 0.0;
+  // Diagnosis: the mean return on each kind of throw, where the UAV ended,
+  // and the critic against the discounted return that followed each decision.
+  double mean_return_threatening = 0.0;
+  double mean_return_harmless = 0.0;
+  double mean_final_distance_m = 0.0;   // from the start at the episode's end
+  double mean_max_distance_m = 0.0;
+  bool value_measured = false;          // learning episodes only (else the three below are null in JSON)
+  double mean_value = 0.0;              // V(s) over the decisions
+  double mean_return_to_go = 0.0;       // the discounted return that followed them
+  double value_rmse = 0.0;              // sqrt(mean (V - return_to_go)^2)
   std::vector<int> decision_hist;
   nlohmann::json ToJson() const;
 };
@@ -223,6 +248,7 @@ class BallTrainer final : public Trainer {
   std::unique_ptr<GradientReducer> reducer_;
   // One environment and agent worker per thread; one gradient per batch slot.
   mutable std::vector<std::unique_ptr<scenarios::BallAvoidance>> envs_;
+  std::vector<std::unique_ptr<scenarios::BallAvoidance>> curriculum_envs_;  // when curriculum_episodes > 0
   mutable std::vector<std::unique_ptr<BallAgentWorker>> workers_;
   mutable std::vector<std::unique_ptr<BallInputEncoder>> encoders_;
   std::vector<AgentGradient> grads_;
