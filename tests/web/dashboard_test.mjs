@@ -397,8 +397,12 @@ async function main() {
     json: c => { c.training.eval_episodes = 16; } });
   await waitStatus(page, 'succeeded', 'the ball run succeeds', 120000);
   await page.reload();
+  // The sampled decision may come before the release (a ball at rest makes
+  // no events), so the event frame is checked drawn, not non-empty.
   await waitFor(page, () => Number(document.querySelector('#raster').dataset.spikes || 0) > 0 && Number(document.querySelector('#hist').dataset.count || 0) > 0 &&
-    !document.querySelector('#episode-panel').hidden && Number(document.querySelector('#episode-view').dataset.events || 0) > 0,
+    !document.querySelector('#episode-panel').hidden && !document.querySelector('#episode-view').hidden &&
+    document.querySelector('#episode-view').dataset.events !== undefined &&
+    /input events of the sampled decision/.test(document.querySelector('#episode-info').textContent),
     null, 'reopened, the finished ball run keeps its raster, histogram and event frame');
   check(/^\(episodes \d+–\d+, batch \d+, \d+ spikes\)$/.test(await text(page, '#raster-info')), `the raster says its episodes, as the curves count (${await text(page, '#raster-info')})`);
   // The reopened view fills from the snapshot and then the stream: wait for it rather than read it once.
