@@ -136,7 +136,11 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   if (res.content_type == "application/problem+json") {
     const auto p = nlohmann::json::parse(res.body, nullptr, false);
     if (!p.is_object() || !p.contains("code") || p["status"] != res.status) std::abort();
-    if (p.value("detail", "").find(world.dir.string()) != std::string::npos) std::abort();  // no server paths
+    // No server paths, unless the request itself carried that text (a detail
+    // may quote the target it refuses).
+    const std::string& d = world.dir.string();
+    const bool echoed = req.target.find(d) != std::string::npos || req.body.find(d) != std::string::npos;
+    if (!echoed && p.value("detail", "").find(d) != std::string::npos) std::abort();
   }
   return 0;
 }
