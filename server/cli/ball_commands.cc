@@ -22,19 +22,6 @@ namespace {
 
 using nlohmann::json;
 
-json ParseOverrides(const std::string& text) { return ReadConfigArgument(text); }
-
-// Collects the per-episode events for metrics.csv.
-class EpisodeSink final : public engine::EventSink {
- public:
-  void Publish(engine::Event e) override {
-    if (e.type != "episode") return;
-    if (csv.empty()) csv = CsvLine(e.data, true);
-    csv += CsvLine(e.data, false);
-  }
-  std::string csv;
-};
-
 std::string HistogramCsv(const json& hist) {
   std::string csv = "decision_ms,count\n";
   for (std::size_t ms = 0; ms < hist.size(); ++ms) csv += std::to_string(ms) + "," + hist[ms].dump() + "\n";
@@ -70,14 +57,14 @@ void AddBall(CLI::App* train, CLI::App* eval) {
                   "Overrides of the default config as JSON (or @FILE): {\"snn\": {\"beta\": 0.05}, \"training\": {...}, "
                   "\"scenario\": {\"ball\": {...}}}; `spikefly eval ball --defaults` prints every field");
   cmd->callback([o] {
-    json overrides = ParseOverrides(o->config);
+    json overrides = ReadConfigArgument(o->config);
     overrides["agent"] = o->agent;
     overrides["training"]["threads"] = o->threads;
     if (o->batch > 0) overrides["training"]["episodes_per_batch"] = o->batch;
     if (o->eval_every > 0) overrides["training"]["eval_every"] = o->eval_every;
     json budget = json::object();
     if (o->episodes > 0) budget["episodes"] = o->episodes;
-    EpisodeSink sink;
+    EpisodeCsvSink sink;
     TrainResult r = RunTrainCommand({"ball", o->seed, overrides, budget}, o->run, sink,
                                     [o](json& c) { c["training"]["threads"] = o->threads; });
     // Every rank evaluates (the evaluation is split across them); rank 0 writes.
@@ -133,7 +120,7 @@ void AddBall(CLI::App* train, CLI::App* eval) {
       throw std::invalid_argument("weights: not ball weights (metadata.scenario = " +
                                   w.metadata.value("scenario", std::string("?")) + ")");
     json config = w.metadata.value("config", json::object());
-    const json other = ParseOverrides(e->config);
+    const json other = ReadConfigArgument(e->config);
     for (const auto& [key, value] : other.items()) {
       if (key == "ann" && value.is_object() && value.size() == 1 && value.contains("sparse_input")) {
         config["ann"]["sparse_input"] = value["sparse_input"];  // how the forward pass computes, not what it decides

@@ -31,6 +31,18 @@ void WriteText(const std::filesystem::path& path, const std::string& text);
 // objects (e.g. a value map) are left out.
 std::string CsvLine(const nlohmann::json& row, bool header);
 
+// Collects a run's "episode" events as CSV (header from the first), for
+// the metrics.csv of `train ball|window --out`.
+class EpisodeCsvSink final : public engine::EventSink {
+ public:
+  void Publish(engine::Event e) override {
+    if (e.type != "episode") return;
+    if (csv.empty()) csv = CsvLine(e.data, true);
+    csv += CsvLine(e.data, false);
+  }
+  std::string csv;
+};
+
 // A hex digest (FNV-1a 64) of the tensors' names, shapes and float bytes:
 // equal digests, equal weights bit for bit (what the determinism tests and
 // a user comparing runs across machines check).

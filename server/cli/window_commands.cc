@@ -17,24 +17,8 @@
 #include "server/engine/window_trainer.h"
 
 namespace spikefly::cli {
-namespace {
 
 using nlohmann::json;
-
-json ParseOverrides(const std::string& text) { return ReadConfigArgument(text); }
-
-// Collects the per-flight events for metrics.csv.
-class FlightSink final : public engine::EventSink {
- public:
-  void Publish(engine::Event e) override {
-    if (e.type != "episode") return;
-    if (csv.empty()) csv = CsvLine(e.data, true);
-    csv += CsvLine(e.data, false);
-  }
-  std::string csv;
-};
-
-}  // namespace
 
 void AddWindowCommands(CLI::App& app) {
   CLI::App* train = nullptr;
@@ -74,7 +58,7 @@ void AddWindowCommands(CLI::App& app) {
                   "\"training\": {...}, \"gridworld\": {...}, \"scripted\": {...}}; `spikefly eval window --defaults` "
                   "prints every field");
   cmd->callback([o] {
-    json overrides = ParseOverrides(o->config);
+    json overrides = ReadConfigArgument(o->config);
     overrides["training"]["threads"] = o->threads;
     overrides["placements"] = o->placements;
     json budget = json::object();
@@ -82,7 +66,7 @@ void AddWindowCommands(CLI::App& app) {
     std::unique_ptr<engine::WeightsExport> init;
     if (!o->init.empty()) init = std::make_unique<engine::WeightsExport>(LoadWeights(o->init, "init"));
     auto trainer = engine::MakeTrainer("window", o->seed, overrides, budget, init.get());
-    FlightSink sink;
+    EpisodeCsvSink sink;
     std::string batches;
     auto last_report = std::chrono::steady_clock::now();
     while (!trainer->finished()) {
@@ -157,7 +141,7 @@ void AddWindowCommands(CLI::App& app) {
     } else {
       throw std::invalid_argument("weights: not window or gridworld weights (metadata.scenario = " + scenario + ")");
     }
-    config.merge_patch(ParseOverrides(e->config));
+    config.merge_patch(ReadConfigArgument(e->config));
     config["training"]["threads"] = e->threads;
     config["placements"] = e->episodes;
     auto trainer = engine::MakeTrainer("window", w.metadata.value("seed", std::uint64_t{0}), config,
