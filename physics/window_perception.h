@@ -26,6 +26,11 @@ struct PerceptionParams {
   double min_fill = 0.6;           // contour area / bounding-box area of a square outline
   double grid_cell_m = 0.75;       // one grid cell, in metres at the wall (lateral and vertical)
   double blur_sigma_px = 0.0;      // > 0: Gaussian blur before Canny (noisy images)
+  // 1: a window split in two by the horizon seen through it (a level camera
+  // at the window's height sees the horizon cross its middle, and the outline
+  // then merges with the far edges) is also found, as its two stacked inner
+  // halves; 0: only whole outlines (the first version).
+  int merge_split = 1;
 };
 
 template <class Params, class Visitor>
@@ -37,6 +42,7 @@ void VisitFields(Params& p, Visitor&& v) {
   v("min_fill", p.min_fill, "contour area / bounding-box area of a square outline");
   v("grid_cell_m", p.grid_cell_m, "one grid cell, in metres at the wall");
   v("blur_sigma_px", p.blur_sigma_px, "> 0: Gaussian blur of this sigma before Canny (noisy images)");
+  v("merge_split", p.merge_split, "1: also find a window split by the horizon seen through it (two stacked halves)");
 }
 
 // Throws std::invalid_argument "<field>: ..." for an unusable configuration.
@@ -98,6 +104,11 @@ class WindowPerception {
   cv::Mat edges_;
   cv::Mat dilated_;
   std::vector<std::vector<cv::Point>> contours_;
+  struct Half {
+    cv::Rect box;
+    double area = 0.0;
+  };
+  std::vector<Half> halves_;  // merge_split: candidate halves of a split window
 };
 
 }  // namespace spikefly::physics

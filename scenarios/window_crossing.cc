@@ -271,6 +271,40 @@ WindowStep WindowCrossing::StepOffset(const Eigen::Vector2d& d_yz_m) {
   return FinishMove(ok);
 }
 
+WindowStep WindowCrossing::StepCells(int d_row, int d_col, bool centre) {
+  if (done_) throw std::logic_error("WindowCrossing::StepCells: the episode has ended; call Reset");
+  if (d_row < -1 || d_row > 1) check::Reject("d_row", d_row, "must be -1, 0 or 1");
+  if (d_col < -1 || d_col > 1) check::Reject("d_col", d_col, "must be -1, 0 or 1");
+  if (d_row == 0 && d_col == 0) check::Reject("d_col", d_col, "a move needs d_row or d_col non-zero");
+  const WindowInfo before = MakeInfo();
+  const auto allowed = [&](WindowAction a) { return before.allowed[static_cast<std::size_t>(a)]; };
+  if (d_row != 0 && !allowed(d_row < 0 ? WindowAction::kUp : WindowAction::kDown))
+    check::Reject("d_row", d_row, "leaves the grid or the altitude limits");
+  if (d_col != 0 && !allowed(d_col < 0 ? WindowAction::kLeft : WindowAction::kRight))
+    check::Reject("d_col", d_col, "leaves the grid");
+  const double cell = params_.perception.grid_cell_m;
+  // The move's target in cells: up is +z, left is +y.
+  Eigen::Vector2d d_cells(-d_col, -d_row);
+  if (centre && sighting_) {
+    // Where the window should appear after the move, against where it is, in
+    // the perceived state's cells (the window right of the image centre by
+    // one cell: the UAV is one cell left of it, col 1). Moving left (+y)
+    // moves the window right in the image, moving up moves it down.
+    const physics::GridState s = perception_.StateOf(sighting_->centre_px);
+    const Eigen::Vector2d o =
+        (sighting_->centre_px - Eigen::Vector2d(0.5 * camera_.width(), 0.5 * camera_.height())) / perception_.cell_px();
+    const Eigen::Vector2d want(2.0 - (s.col + d_col), 2.0 - (s.row + d_row));
+    d_cells = want - o;
+  }
+  Eigen::Vector3d target = target_W_ + Eigen::Vector3d(0.0, d_cells.x() * cell, d_cells.y() * cell);
+  target.z() = std::clamp(target.z(), params_.episode.min_altitude_m, params_.episode.max_altitude_m);
+  target_W_ = target;
+  ++moves_;
+  const bool ok = FlyTo(target_W_);
+  if (ok) Look();
+  return FinishMove(ok);
+}
+
 WindowStep WindowCrossing::FinishMove(bool ok) {
   WindowStep out;
   out.info = MakeInfo();

@@ -219,6 +219,15 @@ class WindowCrossing {
   // Flies one free lateral move of the target by d_yz_m (y left, z up): the
   // scripted controller's proportional step. Counts as a move.
   WindowStep StepOffset(const Eigen::Vector2d& d_yz_m);
+  // Flies one move of d_row, d_col grid cells (each -1, 0 or 1, not both 0;
+  // up = row - 1, left = col - 1): with both non-zero, a diagonal move. With
+  // `centre` and the window seen, the move also takes out where in its cell
+  // the window was seen: it ends where the window should appear at the centre
+  // of the cell it leads to (the window seen right of its cell's centre: the
+  // move ends that much further left). Counts as one move. Throws
+  // std::invalid_argument naming "d_row"/"d_col" for a value out of range or
+  // a move off the grid or the altitude limits (the components' info.allowed).
+  WindowStep StepCells(int d_row, int d_col, bool centre);
 
   bool done() const { return done_; }
   // The truth and the allowed actions now (what the next Step's info would start from).

@@ -6,6 +6,7 @@
 #include <optional>
 #include <sstream>
 #include <stdexcept>
+#include <string_view>
 
 #include "physics/png.h"
 #include "server/engine/config_json.h"
@@ -21,8 +22,14 @@ constexpr std::uint64_t kEvalStream = 2;
 constexpr std::uint64_t kTrainStream = 3;
 constexpr std::uint64_t kExploreStream = 4;
 constexpr int kMoves = 4;
-constexpr int kLook = 4;        // the flight agent's optional fifth action: hover and look again
-constexpr int kMaxActions = 5;
+constexpr int kDiagonals = 4;   // the flight agent's optional diagonal moves, after the grid moves
+constexpr int kMaxActions = 9;
+// Grid cells of each move (d_row, d_col): up, down, left, right, up-left, up-right, down-left, down-right.
+constexpr int kMoveRow[kMoves + kDiagonals] = {-1, 1, 0, 0, -1, -1, 1, 1};
+constexpr int kMoveCol[kMoves + kDiagonals] = {0, 0, -1, 1, -1, 1, -1, 1};
+constexpr const char* kMoveName[kMoves + kDiagonals] = {"up",      "down",     "left",      "right",
+                                                        "up-left", "up-right", "down-left", "down-right"};
+int MoveActions(const WindowTrainingParams& p) { return kMoves + (p.diagonal_moves ? kDiagonals : 0); }
 constexpr int kCentreCell = 12;  // (2, 2)
 constexpr int kCells = 25;
 constexpr const char* kWeightsName = "output.weight";
@@ -173,6 +180,8 @@ void Validate(const WindowTrainingParams& p) {
     Reject("critic_rate_scale", p.critic_rate_scale, "must be in (0, 10000)");
   if (p.learn_saturated != 0 && p.learn_saturated != 1) Reject("learn_saturated", p.learn_saturated, "must be 0 or 1");
   if (p.look_action != 0 && p.look_action != 1) Reject("look_action", p.look_action, "must be 0 or 1");
+  if (p.diagonal_moves != 0 && p.diagonal_moves != 1) Reject("diagonal_moves", p.diagonal_moves, "must be 0 or 1");
+  if (p.centring_moves != 0 && p.centring_moves != 1) Reject("centring_moves", p.centring_moves, "must be 0 or 1");
   if (p.freeze_transferred != 0 && p.freeze_transferred != 1)
     Reject("freeze_transferred", p.freeze_transferred, "must be 0 or 1");
   if (p.raster_every < 0) Reject("raster_every", p.raster_every, "must be >= 0");
@@ -180,6 +189,8 @@ void Validate(const WindowTrainingParams& p) {
 }
 
 int WindowInputs(int input_code) { return input_code == 1 ? kCells + 6 : kCells + 1; }
+
+int WindowActions(const WindowTrainingParams& p) { return MoveActions(p) + p.look_action; }
 
 std::int64_t WindowDefaultEpisodes() { return 1600; }
 
@@ -247,7 +258,14 @@ nlohmann::json WindowEvaluation::ToJson() const {
           {"contact_rate", contact_rate},
           {"lost_rate", lost_rate},
           {"moves_ratio", moves_ratio},
+          {"moves_ratio_all", moves_ratio_all},
           {"mean_moves", mean_moves},
+          {"mean_moves_success", mean_moves_success},
+          {"mean_progress_moves", mean_progress_moves},
+          {"mean_wasted_relook", mean_wasted_relook},
+          {"mean_wasted_not_found", mean_wasted_not_found},
+          {"mean_wasted_wrong_state", mean_wasted_wrong_state},
+          {"mean_wasted_flight", mean_wasted_flight},
           {"mean_optimal_moves", mean_optimal_moves},
           {"perception_error_rate", perception_error_rate},
           {"mean_return", mean_return},
@@ -270,8 +288,18 @@ WindowEvaluation Aggregate(std::span<const WindowFlight> flights) {
   e.episodes = static_cast<int>(flights.size());
   if (flights.empty()) return e;
   double moves = 0, optimal = 0, looks = 0, errors = 0, decisions = 0, decision_ms = 0, closed = 0;
-  double n_success = 0, n_failure = 0;
+  double n_success = 0, n_failure = 0, success_moves = 0, success_optimal = 0, successes = 0;
   for (const WindowFlight& f : flights) {
+    if (f.success) {
+      ++successes;
+      success_moves += f.moves;
+      success_optimal += f.optimal_moves;
+    }
+    e.mean_progress_moves += f.progress_moves;
+    e.mean_wasted_relook += f.wasted_relook;
+    e.mean_wasted_not_found += f.wasted_not_found;
+    e.mean_wasted_wrong_state += f.wasted_wrong_state;
+    e.mean_wasted_flight += f.wasted_flight;
     e.mean_reversals += f.reversals;
     e.mean_not_found_decisions += f.not_found_decisions;
     e.mean_relooks += f.relooks;
@@ -301,8 +329,14 @@ WindowEvaluation Aggregate(std::span<const WindowFlight> flights) {
   e.lost_rate /= n;
   e.mean_moves = moves / n;
   e.mean_optimal_moves = optimal / n;
-  // Over all flights: moves flown per optimal move (from the true start cell).
-  e.moves_ratio = optimal > 0 ? moves / optimal : 0.0;
+  // Moves flown per optimal move (from the true start cell): over the
+  // successful flights, and over all flights.
+  e.moves_ratio = success_optimal > 0 ? success_moves / success_optimal : 0.0;
+  e.moves_ratio_all = optimal > 0 ? moves / optimal : 0.0;
+  e.mean_moves_success = successes > 0 ? success_moves / successes : 0.0;
+  for (double* x : {&e.mean_progress_moves, &e.mean_wasted_relook, &e.mean_wasted_not_found,
+                    &e.mean_wasted_wrong_state, &e.mean_wasted_flight})
+    *x /= n;
   e.perception_error_rate = looks > 0 ? errors / looks : 0.0;
   e.mean_return /= n;
   e.mean_duration_ms /= n;
@@ -325,7 +359,7 @@ WindowTrainer::WindowTrainer(std::uint64_t seed, const WindowConfig& config, std
             config.training.gridworld_sweeps > 0 ? config.training.gridworld_sweeps
                                                  : GridworldDefaultIterations(config.gridworld.method)),
       agent_(config.gridworld.lif, FlightAgent(config), WindowInputs(config.training.input_code),
-             kMoves + config.training.look_action),
+             WindowActions(config.training)),
       pool_(config.training.threads),
       reducer_(std::make_unique<LocalReducer>()) {
   if (episodes < 0 || episodes > 100'000'000)
@@ -363,13 +397,27 @@ void WindowTrainer::InitFromGridworld() {
     w.col(c).head(ap.n_critic).setConstant(static_cast<snn::Scalar>(ap.critic_w_min));
     w.col(c).segment(ap.n_critic, kMoves).setConstant(static_cast<snn::Scalar>(ap.actor_w_min));
   }
+  const int moves = MoveActions(config_.training);
+  if (config_.training.diagonal_moves) {
+    // The diagonals are new: on a cell, as good as the worse of their two
+    // components (a diagonal is worth taking where both are), so that they
+    // compete with the best grid move there and flights decide; at the lower
+    // clip on the other inputs.
+    for (int k = 0; k < kDiagonals; ++k) {
+      const int row = ap.n_critic + kMoves + k;
+      const int up_down = ap.n_critic + (kMoveRow[kMoves + k] < 0 ? 0 : 1);
+      const int left_right = ap.n_critic + (kMoveCol[kMoves + k] < 0 ? 2 : 3);
+      w.row(row).setConstant(static_cast<snn::Scalar>(ap.actor_w_min));
+      for (int c = 0; c < kCells; ++c) w(row, c) = std::min(g(up_down, c), g(left_right, c));
+    }
+  }
   if (config_.training.look_action) {
     // "Look again" is new: at the lower clip on every input but the centre
     // cell, where the gridworld actor was never trained (its destination is
     // terminal; a flight decides there only when the window is lost after
     // reaching it). There it starts as a competitor (the initial range's top).
-    w.row(ap.n_critic + kLook).setConstant(static_cast<snn::Scalar>(ap.actor_w_min));
-    w(ap.n_critic + kLook, kCentreCell) = static_cast<snn::Scalar>(ap.actor_init_max);
+    w.row(ap.n_critic + moves).setConstant(static_cast<snn::Scalar>(ap.actor_w_min));
+    w(ap.n_critic + moves, kCentreCell) = static_cast<snn::Scalar>(ap.actor_init_max);
   }
   agent_.SetWeights(w);
 }
@@ -401,6 +449,8 @@ WindowFlight WindowTrainer::Fly(WindowPilot pilot, int worker, std::uint64_t see
   const double gamma = net->params().gamma;
   const int n_act = net->n_actions();
   const WindowTrainingParams& tp = config_.training;
+  const int moves = gridworld ? kMoves : MoveActions(tp);
+  const int look = moves;  // look again, when n_act > moves
   // The decision awaiting its TD update (its state stays in (*st)[pending_slot]).
   struct Pending {
     bool live = false;
@@ -429,6 +479,17 @@ WindowFlight WindowTrainer::Fly(WindowPilot pilot, int worker, std::uint64_t see
                           critic_deltas, g->blocks, {}, tp.td_baseline_rate > 0 ? td_baseline_ : 0.0);
   };
   scenarios::WindowStep step;
+  // Where a move went: progress (the true state's distance to the centre fell) or wasted, by cause.
+  const auto account = [&f](const scenarios::WindowObservation& o, const scenarios::WindowInfo& before,
+                            const scenarios::WindowStep& st, bool relook) {
+    if (st.info.moves <= before.moves) return;  // the final pass, not a move
+    const auto dist = [](const physics::GridState& s) { return std::abs(s.row - 2) + std::abs(s.col - 2); };
+    if (dist(st.info.true_state) < dist(before.true_state)) ++f.progress_moves;
+    else if (relook) ++f.wasted_relook;
+    else if (!o.window_seen) ++f.wasted_not_found;
+    else if (!(o.state == before.true_state)) ++f.wasted_wrong_state;
+    else ++f.wasted_flight;
+  };
   bool ended = false;
   int relooks = 0;
   int previous_move = -1;
@@ -448,6 +509,7 @@ WindowFlight WindowTrainer::Fly(WindowPilot pilot, int worker, std::uint64_t see
         ++relooks;
         action_name = "look again";
         step = env.StepOffset(Eigen::Vector2d::Zero());
+        account(obs, info, step, true);
         if (sample) sample->decisions.push_back(DecisionJson(obs, info, action_name, true));
         f.episode_return += step.reward;
         ended = step.terminated || step.truncated;
@@ -483,7 +545,10 @@ WindowFlight WindowTrainer::Fly(WindowPilot pilot, int worker, std::uint64_t see
         allowed[static_cast<std::size_t>(a)] = info.allowed[static_cast<std::size_t>(a)] ? 1 : 0;
         any = any || allowed[static_cast<std::size_t>(a)];
       }
-      if (n_act > kMoves) allowed[kLook] = 1;
+      // A diagonal where both its components are allowed.
+      for (int a = kMoves; a < moves; ++a)
+        allowed[static_cast<std::size_t>(a)] = allowed[kMoveRow[a] < 0 ? 0 : 1] && allowed[kMoveCol[a] < 0 ? 2 : 3];
+      if (n_act > moves) allowed[static_cast<std::size_t>(look)] = 1;
       if (!any) {
         f.truncated = true;
         break;
@@ -499,24 +564,30 @@ WindowFlight WindowTrainer::Fly(WindowPilot pilot, int worker, std::uint64_t see
       if (a < 0) a = 0;
       while (!allowed[static_cast<std::size_t>(a)]) a = (a + 1) % n_act;
       if (!obs.window_seen) ++f.not_found_decisions;
-      if (previous_move >= 0 && (a ^ 1) == previous_move) ++f.reversals;
-      previous_move = a;
-      if (a == kLook) ++f.relooks;
-      if (remembered && a != kLook) {
+      const bool is_look = n_act > moves && a == look;
+      // A reversal: the move undoes the previous one (both cell offsets opposite).
+      if (!is_look && previous_move >= 0 && kMoveRow[a] == -kMoveRow[previous_move] &&
+          kMoveCol[a] == -kMoveCol[previous_move])
+        ++f.reversals;
+      if (!is_look) previous_move = a;
+      if (is_look) ++f.relooks;
+      if (remembered && !is_look) {
         // Dead reckoning: the cell the move should lead to (up = row - 1, left = col - 1).
-        const int dr = a == 0 ? -1 : a == 1 ? 1 : 0, dc = a == 2 ? -1 : a == 3 ? 1 : 0;
-        remembered->row = std::clamp(remembered->row + dr, 0, 4);
-        remembered->col = std::clamp(remembered->col + dc, 0, 4);
+        remembered->row = std::clamp(remembered->row + kMoveRow[a], 0, 4);
+        remembered->col = std::clamp(remembered->col + kMoveCol[a], 0, 4);
       }
       if (sample && sample->raster.is_null()) sample->raster = RasterOf(*net, s);
-      action_name = a == kLook ? "look again" : scenarios::WindowActionName(static_cast<scenarios::WindowAction>(a));
+      action_name = is_look ? "look again" : kMoveName[a];
       if (sample) sample->decisions.push_back(DecisionJson(obs, info, action_name, true));
-      step = a == kLook ? env.StepOffset(Eigen::Vector2d::Zero()) : env.Step(a);
+      if (is_look) step = env.StepOffset(Eigen::Vector2d::Zero());
+      else if (gridworld) step = env.Step(a);
+      else step = env.StepCells(kMoveRow[a], kMoveCol[a], tp.centring_moves != 0);
       pending = {true, slot, std::move(d), allowed, a, step.reward};
       slot = 1 - slot;
     }
     if (sample && (pilot != WindowPilot::kSpiking && pilot != WindowPilot::kGridworld ? true : centred))
       sample->decisions.push_back(DecisionJson(obs, info, action_name, true));
+    account(obs, info, step, std::string_view(action_name) == "look again");
     f.episode_return += step.reward;
     ended = step.terminated || step.truncated;
     obs = step.observation;
@@ -594,6 +665,7 @@ nlohmann::json WindowTrainer::Advance(EventSink& sink) {
     // its actor never learned; the critic and "look again" learn everywhere.
     snn::Weights& u = total_.blocks[0];
     const int n_critic = agent_.params().n_critic;
+    // (The diagonals are new and learn everywhere.)
     snn::Scalar keep[kMoves];
     for (int a = 0; a < kMoves; ++a) keep[a] = u(n_critic + a, kCentreCell);
     u.middleRows(n_critic, kMoves).setZero();
@@ -751,9 +823,11 @@ WeightsExport WindowTrainer::ExportWeights() const {
                                                     "fires with not-found"
                                                   : "25 perceived cells, not-found, window right/left/below/above of "
                                                     "the cell centre, low confidence"},
-                             {"outputs", config_.training.look_action
-                                             ? "rows [0, n_critic): critic; then moves up, down, left, right, look again"
-                                             : "rows [0, n_critic): critic; then moves up, down, left, right"}}}},
+                             {"outputs", std::string("rows [0, n_critic): critic; then moves up, down, left, right") +
+                                             (config_.training.diagonal_moves
+                                                  ? ", up-left, up-right, down-left, down-right"
+                                                  : "") +
+                                             (config_.training.look_action ? ", look again" : "")}}}},
                 {"decoding", {{"value", "min(1, exp(-(t - value_one_ms)/tau_v_ms)), mean over the critic rows"},
                               {"value_one_ms", agent_.params().value_one_ms},
                               {"policy_temperature_ms", agent_.temperature_ms()},

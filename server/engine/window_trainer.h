@@ -70,7 +70,11 @@ struct WindowTrainingParams {
   double max_weight_step = 0.004;    // > 0: each weight moves by at most this per batch (after max_update_norm)
   double critic_rate_scale = 20;  // the flight critic's learning rate is gridworld.agent.alpha times this
   int learn_saturated = 1;       // 1: critic neurons decoded at the clip (value 1) can learn a lower value
-  int look_action = 1;           // 1: the agent has a fifth action, hover and look again (counts as a move)
+  int look_action = 1;           // 1: the agent has an action hover and look again (counts as a move), the last
+  int diagonal_moves = 1;        // 1: four diagonal moves (up-left, up-right, down-left, down-right: one move, both
+                                 // axes at once) after the four grid moves; learned from flights
+  int centring_moves = 1;        // 1: the agent's moves also take out where in its cell the window was seen (they end
+                                 // where the window should appear at the next cell's centre); 0: one cell exactly
   int freeze_transferred = 1;    // 1 (with init_gridworld): the moves' weights stay the transferred ones (but on
                                  // the centre cell, the gridworld's terminal); the critic and "look again" learn
   int raster_every = 5;          // publish a raster and a sampled flight's decisions every N batches (0 = never)
@@ -109,7 +113,11 @@ void VisitFields(Params& p, Visitor&& v) {
   v("max_weight_step", p.max_weight_step, "> 0: each weight moves by at most this per batch (0 = unbounded)");
   v("critic_rate_scale", p.critic_rate_scale, "the flight critic's learning rate is gridworld.agent.alpha times this");
   v("learn_saturated", p.learn_saturated, "1: critic neurons decoded at the clip (value 1) can learn a lower value");
-  v("look_action", p.look_action, "1: a fifth action, hover and look again (counts as a move)");
+  v("look_action", p.look_action, "1: an action hover and look again (counts as a move), after the moves");
+  v("diagonal_moves", p.diagonal_moves,
+    "1: four diagonal moves (up-left, up-right, down-left, down-right) after the grid moves, learned from flights");
+  v("centring_moves", p.centring_moves,
+    "1: the agent's moves also take out where in its cell the window was seen; 0: exactly one cell");
   v("freeze_transferred", p.freeze_transferred,
     "1 (with init_gridworld): the moves keep the transferred weights (but on the centre cell); critic and look-again learn");
   v("raster_every", p.raster_every, "publish a raster and a sampled flight every N batches (0 = never)");
@@ -134,6 +142,9 @@ std::int64_t WindowDefaultEpisodes();
 
 // Input neurons of a code: 25 cells, "not found", then code 1's extras.
 int WindowInputs(int input_code);
+// Actions of the flight agent: up, down, left, right, then (diagonal_moves)
+// up-left, up-right, down-left, down-right, then (look_action) look again.
+int WindowActions(const WindowTrainingParams& p);
 
 // Who flies: the spiking actor (its input code; the gridworld actor has 25
 // inputs and no "not found"), the scripted controller or the oracle.
@@ -163,6 +174,13 @@ struct WindowFlight {
   double last_td = 0;           // TD error of the flight's last transition
   double td_sum = 0;            // sum of the (mean-value) TD errors of its transitions
   int transitions = 0;          // ... and their number
+  // Where the moves went (every pilot): a move is "progress" when the true
+  // state's distance to the centre fell; the others by cause, in this order.
+  int progress_moves = 0;
+  int wasted_relook = 0;        // hover and look again
+  int wasted_not_found = 0;     // a grid move taken with the window not found (dead reckoning)
+  int wasted_wrong_state = 0;   // a move taken on a perceived state that was not the true one
+  int wasted_flight = 0;        // on the true state, but the true state did not follow (wind, under/overshoot)
 };
 
 // What a sampled flight shows on the live stream.
@@ -176,7 +194,14 @@ struct WindowSample {
 // Aggregate over flights.
 struct WindowEvaluation {
   int episodes = 0;
-  double success_rate = 0, contact_rate = 0, lost_rate = 0, moves_ratio = 0, mean_moves = 0, mean_optimal_moves = 0;
+  double success_rate = 0, contact_rate = 0, lost_rate = 0, mean_moves = 0, mean_optimal_moves = 0;
+  // Moves flown per optimal move (from the true start cell), summed over the
+  // successful flights only (a pilot that gives up early is not flattered);
+  // moves_ratio_all is over every flight (the first version's figure).
+  double moves_ratio = 0, moves_ratio_all = 0, mean_moves_success = 0;
+  // Per flight: progress moves and the wasted ones by cause (WindowFlight).
+  double mean_progress_moves = 0, mean_wasted_relook = 0, mean_wasted_not_found = 0, mean_wasted_wrong_state = 0,
+         mean_wasted_flight = 0;
   double perception_error_rate = 0, mean_return = 0, mean_duration_ms = 0, mean_decision_ms = 0;
   double mean_reversals = 0, mean_not_found_decisions = 0, mean_relooks = 0;
   // The critic against the returns that followed (spiking pilots): by outcome.
