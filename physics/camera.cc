@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <stdexcept>
+#include <string>
 #include <limits>
 #include <numbers>
 
@@ -83,12 +85,18 @@ void Validate(const CameraParams& p) {
   check::InRange("fps", p.fps, 0.1, 1000.0);
 }
 
-Camera::Camera(const CameraParams& p) : params_(p) {
+Camera::Camera(const CameraParams& p, double yaw_deg) : params_(p), yaw_deg_(yaw_deg) {
   Validate(p);
+  if (!std::isfinite(yaw_deg) || std::abs(yaw_deg) > 90.0)
+    throw std::invalid_argument("yaw_deg: must be in [-90, 90] (got " + std::to_string(yaw_deg) + ")");
   focal_px_ = 0.5 * p.width_px / std::tan(0.5 * p.hfov_deg * std::numbers::pi / 180.0);
   const double pitch = p.pitch_deg * std::numbers::pi / 180.0;
-  forward_W_ = Eigen::Vector3d(std::cos(pitch), 0.0, std::sin(pitch));
-  up_W_ = Eigen::Vector3d(-std::sin(pitch), 0.0, std::cos(pitch));
+  const double yaw = yaw_deg * std::numbers::pi / 180.0;
+  const double c = std::cos(yaw), s = std::sin(yaw);
+  // Pitched about the camera's left axis, then yawed about +z.
+  forward_W_ = Eigen::Vector3d(c * std::cos(pitch), s * std::cos(pitch), std::sin(pitch));
+  left_W_ = Eigen::Vector3d(-s, c, 0.0);
+  up_W_ = Eigen::Vector3d(-c * std::sin(pitch), -s * std::sin(pitch), std::cos(pitch));
   const auto n = static_cast<std::size_t>(p.width_px) * static_cast<std::size_t>(p.height_px);
   for (auto* v : {&dx_, &dy_, &dz_, &inv_dx_, &inv_dy_, &inv_dz_}) v->resize(n);
   for (int row = 0; row < p.height_px; ++row) {
@@ -108,16 +116,25 @@ Camera::Camera(const CameraParams& p) : params_(p) {
 Eigen::Vector3d Camera::RayDirection(int row, int col) const {
   const double u = (col + 0.5 - 0.5 * params_.width_px) / focal_px_;
   const double v = (row + 0.5 - 0.5 * params_.height_px) / focal_px_;
-  return (forward_W_ - u * Eigen::Vector3d::UnitY() - v * up_W_).normalized();
+  return (forward_W_ - u * left_W_ - v * up_W_).normalized();
+}
+
+Eigen::Vector3d Camera::Direction(const Eigen::Vector2d& px) const {
+  const double u = (px.x() - 0.5 * params_.width_px) / focal_px_;
+  const double v = (px.y() - 0.5 * params_.height_px) / focal_px_;
+  return (forward_W_ - u * left_W_ - v * up_W_).normalized();
+}
+
+std::optional<Eigen::Vector2d> Camera::ProjectDirection(const Eigen::Vector3d& d_W) const {
+  const double depth = d_W.dot(forward_W_);
+  if (depth <= 1e-9) return std::nullopt;
+  return Eigen::Vector2d(0.5 * params_.width_px - focal_px_ * d_W.dot(left_W_) / depth,
+                         0.5 * params_.height_px - focal_px_ * d_W.dot(up_W_) / depth);
 }
 
 std::optional<Eigen::Vector2d> Camera::Project(const Eigen::Vector3d& p_WC,
                                                const Eigen::Vector3d& p_W) const {
-  const Eigen::Vector3d r = p_W - p_WC;
-  const double depth = r.dot(forward_W_);
-  if (depth <= 1e-9) return std::nullopt;
-  return Eigen::Vector2d(0.5 * params_.width_px - focal_px_ * r.y() / depth,
-                         0.5 * params_.height_px - focal_px_ * r.dot(up_W_) / depth);
+  return ProjectDirection(p_W - p_WC);
 }
 
 void Camera::Render(const Scene& scene, const Eigen::Vector3d& p_WC, cv::Mat& gray) const {
@@ -164,7 +181,7 @@ Camera::FrameSetup Camera::Setup(const Scene& scene, const Eigen::Vector3d& o) c
     if (depth - r_bound <= 1e-6) {
       r = depth + r_bound <= 0.0 ? FrameSetup::Rect{0, -1, 0, -1} : FrameSetup::Rect{0, h - 1, 0, w - 1};
     } else {
-      const double left = rel.y();
+      const double left = rel.dot(left_W_);
       const double up = rel.dot(up_W_);
       double u0 = kInf, u1 = -kInf, v0 = kInf, v1 = -kInf;
       for (int corner = 0; corner < 8; ++corner) {

@@ -3,7 +3,8 @@
 // ground plane, boxes and spheres (the same shapes Bullet holds; a test
 // checks the two against each other), shaded with a directional light and
 // distance haze so that edges stand out. The camera looks along +x, pitched
-// up by pitch_deg (no roll, no yaw); image columns grow towards -y.
+// up by pitch_deg, then yawed by the UAV's heading (yaw_deg, +: towards +y;
+// no roll); at yaw 0 image columns grow towards -y.
 #ifndef SPIKEFLY_PHYSICS_CAMERA_H_
 #define SPIKEFLY_PHYSICS_CAMERA_H_
 
@@ -60,9 +61,11 @@ struct CameraCache {
 // the output image has its size.
 class Camera {
  public:
-  explicit Camera(const CameraParams& p);
+  // yaw_deg: the UAV's heading (about +z; 0 looks along +x), in [-90, 90].
+  explicit Camera(const CameraParams& p, double yaw_deg = 0.0);
 
   const CameraParams& params() const { return params_; }
+  double yaw_deg() const { return yaw_deg_; }
   int width() const { return params_.width_px; }
   int height() const { return params_.height_px; }
   // Focal length in pixels.
@@ -77,6 +80,10 @@ class Camera {
 
   // Unit direction (world frame) of the ray through the centre of pixel (row, col).
   Eigen::Vector3d RayDirection(int row, int col) const;
+  // Unit direction (world frame) of the ray through image point px (continuous, as Project's).
+  Eigen::Vector3d Direction(const Eigen::Vector2d& px) const;
+  // The image point of world direction d_W (Project of p_WC + d_W); empty when it points behind.
+  std::optional<Eigen::Vector2d> ProjectDirection(const Eigen::Vector3d& d_W) const;
 
   // Renders the scene seen from p_WC into gray (CV_8UC1, resized if needed).
   void Render(const Scene& scene, const Eigen::Vector3d& p_WC, cv::Mat& gray) const;
@@ -101,7 +108,9 @@ class Camera {
 
   CameraParams params_;
   double focal_px_ = 0.0;
+  double yaw_deg_ = 0.0;
   Eigen::Vector3d forward_W_;  // optical axis
+  Eigen::Vector3d left_W_;     // image left (columns grow against it)
   Eigen::Vector3d up_W_;       // image up (rows grow against it)
   // Ray directions, one entry per pixel in row-major order (structure of arrays).
   std::vector<double> dx_, dy_, dz_;

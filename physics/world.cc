@@ -61,6 +61,7 @@ struct World::Impl {
   std::array<Box, 4> wall_boxes{};
   int n_wall_boxes = 0;
 
+  double uav_yaw_rad = 0.0;
   std::int64_t steps = 0;
   Contacts contacts;
   Contacts contacts_ever;
@@ -134,14 +135,21 @@ World::~World() = default;
 World::World(World&&) noexcept = default;
 World& World::operator=(World&&) noexcept = default;
 
-void World::AddUav(const UavParams& p, const Eigen::Vector3d& p_W) {
+void World::AddUav(const UavParams& p, const Eigen::Vector3d& p_W, double yaw_rad) {
+  if (!std::isfinite(yaw_rad)) throw std::invalid_argument("yaw_rad: must be finite");
   if (impl_->uav) throw std::logic_error("World::AddUav: the world already has a UAV");
   Validate(p, dt_s());
   impl_->uav_params = p;
   auto box = std::make_unique<btBoxShape>(btVector3(0.5 * p.span_m, 0.5 * p.span_m, 0.5 * p.height_m));
   box->setMargin(kBoxMargin);
   btRigidBody* b = impl_->AddBody(std::move(box), p.mass_kg, p_W, BodyKind::kUav);
-  // The attitude loop keeps the body level: no rotation.
+  if (yaw_rad != 0.0) {
+    btTransform pose = b->getWorldTransform();
+    pose.setRotation(btQuaternion(btVector3(0, 0, 1), yaw_rad));
+    b->setCenterOfMassTransform(pose);
+  }
+  impl_->uav_yaw_rad = yaw_rad;
+  // The attitude loop keeps the body level and on its heading: no rotation.
   b->setAngularFactor(btVector3(0, 0, 0));
   b->setRestitution(0.3);
   impl_->uav = b;
@@ -242,8 +250,11 @@ void World::SetBallState(const Eigen::Vector3d& p_W, const Eigen::Vector3d& v_W)
 }
 
 Eigen::Vector3d World::camera_W() const {
-  return uav().p_W + Eigen::Vector3d(impl_->uav_params.camera_forward_m, 0, 0);
+  const double yaw = impl_->uav_yaw_rad;
+  return uav().p_W + impl_->uav_params.camera_forward_m * Eigen::Vector3d(std::cos(yaw), std::sin(yaw), 0);
 }
+
+double World::uav_yaw_rad() const { return impl_->uav_yaw_rad; }
 
 const Contacts& World::contacts() const { return impl_->contacts; }
 const Contacts& World::contacts_ever() const { return impl_->contacts_ever; }

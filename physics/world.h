@@ -75,8 +75,11 @@ class World {
   const WorldParams& params() const { return params_; }
   double dt_s() const { return params_.dt_ms * 1e-3; }
 
-  // Adds the UAV (at most one) at rest at p_W, holding that position.
-  void AddUav(const UavParams& p, const Eigen::Vector3d& p_W);
+  // Adds the UAV (at most one) at rest at p_W, holding that position, its
+  // body turned by yaw_rad about +z (the heading; its attitude loop holds it).
+  void AddUav(const UavParams& p, const Eigen::Vector3d& p_W, double yaw_rad = 0.0);
+  // The UAV's heading (about +z, 0: facing +x).
+  double uav_yaw_rad() const;
   // Adds the ball (at most one) at p_W with velocity v_W at time now.
   void AddBall(const BallParams& p, const Eigen::Vector3d& p_W, const Eigen::Vector3d& v_W);
   // Adds the wall (at most one) with its window centred at window_yz.
@@ -105,7 +108,7 @@ class World {
   BodyState ball() const;
   // Overwrites the ball's state (tests; injecting a diverged state).
   void SetBallState(const Eigen::Vector3d& p_W, const Eigen::Vector3d& v_W);
-  // The UAV's camera position (camera_forward_m ahead of its centre).
+  // The UAV's camera position (camera_forward_m ahead of its centre, along its heading).
   Eigen::Vector3d camera_W() const;
 
   // Contacts found in the last step, and whether each pair ever touched.

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <numbers>
 #include <sstream>
 #include <stdexcept>
 #include <vector>
@@ -47,6 +48,7 @@ WindowCrossingParams CleanWindowTask() {
   p.wind = {0.0, 0.0, 0.0, 500.0};
   p.sensor = {0.0, 0.0, 0.4, 0.0};
   p.episode.start_jitter_cells = 0.3;
+  p.episode.start_yaw_max_deg = 0.0;
   p.episode.window_side_spread_m = 0.0;
   p.episode.distance_spread_m = 0.0;
   p.episode.align_looks = 1;
@@ -79,6 +81,7 @@ void Validate(const WindowCrossingParams& p) {
     check::Reject("pitch_deg", p.camera.pitch_deg, "must be 0: the grid mapping assumes a level camera");
   const WindowEpisodeParams& e = p.episode;
   check::InRange("start_jitter_cells", e.start_jitter_cells, 0.0, 0.5);
+  check::InRange("start_yaw_max_deg", e.start_yaw_max_deg, 0.0, 30.0);
   check::NonNegative("window_side_spread_m", e.window_side_spread_m);
   if (e.window_side_spread_m >= p.wall.window_side_m)
     check::Reject("window_side_spread_m", e.window_side_spread_m, "must be below wall.window_side_m");
@@ -121,6 +124,7 @@ void Validate(const WindowCrossingParams& p) {
 WindowCrossing::WindowCrossing(const WindowCrossingParams& p)
     : params_(Validated(p)),
       camera_(p.camera),
+      facing_camera_(p.camera),
       perception_(p.perception, camera_, p.wall.window_side_m, ViewingDistance(p.wall, p.uav)),
       wind_(p.wind),
       wall_(p.wall) {
@@ -158,6 +162,9 @@ WindowObservation WindowCrossing::Reset(std::uint64_t seed) {
   scene_.light_gradient_per_m = sp.light_gradient_max_per_m * Eigen::Vector2d(unit(rng), unit(rng));
   scene_.light_origin_z_m = 0.5 * wall_.height_m;
   wind_.Reset(rng);
+  // The heading (drawn only when it varies: a zero spread keeps the first version's draws).
+  const double yaw_deg = ep.start_yaw_max_deg > 0 ? ep.start_yaw_max_deg * unit(rng) : 0.0;
+  if (yaw_deg != camera_.yaw_deg()) camera_ = physics::Camera(params_.camera, yaw_deg);
 
   // The start cell: uniform over the cells whose altitude (with any jitter)
   // the UAV may fly at; the offset inside it uniform. Starts from which the
@@ -180,9 +187,11 @@ WindowObservation WindowCrossing::Reset(std::uint64_t seed) {
     const double jz = jitter * unit(rng);
     start = Eigen::Vector3d(0.0, window_yz_.x() + (2 - start_cell_.col) * cell + jy,
                             window_yz_.y() + (2 - start_cell_.row) * cell + jz);
-    if (WindowVisibleFrom(start + Eigen::Vector3d(params_.uav.camera_forward_m, 0, 0))) break;
+    const double yaw = yaw_deg * std::numbers::pi / 180.0;
+    if (WindowVisibleFrom(start + params_.uav.camera_forward_m * Eigen::Vector3d(std::cos(yaw), std::sin(yaw), 0)))
+      break;
   }
-  world_->AddUav(params_.uav, start);
+  world_->AddUav(params_.uav, start, yaw_deg * std::numbers::pi / 180.0);
   world_->SetWind(wind_.velocity());
   target_W_ = start;
   physics::UavCommand cmd;
@@ -209,17 +218,23 @@ void WindowCrossing::Look() {
   sighting_ = perception_.Find(image_);
 }
 
+Eigen::Vector2d WindowCrossing::FacingWallPx(const Eigen::Vector2d& px) const {
+  if (camera_.yaw_deg() == 0.0) return px;
+  return facing_camera_.ProjectDirection(camera_.Direction(px)).value_or(px);
+}
+
 WindowObservation WindowCrossing::Observe() const {
   WindowObservation o;
   o.image = image_;
   o.window_seen = sighting_.has_value();
   o.sighting = sighting_;
   if (sighting_) {
-    o.state = perception_.StateOf(sighting_->centre_px);
+    const Eigen::Vector2d seen = FacingWallPx(sighting_->centre_px);
+    o.state = perception_.StateOf(seen);
     o.window_px = sighting_->centre_px;
     o.confidence = sighting_->confidence;
     const double m_per_px = wall_.window_side_m / (0.5 * (sighting_->size_px.x() + sighting_->size_px.y()));
-    const Eigen::Vector2d off = sighting_->centre_px - Eigen::Vector2d(0.5 * camera_.width(), 0.5 * camera_.height());
+    const Eigen::Vector2d off = seen - Eigen::Vector2d(0.5 * camera_.width(), 0.5 * camera_.height());
     o.offset_cells = off * m_per_px / params_.perception.grid_cell_m;
   }
   return o;
@@ -290,9 +305,9 @@ WindowStep WindowCrossing::StepCells(int d_row, int d_col, bool centre) {
     // the perceived state's cells (the window right of the image centre by
     // one cell: the UAV is one cell left of it, col 1). Moving left (+y)
     // moves the window right in the image, moving up moves it down.
-    const physics::GridState s = perception_.StateOf(sighting_->centre_px);
-    const Eigen::Vector2d o =
-        (sighting_->centre_px - Eigen::Vector2d(0.5 * camera_.width(), 0.5 * camera_.height())) / perception_.cell_px();
+    const Eigen::Vector2d seen = FacingWallPx(sighting_->centre_px);
+    const physics::GridState s = perception_.StateOf(seen);
+    const Eigen::Vector2d o = (seen - Eigen::Vector2d(0.5 * camera_.width(), 0.5 * camera_.height())) / perception_.cell_px();
     const Eigen::Vector2d want(2.0 - (s.col + d_col), 2.0 - (s.row + d_row));
     d_cells = want - o;
   }
@@ -332,7 +347,7 @@ WindowStep WindowCrossing::Step(WindowAction action) {
     std::ostringstream msg;
     msg << "action: " << WindowActionName(action) << " is not allowed now";
     if (sighting_) {
-      const physics::GridState s = perception_.StateOf(sighting_->centre_px);
+      const physics::GridState s = perception_.StateOf(FacingWallPx(sighting_->centre_px));
       msg << " (perceived state (" << s.row << ", " << s.col << ")";
       msg << (action == WindowAction::kForward ? "; forward needs the centre (2, 2))" : ")");
     } else {
@@ -362,16 +377,19 @@ WindowStep WindowCrossing::Step(WindowAction action) {
       Look();
       if (!sighting_ && !oracle_) break;  // lost while aligning: go on the last alignment
     }
+    // The camera sits camera_forward_m ahead of the body's centre along the
+    // heading: turned, it is that much to the side; the body is what must pass.
+    const double camera_side_m = world_->camera_W().y() - world_->uav().p_W.y();
     if (oracle_) {
       // The true offset of the window's centre from the camera.
       const Eigen::Vector3d c_W = physics::WindowCentreW(wall_, window_yz_);
-      target_W_.y() += c_W.y() - world_->camera_W().y();
+      target_W_.y() += c_W.y() - world_->camera_W().y() + camera_side_m;
       target_W_.z() += c_W.z() - world_->camera_W().z();
     } else {
       const double m_per_px = wall_.window_side_m / (0.5 * (sighting_->size_px.x() + sighting_->size_px.y()));
       const Eigen::Vector2d off =
-          sighting_->centre_px - Eigen::Vector2d(0.5 * camera_.width(), 0.5 * camera_.height());
-      target_W_.y() -= off.x() * m_per_px;
+          FacingWallPx(sighting_->centre_px) - Eigen::Vector2d(0.5 * camera_.width(), 0.5 * camera_.height());
+      target_W_.y() -= off.x() * m_per_px - camera_side_m;
       target_W_.z() -= off.y() * m_per_px;
     }
     ok = FlyTo(target_W_);
@@ -417,13 +435,14 @@ WindowInfo WindowCrossing::MakeInfo() const {
   const Eigen::Vector3d c_W = physics::WindowCentreW(wall_, window_yz_);
   const std::optional<Eigen::Vector2d> px = camera_.Project(world_->camera_W(), c_W);
   if (px) {
-    info.true_state = perception_.StateOf(*px);
+    info.true_state = perception_.StateOf(FacingWallPx(*px));
     const double half = 0.5 * wall_.window_side_m * camera_.focal_px() / (c_W.x() - world_->camera_W().x());
     info.true_visible = px->x() - half > 0 && px->y() - half > 0 && px->x() + half < camera_.width() &&
                         px->y() + half < camera_.height();
   }
   const bool perceived = sighting_.has_value();
-  const physics::GridState ps = perceived ? perception_.StateOf(sighting_->centre_px) : physics::GridState{};
+  const physics::GridState ps =
+      perceived ? perception_.StateOf(FacingWallPx(sighting_->centre_px)) : physics::GridState{};
   info.perception_correct = perceived && px && ps == info.true_state;
   const bool seen = oracle_ ? px.has_value() : perceived;
   const physics::GridState s = oracle_ ? info.true_state : ps;

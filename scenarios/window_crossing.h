@@ -47,6 +47,7 @@ const char* WindowActionName(WindowAction a);
 // mission data), not where the window is.
 struct WindowEpisodeParams {
   double start_jitter_cells = 0.5;   // UAV start offset inside its grid cell, uniform in +-this (0.5: anywhere)
+  double start_yaw_max_deg = 10.0;   // UAV start heading uniform in +-this (the heading hold keeps it; 0: facing the wall)
   double window_side_spread_m = 0.35;  // window side uniform in wall.window_side_m +- this
   double distance_spread_m = 1.5;    // wall distance uniform in wall.distance_m +- this
   double min_altitude_m = 0.4;       // lowest UAV altitude a state may need
@@ -64,6 +65,8 @@ template <class Params, class Visitor>
   requires std::is_same_v<std::remove_const_t<Params>, WindowEpisodeParams>
 void VisitFields(Params& p, Visitor&& v) {
   v("start_jitter_cells", p.start_jitter_cells, "UAV start offset inside its grid cell (+-cells; 0.5: anywhere)");
+  v("start_yaw_max_deg", p.start_yaw_max_deg,
+    "UAV start heading uniform in +-this; the heading hold keeps it, the camera turns with it (0: facing the wall)");
   v("window_side_spread_m", p.window_side_spread_m, "window side uniform in wall.window_side_m +- this");
   v("distance_spread_m", p.distance_spread_m, "wall distance uniform in wall.distance_m +- this");
   v("min_altitude_m", p.min_altitude_m, "lowest UAV altitude a state may need");
@@ -176,8 +179,9 @@ struct WindowObservation {
   double confidence = 0.0;        // perception's confidence in [0, 1] (0: not found)
   // The window's offset from straight ahead, in grid cells (right, down
   // positive in the image), from its seen centre and size and the known side.
+  // (Both the state and the offset are of the camera turned to face the wall: the heading is known.)
   Eigen::Vector2d offset_cells = Eigen::Vector2d::Zero();
-  std::optional<physics::WindowSighting> sighting;  // the outline found, if any
+  std::optional<physics::WindowSighting> sighting;  // the outline found, if any (in the image)
 };
 
 // The truth and the outcome so far.
@@ -206,7 +210,14 @@ class WindowCrossing {
   explicit WindowCrossing(const WindowCrossingParams& p = {});
 
   const WindowCrossingParams& params() const { return params_; }
+  // The camera of this episode (turned with the UAV's heading).
   const physics::Camera& camera() const { return camera_; }
+  // The UAV's heading of this episode (degrees, + towards +y).
+  double yaw_deg() const { return camera_.yaw_deg(); }
+  // An image point of this episode's camera as the same camera facing the
+  // wall (yaw 0) would see it: what the grid mapping and the alignment use
+  // (the heading is known, from the attitude estimate).
+  Eigen::Vector2d FacingWallPx(const Eigen::Vector2d& px) const;
   const physics::WindowPerception& perception() const { return perception_; }
 
   // Starts an episode: window placement and UAV start cell drawn from seed.
@@ -263,7 +274,8 @@ class WindowCrossing {
   bool WindowVisibleFrom(const Eigen::Vector3d& p_WC) const;
 
   WindowCrossingParams params_;
-  physics::Camera camera_;
+  physics::Camera camera_;         // this episode's (yawed)
+  physics::Camera facing_camera_;  // the same camera facing the wall
   physics::WindowPerception perception_;
   physics::Wind wind_;
   std::mt19937_64 rng_;

@@ -481,10 +481,10 @@ WindowFlight WindowTrainer::Fly(WindowPilot pilot, int worker, std::uint64_t see
   scenarios::WindowStep step;
   // Where a move went: progress (the true state's distance to the centre fell) or wasted, by cause.
   const auto account = [&f](const scenarios::WindowObservation& o, const scenarios::WindowInfo& before,
-                            const scenarios::WindowStep& st, bool relook) {
-    if (st.info.moves <= before.moves) return;  // the final pass, not a move
+                            const scenarios::WindowStep& moved, bool relook) {
+    if (moved.info.moves <= before.moves) return;  // the final pass, not a move
     const auto dist = [](const physics::GridState& s) { return std::abs(s.row - 2) + std::abs(s.col - 2); };
-    if (dist(st.info.true_state) < dist(before.true_state)) ++f.progress_moves;
+    if (dist(moved.info.true_state) < dist(before.true_state)) ++f.progress_moves;
     else if (relook) ++f.wasted_relook;
     else if (!o.window_seen) ++f.wasted_not_found;
     else if (!(o.state == before.true_state)) ++f.wasted_wrong_state;

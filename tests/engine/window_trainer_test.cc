@@ -38,11 +38,21 @@ TEST(WindowTrainerTest, RejectsBadFieldsNamingThem) {
   ExpectRejected({{"scenario", {{"weather", {}}}}}, "scenario.weather");
   ExpectRejected({{"scripted", {{"gain", 9.0}}}}, "scripted.gain");
   ExpectRejected({{"placements", 0}}, "placements");
+  ExpectRejected({{"training", {{"diagonal_moves", 2}}}}, "training.diagonal_moves");
+  ExpectRejected({{"training", {{"centring_moves", -1}}}}, "training.centring_moves");
+  ExpectRejected({{"scenario", {{"episode", {{"start_yaw_max_deg", 45.0}}}}}}, "scenario.start_yaw_max_deg");
+  ExpectRejected({{"scenario", {{"perception", {{"merge_split", 3}}}}}}, "scenario.merge_split");
   // The clean task is one switch away.
   const WindowConfig clean = WindowConfigFromJson({{"scenario", {{"clean", true}}}});
   EXPECT_EQ(clean.scenario.sensor.noise_std_gray, 0.0);
   EXPECT_EQ(clean.scenario.wind.steady_lateral_max_mps, 0.0);
   EXPECT_EQ(clean.scenario.wall.window_side_m, 1.0);
+  EXPECT_EQ(clean.scenario.episode.start_yaw_max_deg, 0.0);
+  // The default's start heading is +-10 degrees; facing the wall is one field away.
+  EXPECT_EQ(WindowConfigFromJson({}).scenario.episode.start_yaw_max_deg, 10.0);
+  EXPECT_EQ(WindowConfigFromJson({{"scenario", {{"episode", {{"start_yaw_max_deg", 0.0}}}}}})
+                .scenario.episode.start_yaw_max_deg,
+            0.0);
 }
 
 // A small, quick configuration: short flights.
@@ -67,8 +77,10 @@ TEST(WindowTrainerTest, SameSeedGivesTheSameWeightsWithOneAndTwoThreads) {
 
 TEST(WindowTrainerTest, ShortTrainingFromScratchBeatsTheUntrainedActor) {
   // The clean task, short flights: the random actor rarely reaches the centre in 6 moves.
+  // The grid moves only (no diagonals, one cell exactly), as the gridworld's.
   const nlohmann::json c = {{"training", {{"threads", 2}, {"episodes_per_batch", 16}, {"input_code", 0},
                                           {"init_gridworld", 0}, {"temperature_start_ms", 40.0},
+                                          {"diagonal_moves", 0}, {"centring_moves", 0},
                                           {"update_scale", 1.0}, {"max_update_norm", 0.0}, {"raster_every", 0}}},
                             {"scenario", {{"clean", true}, {"episode", {{"max_moves", 6}, {"settle_ms", 1200.0}}}}},
                             {"placements", 30}};
@@ -83,23 +95,28 @@ TEST(WindowTrainerTest, ShortTrainingFromScratchBeatsTheUntrainedActor) {
   EXPECT_GE(after["success_rate"].get<double>(), before + 0.3);
 }
 
-TEST(WindowTrainerTest, FlightTrainingFromTheGridworldStartKeepsItsSuccessOnWindyFlights) {
-  // The default windy task. With the earlier rules (recruit on silent
-  // neurons, no TD baseline, a critic stuck at 1, the transferred policy
-  // free) 320 flights took held-out success from 99% to 75%.
+constexpr int kFlights = 96;
+
+TEST(WindowTrainerTest, FlightTrainingFromTheGridworldStartLearnsTheDiagonalsOnWindyFlights) {
+  // The default windy, yawed task. The gridworld start already crosses (it
+  // has no diagonal moves to transfer: they start as good as the worse of
+  // their two components); flights teach it to take them, so it needs
+  // clearly fewer moves, keeping its success. (With the earlier rules,
+  // recruit on silent neurons, no TD baseline, a critic stuck at 1, the
+  // transferred policy free, 320 flights took success from 99% to 75%.)
   const nlohmann::json c = {{"training", {{"threads", 2}, {"raster_every", 0}}}, {"placements", 40}};
   auto untrained = MakeTrainer("window", 1, c, {{"episodes", 0}});
   const nlohmann::json before = untrained->Evaluate(11);
-  auto t = MakeTrainer("window", 1, c, {{"episodes", 96}});
+  auto t = MakeTrainer("window", 1, c, {{"episodes", kFlights}});
   Collect sink;
   nlohmann::json row;
   while (!t->finished()) row = t->Advance(sink);
   const nlohmann::json after = t->Evaluate(11);
-  std::printf("window, gridworld start: success %.3f -> %.3f, moves ratio %.2f -> %.2f after 96 flights\n",
+  std::printf("window, gridworld start: success %.3f -> %.3f, moves of successful flights %.2f -> %.2f after %d flights\n",
               before["success_rate"].get<double>(), after["success_rate"].get<double>(),
-              before["moves_ratio"].get<double>(), after["moves_ratio"].get<double>());
+              before["mean_moves_success"].get<double>(), after["mean_moves_success"].get<double>(), kFlights);
   EXPECT_GE(after["success_rate"].get<double>(), before["success_rate"].get<double>() - 0.026);
-  EXPECT_LE(after["moves_ratio"].get<double>(), before["moves_ratio"].get<double>() + 0.1);
+  EXPECT_LE(after["mean_moves_success"].get<double>(), before["mean_moves_success"].get<double>() - 0.3);
   // The diagnostics ride on every batch row.
   for (const char* k : {"value_rmse", "success_first_value", "success_first_return", "failure_last_td", "mean_td",
                         "td_baseline", "mean_reversals", "mean_not_found_decisions", "mean_relooks"})

@@ -7,6 +7,8 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <numbers>
+#include <string>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -230,6 +232,89 @@ TEST(WindowCrossingTest, RejectsBadVariationAndSensorFieldsNamingThem) {
   p = WindowCrossingParams{};
   p.episode.align_looks = 0;
   expect_field(p, "align_looks");
+  p = WindowCrossingParams{};
+  p.episode.start_yaw_max_deg = 40;
+  expect_field(p, "start_yaw_max_deg");
+  p = WindowCrossingParams{};
+  p.perception.merge_split = 2;
+  expect_field(p, "merge_split");
+}
+
+TEST(WindowCrossingTest, YawedStartTurnsTheCameraAndTheGridMappingUndoesIt) {
+  WindowCrossing env;  // the default task: start heading uniform in +-10 degrees
+  const physics::Camera facing(env.params().camera);
+  double max_yaw = 0.0;
+  int correct = 0;
+  constexpr int kPlacements = 40;
+  for (int i = 0; i < kPlacements; ++i) {
+    const WindowObservation obs = env.Reset(static_cast<std::uint64_t>(i) + 1);
+    const double yaw = env.yaw_deg();
+    ASSERT_LE(std::abs(yaw), 10.0);
+    max_yaw = std::max(max_yaw, std::abs(yaw));
+    // The body in Bullet and the camera turn together; the camera is
+    // camera_forward_m ahead along the heading.
+    const double rad = yaw * std::numbers::pi / 180.0;
+    EXPECT_DOUBLE_EQ(env.world().uav_yaw_rad(), rad);
+    const Eigen::Vector3d cam = env.world().camera_W();
+    EXPECT_NEAR((cam - env.world().uav().p_W).y(), env.params().uav.camera_forward_m * std::sin(rad), 1e-12);
+    // The window in the turned image is shifted by about f tan(yaw) (to the
+    // right for a heading towards +y); mapped back, it is where the camera
+    // facing the wall sees it.
+    const Eigen::Vector3d c = physics::WindowCentreW(env.wall(), env.window_yz());
+    const Eigen::Vector2d in_image = *env.camera().Project(cam, c);
+    const Eigen::Vector2d straight = *facing.Project(cam, c);
+    EXPECT_NEAR((env.FacingWallPx(in_image) - straight).norm(), 0.0, 1e-9);
+    const double shift = facing.focal_px() * std::tan(rad);
+    EXPECT_NEAR(in_image.x() - straight.x(), shift, 0.35 * std::abs(shift) + 0.5) << "yaw " << yaw;
+    EXPECT_EQ(env.info().true_state, env.perception().StateOf(straight));
+    correct += env.info().perception_correct;
+  }
+  EXPECT_GT(max_yaw, 8.0);
+  // At 10 degrees the shift is about 14 px, more than a grid cell at 6 m:
+  // without the mapping back most outer states would be wrong.
+  EXPECT_GE(correct, 0.8 * kPlacements);
+}
+
+TEST(WindowCrossingTest, DiagonalAndCentringMovesFlyWhereTheySay) {
+  WindowCrossing env(CleanWindowTask());  // calm air, stiff hold
+  const double cell = env.params().perception.grid_cell_m;
+  int diagonals = 0, centred = 0;
+  for (std::uint64_t seed = 1; seed <= 40 && (diagonals < 3 || centred < 3); ++seed) {
+    WindowObservation obs = env.Reset(seed);
+    if (!obs.window_seen || obs.state.row == 2 || obs.state.col == 2) continue;
+    const int dr = obs.state.row < 2 ? 1 : -1, dc = obs.state.col < 2 ? 1 : -1;
+    const Eigen::Vector3d start = env.info().uav.p_W;
+    if (diagonals < 3) {
+      // A diagonal: one cell on both axes (down = -z, right = -y), one move.
+      const WindowStep s = env.StepCells(dr, dc, false);
+      EXPECT_EQ(s.info.moves, 1);
+      EXPECT_NEAR(s.info.uav.p_W.y() - start.y(), -dc * cell, 0.03);
+      EXPECT_NEAR(s.info.uav.p_W.z() - start.z(), -dr * cell, 0.03);
+      ++diagonals;
+    } else {
+      // Centring: the window ends at the centre of the cell reached.
+      const WindowStep s = env.StepCells(dr, dc, true);
+      ASSERT_TRUE(s.observation.window_seen);
+      EXPECT_EQ(s.observation.state, (physics::GridState{obs.state.row + dr, obs.state.col + dc}));
+      const Eigen::Vector2d o = s.observation.offset_cells;
+      EXPECT_LT((o - o.array().round().matrix()).cwiseAbs().maxCoeff(), 0.15) << o.transpose();  // started up to 0.3 off
+      ++centred;
+    }
+  }
+  EXPECT_EQ(diagonals, 3);
+  EXPECT_EQ(centred, 3);
+  env.Reset(1);
+  const auto expect_field = [&](int dr, int dc, const char* field) {
+    try {
+      env.StepCells(dr, dc, false);
+      FAIL() << field;
+    } catch (const std::invalid_argument& e) {
+      EXPECT_EQ(std::string(e.what()).rfind(std::string(field) + ": ", 0), 0u) << e.what();
+    }
+  };
+  expect_field(2, 0, "d_row");
+  expect_field(0, -3, "d_col");
+  expect_field(0, 0, "d_col");
 }
 
 }  // namespace

@@ -205,8 +205,8 @@ TEST(GridworldServer, WindowRunsStartFromGridworldOrWindowWeights) {
   const engine::WeightsExport w = engine::ReadSafetensors(s.Get(runs + "/" + wid + "/weights").body);
   ASSERT_EQ(w.metadata["scenario"], "window");
   ASSERT_EQ(g.tensors[0].shape, (std::vector<std::int64_t>{14, 25}));
-  // 10 critic + 4 moves + "look again" over 25 cells + "not found".
-  ASSERT_EQ(w.tensors[0].shape, (std::vector<std::int64_t>{15, 26}));
+  // 10 critic + 4 moves + 4 diagonal moves + "look again" over 25 cells + "not found".
+  ASSERT_EQ(w.tensors[0].shape, (std::vector<std::int64_t>{19, 26}));
   for (int r = 0; r < 14; ++r)
     for (int c = 0; c < 25; ++c)
       ASSERT_EQ(w.tensors[0].data[static_cast<std::size_t>(r * 26 + c)],
