@@ -1,4 +1,4 @@
-// Differential (event) coding of camera frames (DESIGN.md §4, ball
+// Differential (event) coding of camera frames (docs/design.md §4, ball
 // avoidance): a pixel whose brightness changed by more than a threshold since
 // the previous frame emits an event with the sign of the change. A static
 // scene gives no events.

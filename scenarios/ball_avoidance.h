@@ -1,4 +1,4 @@
-// Ball avoidance (DESIGN.md §4, paper §4.3): a hovering UAV, a basketball
+// Ball avoidance (docs/design.md §4, paper §4.3): a hovering UAV, a basketball
 // thrown at it, a 31 fps camera whose frames are differentially coded into
 // events. Physics and the network share the 1 ms clock: one Step is one
 // physics step, and a new frame arrives every 1000/31 ms.
@@ -48,7 +48,7 @@ void VisitFields(Params& p, Visitor&& v) {
   v("stay_radius_m", p.stay_radius_m, "a UAV that never left this radius of its start stayed");
 }
 
-// Reward (DESIGN.md §4): each step earns survival_reward_per_s * dt *
+// Reward (docs/design.md §4): each step earns survival_reward_per_s * dt *
 // r_base(d) with r_base(d) = exp(-d / distance_decay_m), d the UAV's distance
 // from its start; a hit earns -hit_penalty_factor times the reward gathered
 // so far, so a factor >= 1 cancels the whole episode's reward.

@@ -1,4 +1,4 @@
-// Window crossing (DESIGN.md §4, paper §4.2): a wall with a square window
+// Window crossing (docs/design.md §4, paper §4.2): a wall with a square window
 // ahead; the UAV finds the window in its camera image (Canny + contours),
 // maps the window's place in the image to a 5x5 grid state, moves one grid
 // cell per action and, once centred, flies forward through the window.

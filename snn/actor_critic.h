@@ -1,4 +1,4 @@
-// The temporal-coding spiking actor-critic (DESIGN.md §2-3): one layer of
+// The temporal-coding spiking actor-critic (docs/design.md §2-3): one layer of
 // spike-driven neurons over the input neurons, the first n_critic of which
 // are the critic (value = mean of their decoded first spikes) and the next
 // n_actions the actor (one neuron per action). It knows nothing of any task:
@@ -17,7 +17,7 @@
 
 namespace spikefly::snn {
 
-// Learning and decoding parameters of the actor-critic (DESIGN.md Table 1;
+// Learning and decoding parameters of the actor-critic (docs/design.md §1, Table 1;
 // the last group is what spikefly adds to the reference method).
 struct ActorCriticParams {
   int n_critic = 10;                 // critic neurons; the value is their mean

@@ -1,5 +1,5 @@
 // Exact gradients of interpolated first-spike times with respect to the
-// weights (DESIGN.md §2), by implicit differentiation of the threshold
+// weights (docs/design.md §2), by implicit differentiation of the threshold
 // crossing and the chain rule through the spike times of hidden layers.
 //
 // A neuron that first exceeds theta at step n crosses, by linear

@@ -1,4 +1,4 @@
-// The temporal-coding actor-critic with hidden layers (DESIGN.md §2-3, ball
+// The temporal-coding actor-critic with hidden layers (docs/design.md §2-3, ball
 // avoidance): one population of DC-driven input neurons (one per camera
 // pixel, plus an optional always-driven bias neuron) feeds two heads,
 //   actor:  n_hidden spike-driven hidden neurons -> n_actions outputs,

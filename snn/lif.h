@@ -1,5 +1,5 @@
 // The improved leaky integrate-and-fire neuron of Lu et al. (2022), §2, with
-// the discretisation of DESIGN.md §1: time advances in steps of dt_ms; at step
+// the discretisation of docs/design.md §1: time advances in steps of dt_ms; at step
 // n a spike-driven neuron sums the kernel contributions K((n - m) * dt) of the
 // spikes it received at steps m < n and fires when V exceeds theta.
 #ifndef SPIKEFLY_SNN_LIF_H_
@@ -12,7 +12,7 @@
 
 namespace spikefly::snn {
 
-// Timing semantics of a spiking network (DESIGN.md Table 1). Everything a
+// Timing semantics of a spiking network (docs/design.md §1, Table 1). Everything a
 // reader of exported weights needs to rebuild the same network.
 struct LifParams {
   double dt_ms = 1.0;         // simulation step

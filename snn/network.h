@@ -2,7 +2,7 @@
 // DC-driven input neurons (rate coded) followed by layers of spike-driven
 // neurons whose first spike time is their output (temporal coding).
 //
-// Layers fold their weights into two traces per neuron (DESIGN.md §1):
+// Layers fold their weights into two traces per neuron (docs/design.md §1):
 // u0 = sum_j W_ij a_j and u1 = sum_j W_ij b_j, where a_j, b_j are the slow and
 // fast exponential traces of presynaptic neuron j. A step costs O(n_out) plus
 // O(n_out) per presynaptic spike, so sparse input is cheap. Nothing is
@@ -218,7 +218,7 @@ bool StopHolds(const NetworkState& s, const WindowStop& stop);
 // layer's traces only decay between the steps at which it integrates
 // presynaptic spikes, so the potential of neuron i k steps after such a step
 // e is V = (u0_i d0^k - u1_i d1^k) / kappa (d1 = d0^4: a quartic in d0^k,
-// DESIGN.md §1). For every silent neuron that can still reach theta (a bound
+// docs/design.md §1). For every silent neuron that can still reach theta (a bound
 // from the quartic's maximum) the first grid step above theta is searched up
 // to the layer's next event, vectorised over neurons; the solver then jumps
 // from event to event (input spikes, first spikes of a layer feeding the

@@ -1,4 +1,4 @@
-// Training an agent to dodge a thrown ball (DESIGN.md §4-5, paper §4.3):
+// Training an agent to dodge a thrown ball (docs/design.md §4-5, paper §4.3):
 // batches of Bullet episodes on a thread pool against one snapshot of the
 // weights, per-episode gradients reduced in episode order, then applied.
 // The same engine trains the spiking hidden-layer actor-critic ("snn") and

@@ -1,7 +1,7 @@
 // Training the spiking actor-critic on the gridworld (paper §4.1): the
 // synchronous sweep (every non-goal state once, then one update) or
 // episodes from random starts with online updates, and the metrics of
-// DESIGN.md §4: latency, value error, policy, arrows, optimal moves.
+// docs/design.md §4: latency, value error, policy, arrows, optimal moves.
 #ifndef SPIKEFLY_SERVER_ENGINE_GRIDWORLD_TRAINER_H_
 #define SPIKEFLY_SERVER_ENGINE_GRIDWORLD_TRAINER_H_
 
@@ -65,7 +65,7 @@ struct GridworldConfig {
 nlohmann::json ToJson(const GridworldConfig& c);
 
 // The two presets. "reference": the authors' algorithm (their net3-3-3.py,
-// DESIGN.md §2-3): Table 1, sampled TD actor-critic, value exp(-t/tau_v),
+// docs/design.md §2-3): Table 1, sampled TD actor-critic, value exp(-t/tau_v),
 // policy ~ exp(-t/tau_v), each critic neuron on its own TD error, their
 // stand-ins for silent neurons, synchronous sweeps over every non-goal
 // state, destination the centre and latency from S = (0, 4).

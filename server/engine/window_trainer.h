@@ -1,4 +1,4 @@
-// Window crossing learned from Bullet flights (DESIGN.md §4-5, paper §4.2,
+// Window crossing learned from Bullet flights (docs/design.md §4-5, paper §4.2,
 // issue 12). A flight: the camera image goes through Canny + contours, the
 // perceived state is coded into the input neurons of the spiking
 // actor-critic (the gridworld's one-layer network, snn/actor_critic.h), its

@@ -1,7 +1,7 @@
 // The gridworld actor-critic: every term of its update is the exact
 // gradient of the objective it claims to follow, checked against central
 // finite differences (tight in the double build), and the silent-neuron
-// stand-ins are the authors' (DESIGN.md §2).
+// stand-ins are the authors' (docs/design.md §2).
 #include "snn/actor_critic.h"
 
 #include <array>

@@ -30,7 +30,7 @@ inline NetworkState Simulate(const LifModel& model, const Network& net,
   return s;
 }
 
-// Reference semantics of DESIGN.md §1: V(n) = sum over presynaptic spikes
+// Reference semantics of docs/design.md §1: V(n) = sum over presynaptic spikes
 // emitted at steps m < n of W_j * K(n*dt - t_j); first n with V > theta.
 // Returns the first spikes (grid step and interpolated time) of a layer.
 inline std::vector<Spike> ReferenceLayer(const LifModel& model, const Weights& w,
