@@ -16,8 +16,10 @@ mpirun=(mpirun -np 2 --oversubscribe --bind-to none)
 fail() { echo "FAIL: $*" >&2; exit 1; }
 digest() { sed -n 's/.*"weights_digest":"\([0-9a-f]*\)".*/\1/p' <<<"$1" | tail -1; }
 
-# Small ball runs: 6 batches of 4 episodes, validation (early stopping) on 8 throws.
-ball_config='{"training": {"validate_every": 3, "validation_episodes": 8, "eval_episodes": 8}}'
+# Small ball runs: 6 batches of 4 episodes, validation (early stopping) on 8
+# throws; no reference levels (oracle, blind-best: metrics only, and most of
+# a small run's time).
+ball_config='{"training": {"validate_every": 3, "validation_episodes": 8, "eval_episodes": 8, "reference_levels": 0}}'
 ball=(train ball --seed 4 --episodes 24 --batch 4 --config "$ball_config")
 
 for agent in snn ann; do
