@@ -14,7 +14,9 @@
 // is one transition):
 //   delta_i = r_i + gamma V(s_{i+1}) - V(s_i),   V(end of flight) = 0.
 // The actor starts from the gridworld-trained actor (destination the
-// centre; training.init_gridworld) or from scratch. The same engine flies
+// centre; training.init_gridworld) or from scratch. Besides the grid moves
+// it has diagonal moves (new: flights teach it where to take them) and
+// "look again"; its moves centre on the perceived window (docs/scenarios.md). The same engine flies
 // the baselines on the same placements: the gridworld-trained actor without
 // flight training, a scripted proportional centring controller and an
 // oracle that knows where the window is.
