@@ -259,6 +259,8 @@ nlohmann::json WindowEvaluation::ToJson() const {
           {"lost_rate", lost_rate},
           {"moves_ratio", moves_ratio},
           {"moves_ratio_all", moves_ratio_all},
+          {"moves_ratio_diagonal", moves_ratio_diagonal},
+          {"mean_optimal_moves_diagonal", mean_optimal_moves_diagonal},
           {"mean_moves", mean_moves},
           {"mean_moves_success", mean_moves_success},
           {"mean_progress_moves", mean_progress_moves},
@@ -288,13 +290,16 @@ WindowEvaluation Aggregate(std::span<const WindowFlight> flights) {
   e.episodes = static_cast<int>(flights.size());
   if (flights.empty()) return e;
   double moves = 0, optimal = 0, looks = 0, errors = 0, decisions = 0, decision_ms = 0, closed = 0;
-  double n_success = 0, n_failure = 0, success_moves = 0, success_optimal = 0, successes = 0;
+  double n_success = 0, n_failure = 0, success_moves = 0, success_optimal = 0, successes = 0,
+         success_optimal_diagonal = 0;
   for (const WindowFlight& f : flights) {
     if (f.success) {
       ++successes;
       success_moves += f.moves;
       success_optimal += f.optimal_moves;
+      success_optimal_diagonal += f.optimal_moves_diagonal;
     }
+    e.mean_optimal_moves_diagonal += f.optimal_moves_diagonal;
     e.mean_progress_moves += f.progress_moves;
     e.mean_wasted_relook += f.wasted_relook;
     e.mean_wasted_not_found += f.wasted_not_found;
@@ -334,6 +339,8 @@ WindowEvaluation Aggregate(std::span<const WindowFlight> flights) {
   e.moves_ratio = success_optimal > 0 ? success_moves / success_optimal : 0.0;
   e.moves_ratio_all = optimal > 0 ? moves / optimal : 0.0;
   e.mean_moves_success = successes > 0 ? success_moves / successes : 0.0;
+  e.moves_ratio_diagonal = success_optimal_diagonal > 0 ? success_moves / success_optimal_diagonal : 0.0;
+  e.mean_optimal_moves_diagonal /= n;
   for (double* x : {&e.mean_progress_moves, &e.mean_wasted_relook, &e.mean_wasted_not_found,
                     &e.mean_wasted_wrong_state, &e.mean_wasted_flight})
     *x /= n;
@@ -438,6 +445,7 @@ WindowFlight WindowTrainer::Fly(WindowPilot pilot, int worker, std::uint64_t see
   scenarios::WindowInfo info = env.info();
   WindowFlight f;
   f.optimal_moves = info.optimal_moves;
+  f.optimal_moves_diagonal = std::max(std::abs(info.true_state.row - 2), std::abs(info.true_state.col - 2));
   const bool gridworld = pilot == WindowPilot::kGridworld;
   const snn::ActorCritic* net = gridworld ? &grid_.agent() : &agent_;
   std::array<snn::NetworkState, 2> local;

@@ -160,6 +160,7 @@ struct WindowFlight {
   bool truncated = false;
   int moves = 0;
   int optimal_moves = 0;
+  int optimal_moves_diagonal = 0;  // with diagonal moves: the larger of the row and column distances
   int looks = 0;               // observations a decision was taken on
   int perception_errors = 0;   // ... whose perceived state was not the geometric one (or not found)
   int decisions = 0;           // spiking decisions
@@ -201,6 +202,8 @@ struct WindowEvaluation {
   // successful flights only (a pilot that gives up early is not flattered);
   // moves_ratio_all is over every flight (the first version's figure).
   double moves_ratio = 0, moves_ratio_all = 0, mean_moves_success = 0;
+  // The same over successful flights against the optimum with diagonal moves (max of the row, column distances).
+  double moves_ratio_diagonal = 0, mean_optimal_moves_diagonal = 0;
   // Per flight: progress moves and the wasted ones by cause (WindowFlight).
   double mean_progress_moves = 0, mean_wasted_relook = 0, mean_wasted_not_found = 0, mean_wasted_wrong_state = 0,
          mean_wasted_flight = 0;
