@@ -96,7 +96,9 @@ int Encode(const scenarios::WindowObservation& obs, const WindowTrainingParams& 
   return n;
 }
 
-nlohmann::json RasterOf(const snn::ActorCritic& net, const snn::NetworkState& st) {
+nlohmann::json RasterOf(const snn::ActorCritic& net, const snn::NetworkState& st, int moves) {
+  nlohmann::json actions = nlohmann::json::array();
+  for (int a = 0; a < net.n_actions(); ++a) actions.push_back(a < moves ? kMoveName[a] : "look again");
   nlohmann::json spikes = nlohmann::json::array();
   for (const snn::Spike& sp : st.input.spikes) spikes.push_back({0, sp.neuron, sp.time_ms});
   for (const snn::Spike& sp : st.layers[0].spikes) spikes.push_back({1, sp.neuron, sp.time_ms});
@@ -104,6 +106,7 @@ nlohmann::json RasterOf(const snn::ActorCritic& net, const snn::NetworkState& st
           {"layer_sizes", {net.n_inputs(), net.params().n_critic + net.n_actions()}},
           {"critic_neurons", net.params().n_critic},
           {"window_ms", net.model().params().window_ms},
+          {"actions", actions},
           {"spikes", spikes}};
 }
 
@@ -584,7 +587,7 @@ WindowFlight WindowTrainer::Fly(WindowPilot pilot, int worker, std::uint64_t see
         remembered->row = std::clamp(remembered->row + kMoveRow[a], 0, 4);
         remembered->col = std::clamp(remembered->col + kMoveCol[a], 0, 4);
       }
-      if (sample && sample->raster.is_null()) sample->raster = RasterOf(*net, s);
+      if (sample && sample->raster.is_null()) sample->raster = RasterOf(*net, s, moves);
       action_name = is_look ? "look again" : kMoveName[a];
       if (sample) sample->decisions.push_back(DecisionJson(obs, info, action_name, true));
       if (is_look) step = env.StepOffset(Eigen::Vector2d::Zero());

@@ -339,8 +339,8 @@ export class RunForm {
 // ------------------------------------------------------------------ run view
 
 // Actor neurons' actions, in order, where the raster does not name them
-// (the window's actor is the gridworld's: rows after the critic move up,
-// down, left, right; "forward" is decided by perception, not by a neuron).
+// (a window run's raster names its own: the grid moves, the diagonals, look
+// again; "forward" is decided by perception, not by a neuron).
 const GRID_ACTIONS = { gridworld: ['up', 'down', 'left', 'right'], window: ['up', 'down', 'left', 'right'] };
 
 
@@ -444,7 +444,7 @@ export class RunView {
     // The gridworld names its actions in the value map, a ball raster its
     // outputs; the window flies the gridworld's actor (its moves in the plane).
     const scenario = s.run && s.run.scenario;
-    drawRaster($('#raster'), s.raster, { actions: (s.valueMap && s.valueMap.actions) || GRID_ACTIONS[scenario] || null });
+    drawRaster($('#raster'), s.raster, { actions: (s.raster && s.raster.actions) || (s.valueMap && s.valueMap.actions) || GRID_ACTIONS[scenario] || null });
     const r = s.raster || {};
     // Said in the curves' unit (episodes for the ball and the window), the batch after it.
     const epb = s.config && s.config.training && s.config.training.episodes_per_batch;
