@@ -42,7 +42,7 @@ void AddWindowCommands(CLI::App& app) {
       "window", "Train the spiking actor-critic on parallel Bullet window-crossing flights (wind, varied windows, "
                 "noisy images); it starts from the gridworld-trained actor unless training.init_gridworld is 0");
   cmd->add_option("--seed", o->seed, "Run seed (weights, placements, exploration)")->capture_default_str();
-  cmd->add_option("--episodes", o->episodes, "Training flights (0: evaluate the start weights) [1600]")
+  cmd->add_option("--episodes", o->episodes, "Training flights (0: evaluate the start weights) [640]")
       ->check(CLI::Range(std::int64_t{0}, std::int64_t{100'000'000}));
   cmd->add_option("--threads", o->threads, "Worker threads (the result does not depend on it)")
       ->check(CLI::Range(1, 256))->capture_default_str();

@@ -195,7 +195,9 @@ int WindowInputs(int input_code) { return input_code == 1 ? kCells + 6 : kCells 
 
 int WindowActions(const WindowTrainingParams& p) { return MoveActions(p) + p.look_action; }
 
-std::int64_t WindowDefaultEpisodes() { return 1600; }
+// 640: on 500 held-out placements 640 flights gave 1.78 moves per successful flight, 1600 gave 1.89
+// (docs/results.md).
+std::int64_t WindowDefaultEpisodes() { return 640; }
 
 nlohmann::json ToJson(const WindowConfig& c) {
   nlohmann::json scenario = nlohmann::json::object();
