@@ -196,14 +196,17 @@ void IntegrateSpikesN(const Weights& w, const LayerState& below, LayerState& s, 
         }
       }
     }
-    for (; k < m; ++k) {
+    // The rest continue the rotation (spike k always goes to sum k % 4), so
+    // that spikes appended after these (weights 0 for these outputs: the
+    // other head of a block network) leave the sums as they are.
+    for (int q = 0; k < m; ++k, ++q) {
       const std::int32_t j = pre[k].neuron;
       const Scalar* col = w.col(j).data();
       const auto r0 = static_cast<Scalar>(below.decay0_at[j]);
       const auto r1 = static_cast<Scalar>(below.decay1_at[j]);
       for (int i = 0; i < N; ++i) {
-        a0[0][i] += r0 * col[i];
-        a1[0][i] += r1 * col[i];
+        a0[q][i] += r0 * col[i];
+        a1[q][i] += r1 * col[i];
       }
     }
     for (int i = 0; i < N; ++i) {
@@ -476,6 +479,19 @@ int RunSynchronousStart(const LifModel& model, const Network& net, NetworkState&
   return n + 1;
 }
 
+// Layers above the first are stepped every step (StepAbove, as the
+// synchronous start steps them) when they and every layer above them have
+// at most this many neurons: a few neurons cost less to step than to search,
+// and their traces then decay the same way whatever the other layers' events
+// (a block network's head simulated alone gives the same bits).
+constexpr std::size_t kSteppedLayerMax = 64;
+
+std::size_t SteppedFrom(const NetworkState& s) {
+  std::size_t from = s.layers.size();
+  while (from > 1 && static_cast<std::size_t>(s.layers[from - 1].u0.size()) <= kSteppedLayerMax) --from;
+  return from;
+}
+
 int RunEventDriven(const LifModel& model, const Network& net, NetworkState& s, int last_step,
                    const WindowStop& stop) {
   if (s.step == -1 && s.input.synchronous) return RunSynchronousStart(model, net, s, last_step, stop);
@@ -494,17 +510,24 @@ int RunEventDriven(const LifModel& model, const Network& net, NetworkState& s, i
     l.frozen = l.n_fired == static_cast<std::int32_t>(l.u0.size());
   }
   const std::size_t n_layers = net.layers.size();
+  const std::size_t stepped_from = SteppedFrom(s);
   int n = start;
   while (n < last_step) {
-    // The next step at which something happens: an input spike, a crossing.
+    // The next step at which something happens: an input spike, a crossing;
+    // every step while a stepped layer is still silent somewhere.
     int m = std::min(next_in, last_step);
+    bool stepping = false;
     for (std::size_t l = 0; l < n_layers; ++l) {
       LayerState& layer = s.layers[l];
       if (layer.frozen) continue;
+      if (l >= stepped_from) {
+        stepping = true;
+        continue;
+      }
       if (!layer.cand_valid || layer.cand_horizon < m) FindCandidates(model, layer, n + 1, m);
       if (layer.cand_pos < layer.cand_count) m = std::min(m, layer.cand_step[static_cast<std::size_t>(layer.cand_pos)]);
     }
-    n = m;
+    n = stepping ? n + 1 : m;
 
     // Step n: inputs fire, then each layer tests (fires) and integrates the
     // spikes of the layer below emitted at this step.
@@ -531,6 +554,13 @@ int RunEventDriven(const LifModel& model, const Network& net, NetworkState& s, i
         continue;
       }
       mark = layer.spikes.size();
+      if (l >= stepped_from) {
+        StepAbove(model, net.layers[l], s.layers[l - 1], layer, n, pre);
+        layer.ref_step = n;
+        layer.frozen = layer.n_fired == static_cast<std::int32_t>(layer.u0.size());
+        pre = std::span<const Spike>(layer.spikes.data() + mark, layer.spikes.size() - mark);
+        continue;
+      }
       FireAt(model, layer, n);
       const bool done = layer.n_fired == static_cast<std::int32_t>(layer.u0.size());
       if (!pre.empty() || done) {

@@ -88,20 +88,33 @@ void HiddenActorCritic::SetWeights(const std::vector<Weights>& layers) {
 }
 
 void HiddenActorCritic::Constrain() {
-  const int h = params_.n_hidden;
   const auto in_max = static_cast<Scalar>(params_.w_in_max);
-  const auto out_max = static_cast<Scalar>(params_.w_out_max);
   Weights& w0 = net_.layers[0];
   w0 = w0.cwiseMax(-in_max).cwiseMin(in_max);
+  ConstrainOutput();
+}
+
+void HiddenActorCritic::ConstrainOutput() {
+  const int h = params_.n_hidden;
+  const auto out_max = static_cast<Scalar>(params_.w_out_max);
   Weights& w1 = net_.layers[1];
   w1 = w1.cwiseMax(-out_max).cwiseMin(out_max);
   w1.topRightCorner(params_.n_actions, h).setZero();
   w1.bottomLeftCorner(1, h).setZero();
 }
 
-HiddenWindow HiddenActorCritic::MakeWindow() const {
+HiddenWindow HiddenActorCritic::MakeWindow(bool actor_only) const {
   HiddenWindow w;
-  w.net = MakeNetworkState(model_, net_);
+  if (actor_only && params_.event_driven) {
+    // Sized for the actor's rows: the event-driven solver works on the
+    // state's sizes and reads column prefixes of the full weights.
+    w.net.input = MakeInputState(model_, n_inputs());
+    w.net.layers.push_back(MakeLayerState(params_.n_hidden, n_inputs(), model_.window_steps()));
+    w.net.layers.push_back(MakeLayerState(params_.n_actions, params_.n_hidden, model_.window_steps()));
+    w.actor_only = true;
+  } else {
+    w.net = MakeNetworkState(model_, net_);
+  }
   w.pixels.reserve(static_cast<std::size_t>(n_pixels_));
   w.driven.reserve(static_cast<std::size_t>(n_pixels_ + 1));
   w.dloss_dt = Eigen::VectorXd::Zero(params_.n_actions + 1);
@@ -130,6 +143,7 @@ void HiddenActorCritic::Begin(HiddenWindow& w, std::span<const std::int32_t> pix
 }
 
 int HiddenActorCritic::Step(HiddenWindow& w) const {
+  if (w.actor_only) throw std::logic_error("HiddenActorCritic::Step: an actor-only window is solved by Decide");
   const int next = w.net.step + 1;
   if (!w.inputs_off && next >= w.drive_steps) {
     for (const std::int32_t i : w.pixels) SetDriven(model_, w.net.input, i, false, next);
@@ -170,7 +184,10 @@ int HiddenActorCritic::Decide(HiddenWindow& w) const {
   return w.net.step;
 }
 
-void HiddenActorCritic::Finish(HiddenWindow& w) const { RunUntil(w, WindowStop{}); }
+void HiddenActorCritic::Finish(HiddenWindow& w) const {
+  if (w.actor_only) throw std::logic_error("HiddenActorCritic::Finish: an actor-only window cannot learn");
+  RunUntil(w, WindowStop{});
+}
 
 double HiddenActorCritic::DecodeValue(double t_ms) const {
   if (t_ms < 0.0) return params_.value_min;
@@ -195,9 +212,10 @@ void HiddenActorCritic::Readout(const HiddenWindow& w, HiddenDecision& d) const 
   const LayerState& out = w.net.layers[1];
   const int na = params_.n_actions;
   d.first_ms.assign(static_cast<std::size_t>(na + 1), -1.0);
-  for (int o = 0; o <= na; ++o)
+  const int n_out = static_cast<int>(out.first_step.size());  // na without the critic (actor-only)
+  for (int o = 0; o < n_out; ++o)
     if (out.first_step[static_cast<std::size_t>(o)] >= 0) d.first_ms[static_cast<std::size_t>(o)] = out.first_ms[o];
-  d.value = DecodeValue(d.first_ms[static_cast<std::size_t>(na)]);
+  d.value = w.actor_only ? 0.0 : DecodeValue(d.first_ms[static_cast<std::size_t>(na)]);
   d.action = FirstActor(w);
   d.decision_step = d.action < 0 ? -1 : out.first_step[static_cast<std::size_t>(d.action)];
   d.hidden_fired = w.net.layers[0].n_fired;
@@ -220,6 +238,7 @@ void HiddenActorCritic::Readout(const HiddenWindow& w, HiddenDecision& d) const 
 
 void HiddenActorCritic::AccumulateUpdate(HiddenWindow& w, const HiddenDecision& d, int action, double delta,
                                          std::vector<Weights>& grads, std::vector<std::uint8_t>& touched) const {
+  if (w.actor_only) throw std::logic_error("HiddenActorCritic::AccumulateUpdate: an actor-only window cannot learn");
   const HiddenActorCriticParams& p = params_;
   const int na = p.n_actions, h = p.n_hidden;
   const double tau_v = model_.params().tau_v_ms;
@@ -301,6 +320,23 @@ void HiddenActorCritic::ApplyUpdate(const std::vector<Weights>& update, double s
   assert(update.size() == net_.layers.size());
   for (std::size_t l = 0; l < update.size(); ++l) net_.layers[l] += static_cast<Scalar>(scale) * update[l];
   Constrain();
+}
+
+void HiddenActorCritic::ApplyUpdate(const std::vector<Weights>& update, double scale,
+                                    std::span<const std::uint8_t> touched) {
+  assert(update.size() == net_.layers.size());
+  assert(touched.size() == static_cast<std::size_t>(net_.layers[0].cols()));
+  // Untouched columns receive + 0 and were clipped already: left alone.
+  const auto s = static_cast<Scalar>(scale);
+  const auto in_max = static_cast<Scalar>(params_.w_in_max);
+  Weights& w0 = net_.layers[0];
+  for (std::size_t c = 0; c < touched.size(); ++c) {
+    if (!touched[c]) continue;
+    const auto j = static_cast<Eigen::Index>(c);
+    w0.col(j) = (w0.col(j) + s * update[0].col(j)).cwiseMax(-in_max).cwiseMin(in_max);
+  }
+  net_.layers[1] += s * update[1];
+  ConstrainOutput();
 }
 
 }  // namespace spikefly::snn

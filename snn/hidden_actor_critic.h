@@ -113,6 +113,9 @@ struct HiddenWindow {
   Eigen::VectorXd dloss_dt;          // (n_actions + 1) scratch
   int drive_steps = 0;
   bool inputs_off = false;
+  // The actor head alone (MakeWindow(true)): its state holds the actor's
+  // hidden neurons and outputs only; the critic is not simulated.
+  bool actor_only = false;
 };
 
 // The model: parameters, neuron model and the two-layer block network.
@@ -137,7 +140,14 @@ class HiddenActorCritic {
   // Replaces the weights (shapes checked), re-imposes the block structure and clips.
   void SetWeights(const std::vector<Weights>& layers);
 
-  HiddenWindow MakeWindow() const;
+  // A window for learning (both heads). With actor_only (and event_driven):
+  // a window for greedy decisions, which simulates the actor head alone
+  // (the rows [0, H) of layer 0 and [0, n_actions) of layer 1 are prefixes
+  // of the block network's columns, so the same weights serve). Its action,
+  // decision step and actors' spike times are bit-identical to a full
+  // window's; it cannot Finish or learn, and reads no critic value (0).
+  // With event_driven 0 (the stepped reference) it is a full window.
+  HiddenWindow MakeWindow(bool actor_only = false) const;
 
   // Opens a window on `pixels` (event pixel indices, any order, duplicates
   // allowed) and the bias neuron.
@@ -151,14 +161,16 @@ class HiddenActorCritic {
   int Decide(HiddenWindow& w) const;
   // The earliest actor that has fired so far, or -1.
   int FirstActor(const HiddenWindow& w) const;
-  // Simulates on until every output fired or the window ended.
+  // Simulates on until every output fired or the window ended (not for an
+  // actor-only window: std::logic_error).
   void Finish(HiddenWindow& w) const;
   bool ended(const HiddenWindow& w) const { return w.net.step + 1 >= model_.window_steps(); }
 
   // A decision sized for this model (its vectors allocated once).
   HiddenDecision MakeDecision() const;
   // Reads the decision from a finished (or stopped) window into d (made by
-  // MakeDecision); allocates nothing.
+  // MakeDecision); allocates nothing. An actor-only window reads value 0
+  // and counts the actor's hidden neurons only.
   void Readout(const HiddenWindow& w, HiddenDecision& d) const;
   // The same into a fresh decision (allocates; for tests and tools).
   HiddenDecision Readout(const HiddenWindow& w) const;
@@ -173,6 +185,10 @@ class HiddenActorCritic {
 
   // weights += scale * update; block structure and clips re-imposed.
   void ApplyUpdate(const std::vector<Weights>& update, double scale = 1.0);
+  // The same when only the input columns c with touched[c] != 0 of
+  // update[0] can be nonzero (AccumulateUpdate's `touched`): costs those
+  // columns, not the whole input matrix; the same weights as the dense call.
+  void ApplyUpdate(const std::vector<Weights>& update, double scale, std::span<const std::uint8_t> touched);
 
   // Decoded value of a critic spike at t_ms (-1 = silent).
   double DecodeValue(double t_ms) const;
@@ -184,6 +200,7 @@ class HiddenActorCritic {
 
  private:
   void Constrain();
+  void ConstrainOutput();  // layer 1's clip and blocks
   // Simulates until `stop` holds or the window ends, switching the event
   // pixels off at drive_ms.
   void RunUntil(HiddenWindow& w, const WindowStop& stop) const;

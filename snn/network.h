@@ -223,7 +223,13 @@ bool StopHolds(const NetworkState& s, const WindowStop& stop);
 // to the layer's next event, vectorised over neurons; the solver then jumps
 // from event to event (input spikes, first spikes of a layer feeding the
 // next). Work is proportional to the events and to the neuron-steps of
-// neurons that may fire, not to all neuron-steps.
+// neurons that may fire, not to all neuron-steps. Small layers above the
+// first (at most 64 neurons, as every layer above them) are stepped.
+//
+// The event-driven solver works on the state's sizes: a state whose layer l
+// has fewer neurons than net.layers[l] has rows simulates the sub-network of
+// the first rows of every layer (and the first columns of the layer above),
+// e.g. one head of a block network; the stepped solver needs the full shape.
 int AdvanceWindow(const LifModel& model, const Network& net, NetworkState& s, int last_step,
                   const WindowStop& stop, WindowSolver solver);
 

@@ -54,26 +54,32 @@ class SpikingAgent;
 class SpikingWorker final : public BallAgentWorker {
  public:
   SpikingWorker(const snn::HiddenActorCritic& ac, int slots)
-      : ac_(ac), slots_(static_cast<std::size_t>(slots)), dec_(slots_.size()), out_(slots_.size()) {
+      : ac_(ac), slots_(static_cast<std::size_t>(slots)), dec_(slots_.size()), out_(slots_.size()),
+        greedy_(ac.MakeWindow(true)) {
     for (auto& s : slots_) s = ac.MakeWindow();
     for (auto& d : dec_) d = ac.MakeDecision();
     for (auto& d : out_) d.policy.assign(static_cast<std::size_t>(ac.params().n_actions), 0.0);
+    window_ = &slots_.front();
   }
   int slots() const override { return static_cast<int>(slots_.size()); }
   void Select(int slot) override { cur_ = static_cast<std::size_t>(slot); }
+  void SetLearning(bool learning) override { learning_ = learning; }
+  // Greedy windows (not learning) are solved for the actor head alone, in
+  // one window shared by the slots: nothing of them is kept for an update.
   void Open(std::span<const std::int32_t> inputs) override {
-    ac_.Begin(slots_[cur_], inputs);
+    window_ = learning_ ? &slots_[cur_] : &greedy_;
+    ac_.Begin(*window_, inputs);
     ticks_ = 0;
   }
   // The window's inputs are fixed when it opens, so the first tick solves it
   // to the decision; the ticks then count the simulated milliseconds to it.
   bool Tick(bool, std::span<const std::int32_t>) override {
-    snn::HiddenWindow& w = slots_[cur_];
+    snn::HiddenWindow& w = *window_;
     if (ticks_++ == 0) ac_.Decide(w);
     return ticks_ > w.net.step;
   }
   const BallDecision& Finish(bool learning) override {
-    snn::HiddenWindow& w = slots_[cur_];
+    snn::HiddenWindow& w = *window_;
     if (learning) ac_.Finish(w);
     ac_.Readout(w, dec_[cur_]);
     BallDecision& d = out_[cur_];
@@ -90,13 +96,13 @@ class SpikingWorker final : public BallAgentWorker {
   int window_ms() const override { return ticks_; }
   bool decides_on_newest_frame() const override { return false; }
   nlohmann::json Raster() const override {
-    const snn::NetworkState& s = slots_[cur_].net;
+    const snn::NetworkState& s = window_->net;
     const int h = ac_.params().n_hidden;
     nlohmann::json spikes = nlohmann::json::array();
     for (const snn::Spike& sp : s.input.spikes) spikes.push_back({0, sp.neuron, sp.time_ms});
     for (const snn::Spike& sp : s.layers[0].spikes) spikes.push_back({1, sp.neuron, sp.time_ms});
     for (const snn::Spike& sp : s.layers[1].spikes) spikes.push_back({2, sp.neuron, sp.time_ms});
-    nlohmann::json pixels = slots_[cur_].pixels;
+    nlohmann::json pixels = window_->pixels;
     return {{"layers", {"input", "hidden", "output"}},
             {"layer_sizes", {ac_.n_inputs(), 2 * h, ac_.params().n_actions + 1}},
             {"hidden_heads", {{"actor", {0, h}}, {"critic", {h, 2 * h}}}},
@@ -111,6 +117,9 @@ class SpikingWorker final : public BallAgentWorker {
   std::vector<snn::HiddenWindow> slots_;
   std::vector<snn::HiddenDecision> dec_;
   std::vector<BallDecision> out_;
+  snn::HiddenWindow greedy_;              // the actor-only window of greedy decisions
+  snn::HiddenWindow* window_ = nullptr;   // the open window: a slot's or greedy_
+  bool learning_ = true;
   std::size_t cur_ = 0;
   int ticks_ = 0;  // ticks of the current window
 };
@@ -125,7 +134,8 @@ class SpikingAgent final : public BallAgent {
     return std::make_unique<SpikingWorker>(ac_, slots);
   }
   AgentGradient MakeGradient() const override { return MakeGradientLike(ac_.network().layers); }
-  void Apply(const AgentGradient& g, double scale) override { ac_.ApplyUpdate(g.blocks, scale); }
+  // Only the touched input columns can be nonzero: the others are left alone.
+  void Apply(const AgentGradient& g, double scale) override { ac_.ApplyUpdate(g.blocks, scale, g.touched); }
   double max_grad_norm() const override { return ac_.params().max_grad_norm; }
   void SetTemperature(double t) override { ac_.SetTemperature(t); }
   std::vector<Tensor> Tensors() const override {
@@ -174,6 +184,7 @@ class MlpWorker final : public BallAgentWorker {
   MlpWorker(const MlpAgent& agent, int slots);
   int slots() const override { return static_cast<int>(slots_.size()); }
   void Select(int slot) override { cur_ = static_cast<std::size_t>(slot); }
+  void SetLearning(bool learning) override { learning_ = learning; }
   void Open(std::span<const std::int32_t>) override { ms_ = 0; }
   bool Tick(bool frame_ready, std::span<const std::int32_t> inputs) override;
   const BallDecision& Finish(bool) override { return slots_[cur_].d; }
@@ -191,6 +202,7 @@ class MlpWorker final : public BallAgentWorker {
   const MlpAgent& agent_;
   std::vector<Slot> slots_;
   Eigen::VectorXf x_, z_, g_h_;
+  bool learning_ = true;
   std::size_t cur_ = 0;
   int ms_ = 0;
 };
@@ -217,7 +229,11 @@ class MlpAgent final : public BallAgent {
   }
   AgentGradient MakeGradient() const override { return MakeGradientLike(blocks_); }
   void Apply(const AgentGradient& g, double scale) override {
-    for (std::size_t b = 0; b < blocks_.size(); ++b) blocks_[b] += static_cast<Scalar>(scale) * g.blocks[b];
+    const auto s = static_cast<Scalar>(scale);
+    // Block 0: only the touched input columns can be nonzero.
+    for (std::size_t c = 0; c < g.touched.size(); ++c)
+      if (g.touched[c]) blocks_[0].col(static_cast<Eigen::Index>(c)) += s * g.blocks[0].col(static_cast<Eigen::Index>(c));
+    for (std::size_t b = 1; b < blocks_.size(); ++b) blocks_[b] += s * g.blocks[b];
     Constrain();
   }
   double max_grad_norm() const override { return p_.max_grad_norm; }
@@ -277,25 +293,29 @@ bool MlpWorker::Tick(bool frame_ready, std::span<const std::int32_t> inputs) {
   Slot& s = slots_[cur_];
   s.active.clear();
   s.active.assign(inputs.begin(), inputs.end());
+  // Greedy (not learning): the actor's units only, computed as in the full
+  // pass (same expressions on the same rows), so the same action.
+  const int rows = learning_ ? 2 * h : h;
   if (agent_.params().sparse_input) {
-    z_ = w[1].col(0);
-    for (const std::int32_t j : s.active) z_ += w[0].col(j);
+    z_.head(rows) = w[1].col(0).head(rows);
+    for (const std::int32_t j : s.active) z_.head(rows) += w[0].col(j).head(rows);
   } else {
     for (const std::int32_t j : s.active) x_[j] = 1.0f;
-    z_.noalias() = w[0] * x_;
-    z_ += w[1].col(0);
+    z_.head(rows).noalias() = w[0].topRows(rows) * x_;
+    z_.head(rows) += w[1].col(0).head(rows);
     for (const std::int32_t j : s.active) x_[j] = 0.0f;
   }
-  s.h = z_.array().tanh().matrix();
+  s.h.head(h) = z_.head(h).array().tanh().matrix();
+  if (learning_) s.h.tail(h) = z_.tail(h).array().tanh().matrix();
   float logits[3];
   for (int a = 0; a < 3; ++a) logits[a] = w[2].row(a).head(h).dot(s.h.head(h)) + w[3](a, 0);
-  s.d.value = w[2].row(3).tail(h).dot(s.h.tail(h)) + w[3](3, 0);
+  s.d.value = learning_ ? static_cast<double>(w[2].row(3).tail(h).dot(s.h.tail(h)) + w[3](3, 0)) : 0.0;
   const float m = std::max({logits[0], logits[1], logits[2]});
   double total = 0.0;
   for (int a = 0; a < 3; ++a) total += (s.d.policy[static_cast<std::size_t>(a)] = std::exp(logits[a] - m));
   for (double& p : s.d.policy) p /= total;
   s.d.greedy = static_cast<int>(std::max_element(s.d.policy.begin(), s.d.policy.end()) - s.d.policy.begin());
-  s.d.hidden_active = static_cast<int>((s.h.array().abs() > 0.5f).count());
+  s.d.hidden_active = static_cast<int>((s.h.head(rows).array().abs() > 0.5f).count());
   return true;
 }
 

@@ -180,6 +180,12 @@ class BallAgentWorker {
   virtual int slots() const = 0;
   // Makes `slot` the current one (Open, Tick, Finish, window_ms, Raster act on it).
   virtual void Select(int slot) = 0;
+  // Whether the windows opened from now on will be learned from
+  // (Finish(true), Learn); true after construction. With false the worker
+  // may compute only what the greedy action needs (the actor head: the
+  // decision's value then reads 0 and hidden_active counts the actor's
+  // units), with the same action and decision time.
+  virtual void SetLearning(bool learning) = 0;
   // Opens a decision window in the current slot on the active inputs (a
   // BallInputEncoder's: event pixels of the newest frames, odometry).
   virtual void Open(std::span<const std::int32_t> inputs) = 0;

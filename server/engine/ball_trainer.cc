@@ -339,6 +339,7 @@ BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker
   double frame_ms = obs.frame_time_ms, now_ms = obs.time_ms, window_age_ms = 0.0;
   int action = static_cast<int>(scenarios::BallAction::kHover);
   int slot = 0;
+  worker.SetLearning(learning);  // greedy episodes: the actor alone decides
   worker.Select(slot);
   worker.Open(inputs);
   double compute_s = 0.0;

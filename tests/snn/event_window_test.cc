@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <random>
+#include <stdexcept>
 #include <type_traits>
 #include <vector>
 
@@ -224,6 +225,57 @@ TEST(EventWindowTest, HiddenActorCriticDecidesAndLearnsTheSameWithBothSolvers) {
     ASSERT_GT(norm, 0.0);
     EXPECT_LT(static_cast<double>((ge[l] - gs[l]).cwiseAbs().maxCoeff()), (kDouble ? 1e-9 : 1e-3) * norm) << l;
   }
+}
+
+// A greedy window of the actor head alone (MakeWindow(true)) against the
+// full window: the same action, decision step and actor spikes, bit for
+// bit, in decisions taken before and after the event pixels switch off.
+TEST(EventWindowTest, ActorOnlyWindowsDecideBitIdentically) {
+  LifParams lif;
+  lif.window_ms = 60;
+  lif.tau_v_ms = 20;
+  int late = 0, decided = 0;
+  for (const double out_mean : {0.25, 0.08}) {
+    HiddenActorCriticParams p;
+    p.n_hidden = 40;
+    p.init_out_mean = out_mean;  // weak outputs: some decisions after drive_ms
+    const int n_pixels = 300;
+    HiddenActorCritic ac(lif, p, n_pixels);
+    std::mt19937_64 rng(11);
+    ac.InitWeights(rng);
+    HiddenWindow full = ac.MakeWindow(), actor = ac.MakeWindow(true);
+    ASSERT_TRUE(actor.actor_only);
+    HiddenDecision df = ac.MakeDecision(), da = ac.MakeDecision();
+    for (int window = 0; window < 16; ++window) {
+      std::vector<std::int32_t> pixels;
+      std::uniform_int_distribution<int> pix(0, n_pixels - 1);
+      for (int k = 0; k < 5 + 4 * window; ++k) pixels.push_back(pix(rng));
+      ac.Begin(full, pixels);
+      ac.Begin(actor, pixels);
+      const int sf = ac.Decide(full), sa = ac.Decide(actor);
+      EXPECT_EQ(sf, sa) << window;
+      ac.Readout(full, df);
+      ac.Readout(actor, da);
+      EXPECT_EQ(df.action, da.action) << window;
+      EXPECT_EQ(df.decision_step, da.decision_step) << window;
+      EXPECT_EQ(df.policy, da.policy) << window;
+      for (int a = 0; a < p.n_actions; ++a) EXPECT_EQ(df.first_ms[a], da.first_ms[a]) << window << " actor " << a;
+      EXPECT_EQ(da.value, 0.0);
+      const LayerState& hf = full.net.layers[0];
+      const LayerState& ha = actor.net.layers[0];
+      for (int i = 0; i < p.n_hidden; ++i) {
+        EXPECT_EQ(hf.first_step[static_cast<std::size_t>(i)], ha.first_step[static_cast<std::size_t>(i)]) << i;
+        if (ha.first_step[static_cast<std::size_t>(i)] >= 0) {
+          EXPECT_EQ(hf.first_ms[i], ha.first_ms[i]) << i;
+        }
+      }
+      decided += da.action >= 0;
+      late += da.decision_step >= full.drive_steps || da.action < 0;
+    }
+    EXPECT_THROW(ac.Finish(actor), std::logic_error);
+  }
+  EXPECT_GT(decided, 16);
+  EXPECT_GT(late, 2);
 }
 
 }  // namespace
