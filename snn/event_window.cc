@@ -310,28 +310,44 @@ void FirstTrainCrossings(const Scalar* __restrict w, std::int32_t* __restrict fo
 // in range) under V_i(n) = w_i r[n]: interpolated time, potentials around
 // the crossing, trace factors at the end of the step (SubstepDecay0's
 // polynomial, valid when dt / tau0 < 0.02). Written for every neuron (a
-// silent neuron's entries are never read), so the arithmetic is one
-// vectorised pass.
-void TrainCrossingRecords(const Vector& w, const std::int32_t* found, const double* r, const LifParams& p,
-                          LayerState& s) {
-  const auto n = static_cast<int>(w.size());
-  auto step = s.adjoint.array();  // scratch until the backward pass
-  for (int i = 0; i < n; ++i) {
-    const int k = found[i] == kNever ? 1 : found[i];
-    const auto wi = static_cast<double>(w[i]);
-    s.v_before[i] = wi * r[k - 1];
-    s.v_at[i] = wi * r[k];
-    step[i] = k;
-  }
-  const auto vb = s.v_before.array(), va = s.v_at.array();
-  s.first_ms.array() = ((step - 1.0) + (p.theta - vb) / (va - vb)) * p.dt_ms;
-  auto x = s.decay1_at.array();  // age / tau0, then exp(-age / tau1)
-  x = (step * p.dt_ms - s.first_ms.array()) / p.tau0_ms;
+// silent neuron's entries are never read), so the arithmetic is one fused,
+// vectorised pass (element-wise: every target gives the same bits).
+SPIKEFLY_CLONES
+void TrainCrossingRecordsLoop(const Scalar* __restrict w, const std::int32_t* __restrict found,
+                              const double* __restrict r, double theta, double dt, double tau0, int n,
+                              double* __restrict first_ms, double* __restrict v_before, double* __restrict v_at,
+                              double* __restrict decay0_at, double* __restrict decay1_at, int k_max) {
   constexpr double kInv[] = {0.0, 1.0, 1.0 / 2, 1.0 / 3, 1.0 / 4, 1.0 / 5, 1.0 / 6, 1.0 / 7};
-  auto e = s.decay0_at.array();
-  e.setOnes();
-  for (int q = 7; q >= 1; --q) e = 1.0 - x * kInv[q] * e;
-  x = e.square().square();
+  for (int i = 0; i < n; ++i) {
+    // found[i] >= 1; kNever (no crossing) becomes k_max, a valid index (a min, not a select: vectorises).
+    const int f = found[i];
+    const int k = f < k_max ? f : k_max;
+    const auto wi = static_cast<double>(w[i]);
+    const double vb = wi * r[k - 1], va = wi * r[k];
+    const double step = k;
+    const double t = ((step - 1.0) + (theta - vb) / (va - vb)) * dt;
+    const double x = (step * dt - t) / tau0;
+    // 1 - x/1 (1 - x/2 (... (1 - x/7))), unrolled so that the loop vectorises.
+    double e = 1.0 - x * kInv[7];
+    e = 1.0 - x * kInv[6] * e;
+    e = 1.0 - x * kInv[5] * e;
+    e = 1.0 - x * kInv[4] * e;
+    e = 1.0 - x * kInv[3] * e;
+    e = 1.0 - x * kInv[2] * e;
+    e = 1.0 - x * kInv[1] * e;
+    v_before[i] = vb;
+    v_at[i] = va;
+    first_ms[i] = t;
+    decay0_at[i] = e;
+    decay1_at[i] = (e * e) * (e * e);
+  }
+}
+
+void TrainCrossingRecords(const Vector& w, const std::int32_t* found, const double* r, const LifParams& p,
+                          int last_step, LayerState& s) {
+  TrainCrossingRecordsLoop(w.data(), found, r, p.theta, p.dt_ms, p.tau0_ms, static_cast<int>(w.size()),
+                           s.first_ms.data(), s.v_before.data(), s.v_at.data(), s.decay0_at.data(),
+                           s.decay1_at.data(), std::max(last_step, 1));
 }
 
 // Sums the columns of the driven inputs into the first layer's `add` (in
@@ -400,7 +416,7 @@ int RunSynchronousStart(const LifModel& model, const Network& net, NetworkState&
   FirstTrainCrossings(l0.add.data(), l0.search_k.data(), n0, model.train_response_max(), last_step,
                       static_cast<Scalar>(p.theta));
   if (dt / p.tau0_ms < 0.02) {
-    TrainCrossingRecords(l0.add, l0.search_k.data(), r, p, l0);
+    TrainCrossingRecords(l0.add, l0.search_k.data(), r, p, last_step, l0);
   } else {
     for (int i = 0; i < n0; ++i) {
       const std::int32_t k = l0.search_k[static_cast<std::size_t>(i)];

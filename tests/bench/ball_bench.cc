@@ -136,15 +136,19 @@ void BM_BallDecision(benchmark::State& state) {
   std::vector<std::int32_t> events;  // active inputs: 40 event pixels
   std::uniform_int_distribution<int> pix(0, n_pixels - 1);
   for (int k = 0; k < 40; ++k) events.push_back(pix(rng));
-  long steps = 0;
+  long steps = 0, hidden = 0;
   for (auto _ : state) {
     worker->Open(events);
     int ms = 0;
     while (!worker->Tick(true, events)) ++ms;
     steps += ms + 1;
-    benchmark::DoNotOptimize(worker->Finish(false).greedy);
+    const BallDecision& d = worker->Finish(false);
+    benchmark::DoNotOptimize(d.greedy);
+    hidden += d.hidden_active;
   }
-  state.counters["sim_ms_per_decision"] = static_cast<double>(steps) / static_cast<double>(state.iterations());
+  const auto it = static_cast<double>(state.iterations());
+  state.counters["sim_ms_per_decision"] = static_cast<double>(steps) / it;
+  state.counters["hidden_active"] = static_cast<double>(hidden) / it;
 }
 BENCHMARK(BM_BallDecision)
     ->ArgName("agent_snn0_ann1_annsparse2_snnstepped3_snnboth4_annsparseboth5")
