@@ -445,26 +445,24 @@ int RunSynchronousStart(const LifModel& model, const Network& net, NetworkState&
   // Step by step: the first layer's spikes of step n are recorded, the
   // layers above stepped on them.
   const std::size_t n_layers = net.layers.size();
-  // The first layer's records are written through raw pointers: its spike
-  // list is sized for every neuron here (reserved: no allocation) and cut
-  // to the spikes recorded at the end.
-  l0.spikes.resize(static_cast<std::size_t>(n0));
+  // The first layer's spikes are appended to its list, reserved for every
+  // neuron (no allocation, no reallocation: the spans below stay valid).
   std::int32_t* first_step = l0.first_step.data();
   Scalar* silent = l0.silent.data();
   const double* first_ms = l0.first_ms.data();
   const std::int32_t* next = l0.cand_neuron.data();
-  Spike* out = l0.spikes.data();
-  std::size_t fired = 0;
+  std::vector<Spike>& out = l0.spikes;
+  assert(out.empty() && out.capacity() >= static_cast<std::size_t>(n0));
   int n = 0;
   for (;; ++n) {
-    const std::size_t mark0 = fired;
+    const std::size_t mark0 = out.size();
     for (std::int32_t i = l0.bucket[static_cast<std::size_t>(n)]; i >= 0; i = next[i]) {
       first_step[i] = n;
       silent[i] = 0;
-      out[fired++] = {i, n, first_ms[i]};
+      out.push_back({i, n, first_ms[i]});
     }
-    l0.n_fired = static_cast<std::int32_t>(fired);
-    std::span<const Spike> pre(out + mark0, fired - mark0);
+    l0.n_fired = static_cast<std::int32_t>(out.size());
+    std::span<const Spike> pre(out.data() + mark0, out.size() - mark0);
     for (std::size_t l = 1; l < n_layers; ++l) {
       LayerState& layer = s.layers[l];
       const std::size_t mark = layer.spikes.size();
@@ -473,7 +471,6 @@ int RunSynchronousStart(const LifModel& model, const Network& net, NetworkState&
     }
     if (n == last_step || StopHolds(s, stop)) break;
   }
-  l0.spikes.resize(fired);
 
   // The state after step n, as stepping leaves it. A layer whose neurons
   // have all fired stopped at the step of its last spike.

@@ -1,5 +1,7 @@
 #include "snn/gradients.h"
 
+#include "snn/kernels.h"
+
 #include <algorithm>
 #include <cassert>
 
@@ -29,6 +31,29 @@ void CrossingTerms(const LifParams& p, LayerState& post) {
     post.back_f[i] = (p.theta - post.v_before[i]) / dv;
     post.back_scale[i] = post.adjoint[i] * p.dt_ms / std::max(dv, min_dv);
   }
+}
+
+// g[i] += c_i K_i for every neuron i of the first layer that fired after
+// input step m (first_step > m) with an adjoint (scale != 0), K_i the kernel
+// of an input spike at m interpolated at i's crossing: the column of dL/dW
+// shared by every input that fired at m. Over all neurons, masked (a silent
+// neuron's entries are stale and never added), so that it vectorises.
+// Returns whether some neuron contributed.
+SPIKEFLY_CLONES
+bool AddInputStepColumn(Scalar* __restrict g, const std::int32_t* __restrict first_step,
+                        const double* __restrict scale, const double* __restrict frac,
+                        const double* __restrict kernel, int m, int n) {
+  int any = 0;
+  for (int i = 0; i < n; ++i) {
+    const int s = first_step[i];
+    const int k = s - m > 1 ? s - m : 1;  // a valid table index on every lane
+    const double c = scale[i], f = frac[i];
+    const bool on = s > m && c != 0.0;
+    const double kern = (1.0 - f) * kernel[k - 1] + f * kernel[k];
+    g[i] += on ? static_cast<Scalar>(c * kern) : Scalar{0};
+    any |= on ? 1 : 0;
+  }
+  return any != 0;
 }
 
 // Whether the input spikes [a, a_end) and [b, b_end) are the same neurons.
@@ -78,17 +103,9 @@ void AccumulateSpikeTimeGradient(const LifModel& model, const Network& net, Netw
         while (b < pre.size() && pre[b].step == m) ++b;
         if (pending && !SameNeurons(pre, ga, gb, a, b)) flush();
         if (!pending) g.setZero();
-        bool any = false;
-        for (const Spike& sp : post.spikes) {
-          const int i = sp.neuron;
-          const double c = post.back_scale[i];
-          if (c == 0.0 || sp.step <= m) continue;
-          const double f = post.back_f[i];
-          const int k = sp.step - m;
-          const double kern = (1.0 - f) * model.KernelAtSteps(k - 1) + f * model.KernelAtSteps(k);
-          g[i] += static_cast<Scalar>(c * kern);
-          any = true;
-        }
+        const bool any = AddInputStepColumn(g.data(), post.first_step.data(), post.back_scale.data(),
+                                            post.back_f.data(), model.kernel_at_steps(), m,
+                                            static_cast<int>(g.size()));
         if (any && !pending) {
           pending = true;
           ga = a;

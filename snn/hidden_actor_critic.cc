@@ -146,7 +146,7 @@ int HiddenActorCritic::Step(HiddenWindow& w) const {
   if (w.actor_only) throw std::logic_error("HiddenActorCritic::Step: an actor-only window is solved by Decide");
   const int next = w.net.step + 1;
   if (!w.inputs_off && next >= w.drive_steps) {
-    for (const std::int32_t i : w.pixels) SetDriven(model_, w.net.input, i, false, next);
+    SetUndriven(w.net.input, w.pixels, next);
     w.inputs_off = true;
   }
   StepNetwork(model_, net_, w.net);
@@ -168,7 +168,7 @@ void HiddenActorCritic::RunUntil(HiddenWindow& w, const WindowStop& stop) const 
   while (!ended(w) && !StopHolds(w.net, stop)) {
     const int next = w.net.step + 1;
     if (!w.inputs_off && next >= w.drive_steps) {
-      for (const std::int32_t i : w.pixels) SetDriven(model_, w.net.input, i, false, next);
+      SetUndriven(w.net.input, w.pixels, next);
       w.inputs_off = true;
     }
     const int last = w.inputs_off ? model_.window_steps() - 1 : w.drive_steps - 1;
@@ -283,17 +283,10 @@ void HiddenActorCritic::AccumulateUpdate(HiddenWindow& w, const HiddenDecision& 
   const InputState& in = w.net.input;
   if (p.recruit_hidden > 0.0 && hidden.n_fired < 2 * h) {
     const auto r = static_cast<Scalar>(p.recruit_hidden);
-    if (8 * (2 * h - hidden.n_fired) > 2 * h) {
-      // Many silent: whole columns, r times the silent mask (1 silent, 0 fired).
-      for (const std::int32_t j : w.pixels) grads[0].col(j) += r * hidden.silent;
-      if (p.bias_input) grads[0].col(n_pixels_) += r * hidden.silent;
-    } else {
-      for (int i = 0; i < 2 * h; ++i) {
-        if (hidden.first_step[static_cast<std::size_t>(i)] >= 0) continue;
-        for (const std::int32_t j : w.pixels) grads[0](i, j) += r;
-        if (p.bias_input) grads[0](i, n_pixels_) += r;
-      }
-    }
+    // Whole columns, r times the silent mask (1 silent, 0 fired: + 0 leaves
+    // a fired neuron's entry as it is), vectorised and branch-free.
+    for (const std::int32_t j : w.pixels) grads[0].col(j) += r * hidden.silent;
+    if (p.bias_input) grads[0].col(n_pixels_) += r * hidden.silent;
   }
   if (p.recruit_output > 0.0) {
     const auto r = static_cast<Scalar>(p.recruit_output);

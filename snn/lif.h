@@ -90,6 +90,7 @@ class LifModel {
   // K(k * dt) and K'(k * dt) for 0 <= k <= window_steps() + 1, tabulated once:
   // on-grid spike ages need no exp().
   double KernelAtSteps(int k) const { return kernel_table_[static_cast<std::size_t>(k)]; }
+  const double* kernel_at_steps() const { return kernel_table_.data(); }
   double KernelSlopeAtSteps(int k) const { return slope_table_[static_cast<std::size_t>(k)]; }
   // exp(-k dt / tau0) and exp(-k dt / tau1) for 0 <= k <= window_steps() + 1:
   // a trace k steps after an event, without stepping (event-driven windows).

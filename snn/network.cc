@@ -107,6 +107,23 @@ void SetDriven(const LifModel& model, InputState& s, int i, bool driven, int ste
   }
 }
 
+void SetUndriven(InputState& s, std::span<const std::int32_t> inputs, int step) {
+  if (inputs.empty()) return;
+  if (step > 0) s.synchronous = false;
+  for (const std::int32_t i : inputs) {
+    assert(s.driven[static_cast<std::size_t>(i)]);
+    s.driven[static_cast<std::size_t>(i)] = 0;
+  }
+  // Both lists ascending: keep the active neurons not in `inputs`.
+  std::size_t out = 0, k = 0;
+  for (const std::int32_t a : s.active) {
+    while (k < inputs.size() && inputs[k] < a) ++k;
+    if (k < inputs.size() && inputs[k] == a) continue;
+    s.active[out++] = a;
+  }
+  s.active.resize(out);
+}
+
 void StepInputs(const LifModel& model, InputState& s, int step) {
   const LifParams& p = model.params();
   const double decay = model.dc_decay();

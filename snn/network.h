@@ -129,6 +129,9 @@ void ResetInputs(InputState& s, std::span<const std::int32_t> driven);
 // Switches the DC stimulus of input `i` on or off from the step `step` on. A
 // neuron that turns on relaxes from its present potential towards i_dc.
 void SetDriven(const LifModel& model, InputState& s, int i, bool driven, int step);
+// SetDriven(model, s, i, false, step) for every i of `inputs` (ascending,
+// each driven now), in one pass over the active list.
+void SetUndriven(InputState& s, std::span<const std::int32_t> inputs, int step);
 
 // Advances the inputs to step `step` (steps must be consecutive after a
 // reset, starting at 0) and appends the spikes of this step to s.spikes.
