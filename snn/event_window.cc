@@ -196,14 +196,17 @@ void IntegrateSpikesN(const Weights& w, const LayerState& below, LayerState& s, 
         }
       }
     }
-    for (; k < m; ++k) {
+    // The rest continue the rotation (spike k always goes to sum k % 4), so
+    // that spikes appended after these (weights 0 for these outputs: the
+    // other head of a block network) leave the sums as they are.
+    for (int q = 0; k < m; ++k, ++q) {
       const std::int32_t j = pre[k].neuron;
       const Scalar* col = w.col(j).data();
       const auto r0 = static_cast<Scalar>(below.decay0_at[j]);
       const auto r1 = static_cast<Scalar>(below.decay1_at[j]);
       for (int i = 0; i < N; ++i) {
-        a0[0][i] += r0 * col[i];
-        a1[0][i] += r1 * col[i];
+        a0[q][i] += r0 * col[i];
+        a1[q][i] += r1 * col[i];
       }
     }
     for (int i = 0; i < N; ++i) {
@@ -307,28 +310,44 @@ void FirstTrainCrossings(const Scalar* __restrict w, std::int32_t* __restrict fo
 // in range) under V_i(n) = w_i r[n]: interpolated time, potentials around
 // the crossing, trace factors at the end of the step (SubstepDecay0's
 // polynomial, valid when dt / tau0 < 0.02). Written for every neuron (a
-// silent neuron's entries are never read), so the arithmetic is one
-// vectorised pass.
-void TrainCrossingRecords(const Vector& w, const std::int32_t* found, const double* r, const LifParams& p,
-                          LayerState& s) {
-  const auto n = static_cast<int>(w.size());
-  auto step = s.adjoint.array();  // scratch until the backward pass
-  for (int i = 0; i < n; ++i) {
-    const int k = found[i] == kNever ? 1 : found[i];
-    const auto wi = static_cast<double>(w[i]);
-    s.v_before[i] = wi * r[k - 1];
-    s.v_at[i] = wi * r[k];
-    step[i] = k;
-  }
-  const auto vb = s.v_before.array(), va = s.v_at.array();
-  s.first_ms.array() = ((step - 1.0) + (p.theta - vb) / (va - vb)) * p.dt_ms;
-  auto x = s.decay1_at.array();  // age / tau0, then exp(-age / tau1)
-  x = (step * p.dt_ms - s.first_ms.array()) / p.tau0_ms;
+// silent neuron's entries are never read), so the arithmetic is one fused,
+// vectorised pass (element-wise: every target gives the same bits).
+SPIKEFLY_CLONES
+void TrainCrossingRecordsLoop(const Scalar* __restrict w, const std::int32_t* __restrict found,
+                              const double* __restrict r, double theta, double dt, double tau0, int n,
+                              double* __restrict first_ms, double* __restrict v_before, double* __restrict v_at,
+                              double* __restrict decay0_at, double* __restrict decay1_at, int k_max) {
   constexpr double kInv[] = {0.0, 1.0, 1.0 / 2, 1.0 / 3, 1.0 / 4, 1.0 / 5, 1.0 / 6, 1.0 / 7};
-  auto e = s.decay0_at.array();
-  e.setOnes();
-  for (int q = 7; q >= 1; --q) e = 1.0 - x * kInv[q] * e;
-  x = e.square().square();
+  for (int i = 0; i < n; ++i) {
+    // found[i] >= 1; kNever (no crossing) becomes k_max, a valid index (a min, not a select: vectorises).
+    const int f = found[i];
+    const int k = f < k_max ? f : k_max;
+    const auto wi = static_cast<double>(w[i]);
+    const double vb = wi * r[k - 1], va = wi * r[k];
+    const double step = k;
+    const double t = ((step - 1.0) + (theta - vb) / (va - vb)) * dt;
+    const double x = (step * dt - t) / tau0;
+    // 1 - x/1 (1 - x/2 (... (1 - x/7))), unrolled so that the loop vectorises.
+    double e = 1.0 - x * kInv[7];
+    e = 1.0 - x * kInv[6] * e;
+    e = 1.0 - x * kInv[5] * e;
+    e = 1.0 - x * kInv[4] * e;
+    e = 1.0 - x * kInv[3] * e;
+    e = 1.0 - x * kInv[2] * e;
+    e = 1.0 - x * kInv[1] * e;
+    v_before[i] = vb;
+    v_at[i] = va;
+    first_ms[i] = t;
+    decay0_at[i] = e;
+    decay1_at[i] = (e * e) * (e * e);
+  }
+}
+
+void TrainCrossingRecords(const Vector& w, const std::int32_t* found, const double* r, const LifParams& p,
+                          int last_step, LayerState& s) {
+  TrainCrossingRecordsLoop(w.data(), found, r, p.theta, p.dt_ms, p.tau0_ms, static_cast<int>(w.size()),
+                           s.first_ms.data(), s.v_before.data(), s.v_at.data(), s.decay0_at.data(),
+                           s.decay1_at.data(), std::max(last_step, 1));
 }
 
 // Sums the columns of the driven inputs into the first layer's `add` (in
@@ -397,7 +416,7 @@ int RunSynchronousStart(const LifModel& model, const Network& net, NetworkState&
   FirstTrainCrossings(l0.add.data(), l0.search_k.data(), n0, model.train_response_max(), last_step,
                       static_cast<Scalar>(p.theta));
   if (dt / p.tau0_ms < 0.02) {
-    TrainCrossingRecords(l0.add, l0.search_k.data(), r, p, l0);
+    TrainCrossingRecords(l0.add, l0.search_k.data(), r, p, last_step, l0);
   } else {
     for (int i = 0; i < n0; ++i) {
       const std::int32_t k = l0.search_k[static_cast<std::size_t>(i)];
@@ -426,26 +445,24 @@ int RunSynchronousStart(const LifModel& model, const Network& net, NetworkState&
   // Step by step: the first layer's spikes of step n are recorded, the
   // layers above stepped on them.
   const std::size_t n_layers = net.layers.size();
-  // The first layer's records are written through raw pointers: its spike
-  // list is sized for every neuron here (reserved: no allocation) and cut
-  // to the spikes recorded at the end.
-  l0.spikes.resize(static_cast<std::size_t>(n0));
+  // The first layer's spikes are appended to its list, reserved for every
+  // neuron (no allocation, no reallocation: the spans below stay valid).
   std::int32_t* first_step = l0.first_step.data();
   Scalar* silent = l0.silent.data();
   const double* first_ms = l0.first_ms.data();
   const std::int32_t* next = l0.cand_neuron.data();
-  Spike* out = l0.spikes.data();
-  std::size_t fired = 0;
+  std::vector<Spike>& out = l0.spikes;
+  assert(out.empty() && out.capacity() >= static_cast<std::size_t>(n0));
   int n = 0;
   for (;; ++n) {
-    const std::size_t mark0 = fired;
+    const std::size_t mark0 = out.size();
     for (std::int32_t i = l0.bucket[static_cast<std::size_t>(n)]; i >= 0; i = next[i]) {
       first_step[i] = n;
       silent[i] = 0;
-      out[fired++] = {i, n, first_ms[i]};
+      out.push_back({i, n, first_ms[i]});
     }
-    l0.n_fired = static_cast<std::int32_t>(fired);
-    std::span<const Spike> pre(out + mark0, fired - mark0);
+    l0.n_fired = static_cast<std::int32_t>(out.size());
+    std::span<const Spike> pre(out.data() + mark0, out.size() - mark0);
     for (std::size_t l = 1; l < n_layers; ++l) {
       LayerState& layer = s.layers[l];
       const std::size_t mark = layer.spikes.size();
@@ -454,7 +471,6 @@ int RunSynchronousStart(const LifModel& model, const Network& net, NetworkState&
     }
     if (n == last_step || StopHolds(s, stop)) break;
   }
-  l0.spikes.resize(fired);
 
   // The state after step n, as stepping leaves it. A layer whose neurons
   // have all fired stopped at the step of its last spike.
@@ -476,6 +492,19 @@ int RunSynchronousStart(const LifModel& model, const Network& net, NetworkState&
   return n + 1;
 }
 
+// Layers above the first are stepped every step (StepAbove, as the
+// synchronous start steps them) when they and every layer above them have
+// at most this many neurons: a few neurons cost less to step than to search,
+// and their traces then decay the same way whatever the other layers' events
+// (a block network's head simulated alone gives the same bits).
+constexpr std::size_t kSteppedLayerMax = 64;
+
+std::size_t SteppedFrom(const NetworkState& s) {
+  std::size_t from = s.layers.size();
+  while (from > 1 && static_cast<std::size_t>(s.layers[from - 1].u0.size()) <= kSteppedLayerMax) --from;
+  return from;
+}
+
 int RunEventDriven(const LifModel& model, const Network& net, NetworkState& s, int last_step,
                    const WindowStop& stop) {
   if (s.step == -1 && s.input.synchronous) return RunSynchronousStart(model, net, s, last_step, stop);
@@ -494,17 +523,24 @@ int RunEventDriven(const LifModel& model, const Network& net, NetworkState& s, i
     l.frozen = l.n_fired == static_cast<std::int32_t>(l.u0.size());
   }
   const std::size_t n_layers = net.layers.size();
+  const std::size_t stepped_from = SteppedFrom(s);
   int n = start;
   while (n < last_step) {
-    // The next step at which something happens: an input spike, a crossing.
+    // The next step at which something happens: an input spike, a crossing;
+    // every step while a stepped layer is still silent somewhere.
     int m = std::min(next_in, last_step);
+    bool stepping = false;
     for (std::size_t l = 0; l < n_layers; ++l) {
       LayerState& layer = s.layers[l];
       if (layer.frozen) continue;
+      if (l >= stepped_from) {
+        stepping = true;
+        continue;
+      }
       if (!layer.cand_valid || layer.cand_horizon < m) FindCandidates(model, layer, n + 1, m);
       if (layer.cand_pos < layer.cand_count) m = std::min(m, layer.cand_step[static_cast<std::size_t>(layer.cand_pos)]);
     }
-    n = m;
+    n = stepping ? n + 1 : m;
 
     // Step n: inputs fire, then each layer tests (fires) and integrates the
     // spikes of the layer below emitted at this step.
@@ -531,6 +567,13 @@ int RunEventDriven(const LifModel& model, const Network& net, NetworkState& s, i
         continue;
       }
       mark = layer.spikes.size();
+      if (l >= stepped_from) {
+        StepAbove(model, net.layers[l], s.layers[l - 1], layer, n, pre);
+        layer.ref_step = n;
+        layer.frozen = layer.n_fired == static_cast<std::int32_t>(layer.u0.size());
+        pre = std::span<const Spike>(layer.spikes.data() + mark, layer.spikes.size() - mark);
+        continue;
+      }
       FireAt(model, layer, n);
       const bool done = layer.n_fired == static_cast<std::int32_t>(layer.u0.size());
       if (!pre.empty() || done) {
