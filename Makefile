@@ -64,10 +64,13 @@ fuzz: fuzz-build
 	  grep -E "stat::number_of_executed_units|stat::peak_rss_mb" build-fuzz/fuzz_$$t.log | tr '\n' ' '; echo; \
 	done
 
-# ThreadSanitizer: no target_clones (SPIKEFLY_TSAN turns them off).
+# ThreadSanitizer: no target_clones (SPIKEFLY_TSAN turns them off). Only
+# what the server, engine and CLI tests run is built.
+TSAN_TARGETS = spikefly engine_test server_unit_test server_test server_hardening_test gridworld_server_test \
+  serve_process_test
 tsan: deps
 	cmake -S . -B build-tsan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DSPIKEFLY_TSAN=ON $(CMAKE_FLAGS)
-	cmake --build build-tsan -j $(JOBS)
+	cmake --build build-tsan -j $(JOBS) --target $(TSAN_TARGETS)
 	TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1" \
 	  ctest --test-dir build-tsan --output-on-failure -j $(JOBS) -L "server|engine|cli" -LE "soak|browser"
 

@@ -43,7 +43,7 @@ add_library(spikefly_cli
   cli/run_driver.cc
 )
 target_include_directories(spikefly_cli PUBLIC ${SPIKEFLY_ROOT})
-target_link_libraries(spikefly_cli PUBLIC spikefly_engine spikefly_engine_mpi spikefly_http spikefly_snn CLI11::CLI11
+target_link_libraries(spikefly_cli PUBLIC spikefly_engine spikefly_engine_mpi spikefly_runs spikefly_http spikefly_snn CLI11::CLI11
                       nlohmann_json::nlohmann_json PRIVATE spikefly_options)
 target_link_libraries(spikefly_cli PRIVATE spikefly_scenarios)
 target_compile_definitions(spikefly_cli PRIVATE SPIKEFLY_DEFAULT_WEB_DIR="${SPIKEFLY_ROOT}/web")

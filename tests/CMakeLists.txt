@@ -137,6 +137,9 @@ set_source_files_properties(bench/server_bench.cc PROPERTIES COMPILE_OPTIONS -Wn
 # The server's one worker pool: 8 ball runs together vs 1 alone: build/tests/server_pool_bench.
 add_executable(server_pool_bench bench/server_pool_bench.cc)
 target_link_libraries(server_pool_bench PRIVATE spikefly_runs spikefly_engine spikefly_options)
+# What a ball POST /runs waits for, beside what it used to: build/tests/server_create_bench.
+add_executable(server_create_bench bench/server_create_bench.cc)
+target_link_libraries(server_create_bench PRIVATE spikefly_runs spikefly_engine spikefly_scenarios spikefly_options)
 
 # The dashboard's pure modules (run-state reducer, decimation, palette) in
 # node, without a browser; node comes with scripts/install-deps.sh.

@@ -4,7 +4,6 @@
 
 #include <chrono>
 #include <cstdio>
-#include <ctime>
 #include <stdexcept>
 
 #include "server/cli/io.h"
@@ -14,15 +13,6 @@
 namespace spikefly::cli {
 namespace fs = std::filesystem;
 using nlohmann::json;
-
-std::string NowIso() {
-  const std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return buf;
-}
 
 Ranks& Ranks::Get() {
   static Ranks ranks = [] {

@@ -22,6 +22,7 @@
 #include "server/engine/mpi_reducer.h"
 #include "server/engine/trainer.h"
 #include "server/runs/run_store.h"
+#include "server/runs/utc_time.h"
 
 namespace spikefly::cli {
 
@@ -123,8 +124,8 @@ struct TrainResult {
 TrainResult RunTrainCommand(RunRequest request, const TrainFlags& flags, engine::EventSink& sink,
                             const std::function<void(nlohmann::json& config)>& adjust);
 
-// ISO 8601 UTC now, e.g. 2026-12-14T21:00:00Z.
-std::string NowIso();
+// ISO 8601 UTC now, e.g. 2026-12-14T21:00:00Z (the server's helper).
+using server::NowIso;
 
 }  // namespace spikefly::cli
 

@@ -10,7 +10,6 @@
 #include <algorithm>
 #include <atomic>
 #include <cstdio>
-#include <ctime>
 #include <filesystem>
 #include <memory>
 #include <mutex>
@@ -41,14 +40,10 @@ class DropSink final : public engine::EventSink {
 };
 
 std::string NewSweepId() {
-  const std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char stamp[32];
-  std::strftime(stamp, sizeof stamp, "%Y%m%d-%H%M%S", &tm);
+  const std::string stamp = server::NowStamp();
   std::random_device rd;
   char buf[64];
-  std::snprintf(buf, sizeof buf, "sweep-%s-%04x", stamp, static_cast<unsigned>(rd() & 0xffffu));
+  std::snprintf(buf, sizeof buf, "sweep-%s-%04x", stamp.c_str(), static_cast<unsigned>(rd() & 0xffffu));
   return buf;
 }
 

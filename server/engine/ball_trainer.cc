@@ -552,16 +552,15 @@ BallTrainer::BallTrainer(std::uint64_t seed, const BallConfig& config, std::int6
   InRange("episodes", static_cast<double>(episodes), 0, 100'000'000);
   std::mt19937_64 rng(SeedFor(seed, kInitStream, 0));
   agent_->InitWeights(rng);
-  UseExecutor(nullptr);
-  for (int b = 0; b < config.training.episodes_per_batch; ++b) grads_.push_back(agent_->MakeGradient());
-  total_ = agent_->MakeGradient();
 }
 
 void BallTrainer::UseExecutor(Executor* executor) {
-  if (executor) {
-    own_pool_.reset();
-    exec_ = executor;
-  } else {
+  exec_ = executor;
+  if (executor) own_pool_.reset();
+}
+
+Executor& BallTrainer::Slots() const {
+  if (!exec_) {
     if (!own_pool_) own_pool_ = std::make_unique<ThreadPool>(config_.training.threads);
     exec_ = own_pool_.get();
   }
@@ -573,6 +572,13 @@ void BallTrainer::UseExecutor(Executor* executor) {
     encoders_.push_back(std::make_unique<BallInputEncoder>(
         config_.input, config_.scenario.camera.width_px, config_.scenario.camera.height_px));
   }
+  return *exec_;
+}
+
+void BallTrainer::EnsureGradients() {
+  if (!grads_.empty()) return;
+  for (int b = 0; b < config_.training.episodes_per_batch; ++b) grads_.push_back(agent_->MakeGradient());
+  total_ = agent_->MakeGradient();
 }
 
 nlohmann::json BallTrainer::config() const {
@@ -597,7 +603,8 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
   // This process's share of the batch (all of it without MPI); episode
   // `share.begin + task` uses gradient slot `task`.
   const Share share = reducer_->ShareOf(n);
-  exec_->Run(share.size(), [&](int task, int worker) {
+  EnsureGradients();
+  Slots().Run(share.size(), [&](int task, int worker) {
     AgentGradient& g = grads_[static_cast<std::size_t>(task)];
     g.Clear();
     const int episode = share.begin + task;
@@ -713,7 +720,7 @@ BallEvaluation BallTrainer::EvaluateAgent(std::uint64_t seed, int episodes) cons
 BallEvaluation BallTrainer::EvaluateStream(std::uint64_t seed, std::uint64_t stream, int episodes) const {
   std::vector<BallEpisodeResult> results(static_cast<std::size_t>(episodes));
   const Share share = reducer_->ShareOf(episodes);
-  exec_->Run(share.size(), [&](int task, int worker) {
+  Slots().Run(share.size(), [&](int task, int worker) {
     const int episode = share.begin + task;
     const std::uint64_t s = SeedFor(seed, stream, static_cast<std::uint64_t>(episode));
     results[static_cast<std::size_t>(episode)] =
@@ -766,7 +773,7 @@ nlohmann::json BallTrainer::Summary() const {
   s["seed"] = seed_;
   s["eval_episodes"] = e.episodes;
   s["episodes"] = episodes_done_;
-  s["threads"] = exec_->slots();
+  s["threads"] = exec_ ? exec_->slots() : config_.training.threads;
   s["wall_s"] = wall_s_;
   s["best_batch"] = best_batch_;
   return s;

@@ -212,7 +212,10 @@ class BallTrainer final : public Trainer {
   WeightsExport ExportWeights() const override;
   nlohmann::json Evaluate(std::uint64_t seed) const override;
   // Episodes run on `executor` (one scratch environment and agent worker per
-  // slot); nullptr: on the trainer's own pool of training.threads.
+  // slot); nullptr: on the trainer's own pool of training.threads. The pool,
+  // the environments, agent workers and gradients are made when first needed
+  // (the first batch or evaluation), not here nor in the constructor: making
+  // a trainer (what validates a run's config) stays cheap.
   void UseExecutor(Executor* executor) override;
 
   // Greedy evaluation on `episodes` held-out throws of `seed`.
@@ -233,6 +236,10 @@ class BallTrainer final : public Trainer {
 
  private:
   void GatherResults(const Share& share, std::vector<BallEpisodeResult>& results) const;
+  // The executor (the own pool made on first use) with one environment,
+  // agent worker and input encoder per slot; the batch's gradients.
+  Executor& Slots() const;
+  void EnsureGradients();
 
   // The first checkpoint format (weights as JSON text), still readable.
   void LoadJsonCheckpoint(std::string_view bytes);
@@ -243,12 +250,12 @@ class BallTrainer final : public Trainer {
   std::int64_t batches_ = 0;
   double wall_s_ = 0.0;
   std::unique_ptr<BallAgent> agent_;
-  std::unique_ptr<ThreadPool> own_pool_;  // training.threads, unless a server's executor is used
-  Executor* exec_ = nullptr;              // where episodes run: own_pool_ or the server's
+  mutable std::unique_ptr<ThreadPool> own_pool_;  // training.threads, unless a server's executor is used
+  mutable Executor* exec_ = nullptr;              // where episodes run: own_pool_ or the server's (Slots())
   std::unique_ptr<GradientReducer> reducer_;
   // One environment and agent worker per thread; one gradient per batch slot.
   mutable std::vector<std::unique_ptr<scenarios::BallAvoidance>> envs_;
-  std::vector<std::unique_ptr<scenarios::BallAvoidance>> curriculum_envs_;  // when curriculum_episodes > 0
+  mutable std::vector<std::unique_ptr<scenarios::BallAvoidance>> curriculum_envs_;  // when curriculum_episodes > 0
   mutable std::vector<std::unique_ptr<BallAgentWorker>> workers_;
   mutable std::vector<std::unique_ptr<BallInputEncoder>> encoders_;
   std::vector<AgentGradient> grads_;

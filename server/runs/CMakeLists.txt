@@ -10,6 +10,7 @@ add_library(spikefly_runs
   scheduler.cc
   run_manager.cc
   sweeps.cc
+  utc_time.cc
 )
 target_include_directories(spikefly_runs PUBLIC ${SPIKEFLY_ROOT})
 target_link_libraries(spikefly_runs PUBLIC spikefly_engine spikefly_safetensors nlohmann_json::nlohmann_json

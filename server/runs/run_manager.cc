@@ -6,7 +6,6 @@
 #include <cerrno>
 
 #include <algorithm>
-#include <ctime>
 #include <filesystem>
 #include <iostream>
 #include <optional>
@@ -15,6 +14,7 @@
 
 #include "server/engine/config_error.h"
 #include "server/engine/safetensors.h"
+#include "server/runs/utc_time.h"
 
 namespace spikefly::server {
 namespace {
@@ -22,14 +22,12 @@ namespace {
 using Clock = std::chrono::steady_clock;
 using nlohmann::json;
 
-std::string NowIso() {
-  const std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return buf;
-}
+// Releases an id RunRegistry::NewId or Remove claimed when the scope ends.
+struct IdClaim {
+  RunRegistry& registry;
+  std::string id;
+  ~IdClaim() { registry.Release(id); }
+};
 
 std::string Dump(const json& j) { return j.dump(-1, ' ', false, json::error_handler_t::replace); }
 
@@ -83,7 +81,7 @@ void RunManager::FollowExternal() {
     try {
       // New run folders (a sweep or a `train --out` into this directory).
       for (const std::string& id : store_.RunIds()) {
-        if (registry_.TryFind(id)) continue;
+        if (registry_.Known(id)) continue;  // ours, or being created or deleted here
         // Its writer creates run.json, then status.json: until then it is not a run yet.
         if (!std::filesystem::exists(store_.RunDir(id) / "status.json")) continue;
         try {
@@ -509,6 +507,7 @@ RunView RunManager::Create(const CreateRequest& req) {
   r.config_hash = ConfigHash(r.resolved_config);
   r.created_at = NowIso();
   r.id = registry_.NewId();
+  const IdClaim claim{registry_, r.id};  // until the run is registered (or its folder gone)
   store_.Create(r, init ? &init_bytes : nullptr);
   auto run = std::make_shared<Run>(std::move(r), stream_options_, counters_);
   const std::string& id = run->record.id;
@@ -516,7 +515,10 @@ RunView RunManager::Create(const CreateRequest& req) {
     std::lock_guard tl(run->trainer_mu);
     run->trainer = std::move(trainer);
     run->log = store_.OpenMetricsLog(id);
-    Checkpoint(*run);  // so that a crash before the first periodic checkpoint still resumes
+    // No checkpoint yet: at unit 0 it would hold what a fresh trainer of the
+    // same record is (seeded, init.safetensors), which is what restoring a
+    // run without one makes; the first unit's end writes the first (the
+    // periodic timer starts due). A crash before it still resumes, from 0.
   } catch (...) {
     store_.Remove(id);
     throw;
@@ -609,6 +611,7 @@ RunView RunManager::Stop(const std::string& id) {
 void RunManager::Delete(const std::string& id) {
   const auto run = registry_.Remove(id);
   if (!run) throw RunError(RunErrorKind::kRunNotFound, "no run with id '" + id + "'", "id");
+  const IdClaim claim{registry_, id};  // until the folder is a tombstone
   {
     std::lock_guard lock(run->mu);
     run->deleted = true;

@@ -3,10 +3,10 @@
 #include <algorithm>
 #include <cctype>
 #include <cstdio>
-#include <ctime>
 #include <random>
 
 #include "server/runs/run_error.h"
+#include "server/runs/utc_time.h"
 
 namespace spikefly::server {
 
@@ -99,23 +99,30 @@ std::shared_ptr<Run> RunRegistry::Remove(const std::string& id) {
   if (it == runs_.end()) return nullptr;
   auto run = std::move(it->second);
   runs_.erase(it);
+  claimed_.insert(id);
   return run;
+}
+
+bool RunRegistry::Known(const std::string& id) const {
+  std::lock_guard lock(mu_);
+  return runs_.count(id) != 0 || claimed_.count(id) != 0;
+}
+
+void RunRegistry::Release(const std::string& id) {
+  std::lock_guard lock(mu_);
+  claimed_.erase(id);
 }
 
 std::string RunRegistry::NewId() {
   static thread_local std::mt19937_64 rng{std::random_device{}()};
   for (;;) {
-    const std::time_t t = std::time(nullptr);
-    std::tm tm{};
-    gmtime_r(&t, &tm);
-    char stamp[32];
-    std::strftime(stamp, sizeof stamp, "%Y%m%d-%H%M%S", &tm);
+    const std::string stamp = NowStamp();
     char buf[64];
-    std::snprintf(buf, sizeof buf, "%s-%04llx%04llx", stamp,
+    std::snprintf(buf, sizeof buf, "%s-%04llx%04llx", stamp.c_str(),
                   static_cast<unsigned long long>(counter_.fetch_add(1) & 0xffffu),
                   static_cast<unsigned long long>(rng() & 0xffffu));
     std::lock_guard lock(mu_);
-    if (runs_.count(buf) == 0) return buf;
+    if (runs_.count(buf) == 0 && claimed_.insert(buf).second) return buf;
   }
 }
 

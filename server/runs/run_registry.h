@@ -12,6 +12,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <set>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -91,17 +92,25 @@ class RunRegistry {
   // Adds a new active run; throws RunError kTooManyRuns (and adds nothing)
   // if the limit is reached.
   void AddActive(std::shared_ptr<Run> run);
-  // Removes and returns the run (nullptr if none).
+  // Removes and returns the run (nullptr if none); its id stays claimed
+  // until Release (its folder is being removed).
   std::shared_ptr<Run> Remove(const std::string& id);
-  // A fresh id: UTC time stamp, counter and random bits, unused so far.
+  // A fresh id: UTC time stamp, counter and random bits, unused so far;
+  // claimed until Release (its folder is being created).
   std::string NewId();
+  // Whether the id is a run here or claimed: a folder of that name is this
+  // process's, so the follower of other processes' runs leaves it alone
+  // (it used to load a run being created or deleted as someone else's).
+  bool Known(const std::string& id) const;
+  void Release(const std::string& id);
 
  private:
   void CheckRoomLocked() const;
 
   const int max_active_;
-  mutable std::mutex mu_;  // guards runs_
+  mutable std::mutex mu_;  // guards runs_ and claimed_
   std::map<std::string, std::shared_ptr<Run>> runs_;
+  std::set<std::string> claimed_;
   std::atomic<std::uint64_t> counter_{0};
 };
 

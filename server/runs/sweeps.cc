@@ -1,36 +1,23 @@
 #include "server/runs/sweeps.h"
 
 #include <chrono>
-#include <ctime>
 #include <iostream>
 #include <random>
 #include <stdexcept>
 
 #include "server/engine/config_error.h"
+#include "server/runs/utc_time.h"
 
 namespace spikefly::server {
 namespace {
 
 using nlohmann::json;
 
-std::string NowIso() {
-  const std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return buf;
-}
-
 std::string NewSweepId() {
-  const std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char stamp[32];
-  std::strftime(stamp, sizeof stamp, "%Y%m%d-%H%M%S", &tm);
+  const std::string stamp = NowStamp();
   static thread_local std::mt19937_64 rng{std::random_device{}()};
   char buf[64];
-  std::snprintf(buf, sizeof buf, "sweep-%s-%06llx", stamp, static_cast<unsigned long long>(rng() & 0xffffffu));
+  std::snprintf(buf, sizeof buf, "sweep-%s-%06llx", stamp.c_str(), static_cast<unsigned long long>(rng() & 0xffffffu));
   return buf;
 }
 

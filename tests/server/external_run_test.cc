@@ -101,5 +101,35 @@ TEST(ExternalRunTest, IsFollowedMarkedAndLeftToItsWriter) {
   fs::remove_all(data);
 }
 
+// The follower looks for folders it does not know; a run this server is
+// creating (folder written, not yet registered) or deleting (unregistered,
+// not yet a tombstone) is not someone else's: it used to be loaded as an
+// external or interrupted run (a deleted run came back in the list, a new
+// one trained unlisted).
+TEST(ExternalRunTest, RunsCreatedAndDeletedHereAreNeverFollowed) {
+  const fs::path data = fs::temp_directory_path() / ("spikefly_external_race_" + std::to_string(::getpid()));
+  fs::remove_all(data);
+  RunManagerOptions options;
+  options.data_dir = data;
+  options.follow_interval_s = 0.0;  // the follower scans without pause
+  RunManager manager(options, {engine::Scenarios, [](const std::string& s, std::uint64_t seed, const json& c,
+                                                      const json& b, const engine::WeightsExport* w) {
+                                 return engine::MakeTrainer(s, seed, c, b, w);
+                               }});
+  for (int i = 0; i < 30; ++i) {
+    const RunView created = manager.Create({"gridworld", static_cast<std::uint64_t>(i), json::object(),
+                                            {{"iterations", 100000}}, "", ""});
+    const RunView v = manager.Get(created.id).view;
+    EXPECT_FALSE(v.external) << i;
+    EXPECT_TRUE(v.status == RunStatus::kQueued || v.status == RunStatus::kRunning) << i << " " << ToString(v.status);
+    manager.Delete(created.id);
+    EXPECT_THROW(manager.Get(created.id), RunError) << i;
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  EXPECT_TRUE(manager.List().empty());
+  manager.Shutdown(std::chrono::seconds(10));
+  fs::remove_all(data);
+}
+
 }  // namespace
 }  // namespace spikefly::server

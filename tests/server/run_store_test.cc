@@ -1,4 +1,5 @@
 #include "server/runs/run_store.h"
+#include "server/runs/utc_time.h"
 
 #include <fstream>
 
@@ -76,6 +77,14 @@ TEST(RunStore, ConfigHashIgnoresKeyOrder) {
   EXPECT_EQ(ConfigHash(nlohmann::json::parse(R"({"a":1,"b":[1,2]})")),
             ConfigHash(nlohmann::json::parse(R"({"b":[1,2],"a":1})")));
   EXPECT_NE(ConfigHash({{"a", 1}}), ConfigHash({{"a", 2}}));
+}
+
+// run.json's created_at and the run ids' stamp (the CLI writes the same).
+TEST(UtcTime, IsoAndStampOfOneInstant) {
+  EXPECT_EQ(UtcIso(0), "1970-01-01T00:00:00Z");
+  EXPECT_EQ(UtcIso(1797282000), "2026-12-14T21:00:00Z");
+  EXPECT_EQ(UtcStamp(1797282000), "20261214-210000");
+  EXPECT_EQ(NowIso().size(), 20u);
 }
 
 }  // namespace
