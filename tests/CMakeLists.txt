@@ -1,5 +1,12 @@
 include(GoogleTest)
 
+# The sanitizer builds (make tsan, make sanitize) run the tests several times
+# slower: the server tests' time limit grows with them.
+set(SPIKEFLY_SERVER_TEST_TIMEOUT 120)
+if(SPIKEFLY_TSAN OR SPIKEFLY_SANITIZE)
+  set(SPIKEFLY_SERVER_TEST_TIMEOUT 1200)
+endif()
+
 # One test executable per source folder, mirroring the tree.
 add_executable(snn_test
   snn/lif_test.cc
@@ -101,25 +108,25 @@ set_source_files_properties(server/http_client.cc PROPERTIES COMPILE_OPTIONS -Wn
 
 add_executable(server_test server/server_test.cc)
 target_link_libraries(server_test PRIVATE spikefly_http spikefly_test_http_client GTest::gtest_main spikefly_options)
-gtest_discover_tests(server_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 LABELS server)
+gtest_discover_tests(server_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${SPIKEFLY_SERVER_TEST_TIMEOUT} LABELS server)
 
 # The adversarial probe's defects, each over real sockets.
 add_executable(server_hardening_test server/hardening_test.cc)
 target_link_libraries(server_hardening_test PRIVATE spikefly_http spikefly_engine spikefly_test_http_client
                       GTest::gtest_main spikefly_options)
-gtest_discover_tests(server_hardening_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 LABELS server)
+gtest_discover_tests(server_hardening_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${SPIKEFLY_SERVER_TEST_TIMEOUT} LABELS server)
 
 add_executable(gridworld_server_test server/gridworld_server_test.cc server/sweep_server_test.cc)
 target_link_libraries(gridworld_server_test PRIVATE spikefly_http spikefly_engine spikefly_test_http_client
                       GTest::gtest_main spikefly_options)
-gtest_discover_tests(gridworld_server_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 LABELS server)
+gtest_discover_tests(gridworld_server_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${SPIKEFLY_SERVER_TEST_TIMEOUT} LABELS server)
 
 # The real binary as a subprocess: kill -9, restart, resume; SIGTERM.
 add_executable(serve_process_test server/serve_process_test.cc)
 target_link_libraries(serve_process_test PRIVATE spikefly_runs spikefly_test_http_client GTest::gtest_main spikefly_options)
 target_compile_definitions(serve_process_test PRIVATE SPIKEFLY_BIN="$<TARGET_FILE:spikefly>")
 add_dependencies(serve_process_test spikefly)
-gtest_discover_tests(serve_process_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 LABELS server)
+gtest_discover_tests(serve_process_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${SPIKEFLY_SERVER_TEST_TIMEOUT} LABELS server)
 
 # Soak and crash loops (label soak): short here, long with SPIKEFLY_SOAK=long (make soak).
 add_executable(server_soak_test server/soak_test.cc)
