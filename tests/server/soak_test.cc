@@ -59,6 +59,9 @@ TEST(Soak, FiftyStreamClientsOnABallRun) {
   ASSERT_EQ(r.status, 201) << r.body;
   const std::string id = r.Json()["id"];
   WaitForStatus(s.port, id, {"running"});
+  // The first unit makes the trainer's episode slots and gradients (about
+  // 120 MB): measure after it, so RSS growth is the clients' alone.
+  for (int i = 0; i < 6000 && UnitsDone(s, id) == 0; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
   const auto rate = [&](double seconds) {
     const std::int64_t u0 = UnitsDone(s, id);
     const auto t0 = std::chrono::steady_clock::now();
