@@ -184,7 +184,8 @@ json DriveRun(engine::Trainer& trainer, engine::EventSink& sink, RunFolder* fold
       summary["mpi"] = {{"ranks", g->size()},
                         {"reduces", st.reduces},
                         {"bytes_per_reduce", st.bytes / static_cast<double>(st.reduces)},
-                        {"ms_per_reduce", 1e3 * st.seconds / static_cast<double>(st.reduces)}};
+                        {"ms_per_reduce", 1e3 * st.seconds / static_cast<double>(st.reduces)},
+                        {"wait_ms_per_reduce", 1e3 * st.wait_seconds / static_cast<double>(st.reduces)}};
     }
   }
   if (folder) folder->Finish(trainer, summary);

@@ -13,7 +13,10 @@
 #ifndef SPIKEFLY_SERVER_ENGINE_GRADIENT_REDUCE_H_
 #define SPIKEFLY_SERVER_ENGINE_GRADIENT_REDUCE_H_
 
+#include <cstddef>
 #include <cstdint>
+#include <cstdlib>
+#include <memory>
 #include <span>
 #include <string>
 #include <string_view>
@@ -63,33 +66,62 @@ class LocalReducer final : public GradientReducer {
   std::vector<std::string> AllGather(std::vector<std::string> local) override { return local; }
 };
 
-// Several processes whose transport is AllGather: the parts are encoded
-// (sparse: the touched columns of block 0, then the other blocks), gathered
-// and summed in episode order, exactly as LocalReducer sums them.
+// Several processes whose transport is a byte gather: each process encodes
+// its parts into one buffer (sparse: the touched columns of block 0, then
+// the other blocks whole), the buffers of every process are gathered in
+// rank order into one buffer on every process, and the records are added to
+// the total straight from it in episode order, exactly as LocalReducer sums
+// them. The buffer lives as long as the reducer (no allocation, page fault
+// or copy per batch once it reached the largest batch's size).
 class GatherReducer : public GradientReducer {
  public:
   void Reduce(std::span<const AgentGradient* const> parts, AgentGradient& total) override;
 
   // What the reduces cost so far: count, gathered bytes (every episode's
-  // gradient, as each rank receives them) and wall seconds (encode, gather,
-  // decode and sum; waiting for the slowest rank included).
+  // gradient, as each rank holds them after the gather), wall seconds of
+  // the whole reduce (encode, gather, sum; waiting for the slowest rank
+  // included) and the part of them spent waiting: the exchange of the
+  // buffer sizes, which returns when the slowest rank has finished its share.
   struct Stats {
     std::int64_t reduces = 0;
     double bytes = 0;
     double seconds = 0;
+    double wait_seconds = 0;
   };
   const Stats& stats() const { return stats_; }
 
+ protected:
+  // The transport, in two steps. Every process's buffer size, in rank
+  // order (returns when every process has called it).
+  virtual std::vector<std::size_t> GatherSizes(std::size_t mine) = 0;
+  // `all` holds this process's bytes at its offset (the sum of the sizes
+  // of the ranks before it); fills in every other rank's bytes.
+  virtual void GatherInPlace(char* all, std::span<const std::size_t> sizes) = 0;
+
  private:
-  AgentGradient scratch_;
+  struct Free {
+    void operator()(char* p) const { std::free(p); }
+  };
+  using Buffer = std::unique_ptr<char, Free>;
+  static Buffer AllocateBuffer(std::size_t bytes);
+
+  Buffer buffer_;
+  std::size_t capacity_ = 0;
   Stats stats_;
 };
 
-// The sparse encoding of a gradient: touched column count and indices, the
+// The sparse record of a gradient: touched column count and indices, the
 // touched columns of block 0, then every other block whole (raw Scalars).
+// Its size in bytes, and the record written at `out` (that many bytes).
+std::size_t EncodedSize(const AgentGradient& g);
+void EncodeGradientTo(const AgentGradient& g, char* out);
+// Adds the record at [at, end) to `total` (column-wise, as
+// AgentGradient::Add does) and returns where the next record starts.
+// Throws std::runtime_error if the record does not fit total's shape.
+const char* AddEncodedGradient(const char* at, const char* end, AgentGradient& total);
+// The same record as a string, and back into `g` (shaped like the encoded
+// gradient; cleared first).
 std::string EncodeGradient(const AgentGradient& g);
-// Decodes into `g` (shaped like the encoded gradient; cleared first).
-// Throws std::runtime_error if the bytes do not fit g's shape.
 void DecodeGradient(std::string_view bytes, AgentGradient& g);
 
 // Dense blocks (the gridworld's update) as raw Scalars, and back into

@@ -87,6 +87,28 @@ std::vector<std::string> MpiWorld::AllGather(const std::vector<std::string>& loc
   return out;
 }
 
+std::vector<std::size_t> MpiWorld::AllGatherSizes(std::size_t mine) const {
+  const auto m = static_cast<std::uint64_t>(mine);
+  std::vector<std::uint64_t> all(static_cast<std::size_t>(size_));
+  Check(MPI_Allgather(&m, 1, MPI_UINT64_T, all.data(), 1, MPI_UINT64_T, MPI_COMM_WORLD), "MPI_Allgather");
+  return {all.begin(), all.end()};
+}
+
+void MpiWorld::AllGatherInPlace(char* all, std::span<const std::size_t> sizes) const {
+  if (sizes.size() != static_cast<std::size_t>(size_)) throw std::logic_error("AllGatherInPlace: one size per rank expected");
+  std::vector<int> counts(sizes.size()), displs(sizes.size());
+  std::uint64_t total = 0;
+  for (std::size_t r = 0; r < sizes.size(); ++r) {
+    if (total + sizes[r] > static_cast<std::uint64_t>(INT32_MAX))
+      throw std::runtime_error("MPI gather: more than 2 GiB in one gather");
+    displs[r] = static_cast<int>(total);
+    counts[r] = static_cast<int>(sizes[r]);
+    total += sizes[r];
+  }
+  Check(MPI_Allgatherv(MPI_IN_PLACE, 0, MPI_DATATYPE_NULL, all, counts.data(), displs.data(), MPI_BYTE, MPI_COMM_WORLD),
+        "MPI_Allgatherv");
+}
+
 std::string MpiWorld::Broadcast(std::string bytes) const {
   std::uint64_t len = bytes.size();
   Check(MPI_Bcast(&len, 1, MPI_UINT64_T, 0, MPI_COMM_WORLD), "MPI_Bcast");

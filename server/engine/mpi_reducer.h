@@ -6,6 +6,8 @@
 #ifndef SPIKEFLY_SERVER_ENGINE_MPI_REDUCER_H_
 #define SPIKEFLY_SERVER_ENGINE_MPI_REDUCER_H_
 
+#include <cstddef>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -33,6 +35,12 @@ class MpiWorld {
   // Every rank's records in rank order, on every rank (MPI_Allgather of the
   // sizes, then MPI_Allgatherv of the bytes).
   std::vector<std::string> AllGather(const std::vector<std::string>& local) const;
+  // Every rank's `mine`, in rank order (MPI_Allgather).
+  std::vector<std::size_t> AllGatherSizes(std::size_t mine) const;
+  // `all` holds this rank's sizes[rank()] bytes at its offset (the sum of
+  // the sizes before it); receives every other rank's bytes at theirs
+  // (MPI_Allgatherv in place: no staging copy).
+  void AllGatherInPlace(char* all, std::span<const std::size_t> sizes) const;
   // Rank 0's bytes on every rank.
   std::string Broadcast(std::string bytes) const;
   void Barrier() const;
@@ -51,6 +59,10 @@ class MpiReducer final : public GatherReducer {
   int size() const override { return world_.size(); }
   int rank() const override { return world_.rank(); }
   std::vector<std::string> AllGather(std::vector<std::string> local) override { return world_.AllGather(local); }
+
+ protected:
+  std::vector<std::size_t> GatherSizes(std::size_t mine) override { return world_.AllGatherSizes(mine); }
+  void GatherInPlace(char* all, std::span<const std::size_t> sizes) override { world_.AllGatherInPlace(all, sizes); }
 
  private:
   const MpiWorld& world_;

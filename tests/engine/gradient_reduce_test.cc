@@ -42,24 +42,45 @@ bool SameBits(const AgentGradient& a, const AgentGradient& b) {
   return true;
 }
 
-// Ranks simulated in one process: each "rank" reduces with the records of
+// The bytes one rank's share gathers: its records back to back.
+std::string ShareBytes(const std::vector<AgentGradient>& gs, int begin, int end) {
+  std::string out;
+  for (int e = begin; e < end; ++e) out += EncodeGradient(gs[static_cast<std::size_t>(e)]);
+  return out;
+}
+
+// Ranks simulated in one process: each "rank" reduces with the bytes of
 // every rank's share, as MPI's allgather hands them over.
 class SimulatedRanks final : public GatherReducer {
  public:
-  SimulatedRanks(int rank, int size, const std::vector<std::vector<std::string>>* shares)
+  SimulatedRanks(int rank, int size, const std::vector<std::string>* shares)
       : rank_(rank), size_(size), shares_(shares) {}
   int size() const override { return size_; }
   int rank() const override { return rank_; }
-  std::vector<std::string> AllGather(std::vector<std::string> local) override {
-    EXPECT_EQ(local, (*shares_)[static_cast<std::size_t>(rank_)]);
-    std::vector<std::string> all;
-    for (const auto& s : *shares_) all.insert(all.end(), s.begin(), s.end());
-    return all;
+  std::vector<std::string> AllGather(std::vector<std::string> local) override { return local; }
+
+ protected:
+  std::vector<std::size_t> GatherSizes(std::size_t mine) override {
+    EXPECT_EQ(mine, (*shares_)[static_cast<std::size_t>(rank_)].size());
+    std::vector<std::size_t> sizes;
+    for (const auto& s : *shares_) sizes.push_back(s.size());
+    return sizes;
+  }
+  void GatherInPlace(char* all, std::span<const std::size_t> sizes) override {
+    std::size_t at = 0;
+    for (int r = 0; r < size_; ++r) {
+      const std::string& s = (*shares_)[static_cast<std::size_t>(r)];
+      EXPECT_EQ(sizes[static_cast<std::size_t>(r)], s.size());
+      // This rank's own bytes must already be in place; the others arrive.
+      if (r == rank_) EXPECT_EQ(std::string(all + at, s.size()), s);
+      else std::memcpy(all + at, s.data(), s.size());
+      at += s.size();
+    }
   }
 
  private:
   int rank_, size_;
-  const std::vector<std::vector<std::string>>* shares_;
+  const std::vector<std::string>* shares_;
 };
 
 TEST(GradientReduceTest, EncodingRoundTripsExactly) {
@@ -90,20 +111,22 @@ TEST(GradientReduceTest, AnySplitOverRanksGivesTheOneProcessBits) {
   local.Reduce(halves, partials);
   EXPECT_FALSE(SameBits(partials, expected));
   for (int size : {1, 2, 3, 5, 11}) {
-    std::vector<std::vector<std::string>> shares(static_cast<std::size_t>(size));
+    std::vector<std::string> shares(static_cast<std::size_t>(size));
     for (int r = 0; r < size; ++r) {
-      SimulatedRanks probe(r, size, nullptr);
-      const Share s = probe.ShareOf(n);
-      for (int e = s.begin; e < s.end; ++e) shares[static_cast<std::size_t>(r)].push_back(EncodeGradient(gs[static_cast<std::size_t>(e)]));
+      const Share s = SimulatedRanks(r, size, nullptr).ShareOf(n);
+      shares[static_cast<std::size_t>(r)] = ShareBytes(gs, s.begin, s.end);
     }
     for (int r = 0; r < size; ++r) {
       SimulatedRanks ranks(r, size, &shares);
       const Share s = ranks.ShareOf(n);
       std::vector<const AgentGradient*> mine(all.begin() + s.begin, all.begin() + s.end);
       AgentGradient total = gs[0];
-      ranks.Reduce(mine, total);
-      EXPECT_TRUE(SameBits(total, expected)) << size << " ranks, rank " << r;
-      EXPECT_EQ(ranks.stats().reduces, 1);
+      // Twice: the second reduce reuses the buffer and the total of the first.
+      for (int round = 1; round <= 2; ++round) {
+        ranks.Reduce(mine, total);
+        EXPECT_TRUE(SameBits(total, expected)) << size << " ranks, rank " << r << ", round " << round;
+        EXPECT_EQ(ranks.stats().reduces, round);
+      }
     }
   }
 }
