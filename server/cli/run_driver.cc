@@ -10,6 +10,7 @@
 #include "server/cli/io.h"
 #include "server/engine/ball_trainer.h"
 #include "server/engine/gridworld_trainer.h"
+#include "server/engine/safetensors.h"
 
 namespace spikefly::cli {
 namespace fs = std::filesystem;
@@ -70,7 +71,12 @@ std::unique_ptr<RunFolder> RunFolder::Create(const fs::path& dir, const RunReque
   r.resolved_config = trainer.config();
   r.config_hash = server::ConfigHash(r.resolved_config);
   r.created_at = NowIso();
-  f->store_.Create(r, nullptr);
+  std::string init_bytes;
+  if (request.init) {
+    init_bytes = engine::WriteSafetensors(*request.init);
+    r.init_weights = request.init_label.empty() ? "init" : request.init_label;
+  }
+  f->store_.Create(r, request.init ? &init_bytes : nullptr);
   if (!request.extra.empty()) {
     // The extra fields (e.g. the sweep) go beside the record's own.
     json j = server::ToJson(r);
@@ -100,6 +106,12 @@ RunRequest RunFolder::ReadRequest(const fs::path& dir) {
 std::unique_ptr<RunFolder> RunFolder::Reopen(const fs::path& dir) {
   std::unique_ptr<RunFolder> f(new RunFolder(dir));
   return f;
+}
+
+std::optional<engine::WeightsExport> RunFolder::InitWeights() const {
+  const auto bytes = store_.ReadInitWeights(id_);
+  if (!bytes) return std::nullopt;
+  return engine::ReadSafetensors(*bytes);
 }
 
 std::string RunFolder::CheckpointBytes() const {
@@ -211,7 +223,8 @@ TrainResult RunTrainCommand(RunRequest request, const TrainFlags& flags, engine:
                             const std::function<void(json& config)>& adjust) {
   const Ranks& ranks = Ranks::Get();
   TrainResult out;
-  std::string checkpoint;
+  std::string checkpoint, init_bytes;
+  std::optional<engine::WeightsExport> init;
   if (!flags.resume.empty()) {
     // Rank 0 reads the folder; every rank gets the same request and state.
     std::string record;
@@ -222,16 +235,20 @@ TrainResult RunTrainCommand(RunRequest request, const TrainFlags& flags, engine:
                                     request.scenario);
       out.folder = RunFolder::Reopen(flags.resume);
       checkpoint = out.folder->CheckpointBytes();
+      if (const auto w = out.folder->InitWeights()) init_bytes = engine::WriteSafetensors(*w);
       record = json{{"seed", stored.seed}, {"config", stored.config}, {"budget", stored.budget}}.dump();
     }
     const json r = json::parse(ranks.Broadcast(record));
     checkpoint = ranks.Broadcast(checkpoint);
+    init_bytes = ranks.Broadcast(init_bytes);
+    if (!init_bytes.empty()) init = engine::ReadSafetensors(init_bytes);
     request.seed = r["seed"].get<std::uint64_t>();
     request.config = r["config"];
     request.budget = r["budget"];
     if (adjust) adjust(request.config);
   }
-  out.trainer = engine::MakeTrainer(request.scenario, request.seed, request.config, request.budget);
+  out.trainer = engine::MakeTrainer(request.scenario, request.seed, request.config, request.budget,
+                                    init ? &*init : request.init);
   Distribute(*out.trainer, ranks);
   if (!flags.resume.empty()) {
     out.trainer->LoadCheckpoint(checkpoint);

@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <memory>
+#include <optional>
 #include <functional>
 #include <string>
 #include <vector>
@@ -59,6 +60,11 @@ struct RunRequest {
   nlohmann::json config = nlohmann::json::object();
   nlohmann::json budget = nlohmann::json::object();
   nlohmann::json extra = nlohmann::json::object();  // extra run.json fields, e.g. {"sweep": id}
+  // Start weights (window: --init), kept in the folder as init.safetensors
+  // (the server's layout) and given to the trainer again on --resume;
+  // `init_label` (run.json's init_weights) says where they came from.
+  const engine::WeightsExport* init = nullptr;
+  std::string init_label;
 };
 
 // The writer of one run folder (the folder's name is the run id).
@@ -70,6 +76,8 @@ class RunFolder {
   // An existing run folder, for --resume: its request and checkpoint.
   static RunRequest ReadRequest(const std::filesystem::path& dir);
   static std::unique_ptr<RunFolder> Reopen(const std::filesystem::path& dir);
+  // init.safetensors of a folder made with start weights, if any.
+  std::optional<engine::WeightsExport> InitWeights() const;
 
   const std::filesystem::path& dir() const { return dir_; }
   // The checkpoint's trainer bytes ("resume: ..." error if there is none).

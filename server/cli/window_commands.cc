@@ -12,6 +12,7 @@
 
 #include "server/cli/commands.h"
 #include "server/cli/io.h"
+#include "server/cli/run_driver.h"
 #include "server/engine/trainer.h"
 #include "server/engine/weights_json.h"
 #include "server/engine/window_trainer.h"
@@ -35,7 +36,8 @@ void AddWindowCommands(CLI::App& app) {
     int threads = 2;
     int placements = 500;
     bool baselines = false;
-    std::string out, config, init;
+    std::string config, init;
+    TrainFlags run;
   };
   auto o = std::make_shared<Options>();
   CLI::App* cmd = train->add_subcommand(
@@ -52,7 +54,10 @@ void AddWindowCommands(CLI::App& app) {
                                      "(2, 2), or of `train window`)");
   cmd->add_flag("--baselines", o->baselines, "Also fly the gridworld actor, the scripted controller and the oracle "
                                              "on the final evaluation's placements");
-  cmd->add_option("--out", o->out, "Write metrics.csv (per flight), batches.csv, weights.json, final.json here");
+  cmd->add_option("--out", o->run.out, "Make this folder the run's: run.json, status.json, metrics.jsonl, checkpoint.bin "
+                                       "(the server's layout: `serve --data` on its parent lists it), init.safetensors "
+                                       "(with --init), metrics.csv (per flight), batches.csv, weights.json, final.json");
+  AddTrainFlags(cmd, o->run);
   cmd->add_option("--config", o->config,
                   "Overrides as JSON (or @FILE): {\"scenario\": {\"clean\": true, \"wind\": {...}, ...}, "
                   "\"training\": {...}, \"gridworld\": {...}, \"scripted\": {...}}; `spikefly eval window --defaults` "
@@ -65,34 +70,27 @@ void AddWindowCommands(CLI::App& app) {
     if (o->episodes >= 0) budget["episodes"] = o->episodes;
     std::unique_ptr<engine::WeightsExport> init;
     if (!o->init.empty()) init = std::make_unique<engine::WeightsExport>(LoadWeights(o->init, "init"));
-    auto trainer = engine::MakeTrainer("window", o->seed, overrides, budget, init.get());
     EpisodeCsvSink sink;
-    std::string batches;
-    auto last_report = std::chrono::steady_clock::now();
-    while (!trainer->finished()) {
-      const json row = trainer->Advance(sink);
-      if (batches.empty()) batches = CsvLine(row, true);
-      batches += CsvLine(row, false);
-      const auto now = std::chrono::steady_clock::now();
-      if (now - last_report > std::chrono::seconds(5)) {
-        std::fprintf(stderr, "window: %lld/%lld %s\n", static_cast<long long>(trainer->units_done()),
-                     static_cast<long long>(trainer->units_total()), row.dump().c_str());
-        last_report = now;
-      }
-    }
-    json summary = trainer->Summary();
+    RunRequest request{"window", o->seed, overrides, budget};
+    request.init = init.get();
+    request.init_label = o->init;
+    // The run folder, checkpoints and --resume as for `train ball` (run_driver.h).
+    TrainResult r = RunTrainCommand(std::move(request), o->run, sink,
+                                    [o](json& c) { c["training"]["threads"] = o->threads; });
+    json summary = r.summary;
     if (o->baselines) {
-      const auto& w = dynamic_cast<const engine::WindowTrainer&>(*trainer);
+      const auto& w = dynamic_cast<const engine::WindowTrainer&>(*r.trainer);
       summary["baselines"] = w.EvaluateWithBaselines(o->seed)["baselines"];
     }
-    if (!o->out.empty()) {
-      const std::filesystem::path dir(o->out);
-      std::filesystem::create_directories(dir);
+    if (r.folder) {
+      const std::filesystem::path dir = r.folder->dir();
+      std::string batches;
+      for (const json& row : r.folder->Rows()) batches += (batches.empty() ? CsvLine(row, true) : "") + CsvLine(row, false);
       WriteText(dir / "metrics.csv", sink.csv);
       WriteText(dir / "batches.csv", batches);
-      WriteText(dir / "weights.json", engine::WeightsToJson(trainer->ExportWeights()).dump() + "\n");
+      WriteText(dir / "weights.json", engine::WeightsToJson(r.trainer->ExportWeights()).dump() + "\n");
       json final_json = summary;
-      final_json["config"] = trainer->config();
+      final_json["config"] = r.trainer->config();
       WriteText(dir / "final.json", final_json.dump(1) + "\n");
     }
     std::printf("%s\n", summary.dump().c_str());

@@ -8,11 +8,32 @@ execute_process(COMMAND ${SPIKEFLY} train window --seed 1 --episodes 4 --threads
 if(NOT rc EQUAL 0)
   message(FATAL_ERROR "train window failed (${rc}): ${e}")
 endif()
-foreach(f weights.json final.json metrics.csv batches.csv)
+foreach(f weights.json final.json metrics.csv batches.csv run.json status.json metrics.jsonl checkpoint.bin)
   if(NOT EXISTS ${out}/w/${f})
     message(FATAL_ERROR "train window: ${f} missing")
   endif()
 endforeach()
+# --resume: a run stopped after its first batch (here: the finished 1-batch
+# run given a 2-batch budget) continues to the 2-batch run's weights.
+string(JSON digest GET "${wo}" weights_digest)
+execute_process(COMMAND ${SPIKEFLY} train window --seed 1 --episodes 8 --threads 1 --placements 3 --config ${cfg}
+                --out ${out}/w8 OUTPUT_VARIABLE full ERROR_VARIABLE e RESULT_VARIABLE rc)
+if(NOT rc EQUAL 0)
+  message(FATAL_ERROR "train window (8 flights) failed (${rc}): ${e}")
+endif()
+file(READ ${out}/w/run.json run)
+string(JSON run SET "${run}" budget "{\"episodes\": 8}")
+file(WRITE ${out}/w/run.json "${run}")
+execute_process(COMMAND ${SPIKEFLY} train window --resume ${out}/w --threads 2
+                OUTPUT_VARIABLE resumed ERROR_VARIABLE e RESULT_VARIABLE rc)
+if(NOT rc EQUAL 0)
+  message(FATAL_ERROR "train window --resume failed (${rc}): ${e}")
+endif()
+string(JSON d_full GET "${full}" weights_digest)
+string(JSON d_resumed GET "${resumed}" weights_digest)
+if(NOT d_full STREQUAL d_resumed OR d_full STREQUAL digest)
+  message(FATAL_ERROR "train window --resume: weights ${d_resumed}, uninterrupted ${d_full} (after 4 flights ${digest})")
+endif()
 execute_process(COMMAND ${SPIKEFLY} eval window --weights ${out}/w/weights.json --episodes 3 --seed 4 --baselines
                 OUTPUT_VARIABLE eo ERROR_VARIABLE e RESULT_VARIABLE rc)
 if(NOT rc EQUAL 0)
