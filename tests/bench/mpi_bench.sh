@@ -21,10 +21,10 @@ two=$(mpirun -np 2 --oversubscribe --bind-to none "$spikefly" "${args[@]}" 2>/de
 echo "load after:  $(uptime)"
 w1=$(field wall_s "$one"); w2=$(field wall_s "$two")
 awk -v w1="$w1" -v w2="$w2" -v n="$episodes" -v b="$batch" -v bytes="$(field bytes_per_reduce "$two")" \
-    -v ms="$(field ms_per_reduce "$two")" -v d1="$(str weights_digest "$one")" -v d2="$(str weights_digest "$two")" 'BEGIN {
+    -v ms="$(field ms_per_reduce "$two")" -v wait="$(field wait_ms_per_reduce "$two")" -v d1="$(str weights_digest "$one")" -v d2="$(str weights_digest "$two")" 'BEGIN {
   printf "ball %s episodes, batch %d: 1 rank x 1 thread %.2f s (%.1f episodes/s); 2 ranks x 1 thread %.2f s (%.1f episodes/s): %.2fx\n",
          n, b, w1, n / w1, w2, n / w2, w1 / w2
-  printf "reduce per batch (2 ranks): %.0f bytes gathered (%.0f per episode), %.1f ms (incl. waiting for the slower rank)\n",
-         bytes, bytes / b, ms
+  printf "reduce per batch (2 ranks): %.0f bytes gathered (%.0f per episode), %.1f ms, of which %.1f ms waiting for the slower rank (%.1f ms encode, gather, sum)\n",
+         bytes, bytes / b, ms, wait, ms - wait
   printf "weights digest: 1 rank %s, 2 ranks %s (%s)\n", d1, d2, d1 == d2 ? "identical" : "DIFFERENT"
 }'
