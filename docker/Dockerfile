@@ -23,18 +23,24 @@ RUN cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release ${CMAKE_FLAGS} \
  && cmake --build build -j "${JOBS:-$(nproc)}"
 # Every C++ test. Tests labelled "browser" (a headless-Chromium test of the
 # dashboard) need chromium, which this stage does not install: excluded.
-RUN ctest --test-dir build --output-on-failure -j "${JOBS:-$(nproc)}" -LE browser
+RUN ctest --test-dir build --output-on-failure -j "${JOBS:-$(nproc)}" -LE browser \
+ && strip --strip-unneeded build/server/spikefly
 
 FROM ${BASE}
 ENV DEBIAN_FRONTEND=noninteractive
 COPY scripts/install-deps.sh /tmp/install-deps.sh
+# Like debian:bookworm-slim (a no-op there, needed on a debootstrap base):
+# dpkg leaves out docs (but the copyrights), man pages and translations.
+RUN printf '%s\n' 'path-exclude /usr/share/doc/*' 'path-include /usr/share/doc/*/copyright' \
+      'path-exclude /usr/share/man/*' 'path-exclude /usr/share/info/*' 'path-exclude /usr/share/locale/*' \
+      'path-exclude /usr/share/lintian/*' >/etc/dpkg/dpkg.cfg.d/spikefly-slim
 # Debian's libopencv-core406 depends on libglx0 (the GL dispatch library),
 # which pulls in Mesa's DRI drivers and LLVM (~160 MB); spikefly never opens
 # a GL context (libGLX only loads a vendor library when one is made), so the
 # drivers are removed. The runtime list has Open MPI (mpirun) and libpng.
 RUN SPIKEFLY_DEPS=runtime /tmp/install-deps.sh \
  && dpkg --purge --force-depends libgl1-mesa-dri libllvm15 libz3-4 \
- && rm -rf /var/lib/apt/lists/* /tmp/install-deps.sh \
+ && rm -rf /var/lib/apt/lists/* /var/cache/apt/*.bin /var/log/apt /var/log/dpkg.log /tmp/install-deps.sh \
  && groupadd --system --gid 10001 spikefly \
  && useradd --system --uid 10001 --gid spikefly --home-dir /data --no-create-home \
             --shell /usr/sbin/nologin spikefly \
