@@ -64,7 +64,7 @@ sources=$(host_sources)
 host_mirror=$(printf '%s\n' "$sources" | awk '/^URIs:/ {u=$2} /^Suites:/ {for (i = 2; i <= NF; i++) if ($i == "bookworm") {print u; exit}}')
 mirror=${DEBIAN_MIRROR:-$host_mirror}
 jobs=${SPIKEFLY_SMOKE_JOBS:-2}
-base_tar=$cache/bookworm-minbase.tar
+base_tar=$cache/bookworm-minbase-slim.tar
 base_img=localhost/spikefly-smoke-base:bookworm
 img=localhost/spikefly-smoke:$$
 t0=$(date +%s)
@@ -112,6 +112,17 @@ cleanup() {
 trap cleanup EXIT
 trap 'exit 130' INT TERM
 
+# Trims a rootfs as debian:bookworm-slim is trimmed: no docs (but the
+# copyrights), man pages or translations, and dpkg told to leave them out.
+slim_rootfs() {
+  printf '%s\n' 'path-exclude /usr/share/doc/*' 'path-include /usr/share/doc/*/copyright' \
+    'path-exclude /usr/share/man/*' 'path-exclude /usr/share/info/*' 'path-exclude /usr/share/locale/*' \
+    'path-exclude /usr/share/lintian/*' >"$1/etc/dpkg/dpkg.cfg.d/docker-slim"
+  find "$1/usr/share/doc" -mindepth 1 ! -type d ! -name copyright -delete
+  find "$1/usr/share/locale" -mindepth 1 -maxdepth 1 ! -name locale.alias -exec rm -rf {} +
+  rm -rf "$1"/usr/share/man/* "$1"/usr/share/info/* "$1"/usr/share/lintian/*
+}
+
 # --- 1. base image --------------------------------------------------------
 if [ ! -s "$base_tar" ]; then
   [ -n "$mirror" ] || die "no bookworm source in this machine's apt sources; set DEBIAN_MIRROR"
@@ -131,6 +142,7 @@ if [ ! -s "$base_tar" ]; then
   rm -rf "$root"/var/lib/apt/lists/* "$root"/var/cache/apt/*.bin "$root"/var/cache/apt/archives/*.deb \
          "$root"/var/log/* "$root"/tmp/* "$root"/run/*
   : >"$root/etc/resolv.conf"
+  slim_rootfs "$root"
   tar --numeric-owner -C "$root" -cf "$base_tar.part" .
   mv "$base_tar.part" "$base_tar"
   rm -rf "$root"
