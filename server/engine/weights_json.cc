@@ -1,5 +1,6 @@
 #include "server/engine/weights_json.h"
 
+#include <cmath>
 #include <stdexcept>
 
 namespace spikefly::engine {
@@ -33,7 +34,11 @@ WeightsExport WeightsFromJson(const nlohmann::json& j) {
     out.data.reserve(static_cast<std::size_t>(n));
     for (const auto& x : t["data"]) {
       if (!x.is_number()) throw std::invalid_argument(where + ".data: every entry must be a number");
-      out.data.push_back(x.get<float>());
+      // Weights are float32: a number beyond its range would become inf
+      // (and be written back as null).
+      const float v = x.get<float>();
+      if (!std::isfinite(v)) throw std::invalid_argument(where + ".data: every entry must be a finite float32 number");
+      out.data.push_back(v);
     }
     w.tensors.push_back(std::move(out));
   }

@@ -116,6 +116,18 @@ TEST(GridworldTrainerTest, ExportedWeightsRoundTripThroughJson) {
   EXPECT_EQ(a.Summary()["sigma_v"], b.Summary()["sigma_v"]);
 }
 
+// A number beyond float32's range would become inf and be written back as
+// null (found by fuzz_weights_json): refused, naming the tensor.
+TEST(GridworldTrainerTest, WeightsJsonRefusesNumbersBeyondFloat32) {
+  const auto j = nlohmann::json::parse(R"({"tensors": {"layer0.weight": {"shape": [1, 2], "data": [1e52, 2]}}})");
+  try {
+    WeightsFromJson(j);
+    FAIL() << "1e52 was accepted as a float32 weight";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("tensors.layer0.weight.data"), std::string::npos) << e.what();
+  }
+}
+
 TEST(GridworldTrainerTest, PositiveTdErrorRaisesTheValueOfTheVisitedState) {
   const GridworldConfig c = Tuned();
   snn::ActorCritic agent(c.lif, c.agent, 25, 4);
