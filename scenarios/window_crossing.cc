@@ -278,6 +278,10 @@ WindowStep WindowCrossing::StepOffset(const Eigen::Vector2d& d_yz_m) {
   if (done_) throw std::logic_error("WindowCrossing::StepOffset: the episode has ended; call Reset");
   if (!d_yz_m.allFinite()) throw std::invalid_argument("d_yz_m: must be finite");
   Eigen::Vector3d target = target_W_ + Eigen::Vector3d(0.0, d_yz_m.x(), d_yz_m.y());
+  return MoveTo(target);
+}
+
+WindowStep WindowCrossing::MoveTo(Eigen::Vector3d target) {
   target.z() = std::clamp(target.z(), params_.episode.min_altitude_m, params_.episode.max_altitude_m);
   target_W_ = target;
   ++moves_;
@@ -312,12 +316,7 @@ WindowStep WindowCrossing::StepCells(int d_row, int d_col, bool centre) {
     d_cells = want - o;
   }
   Eigen::Vector3d target = target_W_ + Eigen::Vector3d(0.0, d_cells.x() * cell, d_cells.y() * cell);
-  target.z() = std::clamp(target.z(), params_.episode.min_altitude_m, params_.episode.max_altitude_m);
-  target_W_ = target;
-  ++moves_;
-  const bool ok = FlyTo(target_W_);
-  if (ok) Look();
-  return FinishMove(ok);
+  return MoveTo(target);
 }
 
 WindowStep WindowCrossing::FinishMove(bool ok) {

@@ -271,6 +271,9 @@ class WindowCrossing {
   bool FlyTo(const Eigen::Vector3d& target_W);
   // Ends a lateral move: limits, rewards.
   WindowStep FinishMove(bool ok);
+  // One lateral move to target (altitude clamped to the limits): counted,
+  // flown, looked from, finished.
+  WindowStep MoveTo(Eigen::Vector3d target);
   bool WindowVisibleFrom(const Eigen::Vector3d& p_WC) const;
 
   WindowCrossingParams params_;

@@ -72,11 +72,7 @@ void AddBall(CLI::App* train, CLI::App* eval) {
       json final_json = r.trainer->Evaluate(o->seed);
       if (r.folder) {
         const std::filesystem::path dir = r.folder->dir();
-        std::string batches;
-        for (const json& row : r.folder->Rows()) batches += (batches.empty() ? CsvLine(row, true) : "") + CsvLine(row, false);
-        WriteText(dir / "metrics.csv", sink.csv);
-        WriteText(dir / "batches.csv", batches);
-        WriteText(dir / "weights.json", engine::WeightsToJson(r.trainer->ExportWeights()).dump() + "\n");
+        WriteEpisodeRunFiles(r, sink.csv);
         WriteText(dir / "decision_hist.csv", HistogramCsv(final_json["decision_hist_ms"]));
         final_json["summary"] = r.summary;
         final_json["config"] = r.trainer->config();

@@ -10,6 +10,7 @@
 #include "server/engine/ball_trainer.h"
 #include "server/engine/gridworld_trainer.h"
 #include "server/engine/safetensors.h"
+#include "server/engine/weights_json.h"
 
 namespace spikefly::cli {
 namespace fs = std::filesystem;
@@ -248,6 +249,17 @@ TrainResult RunTrainCommand(RunRequest request, const TrainFlags& flags, engine:
   }
   out.summary = DriveRun(*out.trainer, sink, out.folder.get(), flags.checkpoint_every, ranks.writer());
   return out;
+}
+
+void WriteEpisodeRunFiles(const TrainResult& r, const std::string& episodes_csv) {
+  if (!r.folder) return;
+  const fs::path dir = r.folder->dir();
+  std::string batches;
+  for (const nlohmann::json& row : r.folder->Rows())
+    batches += (batches.empty() ? CsvLine(row, true) : "") + CsvLine(row, false);
+  WriteText(dir / "metrics.csv", episodes_csv);
+  WriteText(dir / "batches.csv", batches);
+  WriteText(dir / "weights.json", engine::WeightsToJson(r.trainer->ExportWeights()).dump() + "\n");
 }
 
 }  // namespace spikefly::cli

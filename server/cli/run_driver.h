@@ -131,6 +131,10 @@ struct TrainResult {
 // change the stored config (e.g. the thread count of this machine).
 TrainResult RunTrainCommand(RunRequest request, const TrainFlags& flags, engine::EventSink& sink,
                             const std::function<void(nlohmann::json& config)>& adjust);
+// The Bullet scenarios' own files in rank 0's folder: metrics.csv (one row
+// per episode, `episodes_csv`), batches.csv (the learning curve, one row per
+// unit, from metrics.jsonl) and weights.json. No folder: nothing.
+void WriteEpisodeRunFiles(const TrainResult& r, const std::string& episodes_csv);
 
 // ISO 8601 UTC now, e.g. 2026-12-14T21:00:00Z (the server's helper).
 using server::NowIso;

@@ -84,11 +84,7 @@ void AddWindowCommands(CLI::App& app) {
     }
     if (r.folder) {
       const std::filesystem::path dir = r.folder->dir();
-      std::string batches;
-      for (const json& row : r.folder->Rows()) batches += (batches.empty() ? CsvLine(row, true) : "") + CsvLine(row, false);
-      WriteText(dir / "metrics.csv", sink.csv);
-      WriteText(dir / "batches.csv", batches);
-      WriteText(dir / "weights.json", engine::WeightsToJson(r.trainer->ExportWeights()).dump() + "\n");
+      WriteEpisodeRunFiles(r, sink.csv);
       json final_json = summary;
       final_json["config"] = r.trainer->config();
       WriteText(dir / "final.json", final_json.dump(1) + "\n");
