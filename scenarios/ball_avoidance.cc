@@ -16,8 +16,17 @@ const char* BallActionName(BallAction a) {
     case BallAction::kLeft: return "left";
     case BallAction::kRight: return "right";
     case BallAction::kHover: return "hover";
+    case BallAction::kHome: return "home";
   }
   return "invalid";
+}
+
+BallAction ReturnToStart(const physics::UavParams& uav, double y_m, double v_mps, double settle_m) {
+  if (std::abs(y_m) < settle_m) return BallAction::kHover;
+  const double toward = y_m > 0.0 ? -v_mps : v_mps;  // speed towards the start
+  const double stop = toward > 0.0 ? toward * toward / (2.0 * uav.max_accel_mps2) : 0.0;
+  if (std::abs(y_m) - stop > settle_m) return y_m > 0.0 ? BallAction::kRight : BallAction::kLeft;
+  return BallAction::kHover;
 }
 
 void Validate(const BallAvoidanceParams& p) {
@@ -90,7 +99,7 @@ BallObservation BallAvoidance::Reset(std::uint64_t seed) {
 BallStep BallAvoidance::Step(int action) {
   if (action < 0 || action >= kBallActionCount) {
     std::ostringstream msg;
-    msg << "action: must be 0 (left), 1 (right) or 2 (hover) (got " << action << ")";
+    msg << "action: must be 0 (left), 1 (right), 2 (hover) or 3 (home) (got " << action << ")";
     throw std::invalid_argument(msg.str());
   }
   return Step(static_cast<BallAction>(action));
@@ -113,6 +122,10 @@ BallStep BallAvoidance::Step(BallAction action) {
   }
   physics::UavCommand cmd = world_->uav_command();
   const double speed = params_.uav.max_speed_mps;
+  if (action == BallAction::kHome) {
+    const physics::BodyState uav = world_->uav();
+    action = ReturnToStart(params_.uav, uav.p_W.y() - start_W_.y(), uav.v_W.y());
+  }
   cmd.v_ref_W.y() = action == BallAction::kLeft ? speed : action == BallAction::kRight ? -speed : 0.0;
   world_->SetUavCommand(cmd);
   world_->Step();

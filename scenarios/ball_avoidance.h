@@ -24,11 +24,20 @@
 
 namespace spikefly::scenarios {
 
-// The UAV's three moves: fly left (+y) or right (-y) at the speed limit, or
-// hover (lateral velocity 0). Altitude and forward position are held.
-enum class BallAction : int { kLeft = 0, kRight = 1, kHover = 2 };
-inline constexpr int kBallActionCount = 3;
+// The UAV's moves: fly left (+y) or right (-y) at the speed limit, hover
+// (lateral velocity 0, where it is), or home: fly back to the start and hold
+// it (ReturnToStart: the flight controller's return-to-home, the same law
+// the blind policies and the oracle fly back with). Altitude and forward
+// position are held. An agent with 3 actor outputs uses the first three.
+enum class BallAction : int { kLeft = 0, kRight = 1, kHover = 2, kHome = 3 };
+inline constexpr int kBallActionCount = 4;
 const char* BallActionName(BallAction a);
+
+// Return to home for a UAV at lateral offset y_m from its start moving at
+// v_mps: towards the start at the speed limit until its stopping distance
+// (at max_accel_mps2) reaches it, then hover; closer than settle_m: hover.
+// Uses the UAV's own state only (what its flight controller knows).
+BallAction ReturnToStart(const physics::UavParams& uav, double y_m, double v_mps, double settle_m = 0.01);
 
 // Episode set-up and limits.
 struct BallEpisodeParams {

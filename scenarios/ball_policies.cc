@@ -35,6 +35,7 @@ UavLateralModel::UavLateralModel(const BallAvoidanceParams& p)
       decay_m_(p.reward.distance_decay_m) {}
 
 void UavLateralModel::Step(BallAction a, double& y, double& v) const {
+  if (a == BallAction::kHome) a = Return(y, v);
   physics::UavCommand cmd;
   cmd.p_ref_W = start_W_;
   cmd.hold_position = {true, false, true};
@@ -46,13 +47,7 @@ void UavLateralModel::Step(BallAction a, double& y, double& v) const {
   y += dt_s_ * v;
 }
 
-BallAction UavLateralModel::Return(double y, double v) const {
-  if (std::abs(y) < settle_m_) return BallAction::kHover;
-  const double toward = y > 0.0 ? -v : v;  // speed towards the start
-  const double stop = toward > 0.0 ? toward * toward / (2.0 * uav_.max_accel_mps2) : 0.0;
-  if (std::abs(y) - stop > settle_m_) return y > 0.0 ? BallAction::kRight : BallAction::kLeft;
-  return BallAction::kHover;
-}
+BallAction UavLateralModel::Return(double y, double v) const { return ReturnToStart(uav_, y, v, settle_m_); }
 
 double UavLateralModel::StepReward(double y) const { return step_reward_ * std::exp(-std::abs(y) / decay_m_); }
 

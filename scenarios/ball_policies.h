@@ -57,7 +57,7 @@ class RandomPolicy final : public BallPolicy {
   BallAction action_ = BallAction::kHover;
 };
 
-// The UAV's lateral flight under the three actions, with its own flight
+// The UAV's lateral flight under the actions (home as the world flies it), with its own flight
 // controller (physics::ControlAcceleration) and the world's integrator
 // (semi-implicit Euler): what the oracle plans with and what the blind
 // search simulates. x and altitude are held at the start, so only the
@@ -69,7 +69,8 @@ class UavLateralModel {
   void Step(BallAction a, double& y, double& v) const;
   // "Fly back": the action that returns a UAV at (y, v) to the start and
   // stops there (towards the start until its stopping distance reaches it,
-  // then hover). Uses the UAV's own state only, no camera.
+  // then hover): ReturnToStart, what BallAction::kHome flies in the world.
+  // Uses the UAV's own state only, no camera.
   BallAction Return(double y, double v) const;
   // Reward of one step at offset y (survival * dt * r_base(|y|)).
   double StepReward(double y) const;

@@ -5,6 +5,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "scenarios/ball_avoidance.h"
 #include "server/engine/config_json.h"
 #include "server/engine/weights_json.h"
 #include "snn/param_checks.h"
@@ -48,6 +49,14 @@ AgentGradient MakeGradientLike(const std::vector<Weights>& blocks) {
 }
 
 // ---------------------------------------------------------------- spiking
+
+// The actor outputs' actions (the first n of the scenario's), then the critic.
+nlohmann::json OutputNames(int n_actions) {
+  nlohmann::json names = nlohmann::json::array();
+  for (int a = 0; a < n_actions; ++a) names.push_back(scenarios::BallActionName(static_cast<scenarios::BallAction>(a)));
+  names.push_back("critic");
+  return names;
+}
 
 class SpikingAgent;
 
@@ -106,7 +115,7 @@ class SpikingWorker final : public BallAgentWorker {
     return {{"layers", {"input", "hidden", "output"}},
             {"layer_sizes", {ac_.n_inputs(), 2 * h, ac_.params().n_actions + 1}},
             {"hidden_heads", {{"actor", {0, h}}, {"critic", {h, 2 * h}}}},
-            {"outputs", {"left", "right", "hover", "critic"}},
+            {"outputs", OutputNames(ac_.params().n_actions)},
             {"window_ms", ac_.model().params().window_ms},
             {"event_pixels", pixels},
             {"spikes", spikes}};
@@ -157,7 +166,7 @@ class SpikingAgent final : public BallAgent {
               {{"name", "layer1.weight"},
                {"shape", {l[1].rows(), l[1].cols()}},
                {"inputs", "hidden neurons"},
-               {"outputs", "left, right, hover (read actor hidden only), critic (reads critic hidden only)"}}}},
+               {"outputs", "left, right, hover[, home] (read actor hidden only), critic (reads critic hidden only)"}}}},
             {"decoding",
              {{"action", "the first actor neuron to spike; decision time = its grid time"},
               {"policy", "softmax of -t_a / policy_temperature_ms over the actors that fired"},

@@ -254,6 +254,8 @@ BallConfig BallConfigFromJson(const nlohmann::json& overrides) {
   ValidateAs(c.ann, "ann");
   ValidateAs(c.input, "input");
   ValidateAs(c.training, "training");
+  if (c.snn.n_actions != 3 && c.snn.n_actions != scenarios::kBallActionCount)
+    throw ConfigError("snn.n_actions", "must be 3 (left, right, hover) or 4 (and home: fly back to the start)");
   WithinField("scenario", [&] { scenarios::Validate(c.scenario); });
   WithinField("curriculum", [&] { scenarios::Validate(c.curriculum); });
   if (c.curriculum.camera.width_px != c.scenario.camera.width_px ||

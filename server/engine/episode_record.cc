@@ -100,7 +100,7 @@ nlohmann::json RecordBallEpisode(const BallAgent& agent, const scenarios::BallAv
           {"uav", std::move(uav)},
           {"ball", std::move(ball)},
           {"frame", {{"width", cam.width_px}, {"height", cam.height_px}}},
-          {"actions", {"left", "right", "hover"}},
+          {"actions", {"left", "right", "hover", "home"}},
           {"decisions", std::move(decisions)}};
 }
 

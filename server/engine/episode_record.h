@@ -27,7 +27,7 @@ struct EpisodeRecordParams {
 // from `seed`, and records it:
 //   {"seed", "agent", "success", "hit", "return", "duration_ms",
 //    "sample_ms", "t_ms": [..], "uav": [[x,y,z]..], "ball": [[x,y,z]..] (m, world frame),
-//    "frame": {"width", "height"}, "actions": ["left", "right", "hover"],
+//    "frame": {"width", "height"}, "actions": ["left", "right", "hover", "home"],
 //    "decisions": [{"t_ms", "action", "decision_ms", "events": [pixel + 1 (ON) or -(pixel + 1) (OFF)],
 //                   "raster": {...} (a spiking agent's, for at most max_rasters decisions)}]}
 // Deterministic in (agent weights, params, seed).

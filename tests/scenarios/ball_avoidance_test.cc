@@ -332,5 +332,33 @@ TEST(BallAvoidanceTest, TheLateralModelFliesAsTheWorldDoes) {
   EXPECT_LT(std::abs(y), 0.03) << "fly back returns to the start";
 }
 
+TEST(BallAvoidanceTest, HomeFliesBackToTheStartAsTheReferencePoliciesDo) {
+  // The home action is the world's return-to-home: the same law (and the
+  // same flight) as the blind policies' and the oracle's "fly back".
+  BallAvoidanceParams p;
+  BallAvoidance env(p), ref(p);
+  env.Reset(5);
+  ref.Reset(5);
+  UavLateralModel model(p);
+  double y = 0.0, v = 0.0, worst = 0.0, worst_model = 0.0;
+  for (int n = 0; n < 900; ++n) {
+    const BallAction a = n < 200 ? BallAction::kRight : BallAction::kHome;
+    const BallInfo& before = ref.info();
+    const BallAction r = n < 200 ? BallAction::kRight : model.Return(before.uav.p_W.y(), before.uav.v_W.y());
+    const BallStep s = env.Step(a), t = ref.Step(r);
+    if (s.terminated || s.truncated) break;
+    model.Step(a, y, v);
+    worst = std::max(worst, std::abs(s.info.uav.p_W.y() - t.info.uav.p_W.y()));
+    worst_model = std::max(worst_model, std::abs(s.info.uav.p_W.y() - y));
+  }
+  EXPECT_EQ(worst, 0.0) << "home is ReturnToStart, step for step";
+  EXPECT_LT(worst_model, 1e-6) << "the lateral model flies home as the world does";
+  EXPECT_LT(std::abs(env.info().uav.p_W.y()), 0.02) << "back at the start";
+  EXPECT_LT(std::abs(env.info().uav.v_W.y()), 0.05) << "and holding it";
+  EXPECT_STREQ(BallActionName(BallAction::kHome), "home");
+  // At the start home is hover.
+  EXPECT_EQ(ReturnToStart(p.uav, 0.0, 0.0), BallAction::kHover);
+}
+
 }  // namespace
 }  // namespace spikefly::scenarios
