@@ -390,6 +390,9 @@ void Validate(const BallInputParams& p) {
   if (p.odometry_bins < 0 || p.odometry_bins > 1000) Reject("odometry_bins", p.odometry_bins, "must be in [0, 1000]");
   snn::check::Positive("odometry_range_m", p.odometry_range_m);
   NonNegative("odometry_speed_mps", p.odometry_speed_mps);
+  if (p.clock_bins < 0 || p.clock_bins > 1000) Reject("clock_bins", p.clock_bins, "must be in [0, 1000]");
+  if (p.clock_bin_frames < 1 || p.clock_bin_frames > 1000)
+    Reject("clock_bin_frames", p.clock_bin_frames, "must be in [1, 1000]");
 }
 
 BallInputEncoder::BallInputEncoder(const BallInputParams& p, int width_px, int height_px)
@@ -399,7 +402,8 @@ BallInputEncoder::BallInputEncoder(const BallInputParams& p, int width_px, int h
   cells_x_ = (width_px + p.pool_px - 1) / p.pool_px;
   n_cells_ = cells_x_ * ((height_px + p.pool_px - 1) / p.pool_px);
   odometry_first_ = n_cells_ * p.frames * (p.polarity ? 2 : 1);
-  n_inputs_ = odometry_first_ + (p.odometry_bins > 0 ? p.odometry_bins + 2 : 0);
+  clock_first_ = odometry_first_ + (p.odometry_bins > 0 ? p.odometry_bins + 2 : 0);
+  n_inputs_ = clock_first_ + p.clock_bins;
   history_.resize(static_cast<std::size_t>(p.frames));
   for (auto& h : history_) h.reserve(static_cast<std::size_t>(n_pixels_));
   active_.reserve(static_cast<std::size_t>(n_inputs_));
@@ -410,6 +414,7 @@ void BallInputEncoder::Reset() {
   for (auto& h : history_) h.clear();
   newest_ = 0;
   stored_ = 0;
+  frames_seen_ = 0;
 }
 
 void BallInputEncoder::PushFrame(std::span<const physics::PixelEvent> events) {
@@ -417,6 +422,7 @@ void BallInputEncoder::PushFrame(std::span<const physics::PixelEvent> events) {
   auto& h = history_[static_cast<std::size_t>(newest_)];
   h.assign(events.begin(), events.end());
   stored_ = std::min(stored_ + 1, p_.frames);
+  ++frames_seen_;
 }
 
 std::span<const std::int32_t> BallInputEncoder::Encode(double y_m, double v_mps) {
@@ -441,6 +447,10 @@ std::span<const std::int32_t> BallInputEncoder::Encode(double y_m, double v_mps)
     active_.push_back(odometry_first_ + bin);
     if (v_mps > p_.odometry_speed_mps) active_.push_back(odometry_first_ + p_.odometry_bins);
     if (v_mps < -p_.odometry_speed_mps) active_.push_back(odometry_first_ + p_.odometry_bins + 1);
+  }
+  if (p_.clock_bins > 0) {
+    const int bin = std::min(std::max(frames_seen_ - 1, 0) / p_.clock_bin_frames, p_.clock_bins - 1);
+    active_.push_back(clock_first_ + bin);
   }
   return active_;
 }

@@ -47,7 +47,11 @@ namespace spikefly::engine {
 //    (one-hot over odometry_bins bins spanning +-odometry_range_m) and the
 //    sign of its lateral velocity (2 neurons, |v| > odometry_speed_mps):
 //    what a flight controller knows, so that it can fly back once the ball
-//    has gone (the blind policies use it too).
+//    has gone (the blind policies use it too);
+//  * with clock_bins > 0, the time since the episode started, counted in
+//    camera frames (one-hot, clock_bin_frames frames per bin, the last bin
+//    open): the flight's own clock, which the blind policies time their
+//    dodge with (it tells nothing of the release, which the camera shows).
 struct BallInputParams {
   int frames = 1;                  // camera frames on the input, newest first
   int polarity = 0;                // 1: on and off events on separate neurons
@@ -55,6 +59,8 @@ struct BallInputParams {
   int odometry_bins = 0;           // bins of the lateral offset (0 = no odometry input)
   double odometry_range_m = 1.0;   // the bins span +-this (outer bins open)
   double odometry_speed_mps = 0.3;  // lateral speed above this drives a direction neuron
+  int clock_bins = 0;              // one-hot bins of the time since the start (0 = no clock input)
+  int clock_bin_frames = 3;        // camera frames per clock bin (3 frames = 97 ms at 31 fps)
 };
 
 template <class Params, class Visitor>
@@ -67,6 +73,8 @@ void VisitFields(Params& p, Visitor&& v) {
   v("odometry_bins", p.odometry_bins, "one-hot bins of the UAV's lateral offset from its start (0 = none)");
   v("odometry_range_m", p.odometry_range_m, "the odometry bins span +-this (outer bins open)");
   v("odometry_speed_mps", p.odometry_speed_mps, "lateral speed above this drives a direction neuron");
+  v("clock_bins", p.clock_bins, "one-hot bins of the time since the episode started (0 = no clock input)");
+  v("clock_bin_frames", p.clock_bin_frames, "camera frames per clock bin (the last bin is open)");
 }
 void Validate(const BallInputParams& p);
 
@@ -90,7 +98,8 @@ class BallInputEncoder {
 
  private:
   BallInputParams p_;
-  int width_, n_pixels_, cells_x_, n_cells_, n_inputs_, odometry_first_;
+  int width_, n_pixels_, cells_x_, n_cells_, n_inputs_, odometry_first_, clock_first_;
+  int frames_seen_ = 0;  // frames pushed since Reset
   std::vector<std::uint8_t> seen_;  // (n_inputs) marks while encoding: each input once
   std::vector<std::vector<physics::PixelEvent>> history_;  // ring of `frames` frames
   int newest_ = 0, stored_ = 0;

@@ -98,6 +98,33 @@ TEST(BallReferenceTest, TheTaskNeedsEyesBlindBestIsBelowEightTenthsOfTheOracle) 
   EXPECT_LT(l.Score(left.mean_return), 0.0);
 }
 
+TEST(BallReferenceTest, InputEncoderCountsTheFlightsClockInFrames) {
+  BallInputParams p;
+  p.clock_bins = 3;
+  p.clock_bin_frames = 2;
+  BallInputEncoder enc(p, 10);
+  EXPECT_EQ(enc.n_inputs(), 10 + 3);
+  std::vector<std::int32_t> bins;
+  enc.Reset();
+  for (int frame = 0; frame < 8; ++frame) {
+    enc.PushFrame({});
+    const auto in = enc.Encode(0.0, 0.0);
+    ASSERT_EQ(in.size(), 1u);
+    bins.push_back(in[0] - 10);
+  }
+  EXPECT_EQ(bins, (std::vector<std::int32_t>{0, 0, 1, 1, 2, 2, 2, 2})) << "2 frames a bin, the last bin open";
+  enc.Reset();
+  enc.PushFrame({});
+  EXPECT_EQ(enc.Encode(0.0, 0.0)[0], 10) << "a new episode starts the clock again";
+  p.clock_bin_frames = 0;
+  try {
+    BallInputEncoder bad(p, 10);
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("clock_bin_frames: ", 0), 0u) << e.what();
+  }
+}
+
 TEST(BallReferenceTest, InputEncoderPutsFrameAgesPolarityAndOdometryOnTheirOwnNeurons) {
   BallInputParams p;
   p.frames = 2;
