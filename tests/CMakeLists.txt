@@ -3,8 +3,10 @@ include(GoogleTest)
 # The sanitizer builds (make tsan, make sanitize) run the tests several times
 # slower: the server tests' time limit grows with them.
 set(SPIKEFLY_SERVER_TEST_TIMEOUT 120)
+set(SPIKEFLY_MPI_TEST_TIMEOUT 600)
 if(SPIKEFLY_TSAN OR SPIKEFLY_SANITIZE)
   set(SPIKEFLY_SERVER_TEST_TIMEOUT 1200)
+  set(SPIKEFLY_MPI_TEST_TIMEOUT 2400)
 endif()
 
 # One test executable per source folder, mirroring the tree.
@@ -79,7 +81,7 @@ set_tests_properties(cli.neuron cli.train_gridworld cli.ball cli.physics PROPERT
 # Data-parallel training, faults and resume, and a sweep under mpirun -np 2.
 add_test(NAME cli.mpi COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/mpi_cli_test.sh $<TARGET_FILE:spikefly>
          ${CMAKE_CURRENT_BINARY_DIR})
-set_tests_properties(cli.mpi PROPERTIES PROCESSORS 2 TIMEOUT 600)
+set_tests_properties(cli.mpi PROPERTIES PROCESSORS 2 TIMEOUT ${SPIKEFLY_MPI_TEST_TIMEOUT})
 
 # Benchmarks: not tests. Run with build/tests/spikefly_bench.
 add_executable(spikefly_bench

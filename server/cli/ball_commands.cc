@@ -65,7 +65,7 @@ void AddBall(CLI::App* train, CLI::App* eval) {
     json budget = json::object();
     if (o->episodes > 0) budget["episodes"] = o->episodes;
     EpisodeCsvSink sink;
-    TrainResult r = RunTrainCommand({"ball", o->seed, overrides, budget}, o->run, sink,
+    TrainResult r = RunTrainCommand(RunRequest::For("ball", o->seed, overrides, budget), o->run, sink,
                                     [o](json& c) { c["training"]["threads"] = o->threads; });
     // Every rank evaluates (the evaluation is split across them); rank 0 writes.
     if (!o->run.out.empty() || !o->run.resume.empty()) {

@@ -14,6 +14,7 @@
 #include <optional>
 #include <functional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <CLI/CLI.hpp>
@@ -66,6 +67,16 @@ struct RunRequest {
   // `init_label` (run.json's init_weights) says where they came from.
   const engine::WeightsExport* init = nullptr;
   std::string init_label;
+
+  // The request fields every run has (the rest default).
+  static RunRequest For(std::string scenario, std::uint64_t seed, nlohmann::json config, nlohmann::json budget) {
+    RunRequest r;
+    r.scenario = std::move(scenario);
+    r.seed = seed;
+    r.config = std::move(config);
+    r.budget = std::move(budget);
+    return r;
+  }
 };
 
 // The writer of one run folder (the folder's name is the run id).

@@ -136,8 +136,8 @@ void AddSweepCommand(CLI::App& app) {
       const engine::SweepPoint& p = points[static_cast<std::size_t>(mine[static_cast<std::size_t>(task)])];
       const std::string& run_id = run_ids[static_cast<std::size_t>(p.index)];
       auto trainer = engine::MakeTrainer(spec.scenario, p.seed, p.config, spec.budget);
-      RunRequest request{spec.scenario, p.seed, p.config, spec.budget,
-                         {{"sweep", id}, {"sweep_index", p.index}, {"sweep_varied", p.varied}}};
+      RunRequest request = RunRequest::For(spec.scenario, p.seed, p.config, spec.budget);
+      request.extra = {{"sweep", id}, {"sweep_index", p.index}, {"sweep_varied", p.varied}};
       auto folder = RunFolder::Create(data / run_id, request, *trainer);
       DropSink sink;
       json summary = DriveRun(*trainer, sink, folder.get(), 0, false);

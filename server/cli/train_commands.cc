@@ -140,7 +140,7 @@ void AddGridworld(CLI::App* train, CLI::App* eval) {
     if (o->iterations > 0) budget["iterations"] = o->iterations;
     if (o->seeds.empty()) {
       DropSink sink;
-      TrainResult r = RunTrainCommand({"gridworld", o->seed, overrides, budget}, o->run, sink, nullptr);
+      TrainResult r = RunTrainCommand(RunRequest::For("gridworld", o->seed, overrides, budget), o->run, sink, nullptr);
       if (r.folder) {
         const std::filesystem::path dir = r.folder->dir();
         std::string csv;

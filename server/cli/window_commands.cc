@@ -71,7 +71,7 @@ void AddWindowCommands(CLI::App& app) {
     std::unique_ptr<engine::WeightsExport> init;
     if (!o->init.empty()) init = std::make_unique<engine::WeightsExport>(LoadWeights(o->init, "init"));
     EpisodeCsvSink sink;
-    RunRequest request{"window", o->seed, overrides, budget};
+    RunRequest request = RunRequest::For("window", o->seed, overrides, budget);
     request.init = init.get();
     request.init_label = o->init;
     // The run folder, checkpoints and --resume as for `train ball` (run_driver.h).

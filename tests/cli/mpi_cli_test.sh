@@ -11,7 +11,14 @@ work=$2/mpi_cli
 rm -rf "$work"
 mkdir -p "$work"
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
-mpirun=(mpirun -np 2 --oversubscribe --bind-to none)
+# In an ASan build (make sanitize), Open MPI's own start-up allocations are
+# not leaks of ours (tests/lsan_mpi.supp): the ranks get the suppressions and
+# the slow unwinder they need (the one-process runs keep the fast one); no
+# effect on other builds.
+here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
+mpirun=(env "ASAN_OPTIONS=${ASAN_OPTIONS:+$ASAN_OPTIONS:}fast_unwind_on_malloc=0"
+        "LSAN_OPTIONS=${LSAN_OPTIONS:+$LSAN_OPTIONS:}suppressions=$here/../lsan_mpi.supp"
+        mpirun -np 2 --oversubscribe --bind-to none)
 
 fail() { echo "FAIL: $*" >&2; exit 1; }
 digest() { sed -n 's/.*"weights_digest":"\([0-9a-f]*\)".*/\1/p' <<<"$1" | tail -1; }

@@ -72,8 +72,11 @@ class SimulatedRanks final : public GatherReducer {
       const std::string& s = (*shares_)[static_cast<std::size_t>(r)];
       EXPECT_EQ(sizes[static_cast<std::size_t>(r)], s.size());
       // This rank's own bytes must already be in place; the others arrive.
-      if (r == rank_) EXPECT_EQ(std::string(all + at, s.size()), s);
-      else std::memcpy(all + at, s.data(), s.size());
+      if (r == rank_) {
+        EXPECT_EQ(std::string(all + at, s.size()), s);
+      } else {
+        std::memcpy(all + at, s.data(), s.size());
+      }
       at += s.size();
     }
   }

@@ -106,8 +106,11 @@ TEST(BallTest, SampledThrowsStayInTheirRanges) {
     EXPECT_GE(t.release_ms, 300.0);
     EXPECT_LE(t.release_ms, 1500.0);
     const double miss = std::abs(t.aim_W.y() - target.y());
-    if (t.harmless) EXPECT_GT(miss, 0.7 - 0.6);
-    else EXPECT_LT((t.aim_W - target).norm(), 0.6);  // 0.1 m noise: beyond 6 sigma
+    if (t.harmless) {
+      EXPECT_GT(miss, 0.7 - 0.6);
+    } else {
+      EXPECT_LT((t.aim_W - target).norm(), 0.6);  // 0.1 m noise: beyond 6 sigma
+    }
     harmless += t.harmless;
   }
   EXPECT_GT(harmless, 40);  // 30% of 200

@@ -142,7 +142,9 @@ TEST(Hardening, StreamClientsThatSendTooMuchAreClosed) {
   // sending when the server tears the connection down can get a TCP reset
   // that discards that frame before it is read (2 in 5 runs under load), so
   // the code is checked when the frame arrived; the count is checked always.
-  if (abuser.close_code() != 0) EXPECT_EQ(abuser.close_code(), 1009) << abuser.close_reason();
+  if (abuser.close_code() != 0) {
+    EXPECT_EQ(abuser.close_code(), 1009) << abuser.close_reason();
+  }
   EXPECT_EQ(PromValue(s.Get("/metrics").body, "spikefly_ws_abusive_clients_total"), 1);
 }
 

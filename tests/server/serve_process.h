@@ -31,9 +31,7 @@ class ServeProcess {
   ServeProcess(const std::filesystem::path& data, std::vector<std::string> extra = {},
                std::vector<std::string> prefix = {}) {
     std::vector<std::string> args = prefix;
-    for (const std::string a : {std::string(SPIKEFLY_BIN), std::string("serve"), std::string("--port"),
-                                std::string("0"), std::string("--data"), data.string()})
-      args.push_back(a);
+    args.insert(args.end(), {std::string(SPIKEFLY_BIN), "serve", "--port", "0", "--data", data.string()});
     args.insert(args.end(), extra.begin(), extra.end());
     std::vector<char*> argv;
     for (auto& a : args) argv.push_back(a.data());

@@ -292,10 +292,17 @@ TEST(Server, ClientThatStopsReadingIsDroppedAndTrainingGoesOn) {
   server::ServerOptions so;
   // 8 ms and 32 KiB a unit: 4 MB/s, so a reading client may stall for half
   // a second (a loaded CI machine) before it too passes its 2 MiB queue.
+  // Under ThreadSanitizer the reading client itself parses JSON several
+  // times slower than 4 MB/s and would be dropped too: units of 32 ms there.
+#if defined(__SANITIZE_THREAD__)
+  const double kUnitMs = 32;
+#else
+  const double kUnitMs = 8;
+#endif
   so.ws_queue_limit_bytes = 2u << 20;
   TestServer s(MechanismEngine(), ro, so);
   const int kUnits = 300;
-  const std::string id = s.Post("/api/v1/runs", CreateBody(8, kUnits, 32 << 10)).Json()["id"];
+  const std::string id = s.Post("/api/v1/runs", CreateBody(kUnitMs, kUnits, 32 << 10)).Json()["id"];
   StalledWsClient stalled(s.port, "/api/v1/runs/" + id + "/stream");
   WsClient reader(s.port, "/api/v1/runs/" + id + "/stream");
   std::int64_t peak_queued = 0;

@@ -101,7 +101,9 @@ TEST(Soak, FiftyStreamClientsOnABallRun) {
   EXPECT_GT(watched, 0) << "training goes on";
   EXPECT_LT(rss_end - rss_start, 64.0) << "memory stays bounded while 50 clients read";
   EXPECT_EQ(s.stats.ws_dropped_total.load(), 0) << "reading clients are not dropped";
-  if (Long()) EXPECT_GE(ratio, 0.95);
+  if (Long()) {
+    EXPECT_GE(ratio, 0.95);
+  }
 }
 
 // At the default rate limit (20 events/s per type) a stalled client's queue

@@ -71,8 +71,12 @@ class MechanismTrainer : public engine::Trainer {
 inline server::EngineHooks MechanismEngine() {
   server::EngineHooks h;
   h.scenarios = [] {
-    return std::vector<engine::ScenarioInfo>{
-        {"mechanism", "test-only: timed units, sized events", {{"unit_ms", 5.0}, {"event_bytes", 100}}, {{"units", 50}}}};
+    engine::ScenarioInfo info;
+    info.name = "mechanism";
+    info.description = "test-only: timed units, sized events";
+    info.default_config = {{"unit_ms", 5.0}, {"event_bytes", 100}};
+    info.default_budget = {{"units", 50}};
+    return std::vector<engine::ScenarioInfo>{info};
   };
   h.make_trainer = [](const std::string& scenario, std::uint64_t seed, const nlohmann::json& config,
                       const nlohmann::json& budget, const engine::WeightsExport*) -> std::unique_ptr<engine::Trainer> {
