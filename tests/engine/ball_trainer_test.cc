@@ -315,6 +315,9 @@ TEST(BallTrainerTest, BadConfigIsRejectedNamingTheField) {
   EXPECT_EQ(message({{"scenario", {{"nope", nlohmann::json::object()}}}}).rfind("scenario.nope: ", 0), 0u);
   EXPECT_EQ(message({{"lif", {{"tau0_ms", 10.0}}}}).rfind("lif.", 0), 0u);
   EXPECT_EQ(message({{"input", {{"pool_px", 0}}}}).rfind("input.pool_px: ", 0), 0u);
+  EXPECT_EQ(message({{"input", {{"clock_bins", -1}}}}).rfind("input.clock_bins: ", 0), 0u);
+  EXPECT_EQ(message({{"snn", {{"n_actions", 5}}}}).rfind("snn.n_actions: ", 0), 0u);
+  EXPECT_EQ(message({{"snn", {{"n_actions", 4}}}}), "accepted") << "left, right, hover and home";
   EXPECT_EQ(message({{"training", {{"curriculum_episodes", -1}}}}).rfind("training.curriculum_episodes: ", 0), 0u);
   EXPECT_EQ(message({{"curriculum", {{"reward", {{"hit_penalty_factor", 0.5}}}}}}).rfind("curriculum.hit_penalty_factor", 0),
             0u);
