@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cassert>
 #include <cmath>
+#include <cstring>
 #include <limits>
 
 #include "snn/network.h"
@@ -172,43 +173,81 @@ void IntegrateInputs(const Weights& w, LayerState& s, std::span<const Spike> pre
   s.u1 += s.add;
 }
 
+// Four lanes of Scalar: one column of a layer of at most 4 neurons (GCC
+// vector extension; each lane is the scalar expression, so the same bits).
+typedef Scalar Lanes4 __attribute__((vector_size(4 * sizeof(Scalar))));
+
+inline Lanes4 LoadLanes4(const Scalar* p) {
+  Lanes4 v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+
+// The presynaptic neuron of an entry of a spike list: a Spike, or (the
+// synchronous start's sorted crossings) the neuron's index itself.
+inline std::int32_t NeuronOf(const Spike& sp) { return sp.neuron; }
+inline std::int32_t NeuronOf(std::int32_t j) { return j; }
+
 // Adds first spikes of the layer below (interpolated, each already decayed
 // by its age at the end of its step). N > 0: a layer of exactly N neurons
-// (unrolled; the ball's output layer has 4).
-template <int N>
-void IntegrateSpikesN(const Weights& w, const LayerState& below, LayerState& s, std::span<const Spike> pre) {
+// (unrolled; the ball's output layer has 4, its actor-only window 3).
+template <int N, class Pre>
+void IntegrateSpikesN(const Weights& w, const LayerState& below, LayerState& s, std::span<const Pre> pre) {
+  const double* r0s = below.decay0_at.data();
+  const double* r1s = below.decay1_at.data();
   if constexpr (N > 0) {
     // The sums stay in registers, four partial sums each so that the
-    // additions do not wait on one another.
-    constexpr int kWays = 4;
-    Scalar a0[kWays][N] = {}, a1[kWays][N] = {};
+    // additions do not wait on one another. Spike k always goes to sum
+    // k % 4, so that spikes appended after these (weights 0 for these
+    // outputs: the other head of a block network) leave the sums as they are.
     const std::size_t m = pre.size();
-    std::size_t k = 0;
-    for (; k + kWays <= m; k += kWays) {
-      for (int q = 0; q < kWays; ++q) {
-        const std::int32_t j = pre[k + static_cast<std::size_t>(q)].neuron;
-        const Scalar* col = w.col(j).data();
-        const auto r0 = static_cast<Scalar>(below.decay0_at[j]);
-        const auto r1 = static_cast<Scalar>(below.decay1_at[j]);
-        for (int i = 0; i < N; ++i) {
-          a0[q][i] += r0 * col[i];
-          a1[q][i] += r1 * col[i];
-        }
+    if (w.rows() >= 4) {
+      // A column holds at least 4 rows: one vector per column (lanes >= N
+      // are the rows of neurons outside the state, never read back).
+      Lanes4 a0[4] = {}, a1[4] = {};
+      auto add = [&](int q, std::int32_t j) {
+        const Lanes4 col = LoadLanes4(w.col(j).data());
+        a0[q] += static_cast<Scalar>(r0s[j]) * col;
+        a1[q] += static_cast<Scalar>(r1s[j]) * col;
+      };
+      std::size_t k = 0;
+      for (; k + 4 <= m; k += 4) {
+        add(0, NeuronOf(pre[k]));
+        add(1, NeuronOf(pre[k + 1]));
+        add(2, NeuronOf(pre[k + 2]));
+        add(3, NeuronOf(pre[k + 3]));
       }
+      if (k < m) add(0, NeuronOf(pre[k]));
+      if (k + 1 < m) add(1, NeuronOf(pre[k + 1]));
+      if (k + 2 < m) add(2, NeuronOf(pre[k + 2]));
+      const Lanes4 s0 = (a0[0] + a0[1]) + (a0[2] + a0[3]);
+      const Lanes4 s1 = (a1[0] + a1[1]) + (a1[2] + a1[3]);
+      for (int i = 0; i < N; ++i) {
+        s.u0[i] += s0[i];
+        s.u1[i] += s1[i];
+      }
+      return;
     }
-    // The rest continue the rotation (spike k always goes to sum k % 4), so
-    // that spikes appended after these (weights 0 for these outputs: the
-    // other head of a block network) leave the sums as they are.
-    for (int q = 0; k < m; ++k, ++q) {
-      const std::int32_t j = pre[k].neuron;
+    Scalar a0[4][N] = {}, a1[4][N] = {};
+    auto add = [&](int q, std::int32_t j) {
       const Scalar* col = w.col(j).data();
-      const auto r0 = static_cast<Scalar>(below.decay0_at[j]);
-      const auto r1 = static_cast<Scalar>(below.decay1_at[j]);
+      const auto r0 = static_cast<Scalar>(r0s[j]);
+      const auto r1 = static_cast<Scalar>(r1s[j]);
       for (int i = 0; i < N; ++i) {
         a0[q][i] += r0 * col[i];
         a1[q][i] += r1 * col[i];
       }
+    };
+    std::size_t k = 0;
+    for (; k + 4 <= m; k += 4) {
+      add(0, NeuronOf(pre[k]));
+      add(1, NeuronOf(pre[k + 1]));
+      add(2, NeuronOf(pre[k + 2]));
+      add(3, NeuronOf(pre[k + 3]));
     }
+    if (k < m) add(0, NeuronOf(pre[k]));
+    if (k + 1 < m) add(1, NeuronOf(pre[k + 1]));
+    if (k + 2 < m) add(2, NeuronOf(pre[k + 2]));
     for (int i = 0; i < N; ++i) {
       s.u0[i] += (a0[0][i] + a0[1][i]) + (a0[2][i] + a0[3][i]);
       s.u1[i] += (a1[0][i] + a1[1][i]) + (a1[2][i] + a1[3][i]);
@@ -217,10 +256,11 @@ void IntegrateSpikesN(const Weights& w, const LayerState& below, LayerState& s, 
     const auto n_out = static_cast<int>(s.u0.size());
     Scalar* u0 = s.u0.data();
     Scalar* u1 = s.u1.data();
-    for (const Spike& sp : pre) {
-      const Scalar* col = w.col(sp.neuron).data();
-      const auto r0 = static_cast<Scalar>(below.decay0_at[sp.neuron]);
-      const auto r1 = static_cast<Scalar>(below.decay1_at[sp.neuron]);
+    for (const Pre& sp : pre) {
+      const std::int32_t j = NeuronOf(sp);
+      const Scalar* col = w.col(j).data();
+      const auto r0 = static_cast<Scalar>(r0s[j]);
+      const auto r1 = static_cast<Scalar>(r1s[j]);
       for (int i = 0; i < n_out; ++i) {
         u0[i] += r0 * col[i];
         u1[i] += r1 * col[i];
@@ -229,7 +269,8 @@ void IntegrateSpikesN(const Weights& w, const LayerState& below, LayerState& s, 
   }
 }
 
-void IntegrateSpikes(const Weights& w, const LayerState& below, LayerState& s, std::span<const Spike> pre) {
+template <class Pre>
+void IntegrateSpikes(const Weights& w, const LayerState& below, LayerState& s, std::span<const Pre> pre) {
   switch (s.u0.size()) {
     case 1: return IntegrateSpikesN<1>(w, below, s, pre);
     case 2: return IntegrateSpikesN<2>(w, below, s, pre);
@@ -278,15 +319,25 @@ void MaterializeInputs(const LifModel& model, InputState& in, int n) {
 // first exceeds theta exactly where w * r[n] first does, so the crossing is
 // 1 + the number of steps with w * rmax[n] <= theta: counted for all
 // neurons at once over a short range (vectorised, no branch), found by
-// bisection over a long one.
+// bisection over a long one. The count also gives, per step n, how many
+// neurons have not crossed by n (later[n], later[0] = m): returns whether
+// later[0..n_hi] was written (the short range only).
 SPIKEFLY_CLONES
-void FirstTrainCrossings(const Scalar* __restrict w, std::int32_t* __restrict found, int m, const double* rmax,
-                         int n_hi, Scalar theta) {
-  if (n_hi <= 64) {
+bool FirstTrainCrossings(const Scalar* __restrict w, std::int32_t* __restrict found, int m, const double* rmax,
+                         int n_hi, Scalar theta, std::int32_t* __restrict later) {
+  const bool counted = n_hi <= 64;
+  if (counted) {
     for (int j = 0; j < m; ++j) found[j] = 1;
+    later[0] = m;
     for (int n = 1; n <= n_hi; ++n) {
       const auto x = static_cast<Scalar>(rmax[n]);
-      for (int j = 0; j < m; ++j) found[j] += w[j] * x <= theta ? 1 : 0;
+      int c = 0;
+      for (int j = 0; j < m; ++j) {
+        const int below = w[j] * x <= theta ? 1 : 0;
+        found[j] += below;
+        c += below;
+      }
+      later[n] = c;
     }
   } else {
     for (int j = 0; j < m; ++j) {
@@ -304,6 +355,7 @@ void FirstTrainCrossings(const Scalar* __restrict w, std::int32_t* __restrict fo
     }
   }
   for (int j = 0; j < m; ++j) found[j] = found[j] > n_hi ? kNever : found[j];
+  return counted;
 }
 
 // The records of first-layer neurons crossing at steps found[i] (kNever: not
@@ -374,8 +426,9 @@ void SumDrivenColumns(const Weights& w, LayerState& s, std::span<const std::int3
 // Step n of a layer above the first as StepLayer computes it (decay, test,
 // first spikes), then the presynaptic first spikes `pre` of step n enter its
 // traces with their trace factors.
+template <class Pre>
 void StepAbove(const LifModel& model, const Weights& w, const LayerState& below, LayerState& s, int n,
-               std::span<const Spike> pre) {
+               std::span<const Pre> pre) {
   const auto n_out = static_cast<std::int32_t>(s.u0.size());
   if (s.n_fired == n_out) return;
   const LifParams& p = model.params();
@@ -413,13 +466,15 @@ int RunSynchronousStart(const LifModel& model, const Network& net, NetworkState&
   // Every neuron's crossing up to last_step, then the records of those that cross.
   const double* r = model.train_response();
   const double dt = p.dt_ms;
-  FirstTrainCrossings(l0.add.data(), l0.search_k.data(), n0, model.train_response_max(), last_step,
-                      static_cast<Scalar>(p.theta));
+  std::int32_t* found = l0.search_k.data();
+  std::int32_t* pos = l0.bucket.data();  // (last_step + 1) used
+  const bool counted = FirstTrainCrossings(l0.add.data(), found, n0, model.train_response_max(), last_step,
+                                           static_cast<Scalar>(p.theta), pos);
   if (dt / p.tau0_ms < 0.02) {
-    TrainCrossingRecords(l0.add, l0.search_k.data(), r, p, last_step, l0);
+    TrainCrossingRecords(l0.add, found, r, p, last_step, l0);
   } else {
     for (int i = 0; i < n0; ++i) {
-      const std::int32_t k = l0.search_k[static_cast<std::size_t>(i)];
+      const std::int32_t k = found[i];
       if (k == kNever) continue;
       const auto wi = static_cast<double>(l0.add[i]);
       const double v_prev = wi * r[k - 1], v = wi * r[k];
@@ -431,45 +486,82 @@ int RunSynchronousStart(const LifModel& model, const Network& net, NetworkState&
       l0.decay1_at[i] = LifModel::SubstepDecay1From0(l0.decay0_at[i]);
     }
   }
-  // Per step, the neurons that cross then, ascending: lists threaded
-  // through cand_neuron (next neuron of the same step, -1 = end), built
-  // from the last neuron down.
-  std::fill(l0.bucket.begin(), l0.bucket.begin() + last_step + 2, -1);
-  for (int i = n0; i-- > 0;) {
-    const std::int32_t k = l0.search_k[static_cast<std::size_t>(i)];
-    if (k == kNever) continue;
-    l0.cand_neuron[static_cast<std::size_t>(i)] = l0.bucket[static_cast<std::size_t>(k)];
-    l0.bucket[static_cast<std::size_t>(k)] = i;
+  // The crossing neurons by step, then index (stepping's order), in
+  // cand_neuron: a counting sort. pos[k] (k >= 1) is first the start of
+  // step k's neurons (from the count: the neurons that cross before k,
+  // n0 - later[k - 1]), after the scatter its end; pos[0] = 0.
+  if (counted) {
+    for (int k = last_step; k >= 1; --k) pos[k] = n0 - pos[k - 1];
+  } else {
+    std::fill(pos, pos + last_step + 1, 0);
+    for (int i = 0; i < n0; ++i)
+      if (found[i] != kNever) ++pos[found[i]];
+    for (int k = 1, acc = 0; k <= last_step; ++k) {
+      const std::int32_t c = pos[k];
+      pos[k] = acc;
+      acc += c;
+    }
+  }
+  pos[0] = 0;
+  std::int32_t* order = l0.cand_neuron.data();
+  for (int i = 0; i < n0; ++i) {
+    const std::int32_t k = found[i];
+    if (k != kNever) order[pos[k]++] = i;
   }
 
-  // Step by step: the first layer's spikes of step n are recorded, the
-  // layers above stepped on them.
+  // Step by step: the layers above are stepped on the first layer's
+  // crossings of step n (order[pos[n - 1] .. pos[n])); the first layer's
+  // spikes are recorded up to the stop step afterwards (one layer: each
+  // step, for the stop rule).
   const std::size_t n_layers = net.layers.size();
-  // The first layer's spikes are appended to its list, reserved for every
-  // neuron (no allocation, no reallocation: the spans below stay valid).
   std::int32_t* first_step = l0.first_step.data();
   Scalar* silent = l0.silent.data();
   const double* first_ms = l0.first_ms.data();
-  const std::int32_t* next = l0.cand_neuron.data();
   std::vector<Spike>& out = l0.spikes;
   assert(out.empty() && out.capacity() >= static_cast<std::size_t>(n0));
   int n = 0;
-  for (;; ++n) {
-    const std::size_t mark0 = out.size();
-    for (std::int32_t i = l0.bucket[static_cast<std::size_t>(n)]; i >= 0; i = next[i]) {
-      first_step[i] = n;
-      silent[i] = 0;
-      out.push_back({i, n, first_ms[i]});
+  if (n_layers == 1) {
+    for (;; ++n) {
+      for (std::int32_t q = n > 0 ? pos[n - 1] : 0; q < pos[n]; ++q) {
+        const std::int32_t i = order[q];
+        first_step[i] = n;
+        silent[i] = 0;
+        out.push_back({i, n, first_ms[i]});
+      }
+      l0.n_fired = static_cast<std::int32_t>(out.size());
+      if (n == last_step || StopHolds(s, stop)) break;
     }
-    l0.n_fired = static_cast<std::int32_t>(out.size());
-    std::span<const Spike> pre(out.data() + mark0, out.size() - mark0);
-    for (std::size_t l = 1; l < n_layers; ++l) {
-      LayerState& layer = s.layers[l];
-      const std::size_t mark = layer.spikes.size();
-      StepAbove(model, net.layers[l], s.layers[l - 1], layer, n, pre);
-      pre = std::span<const Spike>(layer.spikes.data() + mark, layer.spikes.size() - mark);
+  } else {
+    LayerState& l1 = s.layers[1];
+    for (;; ++n) {
+      const std::int32_t* from = order + (n > 0 ? pos[n - 1] : 0);
+      const std::size_t mark1 = l1.spikes.size();
+      StepAbove(model, net.layers[1], l0, l1, n,
+                std::span<const std::int32_t>(from, static_cast<std::size_t>(order + pos[n] - from)));
+      std::span<const Spike> pre(l1.spikes.data() + mark1, l1.spikes.size() - mark1);
+      for (std::size_t l = 2; l < n_layers; ++l) {
+        LayerState& layer = s.layers[l];
+        const std::size_t mark = layer.spikes.size();
+        StepAbove(model, net.layers[l], s.layers[l - 1], layer, n, pre);
+        pre = std::span<const Spike>(layer.spikes.data() + mark, layer.spikes.size() - mark);
+      }
+      if (n == last_step || StopHolds(s, stop)) break;
     }
-    if (n == last_step || StopHolds(s, stop)) break;
+    // The first layer's spikes up to step n: flags of every neuron in one
+    // vectorised pass, the list in crossing order.
+    for (int i = 0; i < n0; ++i) {
+      const bool fired = found[i] <= n;  // kNever > n
+      first_step[i] = fired ? found[i] : -1;
+      silent[i] = fired ? Scalar{0} : Scalar{1};
+    }
+    const auto count = static_cast<std::size_t>(pos[n]);
+    out.resize(count);
+    Spike* sp = out.data();
+    for (std::size_t q = 0; q < count; ++q) {
+      const std::int32_t i = order[q];
+      sp[q] = {i, found[i], first_ms[i]};
+    }
+    l0.n_fired = static_cast<std::int32_t>(count);
   }
 
   // The state after step n, as stepping leaves it. A layer whose neurons
