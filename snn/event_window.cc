@@ -467,7 +467,7 @@ int RunSynchronousStart(const LifModel& model, const Network& net, NetworkState&
   const double* r = model.train_response();
   const double dt = p.dt_ms;
   std::int32_t* found = l0.search_k.data();
-  std::int32_t* pos = l0.bucket.data();  // (last_step + 1) used
+  std::int32_t* pos = l0.bucket.data();  // (last_step + 2) used
   const bool counted = FirstTrainCrossings(l0.add.data(), found, n0, model.train_response_max(), last_step,
                                            static_cast<Scalar>(p.theta), pos);
   if (dt / p.tau0_ms < 0.02) {
@@ -487,16 +487,17 @@ int RunSynchronousStart(const LifModel& model, const Network& net, NetworkState&
     }
   }
   // The crossing neurons by step, then index (stepping's order), in
-  // cand_neuron: a counting sort. pos[k] (k >= 1) is first the start of
-  // step k's neurons (from the count: the neurons that cross before k,
-  // n0 - later[k - 1]), after the scatter its end; pos[0] = 0.
+  // cand_neuron: a counting sort, branch-free (the neurons that do not cross
+  // go to a last group, step last_step + 1). pos[k] (k >= 1) is first the
+  // start of step k's neurons (from the count: the neurons that cross
+  // before k, n0 - later[k - 1]), after the scatter its end; pos[0] = 0.
+  const int never = last_step + 1;
   if (counted) {
-    for (int k = last_step; k >= 1; --k) pos[k] = n0 - pos[k - 1];
+    for (int k = never; k >= 1; --k) pos[k] = n0 - pos[k - 1];
   } else {
-    std::fill(pos, pos + last_step + 1, 0);
-    for (int i = 0; i < n0; ++i)
-      if (found[i] != kNever) ++pos[found[i]];
-    for (int k = 1, acc = 0; k <= last_step; ++k) {
+    std::fill(pos, pos + never + 1, 0);
+    for (int i = 0; i < n0; ++i) ++pos[std::min(found[i], never)];
+    for (int k = 1, acc = 0; k <= never; ++k) {
       const std::int32_t c = pos[k];
       pos[k] = acc;
       acc += c;
@@ -504,10 +505,7 @@ int RunSynchronousStart(const LifModel& model, const Network& net, NetworkState&
   }
   pos[0] = 0;
   std::int32_t* order = l0.cand_neuron.data();
-  for (int i = 0; i < n0; ++i) {
-    const std::int32_t k = found[i];
-    if (k != kNever) order[pos[k]++] = i;
-  }
+  for (int i = 0; i < n0; ++i) order[pos[std::min(found[i], never)]++] = i;
 
   // Step by step: the layers above are stepped on the first layer's
   // crossings of step n (order[pos[n - 1] .. pos[n])); the first layer's
