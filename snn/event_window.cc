@@ -448,6 +448,103 @@ void StepAbove(const LifModel& model, const Weights& w, const LayerState& below,
   IntegrateSpikes(w, below, s, pre);
 }
 
+// The synchronous start's steps 0, 1, ... of a second and last layer of at
+// most 4 neurons whose weights have at least 4 rows (the ball's output
+// layer): StepAbove on the first layer's crossings of each step
+// (order[pos[n - 1] .. pos[n])), with the traces held in registers (the
+// same arithmetic lane by lane, so the same bits). Returns the step it
+// stopped after (last_step or the first at which `stop` holds).
+int StepSmallLayerOnCrossings(const LifModel& model, const Weights& w, const LayerState& l0, NetworkState& s,
+                              const std::int32_t* order, const std::int32_t* pos, int last_step,
+                              const WindowStop& stop) {
+  LayerState& l1 = s.layers[1];
+  const auto n1 = static_cast<std::int32_t>(l1.u0.size());
+  const LifParams& p = model.params();
+  const auto d0 = static_cast<Scalar>(model.decay0());
+  const auto d1 = static_cast<Scalar>(model.decay1());
+  const auto inv_kappa = static_cast<Scalar>(1.0 / model.kappa());
+  const auto theta = static_cast<Scalar>(p.theta);
+  const double* r0s = l0.decay0_at.data();
+  const double* r1s = l0.decay1_at.data();
+  Lanes4 u0 = {}, u1 = {}, v = {};
+  for (std::int32_t i = 0; i < n1; ++i) {
+    u0[i] = l1.u0[i];
+    u1[i] = l1.u1[i];
+    v[i] = l1.v[i];
+  }
+  bool frozen = l1.n_fired == n1;
+  int n = 0;
+  for (;; ++n) {
+    bool fired = false;
+    if (!frozen) {
+      u0 *= d0;
+      u1 *= d1;
+      const Lanes4 v_new = (u0 - u1) * inv_kappa;
+      for (std::int32_t i = 0; i < n1; ++i) {
+        if (l1.silent[i] != Scalar{0} && v_new[i] > theta) {
+          detail::RecordFirstSpike(model, l1, i, n, static_cast<double>(v[i]), static_cast<double>(v_new[i]));
+          fired = true;
+        }
+      }
+      v = v_new;
+      // IntegrateSpikesN's sums: crossing k of the step goes to sum k % 4.
+      Lanes4 a0[4] = {}, a1[4] = {};
+      auto add = [&](int q, std::int32_t j) {
+        const Lanes4 col = LoadLanes4(w.col(j).data());
+        a0[q] += static_cast<Scalar>(r0s[j]) * col;
+        a1[q] += static_cast<Scalar>(r1s[j]) * col;
+      };
+      const std::int32_t* k = order + (n > 0 ? pos[n - 1] : 0);
+      const std::int32_t* end = order + pos[n];
+      for (; k + 4 <= end; k += 4) {
+        add(0, k[0]);
+        add(1, k[1]);
+        add(2, k[2]);
+        add(3, k[3]);
+      }
+      if (k < end) add(0, k[0]);
+      if (k + 1 < end) add(1, k[1]);
+      if (k + 2 < end) add(2, k[2]);
+      u0 += (a0[0] + a0[1]) + (a0[2] + a0[3]);
+      u1 += (a1[0] + a1[1]) + (a1[2] + a1[3]);
+      frozen = l1.n_fired == n1;
+    }
+    if (n == last_step || (fired && StopHolds(s, stop))) break;
+  }
+  for (std::int32_t i = 0; i < n1; ++i) {
+    l1.u0[i] = u0[i];
+    l1.u1[i] = u1[i];
+    l1.v[i] = v[i];
+  }
+  return n;
+}
+
+// The synchronous start's steps 0, 1, ... of the layers above the first:
+// StepAbove on the first layer's crossings of each step
+// (order[pos[n - 1] .. pos[n])), then on the spikes of the layer below.
+// Returns the step it stopped after (last_step or the first at which
+// `stop` holds).
+int StepAboveOnCrossings(const LifModel& model, const Network& net, NetworkState& s, const std::int32_t* order,
+                         const std::int32_t* pos, int last_step, const WindowStop& stop) {
+  const std::size_t n_layers = net.layers.size();
+  const LayerState& l0 = s.layers[0];
+  LayerState& l1 = s.layers[1];
+  for (int n = 0;; ++n) {
+    const std::int32_t* from = order + (n > 0 ? pos[n - 1] : 0);
+    const std::size_t mark1 = l1.spikes.size();
+    StepAbove(model, net.layers[1], l0, l1, n,
+              std::span<const std::int32_t>(from, static_cast<std::size_t>(order + pos[n] - from)));
+    std::span<const Spike> pre(l1.spikes.data() + mark1, l1.spikes.size() - mark1);
+    for (std::size_t l = 2; l < n_layers; ++l) {
+      LayerState& layer = s.layers[l];
+      const std::size_t mark = layer.spikes.size();
+      StepAbove(model, net.layers[l], s.layers[l - 1], layer, n, pre);
+      pre = std::span<const Spike>(layer.spikes.data() + mark, layer.spikes.size() - mark);
+    }
+    if (n == last_step || StopHolds(s, stop)) return n;
+  }
+}
+
 // A fresh window whose driven inputs all fire one regular train from step 0
 // (nothing switched since): neuron i of the first layer then sees
 // V_i(n) = W_i R(n), W_i the sum of its weights from the driven inputs and R
@@ -530,20 +627,10 @@ int RunSynchronousStart(const LifModel& model, const Network& net, NetworkState&
       if (n == last_step || StopHolds(s, stop)) break;
     }
   } else {
-    LayerState& l1 = s.layers[1];
-    for (;; ++n) {
-      const std::int32_t* from = order + (n > 0 ? pos[n - 1] : 0);
-      const std::size_t mark1 = l1.spikes.size();
-      StepAbove(model, net.layers[1], l0, l1, n,
-                std::span<const std::int32_t>(from, static_cast<std::size_t>(order + pos[n] - from)));
-      std::span<const Spike> pre(l1.spikes.data() + mark1, l1.spikes.size() - mark1);
-      for (std::size_t l = 2; l < n_layers; ++l) {
-        LayerState& layer = s.layers[l];
-        const std::size_t mark = layer.spikes.size();
-        StepAbove(model, net.layers[l], s.layers[l - 1], layer, n, pre);
-        pre = std::span<const Spike>(layer.spikes.data() + mark, layer.spikes.size() - mark);
-      }
-      if (n == last_step || StopHolds(s, stop)) break;
+    if (n_layers == 2 && s.layers[1].u0.size() <= 4 && net.layers[1].rows() >= 4) {
+      n = StepSmallLayerOnCrossings(model, net.layers[1], l0, s, order, pos, last_step, stop);
+    } else {
+      n = StepAboveOnCrossings(model, net, s, order, pos, last_step, stop);
     }
     // The first layer's spikes up to step n: flags of every neuron in one
     // vectorised pass, the list in crossing order.
