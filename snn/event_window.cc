@@ -6,6 +6,10 @@
 #include <cstring>
 #include <limits>
 
+#if defined(__x86_64__)
+#include <immintrin.h>
+#endif
+
 #include "snn/network.h"
 
 #include "snn/kernels.h"
@@ -312,6 +316,11 @@ void MaterializeInputs(const LifModel& model, InputState& in, int n) {
   }
 }
 
+// The neurons of the first layer are sorted in four quarters, so that the
+// counting sort's increments run four independent chains.
+constexpr int kQuarters = 4;
+inline int QuarterStart(int q, int m) { return q * m / kQuarters; }
+
 // For each of the m summed weights w, the first step n in [1, n_hi] with
 // w * r[n] > theta, or kNever: the first layer's crossings under one regular
 // train (r = LifModel::train_response). With rmax its running maximum,
@@ -319,25 +328,15 @@ void MaterializeInputs(const LifModel& model, InputState& in, int n) {
 // first exceeds theta exactly where w * r[n] first does, so the crossing is
 // 1 + the number of steps with w * rmax[n] <= theta: counted for all
 // neurons at once over a short range (vectorised, no branch), found by
-// bisection over a long one. The count also gives, per step n, how many
-// neurons have not crossed by n (later[n], later[0] = m): returns whether
-// later[0..n_hi] was written (the short range only).
+// bisection over a long one.
 SPIKEFLY_CLONES
-bool FirstTrainCrossings(const Scalar* __restrict w, std::int32_t* __restrict found, int m, const double* rmax,
-                         int n_hi, Scalar theta, std::int32_t* __restrict later) {
-  const bool counted = n_hi <= 64;
-  if (counted) {
+void FirstTrainCrossings(const Scalar* __restrict w, std::int32_t* __restrict found, int m, const double* rmax,
+                         int n_hi, Scalar theta) {
+  if (n_hi <= 64) {
     for (int j = 0; j < m; ++j) found[j] = 1;
-    later[0] = m;
     for (int n = 1; n <= n_hi; ++n) {
       const auto x = static_cast<Scalar>(rmax[n]);
-      int c = 0;
-      for (int j = 0; j < m; ++j) {
-        const int below = w[j] * x <= theta ? 1 : 0;
-        found[j] += below;
-        c += below;
-      }
-      later[n] = c;
+      for (int j = 0; j < m; ++j) found[j] += w[j] * x <= theta ? 1 : 0;
     }
   } else {
     for (int j = 0; j < m; ++j) {
@@ -355,7 +354,111 @@ bool FirstTrainCrossings(const Scalar* __restrict w, std::int32_t* __restrict fo
     }
   }
   for (int j = 0; j < m; ++j) found[j] = found[j] > n_hi ? kNever : found[j];
-  return counted;
+}
+
+#if !defined(SPIKEFLY_NO_TARGET_CLONES) && !defined(SPIKEFLY_SNN_DOUBLE) && defined(__x86_64__)
+#define SPIKEFLY_TRAIN_SEARCH_AVX512 1
+// FirstTrainCrossings for n_hi <= 31 with AVX-512: per lane a branch-free
+// binary search for the count of steps n in [1, 31] with w * x[n] <= theta
+// (x: rmax in float, padded past n_hi with x[n_hi]; non-decreasing, so the
+// predicate is monotone in n), the table of 32 steps held in two registers
+// (vpermt2ps). The same products and comparisons as the count, hence the
+// same crossings on every machine.
+[[gnu::target("avx512f")]]
+void FirstTrainCrossings512(const float* __restrict w, std::int32_t* __restrict found, int m, const float* x32,
+                            int n_hi, float theta) {
+  const __m512 t_lo = _mm512_loadu_ps(x32);
+  const __m512 t_hi = _mm512_loadu_ps(x32 + 16);
+  const __m512 th = _mm512_set1_ps(theta);
+  const __m512i never = _mm512_set1_epi32(kNever);
+  const __m512i limit = _mm512_set1_epi32(n_hi);
+  const __m512i one = _mm512_set1_epi32(1);
+  for (int j = 0; j < m; j += 16) {
+    const int left = m - j;
+    const __mmask16 lanes = left >= 16 ? __mmask16(0xffff) : static_cast<__mmask16>((1u << left) - 1u);
+    const __m512 wv = _mm512_maskz_loadu_ps(lanes, w + j);
+    __m512i p = _mm512_setzero_si512();
+    for (int step = 16; step >= 1; step /= 2) {
+      const __m512i idx = _mm512_add_epi32(p, _mm512_set1_epi32(step));
+      const __m512 xv = _mm512_permutex2var_ps(t_lo, idx, t_hi);
+      const __mmask16 le = _mm512_cmp_ps_mask(_mm512_mul_ps(wv, xv), th, _CMP_LE_OQ);
+      p = _mm512_mask_mov_epi32(p, le, idx);
+    }
+    // found = p + 1, kNever past n_hi.
+    const __m512i f = _mm512_add_epi32(p, one);
+    const __m512i out = _mm512_mask_mov_epi32(f, _mm512_cmpgt_epi32_mask(f, limit), never);
+    _mm512_mask_storeu_epi32(found + j, lanes, out);
+  }
+}
+
+bool HasAvx512() {
+  static const bool has = __builtin_cpu_supports("avx512f");
+  return has;
+}
+#endif
+
+// FirstTrainCrossings, by the vectorised search when this CPU has it.
+void TrainCrossings(const Scalar* w, std::int32_t* found, int m, const double* rmax, int n_hi, Scalar theta) {
+#ifdef SPIKEFLY_TRAIN_SEARCH_AVX512
+  if (n_hi <= 31 && HasAvx512()) {
+    float x32[32];
+    for (int n = 0; n < 32; ++n) x32[n] = static_cast<float>(rmax[std::min(n, n_hi)]);
+    FirstTrainCrossings512(w, found, m, x32, n_hi, theta);
+    return;
+  }
+#endif
+  FirstTrainCrossings(w, found, m, rmax, n_hi, theta);
+}
+
+// The neurons that cross (found[i] <= last_step) in order of step, then
+// index (stepping's order): a counting sort into order[0 .. n0), the others
+// after them. On return pos[k] (k = 0 .. last_step) is the end of step k's
+// neurons in `order` (pos[0] = 0: nothing crosses at step 0). pos holds
+// 4 (last_step + 2) entries. Branch-free: the neurons that do not cross
+// form a last group (step last_step + 1); the histogram and the scatter run
+// over the four quarters of the neurons interleaved, so that their
+// increments form four independent chains.
+void SortCrossings(const std::int32_t* __restrict found, int n0, int last_step, std::int32_t* __restrict pos,
+                   std::int32_t* __restrict order) {
+  const int never = last_step + 1, stride = last_step + 2;
+  std::int32_t* p0 = pos;
+  std::int32_t* p1 = pos + stride;
+  std::int32_t* p2 = pos + 2 * stride;
+  std::int32_t* p3 = pos + 3 * stride;
+  const int b1 = QuarterStart(1, n0), b2 = QuarterStart(2, n0), b3 = QuarterStart(3, n0);
+  const int len = b1;  // the shortest quarter (q * n0 / 4 rounds down)
+  auto step_of = [&](int i) { return std::min(found[i], never); };
+  std::fill(pos, pos + kQuarters * stride, 0);
+  for (int t = 0; t < len; ++t) {
+    ++p0[step_of(t)];
+    ++p1[step_of(b1 + t)];
+    ++p2[step_of(b2 + t)];
+    ++p3[step_of(b3 + t)];
+  }
+  if (b1 + len < b2) ++p1[step_of(b1 + len)];
+  if (b2 + len < b3) ++p2[step_of(b2 + len)];
+  if (b3 + len < n0) ++p3[step_of(b3 + len)];
+  // Starts: step k's neurons of quarter q follow every neuron of an earlier
+  // step and those of quarters q' < q of step k.
+  for (int k = 1, acc = 0; k <= never; ++k) {
+    for (int q = 0; q < kQuarters; ++q) {
+      const std::int32_t c = pos[q * stride + k];
+      pos[q * stride + k] = acc;
+      acc += c;
+    }
+  }
+  for (int t = 0; t < len; ++t) {
+    order[p0[step_of(t)]++] = t;
+    order[p1[step_of(b1 + t)]++] = b1 + t;
+    order[p2[step_of(b2 + t)]++] = b2 + t;
+    order[p3[step_of(b3 + t)]++] = b3 + t;
+  }
+  if (b1 + len < b2) order[p1[step_of(b1 + len)]++] = b1 + len;
+  if (b2 + len < b3) order[p2[step_of(b2 + len)]++] = b2 + len;
+  if (b3 + len < n0) order[p3[step_of(b3 + len)]++] = b3 + len;
+  // End of step k = the end of its last quarter's neurons.
+  pos[0] = 0;
+  for (int k = 1; k <= last_step; ++k) pos[k] = p3[k];
 }
 
 // The records of first-layer neurons crossing at steps found[i] (kNever: not
@@ -368,7 +471,8 @@ SPIKEFLY_CLONES
 void TrainCrossingRecordsLoop(const Scalar* __restrict w, const std::int32_t* __restrict found,
                               const double* __restrict r, double theta, double dt, double tau0, int n,
                               double* __restrict first_ms, double* __restrict v_before, double* __restrict v_at,
-                              double* __restrict decay0_at, double* __restrict decay1_at, int k_max) {
+                              double* __restrict decay0_at, double* __restrict decay1_at,
+                              Scalar* __restrict decay0_s, Scalar* __restrict decay1_s, int k_max) {
   constexpr double kInv[] = {0.0, 1.0, 1.0 / 2, 1.0 / 3, 1.0 / 4, 1.0 / 5, 1.0 / 6, 1.0 / 7};
   for (int i = 0; i < n; ++i) {
     // found[i] >= 1; kNever (no crossing) becomes k_max, a valid index (a min, not a select: vectorises).
@@ -390,8 +494,11 @@ void TrainCrossingRecordsLoop(const Scalar* __restrict w, const std::int32_t* __
     v_before[i] = vb;
     v_at[i] = va;
     first_ms[i] = t;
+    const double e4 = (e * e) * (e * e);
     decay0_at[i] = e;
-    decay1_at[i] = (e * e) * (e * e);
+    decay1_at[i] = e4;
+    decay0_s[i] = static_cast<Scalar>(e);
+    decay1_s[i] = static_cast<Scalar>(e4);
   }
 }
 
@@ -399,7 +506,7 @@ void TrainCrossingRecords(const Vector& w, const std::int32_t* found, const doub
                           int last_step, LayerState& s) {
   TrainCrossingRecordsLoop(w.data(), found, r, p.theta, p.dt_ms, p.tau0_ms, static_cast<int>(w.size()),
                            s.first_ms.data(), s.v_before.data(), s.v_at.data(), s.decay0_at.data(),
-                           s.decay1_at.data(), std::max(last_step, 1));
+                           s.decay1_at.data(), s.search_u0.data(), s.search_u1.data(), std::max(last_step, 1));
 }
 
 // Sums the columns of the driven inputs into the first layer's `add` (in
@@ -464,8 +571,10 @@ int StepSmallLayerOnCrossings(const LifModel& model, const Weights& w, const Lay
   const auto d1 = static_cast<Scalar>(model.decay1());
   const auto inv_kappa = static_cast<Scalar>(1.0 / model.kappa());
   const auto theta = static_cast<Scalar>(p.theta);
-  const double* r0s = l0.decay0_at.data();
-  const double* r1s = l0.decay1_at.data();
+  // The trace factors in Scalar (the synchronous start's records keep them
+  // in search_u0/u1: the same values IntegrateSpikesN converts).
+  const Scalar* r0s = l0.search_u0.data();
+  const Scalar* r1s = l0.search_u1.data();
   Lanes4 u0 = {}, u1 = {}, v = {};
   for (std::int32_t i = 0; i < n1; ++i) {
     u0[i] = l1.u0[i];
@@ -491,8 +600,8 @@ int StepSmallLayerOnCrossings(const LifModel& model, const Weights& w, const Lay
       Lanes4 a0[4] = {}, a1[4] = {};
       auto add = [&](int q, std::int32_t j) {
         const Lanes4 col = LoadLanes4(w.col(j).data());
-        a0[q] += static_cast<Scalar>(r0s[j]) * col;
-        a1[q] += static_cast<Scalar>(r1s[j]) * col;
+        a0[q] += r0s[j] * col;
+        a1[q] += r1s[j] * col;
       };
       const std::int32_t* k = order + (n > 0 ? pos[n - 1] : 0);
       const std::int32_t* end = order + pos[n];
@@ -564,9 +673,8 @@ int RunSynchronousStart(const LifModel& model, const Network& net, NetworkState&
   const double* r = model.train_response();
   const double dt = p.dt_ms;
   std::int32_t* found = l0.search_k.data();
-  std::int32_t* pos = l0.bucket.data();  // (last_step + 2) used
-  const bool counted = FirstTrainCrossings(l0.add.data(), found, n0, model.train_response_max(), last_step,
-                                           static_cast<Scalar>(p.theta), pos);
+  std::int32_t* pos = l0.bucket.data();
+  TrainCrossings(l0.add.data(), found, n0, model.train_response_max(), last_step, static_cast<Scalar>(p.theta));
   if (dt / p.tau0_ms < 0.02) {
     TrainCrossingRecords(l0.add, found, r, p, last_step, l0);
   } else {
@@ -581,28 +689,12 @@ int RunSynchronousStart(const LifModel& model, const Network& net, NetworkState&
       l0.v_at[i] = v;
       l0.decay0_at[i] = model.SubstepDecay0(k * dt - t_ms);
       l0.decay1_at[i] = LifModel::SubstepDecay1From0(l0.decay0_at[i]);
+      l0.search_u0[i] = static_cast<Scalar>(l0.decay0_at[i]);
+      l0.search_u1[i] = static_cast<Scalar>(l0.decay1_at[i]);
     }
   }
-  // The crossing neurons by step, then index (stepping's order), in
-  // cand_neuron: a counting sort, branch-free (the neurons that do not cross
-  // go to a last group, step last_step + 1). pos[k] (k >= 1) is first the
-  // start of step k's neurons (from the count: the neurons that cross
-  // before k, n0 - later[k - 1]), after the scatter its end; pos[0] = 0.
-  const int never = last_step + 1;
-  if (counted) {
-    for (int k = never; k >= 1; --k) pos[k] = n0 - pos[k - 1];
-  } else {
-    std::fill(pos, pos + never + 1, 0);
-    for (int i = 0; i < n0; ++i) ++pos[std::min(found[i], never)];
-    for (int k = 1, acc = 0; k <= never; ++k) {
-      const std::int32_t c = pos[k];
-      pos[k] = acc;
-      acc += c;
-    }
-  }
-  pos[0] = 0;
   std::int32_t* order = l0.cand_neuron.data();
-  for (int i = 0; i < n0; ++i) order[pos[std::min(found[i], never)]++] = i;
+  SortCrossings(found, n0, last_step, pos, order);
 
   // Step by step: the layers above are stepped on the first layer's
   // crossings of step n (order[pos[n - 1] .. pos[n])); the first layer's

@@ -161,7 +161,7 @@ LayerState MakeLayerState(int n_out, int n_pre, int window_steps) {
     s.search_u1 = Vector::Zero(padded);
     s.search_idx.assign(static_cast<std::size_t>(padded), 0);
     s.search_k.assign(static_cast<std::size_t>(padded), 0);
-    s.bucket.assign(static_cast<std::size_t>(window_steps) + 2, 0);
+    s.bucket.assign(4 * (static_cast<std::size_t>(window_steps) + 2), 0);
     s.sum_cols.assign(static_cast<std::size_t>(std::max(n_pre, 0)), 0);
   }
   s.u0 = Vector::Zero(n_out);

@@ -105,7 +105,7 @@ struct LayerState {
   Vector search_u0, search_u1;           // (n_out) traces of the silent neurons, compacted
   std::vector<std::int32_t> search_idx;  // (n_out)
   std::vector<std::int32_t> search_k;    // (n_out) first crossing (steps after ref_step)
-  std::vector<std::int32_t> bucket;      // (window steps + 2) counting sort by step
+  std::vector<std::int32_t> bucket;      // (4 (window steps + 2)) counting sorts by step
   std::vector<std::int32_t> sum_cols;    // (n_pre) the on-grid columns last summed into `add`
   std::int32_t n_sum_cols = -1;
 };
