@@ -174,6 +174,45 @@ TEST(EventWindowTest, NegativeAndStrongWeightsMatchStepping) {
   CompareSolvers({{10, 20, 4}}, 20, 104, -0.6, 1.0);
 }
 
+// The synchronous start's crossing search (a binary search over a register
+// table for stretches of at most 31 steps where the CPU has AVX-512, a count
+// up to 64, a bisection beyond) and its counting sort, on a wide first layer
+// (a count of neurons that is not a multiple of 16 or 4) whose summed
+// weights cross at every step of the stretch, some never, some negative:
+// every first step, time and the spike order as stepping gives them.
+TEST(EventWindowTest, SynchronousStartCrossingsMatchSteppingOnEveryStretch) {
+  LifParams lp;
+  lp.window_ms = 200;
+  const LifModel model(lp);
+  std::mt19937_64 rng(105);
+  Network net;
+  const int n_in = 6, n_hidden = 203;
+  net.layers.push_back(testing::RandomWeights(rng, n_hidden, n_in, -0.3, 1.2));
+  // Rows scaled from 0.3x to 8x: crossings from the first steps to never.
+  for (int i = 0; i < n_hidden; ++i)
+    net.layers[0].row(i) *= static_cast<Scalar>(0.3 * std::pow(8.0 / 0.3, static_cast<double>(i) / n_hidden));
+  net.layers.push_back(testing::RandomWeights(rng, 4, n_hidden, 0.0, 0.02));
+  int compared = 0;
+  for (const int last : {1, 7, 31, 32, 64, 65, 150}) {
+    for (const bool two_layers : {false, true}) {
+      Network n = net;
+      if (!two_layers) n.layers.pop_back();
+      WindowStop stop;
+      stop.all_outputs = false;
+      NetworkState ev = MakeNetworkState(model, n), st = MakeNetworkState(model, n);
+      for (NetworkState* s : {&ev, &st}) {
+        for (int i = 0; i < n_in; ++i) s->input.driven[static_cast<std::size_t>(i)] = 1;
+        ResetWindow(*s);
+      }
+      AdvanceWindow(model, n, ev, last, stop, WindowSolver::kEventDriven);
+      AdvanceWindow(model, n, st, last, stop, WindowSolver::kStepped);
+      const std::string what = "last " + std::to_string(last) + (two_layers ? " two layers" : " one layer");
+      compared += ExpectSameWindow(ev, st, what);
+    }
+  }
+  EXPECT_GT(compared, 1500);
+}
+
 // The ball agent's network under both solvers: decisions, read-outs and TD
 // updates agree.
 TEST(EventWindowTest, HiddenActorCriticDecidesAndLearnsTheSameWithBothSolvers) {
