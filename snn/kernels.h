@@ -6,8 +6,15 @@
 #include "snn/network.h"
 
 // The inner loops are compiled for AVX-512, AVX2 and the baseline and picked
-// at load time; element-wise arithmetic only (no reductions, no FMA
-// contraction in ISO C++ mode), so every variant gives bit-identical results.
+// at load time; element-wise arithmetic only (no reductions), so every
+// variant gives bit-identical results. GCC contracts a * b + c into an FMA
+// (-ffp-contract=fast is its default for C++, ISO mode included) wherever
+// the instruction set has one, and every variant has the same: FMA comes
+// from -march (SPIKEFLY_ARCH, x86-64-v3 by default), not from the clones
+// (target "avx512f" and "avx2" add none of their own), so each element is
+// contracted alike in all variants of one binary. Binaries built for
+// different SPIKEFLY_ARCH levels (with FMA or without) may differ in the
+// last bits, as Eigen's own vectorisation differs between them anyway.
 // SPIKEFLY_NO_TARGET_CLONES (CMake SPIKEFLY_TARGET_CLONES=OFF, as for
 // ThreadSanitizer and the fuzz build): one variant only.
 #if defined(SPIKEFLY_NO_TARGET_CLONES)
