@@ -204,6 +204,7 @@ WindowObservation WindowCrossing::Reset(std::uint64_t seed) {
   trajectory_.clear();
   next_record_ms_ = 0.0;
   if (record_) trajectory_.push_back({0.0, start.x(), start.y(), start.z()});
+  last_seen_.reset();
   Look();
   // The optimal number of moves: from the geometric state of the start.
   const WindowInfo info = MakeInfo();
@@ -216,6 +217,10 @@ void WindowCrossing::Look() {
   camera_.Render(scene_, world_->camera_W(), image_);
   physics::AddSensorNoise(params_.sensor.noise_std_gray, rng_, image_);
   sighting_ = perception_.Find(image_);
+  if (sighting_) {
+    last_seen_ = sighting_;
+    last_seen_camera_W_ = world_->camera_W();
+  }
 }
 
 Eigen::Vector2d WindowCrossing::FacingWallPx(const Eigen::Vector2d& px) const {
@@ -304,12 +309,15 @@ WindowStep WindowCrossing::StepCells(int d_row, int d_col, bool centre) {
   const double cell = params_.perception.grid_cell_m;
   // The move's target in cells: up is +z, left is +y.
   Eigen::Vector2d d_cells(-d_col, -d_row);
-  if (centre && sighting_) {
+  std::optional<Eigen::Vector2d> true_px;
+  if (centre && oracle_) true_px = camera_.Project(world_->camera_W(), physics::WindowCentreW(wall_, window_yz_));
+  if (centre && (oracle_ ? true_px.has_value() : sighting_.has_value())) {
     // Where the window should appear after the move, against where it is, in
     // the perceived state's cells (the window right of the image centre by
     // one cell: the UAV is one cell left of it, col 1). Moving left (+y)
-    // moves the window right in the image, moving up moves it down.
-    const Eigen::Vector2d seen = FacingWallPx(sighting_->centre_px);
+    // moves the window right in the image, moving up moves it down. (The
+    // oracle: where the window truly is.)
+    const Eigen::Vector2d seen = FacingWallPx(oracle_ ? *true_px : sighting_->centre_px);
     const physics::GridState s = perception_.StateOf(seen);
     const Eigen::Vector2d o = (seen - Eigen::Vector2d(0.5 * camera_.width(), 0.5 * camera_.height())) / perception_.cell_px();
     const Eigen::Vector2d want(2.0 - (s.col + d_col), 2.0 - (s.row + d_row));
@@ -366,7 +374,17 @@ WindowStep WindowCrossing::Step(WindowAction action) {
     if (ok) Look();
     return FinishMove(ok);
   }
+  return Forward(false);
+}
 
+WindowStep WindowCrossing::StepForwardOnMemory() {
+  if (done_) throw std::logic_error("WindowCrossing::StepForwardOnMemory: the episode has ended; call Reset");
+  if (!last_seen_) throw std::logic_error("WindowCrossing::StepForwardOnMemory: the window was never seen");
+  if (sighting_) throw std::logic_error("WindowCrossing::StepForwardOnMemory: the window is seen: use Step(kForward)");
+  return Forward(true);
+}
+
+WindowStep WindowCrossing::Forward(bool from_memory) {
   WindowStep out;
   bool ok = true;
   // Align on the window's centre as seen, scaled by its apparent size; each
@@ -379,7 +397,21 @@ WindowStep WindowCrossing::Step(WindowAction action) {
     // The camera sits camera_forward_m ahead of the body's centre along the
     // heading: turned, it is that much to the side; the body is what must pass.
     const double camera_side_m = world_->camera_W().y() - world_->uav().p_W.y();
-    if (oracle_) {
+    if (from_memory && look == 0 && !oracle_) {
+      // Where the window was last seen from where the camera was then, and
+      // how far the camera has moved since (odometry). The scale from the
+      // wall's known distance (not the outline's apparent size, which the
+      // heading and an off-axis view distort: a sighting from a cell or two
+      // away has no later look to correct it if this one misses).
+      const physics::WindowSighting& w = *last_seen_;
+      const double depth_m = wall_.distance_m - 0.5 * wall_.thickness_m - last_seen_camera_W_.x();
+      const double m_per_px = depth_m / camera_.focal_px();
+      const Eigen::Vector2d off =
+          FacingWallPx(w.centre_px) - Eigen::Vector2d(0.5 * camera_.width(), 0.5 * camera_.height());
+      const Eigen::Vector3d moved = world_->camera_W() - last_seen_camera_W_;
+      target_W_.y() -= off.x() * m_per_px + moved.y() - camera_side_m;
+      target_W_.z() -= off.y() * m_per_px + moved.z();
+    } else if (oracle_) {
       // The true offset of the window's centre from the camera.
       const Eigen::Vector3d c_W = physics::WindowCentreW(wall_, window_yz_);
       target_W_.y() += c_W.y() - world_->camera_W().y() + camera_side_m;

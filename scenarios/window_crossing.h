@@ -235,10 +235,18 @@ class WindowCrossing {
   // `centre` and the window seen, the move also takes out where in its cell
   // the window was seen: it ends where the window should appear at the centre
   // of the cell it leads to (the window seen right of its cell's centre: the
-  // move ends that much further left). Counts as one move. Throws
+  // move ends that much further left; the oracle: the window's true place). Counts as one move. Throws
   // std::invalid_argument naming "d_row"/"d_col" for a value out of range or
   // a move off the grid or the altitude limits (the components' info.allowed).
   WindowStep StepCells(int d_row, int d_col, bool centre);
+  // Forward with the window not seen now, on where it was last seen: the UAV
+  // aligns on that sighting, corrected by its own displacement since (its
+  // odometry), then looks and corrects as Step(kForward) does and flies
+  // through. Throws std::logic_error when the window was never seen in this
+  // episode, the episode has ended, or the window is seen now (use Step(kForward)).
+  WindowStep StepForwardOnMemory();
+  // Whether the window has been seen in this episode (what StepForwardOnMemory needs).
+  bool remembers_window() const { return last_seen_.has_value(); }
 
   bool done() const { return done_; }
   // The truth and the allowed actions now (what the next Step's info would start from).
@@ -263,6 +271,8 @@ class WindowCrossing {
 
  private:
   void Look();
+  // The final pass: align (the first correction from the last sighting when `from_memory`), fly through.
+  WindowStep Forward(bool from_memory);
   WindowInfo MakeInfo() const;
   WindowObservation Observe() const;
   // One physics step with the wind.
@@ -294,6 +304,8 @@ class WindowCrossing {
   physics::Scene scene_;
   cv::Mat image_;
   std::optional<physics::WindowSighting> sighting_;
+  std::optional<physics::WindowSighting> last_seen_;  // the last sighting of this episode
+  Eigen::Vector3d last_seen_camera_W_ = Eigen::Vector3d::Zero();  // where the camera was then
   int moves_ = 0;
   int optimal_moves_ = 0;
   bool crossed_ = false;

@@ -7,6 +7,8 @@
 #include <memory>
 #include <stdexcept>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -99,6 +101,8 @@ void AddWindowCommands(CLI::App& app) {
     int threads = 2;
     bool baselines = false;
     bool defaults = false;
+    std::string flights;
+    bool flights_camera = false;
   };
   auto e = std::make_shared<EvalOptions>();
   CLI::App* ev = eval->add_subcommand(
@@ -111,6 +115,11 @@ void AddWindowCommands(CLI::App& app) {
                                         "{\"scenario\": {\"wind\": {\"steady_lateral_max_mps\": 3}}}");
   ev->add_flag("--baselines", e->baselines, "Also fly the gridworld actor, the scripted controller and the oracle "
                                             "on the same placements");
+  ev->add_option("--flights", e->flights, "Write every flight of the spiking pilot (and, with --baselines, of each "
+                                          "baseline) to this JSON-lines file: placement, outcome, each decision's "
+                                          "perceived and true state, confidence and action");
+  ev->add_flag("--flights-camera", e->flights_camera, "With --flights: each decision also carries its camera frame "
+                                                     "(PNG, base64) and the detected outline");
   ev->add_flag("--defaults", e->defaults, "Print the complete default configuration and exit");
   ev->callback([e] {
     if (e->defaults) {
@@ -141,7 +150,37 @@ void AddWindowCommands(CLI::App& app) {
     auto trainer = engine::MakeTrainer("window", w.metadata.value("seed", std::uint64_t{0}), config,
                                        {{"episodes", 1}}, &w);  // evaluation only: the budget is never trained
     const auto& t = dynamic_cast<const engine::WindowTrainer&>(*trainer);
-    json result = e->baselines ? t.EvaluateWithBaselines(e->seed) : t.Evaluate(e->seed);
+    json result;
+    if (e->flights.empty()) {
+      result = e->baselines ? t.EvaluateWithBaselines(e->seed) : t.Evaluate(e->seed);
+    } else {
+      // The same evaluations, each flight logged (one JSON line per flight and pilot).
+      std::string lines;
+      const std::pair<const char*, engine::WindowPilot> pilots[] = {{"spiking", engine::WindowPilot::kSpiking},
+                                                                    {"gridworld", engine::WindowPilot::kGridworld},
+                                                                    {"scripted", engine::WindowPilot::kScripted},
+                                                                    {"oracle", engine::WindowPilot::kOracle},
+                                                                    {"oracle_diagonal",
+                                                                     engine::WindowPilot::kOracleDiagonal}};
+      for (const auto& [name, pilot] : pilots) {
+        if (!e->baselines && pilot != engine::WindowPilot::kSpiking) continue;
+        std::vector<json> log;
+        const json r = t.EvaluatePilot(pilot, e->seed, e->episodes, &log, e->flights_camera).ToJson();
+        if (pilot == engine::WindowPilot::kSpiking) {
+          result = r;
+          result["scenario"] = "window";
+          result["placements"] = e->episodes;
+          result["input_code"] = t.config()["training"]["input_code"];
+        } else {
+          result["baselines"][name] = r;
+        }
+        for (json& f : log) {
+          f["pilot"] = name;
+          lines += f.dump() + "\n";
+        }
+      }
+      WriteText(e->flights, lines);
+    }
     result["seed"] = e->seed;
     result["weights_scenario"] = scenario;
     std::printf("%s\n", result.dump().c_str());

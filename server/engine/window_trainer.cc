@@ -21,6 +21,7 @@ constexpr std::uint64_t kInitStream = 1;
 constexpr std::uint64_t kEvalStream = 2;
 constexpr std::uint64_t kTrainStream = 3;
 constexpr std::uint64_t kExploreStream = 4;
+constexpr std::uint64_t kValidStream = 5;
 constexpr int kMoves = 4;
 constexpr int kDiagonals = 4;   // the flight agent's optional diagonal moves, after the grid moves
 constexpr int kMaxActions = 9;
@@ -32,6 +33,9 @@ constexpr const char* kMoveName[kMoves + kDiagonals] = {"up",      "down",     "
 int MoveActions(const WindowTrainingParams& p) { return kMoves + (p.diagonal_moves ? kDiagonals : 0); }
 constexpr int kCentreCell = 12;  // (2, 2)
 constexpr int kCells = 25;
+// Code 3: the window not found and never seen in this flight (nothing to dead-reckon from): one of
+// kSearch neurons fires, the k-th after k such looks (the last one for k >= kSearch - 1).
+constexpr int kSearch = 3;
 constexpr const char* kWeightsName = "output.weight";
 
 class NullSink final : public EventSink {
@@ -72,13 +76,18 @@ int Greedy(const std::vector<double>& policy) {
 // The input neurons driven by an observation (see WindowTrainingParams::input_code).
 // `remembered`: code 2's dead-reckoned cell (the last perceived cell moved by
 // the moves flown since), nullptr when there is none.
+// `misses`: code 3's count of looks so far without any sighting.
 int Encode(const scenarios::WindowObservation& obs, const WindowTrainingParams& tp, bool gridworld,
-           const physics::GridState* remembered, int* out) {
+           const physics::GridState* remembered, int misses, int* out) {
   if (!obs.window_seen) {
     if (gridworld) return 0;
     int n = 0;
+    if (tp.input_code == 3 && !remembered) {
+      out[n++] = kCells + 1 + std::min(misses, kSearch - 1);
+      return n;
+    }
     out[n++] = kCells;
-    if (tp.input_code == 2 && remembered) out[n++] = remembered->index();
+    if (tp.input_code >= 2 && remembered) out[n++] = remembered->index();
     return n;
   }
   int n = 0;
@@ -117,6 +126,11 @@ nlohmann::json DecisionJson(const scenarios::WindowObservation& obs, const scena
                       {"true_state", {info.true_state.row, info.true_state.col}},
                       {"action", action},
                       {"confidence", obs.confidence}};
+  if (!with_camera) {  // a flight log: where perception put the window, and whether it was wholly in view
+    d["offset_cells"] = {obs.offset_cells.x(), obs.offset_cells.y()};
+    d["true_visible"] = info.true_visible;
+    d["moves"] = info.moves;
+  }
   if (with_camera) {
     d["camera"] = {{"width", obs.image.cols},
                    {"height", obs.image.rows},
@@ -152,7 +166,7 @@ void Validate(const WindowTrainingParams& p) {
   if (p.episodes_per_batch < 1 || p.episodes_per_batch > 4096)
     Reject("episodes_per_batch", p.episodes_per_batch, "must be in [1, 4096]");
   if (p.threads < 1 || p.threads > 256) Reject("threads", p.threads, "must be in [1, 256]");
-  if (p.input_code < 0 || p.input_code > 2) Reject("input_code", p.input_code, "must be 0, 1 or 2");
+  if (p.input_code < 0 || p.input_code > 3) Reject("input_code", p.input_code, "must be 0, 1, 2 or 3");
   if (!(p.offset_threshold_cells > 0 && p.offset_threshold_cells < 0.5))
     Reject("offset_threshold_cells", p.offset_threshold_cells, "must be in (0, 0.5)");
   if (!(p.low_confidence >= 0 && p.low_confidence <= 1)) Reject("low_confidence", p.low_confidence, "must be in [0, 1]");
@@ -187,11 +201,26 @@ void Validate(const WindowTrainingParams& p) {
   if (p.centring_moves != 0 && p.centring_moves != 1) Reject("centring_moves", p.centring_moves, "must be 0 or 1");
   if (p.freeze_transferred != 0 && p.freeze_transferred != 1)
     Reject("freeze_transferred", p.freeze_transferred, "must be 0 or 1");
+  if (p.forward_on_memory != 0 && p.forward_on_memory != 1)
+    Reject("forward_on_memory", p.forward_on_memory, "must be 0 or 1");
+  if (p.search_looks < 0 || p.search_looks > kSearch - 1)
+    Reject("search_looks", p.search_looks, "must be in [0, 2]");
+  if (p.search_move < -1 || p.search_move >= kMoves + kDiagonals)
+    Reject("search_move", p.search_move, "must be in [-1, 7]");
+  if (p.search_move >= kMoves && !p.diagonal_moves)
+    Reject("search_move", p.search_move, "is a diagonal: needs diagonal_moves 1");
+  if (p.search_move < 0 && !p.look_action) Reject("search_move", p.search_move, "-1 (look again) needs look_action 1");
   if (p.raster_every < 0) Reject("raster_every", p.raster_every, "must be >= 0");
   if (p.eval_every < 0) Reject("eval_every", p.eval_every, "must be >= 0");
+  if (p.validate_every < 0) Reject("validate_every", p.validate_every, "must be >= 0");
+  if (p.validation_placements < 1 || p.validation_placements > 100000)
+    Reject("validation_placements", p.validation_placements, "must be in [1, 100000]");
+  if (p.keep_best != 0 && p.keep_best != 1) Reject("keep_best", p.keep_best, "must be 0 or 1");
 }
 
-int WindowInputs(int input_code) { return input_code == 1 ? kCells + 6 : kCells + 1; }
+int WindowInputs(int input_code) {
+  return input_code == 1 ? kCells + 6 : input_code == 3 ? kCells + 1 + kSearch : kCells + 1;
+}
 
 int WindowActions(const WindowTrainingParams& p) { return MoveActions(p) + p.look_action; }
 
@@ -277,6 +306,7 @@ nlohmann::json WindowEvaluation::ToJson() const {
           {"perception_error_rate", perception_error_rate},
           {"mean_return", mean_return},
           {"mean_duration_ms", mean_duration_ms},
+          {"mean_duration_success_ms", mean_duration_success_ms},
           {"mean_decision_ms", mean_decision_ms},
           {"mean_reversals", mean_reversals},
           {"mean_not_found_decisions", mean_not_found_decisions},
@@ -303,6 +333,7 @@ WindowEvaluation Aggregate(std::span<const WindowFlight> flights) {
       success_moves += f.moves;
       success_optimal += f.optimal_moves;
       success_optimal_diagonal += f.optimal_moves_diagonal;
+      e.mean_duration_success_ms += f.duration_ms;
     }
     e.mean_optimal_moves_diagonal += f.optimal_moves_diagonal;
     e.mean_progress_moves += f.progress_moves;
@@ -344,6 +375,7 @@ WindowEvaluation Aggregate(std::span<const WindowFlight> flights) {
   e.moves_ratio = success_optimal > 0 ? success_moves / success_optimal : 0.0;
   e.moves_ratio_all = optimal > 0 ? moves / optimal : 0.0;
   e.mean_moves_success = successes > 0 ? success_moves / successes : 0.0;
+  e.mean_duration_success_ms = successes > 0 ? e.mean_duration_success_ms / successes : 0.0;
   e.moves_ratio_diagonal = success_optimal_diagonal > 0 ? success_moves / success_optimal_diagonal : 0.0;
   e.mean_optimal_moves_diagonal /= n;
   for (double* x : {&e.mean_progress_moves, &e.mean_wasted_relook, &e.mean_wasted_not_found,
@@ -431,6 +463,21 @@ void WindowTrainer::InitFromGridworld() {
     w.row(ap.n_critic + moves).setConstant(static_cast<snn::Scalar>(ap.actor_w_min));
     w(ap.n_critic + moves, kCentreCell) = static_cast<snn::Scalar>(ap.actor_init_max);
   }
+  if (config_.training.input_code == 3) {
+    // Code 3: the window never seen yet in the flight (the start is drawn
+    // with it wholly in view, so the perception missed it). First look again
+    // (a competitor there, as on the centre cell); after search_looks misses
+    // the search move is the favourite (the upper clip) with "look again" the
+    // runner-up: a miss that repeats from the same place is the view's, not
+    // the noise's (docs/results.md). Flights refine both.
+    const WindowTrainingParams& tp = config_.training;
+    for (int k = 0; k < kSearch; ++k) {
+      const int c = kCells + 1 + k;
+      if (tp.look_action) w(ap.n_critic + moves, c) = static_cast<snn::Scalar>(ap.actor_init_max);
+      if (k >= tp.search_looks && tp.search_move >= 0)
+        w(ap.n_critic + tp.search_move, c) = static_cast<snn::Scalar>(ap.actor_w_max);
+    }
+  }
   agent_.SetWeights(w);
 }
 
@@ -444,8 +491,8 @@ nlohmann::json WindowTrainer::config() const {
 WindowFlight WindowTrainer::Fly(WindowPilot pilot, int worker, std::uint64_t seed, std::mt19937_64* explore,
                                 AgentGradient* g, WindowSample* sample) const {
   scenarios::WindowCrossing& env = *envs_[static_cast<std::size_t>(worker)];
-  env.set_record_trajectory(sample != nullptr);
-  env.set_oracle(pilot == WindowPilot::kOracle);
+  env.set_record_trajectory(sample != nullptr && sample->full);
+  env.set_oracle(pilot == WindowPilot::kOracle || pilot == WindowPilot::kOracleDiagonal);
   scenarios::WindowObservation obs = env.Reset(seed);
   scenarios::WindowInfo info = env.info();
   WindowFlight f;
@@ -507,11 +554,16 @@ WindowFlight WindowTrainer::Fly(WindowPilot pilot, int worker, std::uint64_t see
   int relooks = 0;
   int previous_move = -1;
   std::optional<physics::GridState> remembered;  // code 2: the dead-reckoned cell
+  int misses = 0;  // code 3: looks so far without any sighting in this flight
   while (!ended) {
     if (obs.window_seen) remembered = obs.state;
     ++f.looks;
     if (!obs.window_seen || !(obs.state == info.true_state)) ++f.perception_errors;
     const bool centred = obs.window_seen && obs.state == physics::GridState{2, 2};
+    // Lost with the dead-reckoned cell the centre: the centre is terminal there too.
+    const bool centred_on_memory = pilot == WindowPilot::kSpiking && tp.forward_on_memory && tp.input_code >= 2 &&
+                                   !obs.window_seen && remembered && *remembered == physics::GridState{2, 2} &&
+                                   env.remembers_window();
     const char* action_name = "forward";
     if (pilot == WindowPilot::kScripted) {
       if (!obs.window_seen) {
@@ -523,7 +575,7 @@ WindowFlight WindowTrainer::Fly(WindowPilot pilot, int worker, std::uint64_t see
         action_name = "look again";
         step = env.StepOffset(Eigen::Vector2d::Zero());
         account(obs, info, step, true);
-        if (sample) sample->decisions.push_back(DecisionJson(obs, info, action_name, true));
+        if (sample) sample->decisions.push_back(DecisionJson(obs, info, action_name, sample->full));
         f.episode_return += step.reward;
         ended = step.terminated || step.truncated;
         obs = step.observation;
@@ -542,8 +594,25 @@ WindowFlight WindowTrainer::Fly(WindowPilot pilot, int worker, std::uint64_t see
         break;
       }
       step = env.Step(a);
-    } else if (centred) {
-      step = env.Step(scenarios::WindowAction::kForward);
+    } else if (pilot == WindowPilot::kOracleDiagonal) {
+      const physics::GridState& t = info.true_state;
+      if (t == physics::GridState{2, 2}) {
+        step = env.Step(scenarios::WindowAction::kForward);
+      } else {
+        int dr = t.row < 2 ? 1 : t.row > 2 ? -1 : 0;
+        const int dc = t.col < 2 ? 1 : t.col > 2 ? -1 : 0;
+        if (dr != 0 && !info.allowed[static_cast<std::size_t>(dr < 0 ? 0 : 1)]) dr = 0;  // off the altitude limits
+        if (dr == 0 && dc == 0) {
+          f.truncated = true;
+          break;
+        }
+        action_name = kMoveName[dr == 0 ? (dc < 0 ? 2 : 3) : dc == 0 ? (dr < 0 ? 0 : 1)
+                                                             : kMoves + (dr < 0 ? 0 : 2) + (dc < 0 ? 0 : 1)];
+        step = env.StepCells(dr, dc, true);
+      }
+    } else if (centred || centred_on_memory) {
+      step = centred ? env.Step(scenarios::WindowAction::kForward) : env.StepForwardOnMemory();
+      if (centred_on_memory) action_name = "forward on memory";
       if (pending.live) pending.reward += step.reward;
     } else {
       if (!obs.window_seen && gridworld) {
@@ -551,7 +620,7 @@ WindowFlight WindowTrainer::Fly(WindowPilot pilot, int worker, std::uint64_t see
         break;
       }
       int inputs[8];
-      const int n_in = Encode(obs, tp, gridworld, remembered ? &*remembered : nullptr, inputs);
+      const int n_in = Encode(obs, tp, gridworld, remembered ? &*remembered : nullptr, misses, inputs);
       std::array<std::uint8_t, kMaxActions> allowed{};
       bool any = false;
       for (int a = 0; a < kMoves; ++a) {
@@ -589,18 +658,19 @@ WindowFlight WindowTrainer::Fly(WindowPilot pilot, int worker, std::uint64_t see
         remembered->row = std::clamp(remembered->row + kMoveRow[a], 0, 4);
         remembered->col = std::clamp(remembered->col + kMoveCol[a], 0, 4);
       }
-      if (sample && sample->raster.is_null()) sample->raster = RasterOf(*net, s, moves);
+      if (sample && sample->full && sample->raster.is_null()) sample->raster = RasterOf(*net, s, moves);
       action_name = is_look ? "look again" : kMoveName[a];
-      if (sample) sample->decisions.push_back(DecisionJson(obs, info, action_name, true));
+      if (sample) sample->decisions.push_back(DecisionJson(obs, info, action_name, sample->full));
       if (is_look) step = env.StepOffset(Eigen::Vector2d::Zero());
       else if (gridworld) step = env.Step(a);
       else step = env.StepCells(kMoveRow[a], kMoveCol[a], tp.centring_moves != 0);
       pending = {true, slot, std::move(d), allowed, a, step.reward};
       slot = 1 - slot;
     }
-    if (sample && (pilot != WindowPilot::kSpiking && pilot != WindowPilot::kGridworld ? true : centred))
-      sample->decisions.push_back(DecisionJson(obs, info, action_name, true));
+    if (sample && (pilot != WindowPilot::kSpiking && pilot != WindowPilot::kGridworld ? true : centred || centred_on_memory))
+      sample->decisions.push_back(DecisionJson(obs, info, action_name, sample->full));
     account(obs, info, step, std::string_view(action_name) == "look again");
+    if (!obs.window_seen && !remembered) ++misses;
     f.episode_return += step.reward;
     ended = step.terminated || step.truncated;
     obs = step.observation;
@@ -612,7 +682,7 @@ WindowFlight WindowTrainer::Fly(WindowPilot pilot, int worker, std::uint64_t see
     snn::NetworkState& s = (*st)[static_cast<std::size_t>(slot)];
     snn::Decision d = net->MakeDecision();
     int inputs[8];
-    const int n_in = Encode(obs, tp, gridworld, remembered ? &*remembered : nullptr, inputs);
+    const int n_in = Encode(obs, tp, gridworld, remembered ? &*remembered : nullptr, misses, inputs);
     std::array<std::uint8_t, kMaxActions> allowed{};
     allowed.fill(1);
     net->Decide(s, std::span<const int>(inputs, static_cast<std::size_t>(n_in)),
@@ -641,6 +711,12 @@ WindowFlight WindowTrainer::Fly(WindowPilot pilot, int worker, std::uint64_t see
     sample->window = {{"center", {c.x(), c.y(), c.z()}},
                       {"side_m", env.wall().window_side_m},
                       {"wall_x_m", env.wall().distance_m - 0.5 * env.wall().thickness_m}};
+    {
+      const Eigen::Vector3d w = env.steady_wind();
+      sample->window["yaw_deg"] = env.yaw_deg();
+      sample->window["steady_wind_mps"] = {w.x(), w.y(), w.z()};
+      sample->window["start_cell"] = {env.start_cell().row, env.start_cell().col};
+    }
   }
   return f;
 }
@@ -654,6 +730,11 @@ nlohmann::json WindowTrainer::Advance(EventSink& sink) {
   const double t_end = tp.policy_temperature_ms;
   const double temperature =
       tp.temperature_start_ms > 0 ? tp.temperature_start_ms * std::pow(t_end / tp.temperature_start_ms, progress) : t_end;
+  // (A run shorter than validate_every batches is not validated: nothing to keep the best of.)
+  const bool validating =
+      tp.validate_every > 0 && episodes_ >= static_cast<std::int64_t>(tp.validate_every) * tp.episodes_per_batch;
+  nlohmann::json validation;
+  if (validating && best_batch_ < 0) validation = ValidateAndKeep();  // the start weights
   agent_.SetSchedule(std::pow(tp.rate_end_scale, progress), temperature);
   results_.resize(static_cast<std::size_t>(n));
   const bool want_sample = tp.raster_every > 0 && batches_ % tp.raster_every == 0;
@@ -679,9 +760,11 @@ nlohmann::json WindowTrainer::Advance(EventSink& sink) {
     snn::Weights& u = total_.blocks[0];
     const int n_critic = agent_.params().n_critic;
     // (The diagonals are new and learn everywhere.)
+    // (Code 3's search inputs are new too: the moves learn there.)
+    const int first_free = config_.training.input_code == 3 ? kCells + 1 : u.cols();
     snn::Scalar keep[kMoves];
     for (int a = 0; a < kMoves; ++a) keep[a] = u(n_critic + a, kCentreCell);
-    u.middleRows(n_critic, kMoves).setZero();
+    u.block(n_critic, 0, kMoves, first_free).setZero();
     for (int a = 0; a < kMoves; ++a) u(n_critic + a, kCentreCell) = keep[a];
   }
   const double scale = tp.update_scale * 16.0 / tp.episodes_per_batch;
@@ -705,6 +788,13 @@ nlohmann::json WindowTrainer::Advance(EventSink& sink) {
     td_baseline_ += std::min(1.0, tp.td_baseline_rate) * (batch_td - td_baseline_);
   episodes_done_ += n;
   ++batches_;
+  if (validating && (batches_ % tp.validate_every == 0 || episodes_done_ >= episodes_)) {
+    validation = ValidateAndKeep();
+    if (episodes_done_ >= episodes_ && tp.keep_best && best_batch_ != batches_) {
+      agent_.SetWeights(best_weights_);  // the run ends with its best validated weights
+      validation["restored_batch"] = best_batch_;
+    }
+  }
   wall_s_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
   const WindowEvaluation train = Aggregate(results_);
@@ -767,16 +857,81 @@ nlohmann::json WindowTrainer::Advance(EventSink& sink) {
                         {"update_norm", norm},
                         {"eval_success_rate", eval_success},
                         {"wall_s", wall_s_}};
+  // Every row has the validation's columns (-1: not validated at this batch).
+  nlohmann::json v = {{"validation_score", -1.0}, {"validation_success_rate", -1.0}, {"validation_mean_moves", -1.0},
+                      {"validation_moves_ratio_diagonal", -1.0}, {"best_validation_score", best_score_},
+                      {"best_batch", best_batch_}, {"restored_batch", -1}};
+  if (!validation.is_null()) v.update(validation);
+  row.update(v);
   sink.Publish({"iteration", row});
   return row;
 }
 
 WindowEvaluation WindowTrainer::EvaluatePilot(WindowPilot pilot, std::uint64_t seed, int episodes) const {
+  return EvaluateOn(pilot, seed, kEvalStream, episodes, nullptr, false);
+}
+
+WindowEvaluation WindowTrainer::EvaluatePilot(WindowPilot pilot, std::uint64_t seed, int episodes,
+                                              std::vector<nlohmann::json>* log, bool camera) const {
+  return EvaluateOn(pilot, seed, kEvalStream, episodes, log, camera);
+}
+
+WindowEvaluation WindowTrainer::Validate() const {
+  return EvaluateOn(WindowPilot::kSpiking, seed_, kValidStream, config_.training.validation_placements, nullptr, false);
+}
+
+double WindowTrainer::ValidationScore(const WindowEvaluation& e) const {
+  return e.success_rate * e.mean_moves_success + (1.0 - e.success_rate) * config_.scenario.episode.max_moves;
+}
+
+nlohmann::json WindowTrainer::ValidateAndKeep() {
+  const WindowEvaluation e = Validate();
+  const double score = ValidationScore(e);
+  if (best_batch_ < 0 || score < best_score_) {
+    best_score_ = score;
+    best_batch_ = batches_;
+    best_weights_ = agent_.weights();
+  }
+  return {{"validation_score", score},
+          {"validation_success_rate", e.success_rate},
+          {"validation_mean_moves", e.mean_moves},
+          {"validation_moves_ratio_diagonal", e.moves_ratio_diagonal},
+          {"best_validation_score", best_score_},
+          {"best_batch", best_batch_}};
+}
+
+WindowEvaluation WindowTrainer::EvaluateOn(WindowPilot pilot, std::uint64_t seed, std::uint64_t stream, int episodes,
+                                           std::vector<nlohmann::json>* log, bool camera) const {
   std::vector<WindowFlight> flights(static_cast<std::size_t>(episodes));
+  std::vector<WindowSample> samples(log ? static_cast<std::size_t>(episodes) : 0);
   pool_.Run(episodes, [&](int task, int worker) {
+    WindowSample* sample = nullptr;
+    if (log) {
+      sample = &samples[static_cast<std::size_t>(task)];
+      sample->full = camera;
+    }
     flights[static_cast<std::size_t>(task)] =
-        Fly(pilot, worker, SeedFor(seed, kEvalStream, static_cast<std::uint64_t>(task)), nullptr, nullptr, nullptr);
+        Fly(pilot, worker, SeedFor(seed, stream, static_cast<std::uint64_t>(task)), nullptr, nullptr, sample);
   });
+  if (log) {
+    for (int i = 0; i < episodes; ++i) {
+      const WindowFlight& f = flights[static_cast<std::size_t>(i)];
+      WindowSample& s = samples[static_cast<std::size_t>(i)];
+      log->push_back({{"placement", i},
+                      {"success", f.success},
+                      {"contact", f.contact},
+                      {"lost", f.lost},
+                      {"truncated", f.truncated},
+                      {"moves", f.moves},
+                      {"optimal_moves", f.optimal_moves},
+                      {"optimal_moves_diagonal", f.optimal_moves_diagonal},
+                      {"duration_ms", f.duration_ms},
+                      {"not_found_decisions", f.not_found_decisions},
+                      {"relooks", f.relooks},
+                      {"placement_info", std::move(s.window)},
+                      {"decisions", std::move(s.decisions)}});
+    }
+  }
   return Aggregate(flights);
 }
 
@@ -793,7 +948,8 @@ nlohmann::json WindowTrainer::EvaluateWithBaselines(std::uint64_t seed) const {
   j["baselines"] = {
       {"gridworld", EvaluatePilot(WindowPilot::kGridworld, seed, config_.placements).ToJson()},
       {"scripted", EvaluatePilot(WindowPilot::kScripted, seed, config_.placements).ToJson()},
-      {"oracle", EvaluatePilot(WindowPilot::kOracle, seed, config_.placements).ToJson()}};
+      {"oracle", EvaluatePilot(WindowPilot::kOracle, seed, config_.placements).ToJson()},
+      {"oracle_diagonal", EvaluatePilot(WindowPilot::kOracleDiagonal, seed, config_.placements).ToJson()}};
   return j;
 }
 
@@ -834,8 +990,11 @@ WeightsExport WindowTrainer::ExportWeights() const {
                                                   ? "25 cells (row * 5 + col), then not-found; when not found the "
                                                     "dead-reckoned cell (last perceived cell moved by the moves since) "
                                                     "fires with not-found"
-                                                  : "25 perceived cells, not-found, window right/left/below/above of "
-                                                    "the cell centre, low confidence"},
+                                                  : config_.training.input_code == 3
+                                                        ? "code 2's 26, then 3 search inputs: the window not found and "
+                                                          "never seen in the flight, after 0, 1, 2+ such looks"
+                                                        : "25 perceived cells, not-found, window right/left/below/above "
+                                                          "of the cell centre, low confidence"},
                              {"outputs", std::string("rows [0, n_critic): critic; then moves up, down, left, right") +
                                              (config_.training.diagonal_moves
                                                   ? ", up-left, up-right, down-left, down-right"

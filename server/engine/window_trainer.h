@@ -46,9 +46,10 @@ namespace spikefly::engine {
 struct WindowTrainingParams {
   int episodes_per_batch = 16;   // flights against one weight snapshot, then one update
   int threads = 2;               // worker threads (the results do not depend on it)
-  int input_code = 2;            // 0: the perceived cell (one-hot) + "not found"; 1: also where in its cell
+  int input_code = 3;            // 0: the perceived cell (one-hot) + "not found"; 1: also where in its cell
                                  // the window is (4 neurons) and "low confidence" (1); 2: code 0, and when
-                                 // not found the dead-reckoned cell fires with "not found" 
+                                 // not found the dead-reckoned cell fires with "not found"; 3: code 2, and
+                                 // when not found and never seen yet, a search input (after 0, 1, 2+ such looks)
   double offset_threshold_cells = 0.2;  // code 1: a sub-cell neuron fires beyond this offset from the cell centre
   double low_confidence = 0.5;   // code 1: the low-confidence neuron fires below this perception confidence
   int init_gridworld = 1;        // 1: start from the gridworld-trained actor (transfer); 0: from scratch
@@ -79,8 +80,16 @@ struct WindowTrainingParams {
                                  // where the window should appear at the next cell's centre); 0: one cell exactly
   int freeze_transferred = 1;    // 1 (with init_gridworld): the moves' weights stay the transferred ones (but on
                                  // the centre cell, the gridworld's terminal); the critic and "look again" learn
+  int forward_on_memory = 1;     // codes 2, 3: the window lost with the dead-reckoned cell the centre: fly through
+                                 // on the last sighting (corrected by odometry) instead of deciding there
+  int search_looks = 0;          // code 3: with the window never seen, look again this many times first (at most 2)
+  int search_move = 1;           // code 3: ... then this move starts as the favourite (0 up, 1 down, 2 left, 3 right,
+                                 // 4-7 the diagonals; -1: look again throughout); flights refine it
   int raster_every = 5;          // publish a raster and a sampled flight's decisions every N batches (0 = never)
   int eval_every = 0;            // evaluate on held-out placements every N batches (0 = never)
+  int validate_every = 10;       // validate every N batches (and before the first, and after the last; 0 = never)
+  int validation_placements = 100;  // validation placements: their own seed stream, none of them held out
+  int keep_best = 1;             // 1 (with validate_every): the run ends with the weights of the best validation
 };
 
 template <class Params, class Visitor>
@@ -90,7 +99,8 @@ void VisitFields(Params& p, Visitor&& v) {
   v("threads", p.threads, "worker threads (the results do not depend on it)");
   v("input_code", p.input_code,
     "0: perceived cell one-hot + not-found; 1: + where in the cell the window is (4) + low confidence (1); "
-    "2: code 0, and when not found the dead-reckoned cell (last perceived, moved by the moves since) fires too");
+    "2: code 0, and when not found the dead-reckoned cell (last perceived, moved by the moves since) fires too; "
+    "3: code 2, and when not found and never seen in the flight, a search input (after 0, 1, 2+ such looks)");
   v("offset_threshold_cells", p.offset_threshold_cells, "code 1: sub-cell neurons fire beyond this offset (cells)");
   v("low_confidence", p.low_confidence, "code 1: the low-confidence neuron fires below this confidence");
   v("init_gridworld", p.init_gridworld, "1: start from the gridworld-trained actor (transfer); 0: from scratch");
@@ -122,8 +132,19 @@ void VisitFields(Params& p, Visitor&& v) {
     "1: the agent's moves also take out where in its cell the window was seen; 0: exactly one cell");
   v("freeze_transferred", p.freeze_transferred,
     "1 (with init_gridworld): the moves keep the transferred weights (but on the centre cell); critic and look-again learn");
+  v("forward_on_memory", p.forward_on_memory,
+    "codes 2, 3: window lost with the dead-reckoned cell the centre: fly through on the last sighting (odometry)");
+  v("search_looks", p.search_looks, "code 3: with the window never seen, look again this many times first (0-2)");
+  v("search_move", p.search_move,
+    "code 3: ... then this move starts as the favourite (0 up, 1 down, 2 left, 3 right, 4-7 diagonals; -1: look again)");
   v("raster_every", p.raster_every, "publish a raster and a sampled flight every N batches (0 = never)");
   v("eval_every", p.eval_every, "evaluate on held-out placements every N batches (0 = never)");
+  v("validate_every", p.validate_every,
+    "validate every N batches, before the first and after the last (0 = never; nor in runs shorter than N "
+    "batches); the score is the mean moves per flight with a failed flight counted as max_moves");
+  v("validation_placements", p.validation_placements,
+    "validation placements (a seed stream of their own: disjoint from the held-out evaluation's)");
+  v("keep_best", p.keep_best, "1 (with validate_every): the run ends with the weights of its best validation score");
 }
 void Validate(const WindowTrainingParams& p);
 
@@ -150,7 +171,9 @@ int WindowActions(const WindowTrainingParams& p);
 
 // Who flies: the spiking actor (its input code; the gridworld actor has 25
 // inputs and no "not found"), the scripted controller or the oracle.
-enum class WindowPilot { kSpiking, kGridworld, kScripted, kOracle };
+// kOracleDiagonal: the oracle with the flight agent's action set (diagonal
+// moves, each ending at the true centre of the next cell): the honest optimum in flight.
+enum class WindowPilot { kSpiking, kGridworld, kScripted, kOracle, kOracleDiagonal };
 
 // What one flight gave.
 struct WindowFlight {
@@ -188,6 +211,7 @@ struct WindowFlight {
 
 // What a sampled flight shows on the live stream.
 struct WindowSample {
+  bool full = true;            // false: the decisions only (no camera frame, trajectory or raster): a flight log
   nlohmann::json trajectory = nlohmann::json::array();
   nlohmann::json window;
   nlohmann::json decisions = nlohmann::json::array();
@@ -208,6 +232,7 @@ struct WindowEvaluation {
   double mean_progress_moves = 0, mean_wasted_relook = 0, mean_wasted_not_found = 0, mean_wasted_wrong_state = 0,
          mean_wasted_flight = 0;
   double perception_error_rate = 0, mean_return = 0, mean_duration_ms = 0, mean_decision_ms = 0;
+  double mean_duration_success_ms = 0;  // simulated time to cross, over the successful flights
   double mean_reversals = 0, mean_not_found_decisions = 0, mean_relooks = 0;
   // The critic against the returns that followed (spiking pilots): by outcome.
   double value_rmse = 0;                                  // over all decisions
@@ -237,7 +262,16 @@ class WindowTrainer final : public Trainer {
 
   // A pilot on `episodes` held-out placements of `seed` (the same placements for every pilot).
   WindowEvaluation EvaluatePilot(WindowPilot pilot, std::uint64_t seed, int episodes) const;
-  // Evaluate plus the baselines {"gridworld", "scripted", "oracle"} on the same placements.
+  // The spiking pilot on `validation_placements` placements of the run's validation stream.
+  WindowEvaluation Validate() const;
+  // Validation score: mean moves per flight, a flight that did not succeed counted as max_moves (lower is better).
+  double ValidationScore(const WindowEvaluation& e) const;
+  // The same, also logging every flight (placement, outcome, each decision's perceived and true state,
+  // confidence and action) into `log`, one JSON object per flight in placement order.
+  // With `camera` each decision also carries its camera frame (PNG) and detected outline.
+  WindowEvaluation EvaluatePilot(WindowPilot pilot, std::uint64_t seed, int episodes,
+                                 std::vector<nlohmann::json>* log, bool camera = false) const;
+  // Evaluate plus the baselines {"gridworld", "scripted", "oracle", "oracle_diagonal"} on the same placements.
   nlohmann::json EvaluateWithBaselines(std::uint64_t seed) const;
   // Loads exported weights: a gridworld export (the actor with destination
   // (2, 2)) becomes the gridworld baseline and, under init_gridworld, the
@@ -250,6 +284,10 @@ class WindowTrainer final : public Trainer {
 
  private:
   void InitFromGridworld();
+  WindowEvaluation EvaluateOn(WindowPilot pilot, std::uint64_t seed, std::uint64_t stream, int episodes,
+                              std::vector<nlohmann::json>* log, bool camera) const;
+  // Validates the weights now; keeps them as the best when they score better (or are the first validated).
+  nlohmann::json ValidateAndKeep();
   WindowFlight Fly(WindowPilot pilot, int worker, std::uint64_t seed, std::mt19937_64* explore, AgentGradient* g,
                    WindowSample* sample) const;
 
@@ -271,6 +309,10 @@ class WindowTrainer final : public Trainer {
   AgentGradient total_;
   std::vector<WindowFlight> results_;
   nlohmann::json last_eval_;
+  // Keep-best: the best validated weights, their score and batch (-1: none validated yet).
+  snn::Weights best_weights_;
+  double best_score_ = 0;
+  std::int64_t best_batch_ = -1;
 };
 
 }  // namespace spikefly::engine

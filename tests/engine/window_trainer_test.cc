@@ -2,6 +2,7 @@
 // naming them, the same seed gives the same weights with 1 and 2 threads, a
 // short fixed-seed training from scratch beats the untrained actor by a
 // clear margin, and the stream carries the events the dashboard draws.
+#include <algorithm>
 #include <string>
 #include <vector>
 
@@ -40,6 +41,13 @@ TEST(WindowTrainerTest, RejectsBadFieldsNamingThem) {
   ExpectRejected({{"placements", 0}}, "placements");
   ExpectRejected({{"training", {{"diagonal_moves", 2}}}}, "training.diagonal_moves");
   ExpectRejected({{"training", {{"centring_moves", -1}}}}, "training.centring_moves");
+  ExpectRejected({{"training", {{"input_code", 4}}}}, "training.input_code");
+  ExpectRejected({{"training", {{"search_move", 8}}}}, "training.search_move");
+  ExpectRejected({{"training", {{"search_move", 5}, {"diagonal_moves", 0}}}}, "training.search_move");
+  ExpectRejected({{"training", {{"search_looks", 3}}}}, "training.search_looks");
+  ExpectRejected({{"training", {{"forward_on_memory", 2}}}}, "training.forward_on_memory");
+  ExpectRejected({{"training", {{"validation_placements", 0}}}}, "training.validation_placements");
+  ExpectRejected({{"training", {{"keep_best", -1}}}}, "training.keep_best");
   ExpectRejected({{"scenario", {{"episode", {{"start_yaw_max_deg", 45.0}}}}}}, "scenario.start_yaw_max_deg");
   ExpectRejected({{"scenario", {{"perception", {{"merge_split", 3}}}}}}, "scenario.merge_split");
   // The clean task is one switch away.
@@ -58,7 +66,8 @@ TEST(WindowTrainerTest, RejectsBadFieldsNamingThem) {
 // A small, quick configuration: short flights.
 nlohmann::json Small(int threads, int code, int init) {
   return {{"training", {{"threads", threads}, {"episodes_per_batch", 8}, {"input_code", code},
-                        {"init_gridworld", init}, {"raster_every", 1}}},
+                        {"init_gridworld", init}, {"raster_every", 1}, {"validate_every", 1},
+                        {"validation_placements", 8}}},
           {"scenario", {{"episode", {{"max_moves", 6}, {"settle_ms", 1500.0}}}}},
           {"placements", 20}};
 }
@@ -75,13 +84,35 @@ TEST(WindowTrainerTest, SameSeedGivesTheSameWeightsWithOneAndTwoThreads) {
   EXPECT_EQ(out[0].tensors[0].data, out[1].tensors[0].data);
 }
 
+TEST(WindowTrainerTest, KeepBestEndsTheRunWithTheBestValidatedWeights) {
+  // Validated before the first batch, after each and after the last, on placements of their own stream;
+  // the run ends with the weights of the best score (the start's, if no batch beat it).
+  auto t = MakeTrainer("window", 2, Small(2, 3, 1), {{"episodes", 24}});
+  Collect sink;
+  nlohmann::json row;
+  double best_seen = 1e9;
+  while (!t->finished()) {
+    row = t->Advance(sink);
+    ASSERT_GE(row["validation_score"].get<double>(), 0.0) << row.dump();
+    best_seen = std::min(best_seen, row["validation_score"].get<double>());
+  }
+  const auto& w = dynamic_cast<const WindowTrainer&>(*t);
+  EXPECT_LE(row["best_validation_score"].get<double>(), best_seen);
+  // The weights the run ends with score the best validation score.
+  EXPECT_DOUBLE_EQ(w.ValidationScore(w.Validate()), row["best_validation_score"].get<double>()) << row.dump();
+  if (row["best_batch"].get<int>() != row["batch"].get<int>()) EXPECT_EQ(row["restored_batch"], row["best_batch"]);
+  // The validation placements are not the held-out ones.
+  EXPECT_NE(w.Validate().ToJson().dump(), w.EvaluatePilot(WindowPilot::kSpiking, 2, 8).ToJson().dump());
+}
+
 TEST(WindowTrainerTest, ShortTrainingFromScratchBeatsTheUntrainedActor) {
   // The clean task, short flights: the random actor rarely reaches the centre in 6 moves.
   // The grid moves only (no diagonals, one cell exactly), as the gridworld's.
   const nlohmann::json c = {{"training", {{"threads", 2}, {"episodes_per_batch", 16}, {"input_code", 0},
                                           {"init_gridworld", 0}, {"temperature_start_ms", 40.0},
                                           {"diagonal_moves", 0}, {"centring_moves", 0},
-                                          {"update_scale", 1.0}, {"max_update_norm", 0.0}, {"raster_every", 0}}},
+                                          {"update_scale", 1.0}, {"max_update_norm", 0.0}, {"raster_every", 0},
+                                          {"validate_every", 0}}},
                             {"scenario", {{"clean", true}, {"episode", {{"max_moves", 6}, {"settle_ms", 1200.0}}}}},
                             {"placements", 30}};
   auto untrained = MakeTrainer("window", 3, c, {{"episodes", 0}});

@@ -317,5 +317,30 @@ TEST(WindowCrossingTest, DiagonalAndCentringMovesFlyWhereTheySay) {
   expect_field(0, 0, "d_col");
 }
 
+TEST(WindowCrossingTest, ForwardOnMemoryCrossesAWindowFlownOutOfView) {
+  // Calm air, stiff hold, a plain wall: the UAV sees the window, flies 4 m
+  // further to the side (two moves) so that it leaves the view, and crosses
+  // on its memory: the last sighting, corrected by its own displacement since.
+  WindowCrossingParams p = CleanWindowTask();
+  WindowCrossing env(p);
+  int crossed = 0;
+  for (std::uint64_t seed = 1; seed <= 4; ++seed) {
+    WindowObservation obs = env.Reset(seed);
+    ASSERT_TRUE(obs.window_seen);
+    EXPECT_TRUE(env.remembers_window());
+    // Seen now: forward is Step(kForward)'s.
+    EXPECT_THROW(env.StepForwardOnMemory(), std::logic_error);
+    const double away = env.info().uav.p_W.y() >= env.window_yz().x() ? 1.0 : -1.0;  // +y is left
+    WindowStep s = env.StepOffset(Eigen::Vector2d(2.0 * away, 0.0));
+    s = env.StepOffset(Eigen::Vector2d(2.0 * away, 0.0));
+    ASSERT_FALSE(s.observation.window_seen) << "seed " << seed;
+    s = env.StepForwardOnMemory();
+    EXPECT_TRUE(s.terminated);
+    EXPECT_TRUE(s.info.success) << "seed " << seed << " contact " << s.info.wall_contact;
+    crossed += s.info.success;
+  }
+  EXPECT_EQ(crossed, 4);
+}
+
 }  // namespace
 }  // namespace spikefly::scenarios
