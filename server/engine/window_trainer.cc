@@ -224,8 +224,9 @@ int WindowInputs(int input_code) {
 
 int WindowActions(const WindowTrainingParams& p) { return MoveActions(p) + p.look_action; }
 
-// 640: on 500 held-out placements 640 flights gave 1.78 moves per successful flight, 1600 gave 1.89
-// (docs/results.md).
+// 640: the third wave's 1600 flights drifted to more moves than 640; with the search inputs and keep-best the
+// validation score is flat from 320 flights on and 1600 flights end with the same weights' results
+// (docs/results.md, fourth wave).
 std::int64_t WindowDefaultEpisodes() { return 640; }
 
 nlohmann::json ToJson(const WindowConfig& c) {

@@ -75,7 +75,7 @@ nlohmann::json Small(int threads, int code, int init) {
 TEST(WindowTrainerTest, SameSeedGivesTheSameWeightsWithOneAndTwoThreads) {
   std::vector<WeightsExport> out;
   for (int threads : {1, 2}) {
-    auto t = MakeTrainer("window", 5, Small(threads, 1, 0), {{"episodes", 16}});
+    auto t = MakeTrainer("window", 5, Small(threads, 3, 1), {{"episodes", 16}});
     Collect sink;
     while (!t->finished()) t->Advance(sink);
     out.push_back(t->ExportWeights());
