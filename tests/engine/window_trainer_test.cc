@@ -100,7 +100,9 @@ TEST(WindowTrainerTest, KeepBestEndsTheRunWithTheBestValidatedWeights) {
   EXPECT_LE(row["best_validation_score"].get<double>(), best_seen);
   // The weights the run ends with score the best validation score.
   EXPECT_DOUBLE_EQ(w.ValidationScore(w.Validate()), row["best_validation_score"].get<double>()) << row.dump();
-  if (row["best_batch"].get<int>() != row["batch"].get<int>()) EXPECT_EQ(row["restored_batch"], row["best_batch"]);
+  if (row["best_batch"].get<int>() != row["batch"].get<int>()) {
+    EXPECT_EQ(row["restored_batch"], row["best_batch"]);
+  }
   // The validation placements are not the held-out ones.
   EXPECT_NE(w.Validate().ToJson().dump(), w.EvaluatePilot(WindowPilot::kSpiking, 2, 8).ToJson().dump());
 }
