@@ -3,7 +3,12 @@
 #include <algorithm>
 #include <cassert>
 #include <cmath>
+#include <cstring>
 #include <limits>
+
+#if defined(__x86_64__)
+#include <immintrin.h>
+#endif
 
 #include "snn/network.h"
 
@@ -172,43 +177,81 @@ void IntegrateInputs(const Weights& w, LayerState& s, std::span<const Spike> pre
   s.u1 += s.add;
 }
 
+// Four lanes of Scalar: one column of a layer of at most 4 neurons (GCC
+// vector extension; each lane is the scalar expression, so the same bits).
+typedef Scalar Lanes4 __attribute__((vector_size(4 * sizeof(Scalar))));
+
+inline Lanes4 LoadLanes4(const Scalar* p) {
+  Lanes4 v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+
+// The presynaptic neuron of an entry of a spike list: a Spike, or (the
+// synchronous start's sorted crossings) the neuron's index itself.
+inline std::int32_t NeuronOf(const Spike& sp) { return sp.neuron; }
+inline std::int32_t NeuronOf(std::int32_t j) { return j; }
+
 // Adds first spikes of the layer below (interpolated, each already decayed
 // by its age at the end of its step). N > 0: a layer of exactly N neurons
-// (unrolled; the ball's output layer has 4).
-template <int N>
-void IntegrateSpikesN(const Weights& w, const LayerState& below, LayerState& s, std::span<const Spike> pre) {
+// (unrolled; the ball's output layer has 4, its actor-only window 3).
+template <int N, class Pre>
+void IntegrateSpikesN(const Weights& w, const LayerState& below, LayerState& s, std::span<const Pre> pre) {
+  const double* r0s = below.decay0_at.data();
+  const double* r1s = below.decay1_at.data();
   if constexpr (N > 0) {
     // The sums stay in registers, four partial sums each so that the
-    // additions do not wait on one another.
-    constexpr int kWays = 4;
-    Scalar a0[kWays][N] = {}, a1[kWays][N] = {};
+    // additions do not wait on one another. Spike k always goes to sum
+    // k % 4, so that spikes appended after these (weights 0 for these
+    // outputs: the other head of a block network) leave the sums as they are.
     const std::size_t m = pre.size();
-    std::size_t k = 0;
-    for (; k + kWays <= m; k += kWays) {
-      for (int q = 0; q < kWays; ++q) {
-        const std::int32_t j = pre[k + static_cast<std::size_t>(q)].neuron;
-        const Scalar* col = w.col(j).data();
-        const auto r0 = static_cast<Scalar>(below.decay0_at[j]);
-        const auto r1 = static_cast<Scalar>(below.decay1_at[j]);
-        for (int i = 0; i < N; ++i) {
-          a0[q][i] += r0 * col[i];
-          a1[q][i] += r1 * col[i];
-        }
+    if (w.rows() >= 4) {
+      // A column holds at least 4 rows: one vector per column (lanes >= N
+      // are the rows of neurons outside the state, never read back).
+      Lanes4 a0[4] = {}, a1[4] = {};
+      auto add = [&](int q, std::int32_t j) {
+        const Lanes4 col = LoadLanes4(w.col(j).data());
+        a0[q] += static_cast<Scalar>(r0s[j]) * col;
+        a1[q] += static_cast<Scalar>(r1s[j]) * col;
+      };
+      std::size_t k = 0;
+      for (; k + 4 <= m; k += 4) {
+        add(0, NeuronOf(pre[k]));
+        add(1, NeuronOf(pre[k + 1]));
+        add(2, NeuronOf(pre[k + 2]));
+        add(3, NeuronOf(pre[k + 3]));
       }
+      if (k < m) add(0, NeuronOf(pre[k]));
+      if (k + 1 < m) add(1, NeuronOf(pre[k + 1]));
+      if (k + 2 < m) add(2, NeuronOf(pre[k + 2]));
+      const Lanes4 s0 = (a0[0] + a0[1]) + (a0[2] + a0[3]);
+      const Lanes4 s1 = (a1[0] + a1[1]) + (a1[2] + a1[3]);
+      for (int i = 0; i < N; ++i) {
+        s.u0[i] += s0[i];
+        s.u1[i] += s1[i];
+      }
+      return;
     }
-    // The rest continue the rotation (spike k always goes to sum k % 4), so
-    // that spikes appended after these (weights 0 for these outputs: the
-    // other head of a block network) leave the sums as they are.
-    for (int q = 0; k < m; ++k, ++q) {
-      const std::int32_t j = pre[k].neuron;
+    Scalar a0[4][N] = {}, a1[4][N] = {};
+    auto add = [&](int q, std::int32_t j) {
       const Scalar* col = w.col(j).data();
-      const auto r0 = static_cast<Scalar>(below.decay0_at[j]);
-      const auto r1 = static_cast<Scalar>(below.decay1_at[j]);
+      const auto r0 = static_cast<Scalar>(r0s[j]);
+      const auto r1 = static_cast<Scalar>(r1s[j]);
       for (int i = 0; i < N; ++i) {
         a0[q][i] += r0 * col[i];
         a1[q][i] += r1 * col[i];
       }
+    };
+    std::size_t k = 0;
+    for (; k + 4 <= m; k += 4) {
+      add(0, NeuronOf(pre[k]));
+      add(1, NeuronOf(pre[k + 1]));
+      add(2, NeuronOf(pre[k + 2]));
+      add(3, NeuronOf(pre[k + 3]));
     }
+    if (k < m) add(0, NeuronOf(pre[k]));
+    if (k + 1 < m) add(1, NeuronOf(pre[k + 1]));
+    if (k + 2 < m) add(2, NeuronOf(pre[k + 2]));
     for (int i = 0; i < N; ++i) {
       s.u0[i] += (a0[0][i] + a0[1][i]) + (a0[2][i] + a0[3][i]);
       s.u1[i] += (a1[0][i] + a1[1][i]) + (a1[2][i] + a1[3][i]);
@@ -217,10 +260,11 @@ void IntegrateSpikesN(const Weights& w, const LayerState& below, LayerState& s, 
     const auto n_out = static_cast<int>(s.u0.size());
     Scalar* u0 = s.u0.data();
     Scalar* u1 = s.u1.data();
-    for (const Spike& sp : pre) {
-      const Scalar* col = w.col(sp.neuron).data();
-      const auto r0 = static_cast<Scalar>(below.decay0_at[sp.neuron]);
-      const auto r1 = static_cast<Scalar>(below.decay1_at[sp.neuron]);
+    for (const Pre& sp : pre) {
+      const std::int32_t j = NeuronOf(sp);
+      const Scalar* col = w.col(j).data();
+      const auto r0 = static_cast<Scalar>(r0s[j]);
+      const auto r1 = static_cast<Scalar>(r1s[j]);
       for (int i = 0; i < n_out; ++i) {
         u0[i] += r0 * col[i];
         u1[i] += r1 * col[i];
@@ -229,7 +273,8 @@ void IntegrateSpikesN(const Weights& w, const LayerState& below, LayerState& s, 
   }
 }
 
-void IntegrateSpikes(const Weights& w, const LayerState& below, LayerState& s, std::span<const Spike> pre) {
+template <class Pre>
+void IntegrateSpikes(const Weights& w, const LayerState& below, LayerState& s, std::span<const Pre> pre) {
   switch (s.u0.size()) {
     case 1: return IntegrateSpikesN<1>(w, below, s, pre);
     case 2: return IntegrateSpikesN<2>(w, below, s, pre);
@@ -271,6 +316,11 @@ void MaterializeInputs(const LifModel& model, InputState& in, int n) {
   }
 }
 
+// The neurons of the first layer are sorted in four quarters, so that the
+// counting sort's increments run four independent chains.
+constexpr int kQuarters = 4;
+inline int QuarterStart(int q, int m) { return q * m / kQuarters; }
+
 // For each of the m summed weights w, the first step n in [1, n_hi] with
 // w * r[n] > theta, or kNever: the first layer's crossings under one regular
 // train (r = LifModel::train_response). With rmax its running maximum,
@@ -306,6 +356,111 @@ void FirstTrainCrossings(const Scalar* __restrict w, std::int32_t* __restrict fo
   for (int j = 0; j < m; ++j) found[j] = found[j] > n_hi ? kNever : found[j];
 }
 
+#if !defined(SPIKEFLY_NO_TARGET_CLONES) && !defined(SPIKEFLY_SNN_DOUBLE) && defined(__x86_64__)
+#define SPIKEFLY_TRAIN_SEARCH_AVX512 1
+// FirstTrainCrossings for n_hi <= 31 with AVX-512: per lane a branch-free
+// binary search for the count of steps n in [1, 31] with w * x[n] <= theta
+// (x: rmax in float, padded past n_hi with x[n_hi]; non-decreasing, so the
+// predicate is monotone in n), the table of 32 steps held in two registers
+// (vpermt2ps). The same products and comparisons as the count, hence the
+// same crossings on every machine.
+[[gnu::target("avx512f")]]
+void FirstTrainCrossings512(const float* __restrict w, std::int32_t* __restrict found, int m, const float* x32,
+                            int n_hi, float theta) {
+  const __m512 t_lo = _mm512_loadu_ps(x32);
+  const __m512 t_hi = _mm512_loadu_ps(x32 + 16);
+  const __m512 th = _mm512_set1_ps(theta);
+  const __m512i never = _mm512_set1_epi32(kNever);
+  const __m512i limit = _mm512_set1_epi32(n_hi);
+  const __m512i one = _mm512_set1_epi32(1);
+  for (int j = 0; j < m; j += 16) {
+    const int left = m - j;
+    const __mmask16 lanes = left >= 16 ? __mmask16(0xffff) : static_cast<__mmask16>((1u << left) - 1u);
+    const __m512 wv = _mm512_maskz_loadu_ps(lanes, w + j);
+    __m512i p = _mm512_setzero_si512();
+    for (int step = 16; step >= 1; step /= 2) {
+      const __m512i idx = _mm512_add_epi32(p, _mm512_set1_epi32(step));
+      const __m512 xv = _mm512_permutex2var_ps(t_lo, idx, t_hi);
+      const __mmask16 le = _mm512_cmp_ps_mask(_mm512_mul_ps(wv, xv), th, _CMP_LE_OQ);
+      p = _mm512_mask_mov_epi32(p, le, idx);
+    }
+    // found = p + 1, kNever past n_hi.
+    const __m512i f = _mm512_add_epi32(p, one);
+    const __m512i out = _mm512_mask_mov_epi32(f, _mm512_cmpgt_epi32_mask(f, limit), never);
+    _mm512_mask_storeu_epi32(found + j, lanes, out);
+  }
+}
+
+bool HasAvx512() {
+  static const bool has = __builtin_cpu_supports("avx512f");
+  return has;
+}
+#endif
+
+// FirstTrainCrossings, by the vectorised search when this CPU has it.
+void TrainCrossings(const Scalar* w, std::int32_t* found, int m, const double* rmax, int n_hi, Scalar theta) {
+#ifdef SPIKEFLY_TRAIN_SEARCH_AVX512
+  if (n_hi <= 31 && HasAvx512()) {
+    float x32[32];
+    for (int n = 0; n < 32; ++n) x32[n] = static_cast<float>(rmax[std::min(n, n_hi)]);
+    FirstTrainCrossings512(w, found, m, x32, n_hi, theta);
+    return;
+  }
+#endif
+  FirstTrainCrossings(w, found, m, rmax, n_hi, theta);
+}
+
+// The neurons that cross (found[i] <= last_step) in order of step, then
+// index (stepping's order): a counting sort into order[0 .. n0), the others
+// after them. On return pos[k] (k = 0 .. last_step) is the end of step k's
+// neurons in `order` (pos[0] = 0: nothing crosses at step 0). pos holds
+// 4 (last_step + 2) entries. Branch-free: the neurons that do not cross
+// form a last group (step last_step + 1); the histogram and the scatter run
+// over the four quarters of the neurons interleaved, so that their
+// increments form four independent chains.
+void SortCrossings(const std::int32_t* __restrict found, int n0, int last_step, std::int32_t* __restrict pos,
+                   std::int32_t* __restrict order) {
+  const int never = last_step + 1, stride = last_step + 2;
+  std::int32_t* p0 = pos;
+  std::int32_t* p1 = pos + stride;
+  std::int32_t* p2 = pos + 2 * stride;
+  std::int32_t* p3 = pos + 3 * stride;
+  const int b1 = QuarterStart(1, n0), b2 = QuarterStart(2, n0), b3 = QuarterStart(3, n0);
+  const int len = b1;  // the shortest quarter (q * n0 / 4 rounds down)
+  auto step_of = [&](int i) { return std::min(found[i], never); };
+  std::fill(pos, pos + kQuarters * stride, 0);
+  for (int t = 0; t < len; ++t) {
+    ++p0[step_of(t)];
+    ++p1[step_of(b1 + t)];
+    ++p2[step_of(b2 + t)];
+    ++p3[step_of(b3 + t)];
+  }
+  if (b1 + len < b2) ++p1[step_of(b1 + len)];
+  if (b2 + len < b3) ++p2[step_of(b2 + len)];
+  if (b3 + len < n0) ++p3[step_of(b3 + len)];
+  // Starts: step k's neurons of quarter q follow every neuron of an earlier
+  // step and those of quarters q' < q of step k.
+  for (int k = 1, acc = 0; k <= never; ++k) {
+    for (int q = 0; q < kQuarters; ++q) {
+      const std::int32_t c = pos[q * stride + k];
+      pos[q * stride + k] = acc;
+      acc += c;
+    }
+  }
+  for (int t = 0; t < len; ++t) {
+    order[p0[step_of(t)]++] = t;
+    order[p1[step_of(b1 + t)]++] = b1 + t;
+    order[p2[step_of(b2 + t)]++] = b2 + t;
+    order[p3[step_of(b3 + t)]++] = b3 + t;
+  }
+  if (b1 + len < b2) order[p1[step_of(b1 + len)]++] = b1 + len;
+  if (b2 + len < b3) order[p2[step_of(b2 + len)]++] = b2 + len;
+  if (b3 + len < n0) order[p3[step_of(b3 + len)]++] = b3 + len;
+  // End of step k = the end of its last quarter's neurons.
+  pos[0] = 0;
+  for (int k = 1; k <= last_step; ++k) pos[k] = p3[k];
+}
+
 // The records of first-layer neurons crossing at steps found[i] (kNever: not
 // in range) under V_i(n) = w_i r[n]: interpolated time, potentials around
 // the crossing, trace factors at the end of the step (SubstepDecay0's
@@ -316,7 +471,8 @@ SPIKEFLY_CLONES
 void TrainCrossingRecordsLoop(const Scalar* __restrict w, const std::int32_t* __restrict found,
                               const double* __restrict r, double theta, double dt, double tau0, int n,
                               double* __restrict first_ms, double* __restrict v_before, double* __restrict v_at,
-                              double* __restrict decay0_at, double* __restrict decay1_at, int k_max) {
+                              double* __restrict decay0_at, double* __restrict decay1_at,
+                              Scalar* __restrict decay0_s, Scalar* __restrict decay1_s, int k_max) {
   constexpr double kInv[] = {0.0, 1.0, 1.0 / 2, 1.0 / 3, 1.0 / 4, 1.0 / 5, 1.0 / 6, 1.0 / 7};
   for (int i = 0; i < n; ++i) {
     // found[i] >= 1; kNever (no crossing) becomes k_max, a valid index (a min, not a select: vectorises).
@@ -338,8 +494,11 @@ void TrainCrossingRecordsLoop(const Scalar* __restrict w, const std::int32_t* __
     v_before[i] = vb;
     v_at[i] = va;
     first_ms[i] = t;
+    const double e4 = (e * e) * (e * e);
     decay0_at[i] = e;
-    decay1_at[i] = (e * e) * (e * e);
+    decay1_at[i] = e4;
+    decay0_s[i] = static_cast<Scalar>(e);
+    decay1_s[i] = static_cast<Scalar>(e4);
   }
 }
 
@@ -347,7 +506,7 @@ void TrainCrossingRecords(const Vector& w, const std::int32_t* found, const doub
                           int last_step, LayerState& s) {
   TrainCrossingRecordsLoop(w.data(), found, r, p.theta, p.dt_ms, p.tau0_ms, static_cast<int>(w.size()),
                            s.first_ms.data(), s.v_before.data(), s.v_at.data(), s.decay0_at.data(),
-                           s.decay1_at.data(), std::max(last_step, 1));
+                           s.decay1_at.data(), s.search_u0.data(), s.search_u1.data(), std::max(last_step, 1));
 }
 
 // Sums the columns of the driven inputs into the first layer's `add` (in
@@ -374,8 +533,9 @@ void SumDrivenColumns(const Weights& w, LayerState& s, std::span<const std::int3
 // Step n of a layer above the first as StepLayer computes it (decay, test,
 // first spikes), then the presynaptic first spikes `pre` of step n enter its
 // traces with their trace factors.
+template <class Pre>
 void StepAbove(const LifModel& model, const Weights& w, const LayerState& below, LayerState& s, int n,
-               std::span<const Spike> pre) {
+               std::span<const Pre> pre) {
   const auto n_out = static_cast<std::int32_t>(s.u0.size());
   if (s.n_fired == n_out) return;
   const LifParams& p = model.params();
@@ -393,6 +553,105 @@ void StepAbove(const LifModel& model, const Weights& w, const LayerState& below,
     s.v[i] = v_new;
   }
   IntegrateSpikes(w, below, s, pre);
+}
+
+// The synchronous start's steps 0, 1, ... of a second and last layer of at
+// most 4 neurons whose weights have at least 4 rows (the ball's output
+// layer): StepAbove on the first layer's crossings of each step
+// (order[pos[n - 1] .. pos[n])), with the traces held in registers (the
+// same arithmetic lane by lane, so the same bits). Returns the step it
+// stopped after (last_step or the first at which `stop` holds).
+int StepSmallLayerOnCrossings(const LifModel& model, const Weights& w, const LayerState& l0, NetworkState& s,
+                              const std::int32_t* order, const std::int32_t* pos, int last_step,
+                              const WindowStop& stop) {
+  LayerState& l1 = s.layers[1];
+  const auto n1 = static_cast<std::int32_t>(l1.u0.size());
+  const LifParams& p = model.params();
+  const auto d0 = static_cast<Scalar>(model.decay0());
+  const auto d1 = static_cast<Scalar>(model.decay1());
+  const auto inv_kappa = static_cast<Scalar>(1.0 / model.kappa());
+  const auto theta = static_cast<Scalar>(p.theta);
+  // The trace factors in Scalar (the synchronous start's records keep them
+  // in search_u0/u1: the same values IntegrateSpikesN converts).
+  const Scalar* r0s = l0.search_u0.data();
+  const Scalar* r1s = l0.search_u1.data();
+  Lanes4 u0 = {}, u1 = {}, v = {};
+  for (std::int32_t i = 0; i < n1; ++i) {
+    u0[i] = l1.u0[i];
+    u1[i] = l1.u1[i];
+    v[i] = l1.v[i];
+  }
+  bool frozen = l1.n_fired == n1;
+  int n = 0;
+  for (;; ++n) {
+    bool fired = false;
+    if (!frozen) {
+      u0 *= d0;
+      u1 *= d1;
+      const Lanes4 v_new = (u0 - u1) * inv_kappa;
+      for (std::int32_t i = 0; i < n1; ++i) {
+        if (l1.silent[i] != Scalar{0} && v_new[i] > theta) {
+          detail::RecordFirstSpike(model, l1, i, n, static_cast<double>(v[i]), static_cast<double>(v_new[i]));
+          fired = true;
+        }
+      }
+      v = v_new;
+      // IntegrateSpikesN's sums: crossing k of the step goes to sum k % 4.
+      Lanes4 a0[4] = {}, a1[4] = {};
+      auto add = [&](int q, std::int32_t j) {
+        const Lanes4 col = LoadLanes4(w.col(j).data());
+        a0[q] += r0s[j] * col;
+        a1[q] += r1s[j] * col;
+      };
+      const std::int32_t* k = order + (n > 0 ? pos[n - 1] : 0);
+      const std::int32_t* end = order + pos[n];
+      for (; k + 4 <= end; k += 4) {
+        add(0, k[0]);
+        add(1, k[1]);
+        add(2, k[2]);
+        add(3, k[3]);
+      }
+      if (k < end) add(0, k[0]);
+      if (k + 1 < end) add(1, k[1]);
+      if (k + 2 < end) add(2, k[2]);
+      u0 += (a0[0] + a0[1]) + (a0[2] + a0[3]);
+      u1 += (a1[0] + a1[1]) + (a1[2] + a1[3]);
+      frozen = l1.n_fired == n1;
+    }
+    if (n == last_step || (fired && StopHolds(s, stop))) break;
+  }
+  for (std::int32_t i = 0; i < n1; ++i) {
+    l1.u0[i] = u0[i];
+    l1.u1[i] = u1[i];
+    l1.v[i] = v[i];
+  }
+  return n;
+}
+
+// The synchronous start's steps 0, 1, ... of the layers above the first:
+// StepAbove on the first layer's crossings of each step
+// (order[pos[n - 1] .. pos[n])), then on the spikes of the layer below.
+// Returns the step it stopped after (last_step or the first at which
+// `stop` holds).
+int StepAboveOnCrossings(const LifModel& model, const Network& net, NetworkState& s, const std::int32_t* order,
+                         const std::int32_t* pos, int last_step, const WindowStop& stop) {
+  const std::size_t n_layers = net.layers.size();
+  const LayerState& l0 = s.layers[0];
+  LayerState& l1 = s.layers[1];
+  for (int n = 0;; ++n) {
+    const std::int32_t* from = order + (n > 0 ? pos[n - 1] : 0);
+    const std::size_t mark1 = l1.spikes.size();
+    StepAbove(model, net.layers[1], l0, l1, n,
+              std::span<const std::int32_t>(from, static_cast<std::size_t>(order + pos[n] - from)));
+    std::span<const Spike> pre(l1.spikes.data() + mark1, l1.spikes.size() - mark1);
+    for (std::size_t l = 2; l < n_layers; ++l) {
+      LayerState& layer = s.layers[l];
+      const std::size_t mark = layer.spikes.size();
+      StepAbove(model, net.layers[l], s.layers[l - 1], layer, n, pre);
+      pre = std::span<const Spike>(layer.spikes.data() + mark, layer.spikes.size() - mark);
+    }
+    if (n == last_step || StopHolds(s, stop)) return n;
+  }
 }
 
 // A fresh window whose driven inputs all fire one regular train from step 0
@@ -413,13 +672,14 @@ int RunSynchronousStart(const LifModel& model, const Network& net, NetworkState&
   // Every neuron's crossing up to last_step, then the records of those that cross.
   const double* r = model.train_response();
   const double dt = p.dt_ms;
-  FirstTrainCrossings(l0.add.data(), l0.search_k.data(), n0, model.train_response_max(), last_step,
-                      static_cast<Scalar>(p.theta));
+  std::int32_t* found = l0.search_k.data();
+  std::int32_t* pos = l0.bucket.data();
+  TrainCrossings(l0.add.data(), found, n0, model.train_response_max(), last_step, static_cast<Scalar>(p.theta));
   if (dt / p.tau0_ms < 0.02) {
-    TrainCrossingRecords(l0.add, l0.search_k.data(), r, p, last_step, l0);
+    TrainCrossingRecords(l0.add, found, r, p, last_step, l0);
   } else {
     for (int i = 0; i < n0; ++i) {
-      const std::int32_t k = l0.search_k[static_cast<std::size_t>(i)];
+      const std::int32_t k = found[i];
       if (k == kNever) continue;
       const auto wi = static_cast<double>(l0.add[i]);
       const double v_prev = wi * r[k - 1], v = wi * r[k];
@@ -429,47 +689,56 @@ int RunSynchronousStart(const LifModel& model, const Network& net, NetworkState&
       l0.v_at[i] = v;
       l0.decay0_at[i] = model.SubstepDecay0(k * dt - t_ms);
       l0.decay1_at[i] = LifModel::SubstepDecay1From0(l0.decay0_at[i]);
+      l0.search_u0[i] = static_cast<Scalar>(l0.decay0_at[i]);
+      l0.search_u1[i] = static_cast<Scalar>(l0.decay1_at[i]);
     }
   }
-  // Per step, the neurons that cross then, ascending: lists threaded
-  // through cand_neuron (next neuron of the same step, -1 = end), built
-  // from the last neuron down.
-  std::fill(l0.bucket.begin(), l0.bucket.begin() + last_step + 2, -1);
-  for (int i = n0; i-- > 0;) {
-    const std::int32_t k = l0.search_k[static_cast<std::size_t>(i)];
-    if (k == kNever) continue;
-    l0.cand_neuron[static_cast<std::size_t>(i)] = l0.bucket[static_cast<std::size_t>(k)];
-    l0.bucket[static_cast<std::size_t>(k)] = i;
-  }
+  std::int32_t* order = l0.cand_neuron.data();
+  SortCrossings(found, n0, last_step, pos, order);
 
-  // Step by step: the first layer's spikes of step n are recorded, the
-  // layers above stepped on them.
+  // Step by step: the layers above are stepped on the first layer's
+  // crossings of step n (order[pos[n - 1] .. pos[n])); the first layer's
+  // spikes are recorded up to the stop step afterwards (one layer: each
+  // step, for the stop rule).
   const std::size_t n_layers = net.layers.size();
-  // The first layer's spikes are appended to its list, reserved for every
-  // neuron (no allocation, no reallocation: the spans below stay valid).
   std::int32_t* first_step = l0.first_step.data();
   Scalar* silent = l0.silent.data();
   const double* first_ms = l0.first_ms.data();
-  const std::int32_t* next = l0.cand_neuron.data();
   std::vector<Spike>& out = l0.spikes;
   assert(out.empty() && out.capacity() >= static_cast<std::size_t>(n0));
   int n = 0;
-  for (;; ++n) {
-    const std::size_t mark0 = out.size();
-    for (std::int32_t i = l0.bucket[static_cast<std::size_t>(n)]; i >= 0; i = next[i]) {
-      first_step[i] = n;
-      silent[i] = 0;
-      out.push_back({i, n, first_ms[i]});
+  if (n_layers == 1) {
+    for (;; ++n) {
+      for (std::int32_t q = n > 0 ? pos[n - 1] : 0; q < pos[n]; ++q) {
+        const std::int32_t i = order[q];
+        first_step[i] = n;
+        silent[i] = 0;
+        out.push_back({i, n, first_ms[i]});
+      }
+      l0.n_fired = static_cast<std::int32_t>(out.size());
+      if (n == last_step || StopHolds(s, stop)) break;
     }
-    l0.n_fired = static_cast<std::int32_t>(out.size());
-    std::span<const Spike> pre(out.data() + mark0, out.size() - mark0);
-    for (std::size_t l = 1; l < n_layers; ++l) {
-      LayerState& layer = s.layers[l];
-      const std::size_t mark = layer.spikes.size();
-      StepAbove(model, net.layers[l], s.layers[l - 1], layer, n, pre);
-      pre = std::span<const Spike>(layer.spikes.data() + mark, layer.spikes.size() - mark);
+  } else {
+    if (n_layers == 2 && s.layers[1].u0.size() <= 4 && net.layers[1].rows() >= 4) {
+      n = StepSmallLayerOnCrossings(model, net.layers[1], l0, s, order, pos, last_step, stop);
+    } else {
+      n = StepAboveOnCrossings(model, net, s, order, pos, last_step, stop);
     }
-    if (n == last_step || StopHolds(s, stop)) break;
+    // The first layer's spikes up to step n: flags of every neuron in one
+    // vectorised pass, the list in crossing order.
+    for (int i = 0; i < n0; ++i) {
+      const bool fired = found[i] <= n;  // kNever > n
+      first_step[i] = fired ? found[i] : -1;
+      silent[i] = fired ? Scalar{0} : Scalar{1};
+    }
+    const auto count = static_cast<std::size_t>(pos[n]);
+    out.resize(count);
+    Spike* sp = out.data();
+    for (std::size_t q = 0; q < count; ++q) {
+      const std::int32_t i = order[q];
+      sp[q] = {i, found[i], first_ms[i]};
+    }
+    l0.n_fired = static_cast<std::int32_t>(count);
   }
 
   // The state after step n, as stepping leaves it. A layer whose neurons
