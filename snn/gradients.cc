@@ -7,6 +7,52 @@
 
 namespace spikefly::snn {
 
+SparseColumns::SparseColumns(int rows, int cols, int reserve)
+    : rows_(rows), cols_(cols), slot_(static_cast<std::size_t>(cols), -1),
+      data_(rows, std::clamp(reserve, 0, cols)) {
+  assert(rows >= 0 && cols >= 0);
+  touched_.reserve(static_cast<std::size_t>(cols));
+}
+
+std::int32_t SparseColumns::Touch(int j) {
+  assert(j >= 0 && j < cols_);
+  const auto s = static_cast<std::int32_t>(touched_.size());
+  if (s == data_.cols()) {
+    // Doubling: a few growths over a run, none once the storage holds the
+    // most columns an episode (a batch, for a total) touches.
+    const Eigen::Index grown = std::min<Eigen::Index>(cols_, std::max<Eigen::Index>(16, 2 * data_.cols()));
+    data_.conservativeResize(Eigen::NoChange, grown);
+  }
+  touched_.push_back(j);
+  data_.col(s).setZero();
+  return s;
+}
+
+void SparseColumns::Clear() {
+  for (const std::int32_t j : touched_) slot_[static_cast<std::size_t>(j)] = -1;
+  touched_.clear();
+}
+
+void SparseColumns::Add(const SparseColumns& other) {
+  assert(other.rows_ == rows_ && other.cols_ == cols_);
+  for (int k = 0; k < other.n_touched(); ++k) col(other.touched_[static_cast<std::size_t>(k)]) += other.data_.col(k);
+}
+
+double SparseColumns::SquaredNorm() const {
+  double sum = 0.0;
+  for (int j = 0; j < cols_; ++j) {
+    const std::int32_t s = slot_[static_cast<std::size_t>(j)];
+    if (s >= 0) sum += static_cast<double>(data_.col(s).squaredNorm());
+  }
+  return sum;
+}
+
+Weights SparseColumns::ToDense() const {
+  Weights w = Weights::Zero(rows_, cols_);
+  for (int k = 0; k < n_touched(); ++k) w.col(touched_[static_cast<std::size_t>(k)]) = data_.col(k);
+  return w;
+}
+
 std::vector<Weights> ZeroGradients(const Network& net) {
   std::vector<Weights> g;
   g.reserve(net.layers.size());
@@ -64,12 +110,11 @@ bool SameNeurons(const std::vector<Spike>& s, std::size_t a, std::size_t a_end, 
   return true;
 }
 
-}  // namespace
-
-void AccumulateSpikeTimeGradient(const LifModel& model, const Network& net, NetworkState& s,
-                                 const Eigen::Ref<const Eigen::VectorXd>& dloss_dt,
-                                 std::vector<Weights>& grads) {
-  assert(grads.size() == net.layers.size());
+// The backward pass; input_col(j) is the first layer's gradient column j
+// (written with -=), layer(l) layer l's (l >= 1) dense gradient.
+template <class InputColumn, class Layer>
+void Accumulate(const LifModel& model, const Network& net, NetworkState& s,
+                const Eigen::Ref<const Eigen::VectorXd>& dloss_dt, InputColumn&& input_col, Layer&& layer) {
   assert(dloss_dt.size() == net.n_outputs());
   const LifParams& p = model.params();
   const double inv_kappa = 1.0 / model.kappa();
@@ -94,7 +139,7 @@ void AccumulateSpikeTimeGradient(const LifModel& model, const Network& net, Netw
       std::size_t ga = 0, gb = 0;  // the input spikes whose columns g is for
       auto flush = [&] {
         if (pending)
-          for (std::size_t q = ga; q < gb; ++q) grads[0].col(pre[q].neuron) -= g;
+          for (std::size_t q = ga; q < gb; ++q) input_col(pre[q].neuron) -= g;
         pending = false;
       };
       for (std::size_t a = 0; a < pre.size();) {
@@ -148,7 +193,7 @@ void AccumulateSpikeTimeGradient(const LifModel& model, const Network& net, Netw
     // weight column are contiguous.
     for (const Spike& q : pre) {
       const double r0 = below.decay0_at[q.neuron], r1 = below.decay1_at[q.neuron];
-      Scalar* g_col = grads[l].col(q.neuron).data();
+      Scalar* g_col = layer(l).col(q.neuron).data();
       const Scalar* w_col = w.col(q.neuron).data();
       double adj = 0.0;
       bool later = false;
@@ -169,6 +214,27 @@ void AccumulateSpikeTimeGradient(const LifModel& model, const Network& net, Netw
       pre_adjoint[q.neuron] += adj;
     }
   }
+}
+
+}  // namespace
+
+void AccumulateSpikeTimeGradient(const LifModel& model, const Network& net, NetworkState& s,
+                                 const Eigen::Ref<const Eigen::VectorXd>& dloss_dt,
+                                 std::vector<Weights>& grads) {
+  assert(grads.size() == net.layers.size());
+  Accumulate(
+      model, net, s, dloss_dt, [&](int j) { return grads[0].col(j); },
+      [&](std::size_t l) -> Weights& { return grads[l]; });
+}
+
+void AccumulateSpikeTimeGradient(const LifModel& model, const Network& net, NetworkState& s,
+                                 const Eigen::Ref<const Eigen::VectorXd>& dloss_dt, SparseColumns& first,
+                                 std::span<Weights> upper) {
+  assert(upper.size() + 1 == net.layers.size());
+  assert(first.rows() == net.layers[0].rows() && first.cols() == net.layers[0].cols());
+  Accumulate(
+      model, net, s, dloss_dt, [&](int j) { return first.col(j); },
+      [&](std::size_t l) -> Weights& { return upper[l - 1]; });
 }
 
 bool FirstSpikeGradient(const LifModel& model, const Network& net, NetworkState& s, int output,

@@ -12,6 +12,8 @@
 #ifndef SPIKEFLY_SNN_GRADIENTS_H_
 #define SPIKEFLY_SNN_GRADIENTS_H_
 
+#include <cstdint>
+#include <span>
 #include <vector>
 
 #include <Eigen/Core>
@@ -20,6 +22,67 @@
 #include "snn/network.h"
 
 namespace spikefly::snn {
+
+// The gradient of a weight matrix most of whose columns stay zero: the
+// input layer's (one column per input neuron; a ball episode drives a few
+// hundred of 12 299 inputs). Only the touched columns are stored, back to
+// back in the order first touched; a column reads zero until touched.
+// Storage, Clear, Add and the squared norm cost the touched columns, not
+// the matrix. The storage grows (doubling) when more columns are touched
+// than ever before and is kept by Clear: in steady state nothing is
+// allocated. The arithmetic on a column is that of the same column of a
+// dense matrix (the same Eigen column expressions), so sparse and dense
+// sums agree bit for bit.
+class SparseColumns {
+ public:
+  using Column = Weights::ColXpr;
+  using ConstColumn = Weights::ConstColXpr;
+
+  SparseColumns() = default;
+  // A zero rows x cols matrix with room for `reserve` columns (clamped to cols).
+  SparseColumns(int rows, int cols, int reserve = 0);
+
+  int rows() const { return rows_; }
+  int cols() const { return cols_; }
+  // The touched columns, in the order first touched.
+  std::span<const std::int32_t> touched() const { return touched_; }
+  int n_touched() const { return static_cast<int>(touched_.size()); }
+  bool has(int j) const { return slot_[static_cast<std::size_t>(j)] >= 0; }
+  // Column j for writing, zeroed when first touched.
+  Column col(int j) {
+    std::int32_t& s = slot_[static_cast<std::size_t>(j)];
+    if (s < 0) s = Touch(j);
+    return data_.col(s);
+  }
+  // The k-th touched column (k < n_touched()).
+  ConstColumn stored(int k) const { return data_.col(k); }
+  // Column j's storage, or nullptr when untouched (zero).
+  const Scalar* find(int j) const {
+    const std::int32_t s = slot_[static_cast<std::size_t>(j)];
+    return s < 0 ? nullptr : data_.col(s).data();
+  }
+  // Back to zero; keeps the storage.
+  void Clear();
+  // this += other, over other's touched columns (shapes must agree).
+  void Add(const SparseColumns& other);
+  // Sum of squares: per column in Scalar (Eigen's squaredNorm), the columns
+  // added in double in ascending column order, as for a dense matrix whose
+  // untouched columns are skipped: the same bits for the same sums,
+  // whatever the threads or ranks.
+  double SquaredNorm() const;
+  // Columns the storage holds before it must grow.
+  int capacity() const { return static_cast<int>(data_.cols()); }
+  // The dense matrix (tests, tools).
+  Weights ToDense() const;
+
+ private:
+  std::int32_t Touch(int j);
+
+  int rows_ = 0, cols_ = 0;
+  std::vector<std::int32_t> slot_;     // (cols) storage column of a column, -1 = untouched
+  std::vector<std::int32_t> touched_;  // touched columns, first-touch order (reserved to cols)
+  Weights data_;                       // (rows x capacity) the touched columns' entries
+};
 
 // Adds to grads[l] (shaped like net.layers[l]) the gradient of
 //   L = sum_o dloss_dt[o] * t_o
@@ -31,6 +94,14 @@ namespace spikefly::snn {
 void AccumulateSpikeTimeGradient(const LifModel& model, const Network& net, NetworkState& s,
                                  const Eigen::Ref<const Eigen::VectorXd>& dloss_dt,
                                  std::vector<Weights>& grads);
+
+// The same with the first layer's gradient sparse (`first`, shaped like
+// net.layers[0]) and the layers above dense (upper[l - 1] for layer l):
+// the same additions on the same entries, so the same bits as the dense
+// call's columns.
+void AccumulateSpikeTimeGradient(const LifModel& model, const Network& net, NetworkState& s,
+                                 const Eigen::Ref<const Eigen::VectorXd>& dloss_dt, SparseColumns& first,
+                                 std::span<Weights> upper);
 
 // Gradient of one output's first spike time: grads = dt_o/dW (set, not
 // accumulated). Returns false, leaving grads zero, when the output is silent.

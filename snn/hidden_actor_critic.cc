@@ -236,12 +236,19 @@ void HiddenActorCritic::Readout(const HiddenWindow& w, HiddenDecision& d) const 
   for (double& p : d.policy) p /= total;
 }
 
-void HiddenActorCritic::AccumulateUpdate(HiddenWindow& w, const HiddenDecision& d, int action, double delta,
-                                         std::vector<Weights>& grads, std::vector<std::uint8_t>& touched) const {
+namespace {
+
+// The TD actor-critic step of HiddenActorCritic::AccumulateUpdate into a
+// first-layer gradient reached by column (input_col(j), dense or sparse) and
+// layer 1's dense g1; backward(dloss_dt) runs the spike-time backward pass
+// into the same storage.
+template <class InputColumn, class Backward>
+void AccumulateUpdateInto(const HiddenActorCritic& ac, HiddenWindow& w, const HiddenDecision& d, int action,
+                          double delta, InputColumn&& input_col, Weights& g1, Backward&& backward) {
   if (w.actor_only) throw std::logic_error("HiddenActorCritic::AccumulateUpdate: an actor-only window cannot learn");
-  const HiddenActorCriticParams& p = params_;
+  const HiddenActorCriticParams& p = ac.params();
   const int na = p.n_actions, h = p.n_hidden;
-  const double tau_v = model_.params().tau_v_ms;
+  const double tau_v = ac.model().params().tau_v_ms;
   w.dloss_dt.setZero();
 
   // Critic: dV/dt = -(V - value_min) / tau_v where the decoding is not
@@ -268,25 +275,24 @@ void HiddenActorCritic::AccumulateUpdate(HiddenWindow& w, const HiddenDecision& 
       const double pb = d.policy[static_cast<std::size_t>(b)];
       double g = delta * ((b == action ? 1.0 : 0.0) - pb);
       if (pb > 0.0) g += p.entropy_bonus * (-pb * (std::log(pb) + entropy));
-      w.dloss_dt[b] = p.beta * g * (-1.0 / temperature_ms());
+      w.dloss_dt[b] = p.beta * g * (-1.0 / ac.temperature_ms());
       if (late) w.dloss_dt[b] -= p.latency_weight;
     }
   }
-  AccumulateSpikeTimeGradient(model_, net_, w.net, w.dloss_dt, grads);
+  backward(w.dloss_dt);
   // Layer 1 is block-structured: the entries held at zero get no update.
-  grads[1].topRightCorner(na, h).setZero();
-  grads[1].bottomLeftCorner(1, h).setZero();
+  g1.topRightCorner(na, h).setZero();
+  g1.bottomLeftCorner(1, h).setZero();
 
   // Silent neurons have no gradient: push their weights from what fired.
   const LayerState& hidden = w.net.layers[0];
   const LayerState& out = w.net.layers[1];
-  const InputState& in = w.net.input;
   if (p.recruit_hidden > 0.0 && hidden.n_fired < 2 * h) {
     const auto r = static_cast<Scalar>(p.recruit_hidden);
     // Whole columns, r times the silent mask (1 silent, 0 fired: + 0 leaves
     // a fired neuron's entry as it is), vectorised and branch-free.
-    for (const std::int32_t j : w.pixels) grads[0].col(j) += r * hidden.silent;
-    if (p.bias_input) grads[0].col(n_pixels_) += r * hidden.silent;
+    for (const std::int32_t j : w.pixels) input_col(j) += r * hidden.silent;
+    if (p.bias_input) input_col(ac.n_pixels()) += r * hidden.silent;
   }
   if (p.recruit_output > 0.0) {
     const auto r = static_cast<Scalar>(p.recruit_output);
@@ -296,12 +302,30 @@ void HiddenActorCritic::AccumulateUpdate(HiddenWindow& w, const HiddenDecision& 
       if (o == na && delta <= 0.0) continue;
       const int lo = o == na ? h : 0;
       for (const Spike& sp : hidden.spikes)
-        if (sp.neuron >= lo && sp.neuron < lo + h) grads[1](o, sp.neuron) += r;
+        if (sp.neuron >= lo && sp.neuron < lo + h) g1(o, sp.neuron) += r;
     }
   }
-  for (const Spike& sp : in.spikes) touched[static_cast<std::size_t>(sp.neuron)] = 1;
+}
+
+}  // namespace
+
+void HiddenActorCritic::AccumulateUpdate(HiddenWindow& w, const HiddenDecision& d, int action, double delta,
+                                         std::vector<Weights>& grads, std::vector<std::uint8_t>& touched) const {
+  AccumulateUpdateInto(
+      *this, w, d, action, delta, [&](int j) { return grads[0].col(j); }, grads[1],
+      [&](const Eigen::VectorXd& dloss) { AccumulateSpikeTimeGradient(model_, net_, w.net, dloss, grads); });
+  for (const Spike& sp : w.net.input.spikes) touched[static_cast<std::size_t>(sp.neuron)] = 1;
   for (const std::int32_t j : w.pixels) touched[static_cast<std::size_t>(j)] = 1;
-  if (p.bias_input) touched[static_cast<std::size_t>(n_pixels_)] = 1;
+  if (params_.bias_input) touched[static_cast<std::size_t>(n_pixels_)] = 1;
+}
+
+void HiddenActorCritic::AccumulateUpdate(HiddenWindow& w, const HiddenDecision& d, int action, double delta,
+                                         SparseColumns& g0, Weights& g1) const {
+  AccumulateUpdateInto(
+      *this, w, d, action, delta, [&](int j) { return g0.col(j); }, g1,
+      [&](const Eigen::VectorXd& dloss) {
+        AccumulateSpikeTimeGradient(model_, net_, w.net, dloss, g0, std::span<Weights>(&g1, 1));
+      });
 }
 
 void HiddenActorCritic::SetTemperature(double temperature_ms) {
@@ -329,6 +353,20 @@ void HiddenActorCritic::ApplyUpdate(const std::vector<Weights>& update, double s
     w0.col(j) = (w0.col(j) + s * update[0].col(j)).cwiseMax(-in_max).cwiseMin(in_max);
   }
   net_.layers[1] += s * update[1];
+  ConstrainOutput();
+}
+
+void HiddenActorCritic::ApplyUpdate(const SparseColumns& g0, const Weights& g1, double scale) {
+  assert(g0.rows() == net_.layers[0].rows() && g0.cols() == net_.layers[0].cols());
+  // The same expression per column as the dense-with-touched call: the same weights.
+  const auto s = static_cast<Scalar>(scale);
+  const auto in_max = static_cast<Scalar>(params_.w_in_max);
+  Weights& w0 = net_.layers[0];
+  for (int k = 0; k < g0.n_touched(); ++k) {
+    const auto j = static_cast<Eigen::Index>(g0.touched()[static_cast<std::size_t>(k)]);
+    w0.col(j) = (w0.col(j) + s * g0.stored(k)).cwiseMax(-in_max).cwiseMin(in_max);
+  }
+  net_.layers[1] += s * g1;
   ConstrainOutput();
 }
 

@@ -25,6 +25,7 @@
 
 #include <Eigen/Core>
 
+#include "snn/gradients.h"
 #include "snn/lif.h"
 #include "snn/network.h"
 
@@ -182,6 +183,11 @@ class HiddenActorCritic {
   // written (for sparse reductions). Allocates nothing.
   void AccumulateUpdate(HiddenWindow& w, const HiddenDecision& d, int action, double delta,
                         std::vector<Weights>& grads, std::vector<std::uint8_t>& touched) const;
+  // The same into a sparse first-layer gradient (only the columns the
+  // window wrote are stored) and layer 1's dense g1: the same bits in the
+  // written columns. Allocates nothing once g0's storage holds the columns.
+  void AccumulateUpdate(HiddenWindow& w, const HiddenDecision& d, int action, double delta, SparseColumns& g0,
+                        Weights& g1) const;
 
   // weights += scale * update; block structure and clips re-imposed.
   void ApplyUpdate(const std::vector<Weights>& update, double scale = 1.0);
@@ -189,6 +195,8 @@ class HiddenActorCritic {
   // update[0] can be nonzero (AccumulateUpdate's `touched`): costs those
   // columns, not the whole input matrix; the same weights as the dense call.
   void ApplyUpdate(const std::vector<Weights>& update, double scale, std::span<const std::uint8_t> touched);
+  // The same with the first layer's update sparse: costs its touched columns.
+  void ApplyUpdate(const SparseColumns& g0, const Weights& g1, double scale);
 
   // Decoded value of a critic spike at t_ms (-1 = silent).
   double DecodeValue(double t_ms) const;

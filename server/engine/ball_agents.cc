@@ -40,13 +40,6 @@ Weights FromTensor(const WeightsExport& w, const std::string& name, Eigen::Index
   return m;
 }
 
-AgentGradient MakeGradientLike(const std::vector<Weights>& blocks) {
-  AgentGradient g;
-  for (const Weights& b : blocks) g.blocks.push_back(Weights::Zero(b.rows(), b.cols()));
-  g.touched.assign(static_cast<std::size_t>(blocks.front().cols()), 0);
-  return g;
-}
-
 // ---------------------------------------------------------------- spiking
 
 class SpikingAgent;
@@ -91,7 +84,7 @@ class SpikingWorker final : public BallAgentWorker {
   }
   void Learn(int slot, int action, double delta, AgentGradient& g) override {
     const auto k = static_cast<std::size_t>(slot);
-    ac_.AccumulateUpdate(slots_[k], dec_[k], action, delta, g.blocks, g.touched);
+    ac_.AccumulateUpdate(slots_[k], dec_[k], action, delta, g.input, g.blocks[1]);
   }
   int window_ms() const override { return ticks_; }
   bool decides_on_newest_frame() const override { return false; }
@@ -133,9 +126,9 @@ class SpikingAgent final : public BallAgent {
   std::unique_ptr<BallAgentWorker> MakeWorker(int slots) const override {
     return std::make_unique<SpikingWorker>(ac_, slots);
   }
-  AgentGradient MakeGradient() const override { return MakeGradientLike(ac_.network().layers); }
+  AgentGradient MakeGradient() const override { return MakeSparseGradient(ac_.network().layers); }
   // Only the touched input columns can be nonzero: the others are left alone.
-  void Apply(const AgentGradient& g, double scale) override { ac_.ApplyUpdate(g.blocks, scale, g.touched); }
+  void Apply(const AgentGradient& g, double scale) override { ac_.ApplyUpdate(g.input, g.blocks[1], scale); }
   double max_grad_norm() const override { return ac_.params().max_grad_norm; }
   void SetTemperature(double t) override { ac_.SetTemperature(t); }
   std::vector<Tensor> Tensors() const override {
@@ -227,12 +220,12 @@ class MlpAgent final : public BallAgent {
   std::unique_ptr<BallAgentWorker> MakeWorker(int slots) const override {
     return std::make_unique<MlpWorker>(*this, slots);
   }
-  AgentGradient MakeGradient() const override { return MakeGradientLike(blocks_); }
+  AgentGradient MakeGradient() const override { return MakeSparseGradient(blocks_); }
   void Apply(const AgentGradient& g, double scale) override {
     const auto s = static_cast<Scalar>(scale);
     // Block 0: only the touched input columns can be nonzero.
-    for (std::size_t c = 0; c < g.touched.size(); ++c)
-      if (g.touched[c]) blocks_[0].col(static_cast<Eigen::Index>(c)) += s * g.blocks[0].col(static_cast<Eigen::Index>(c));
+    for (int k = 0; k < g.input.n_touched(); ++k)
+      blocks_[0].col(g.input.touched()[static_cast<std::size_t>(k)]) += s * g.input.stored(k);
     for (std::size_t b = 1; b < blocks_.size(); ++b) blocks_[b] += s * g.blocks[b];
     Constrain();
   }
@@ -348,10 +341,7 @@ void MlpWorker::Learn(int slot, int action, double delta, AgentGradient& g) {
   // Through tanh; the input is 0/1, so only event columns get a gradient.
   g_h_.array() *= 1.0f - s.h.array().square();
   g.blocks[1].col(0) += g_h_;
-  for (const std::int32_t j : s.active) {
-    g.blocks[0].col(j) += g_h_;
-    g.touched[static_cast<std::size_t>(j)] = 1;
-  }
+  for (const std::int32_t j : s.active) g.input.col(j) += g_h_;
 }
 
 nlohmann::json MlpWorker::Raster() const {
@@ -436,28 +426,50 @@ std::span<const std::int32_t> BallInputEncoder::Encode(double y_m, double v_mps)
   return active_;
 }
 
+AgentGradient MakeSparseGradient(const std::vector<Weights>& blocks, int reserve) {
+  AgentGradient g;
+  const Weights& b0 = blocks.front();
+  g.input = snn::SparseColumns(static_cast<int>(b0.rows()), static_cast<int>(b0.cols()), reserve);
+  g.blocks.emplace_back();
+  for (std::size_t b = 1; b < blocks.size(); ++b) g.blocks.push_back(Weights::Zero(blocks[b].rows(), blocks[b].cols()));
+  return g;
+}
+
 void AgentGradient::Clear() {
-  for (std::size_t c = 0; c < touched.size(); ++c) {
-    if (!touched[c]) continue;
-    blocks[0].col(static_cast<Eigen::Index>(c)).setZero();
-    touched[c] = 0;
+  if (sparse()) {
+    input.Clear();
+  } else {
+    for (std::size_t c = 0; c < touched.size(); ++c) {
+      if (!touched[c]) continue;
+      blocks[0].col(static_cast<Eigen::Index>(c)).setZero();
+      touched[c] = 0;
+    }
   }
   for (std::size_t b = 1; b < blocks.size(); ++b) blocks[b].setZero();
 }
 
 void AgentGradient::Add(const AgentGradient& other) {
-  for (std::size_t c = 0; c < touched.size(); ++c) {
-    if (!other.touched[c]) continue;
-    blocks[0].col(static_cast<Eigen::Index>(c)) += other.blocks[0].col(static_cast<Eigen::Index>(c));
-    touched[c] = 1;
+  if (sparse() != other.sparse()) throw std::logic_error("AgentGradient::Add: a sparse and a dense gradient");
+  if (sparse()) {
+    input.Add(other.input);
+  } else {
+    for (std::size_t c = 0; c < touched.size(); ++c) {
+      if (!other.touched[c]) continue;
+      blocks[0].col(static_cast<Eigen::Index>(c)) += other.blocks[0].col(static_cast<Eigen::Index>(c));
+      touched[c] = 1;
+    }
   }
   for (std::size_t b = 1; b < blocks.size(); ++b) blocks[b] += other.blocks[b];
 }
 
 double AgentGradient::SquaredNorm() const {
   double s = 0.0;
-  for (std::size_t c = 0; c < touched.size(); ++c)
-    if (touched[c]) s += static_cast<double>(blocks[0].col(static_cast<Eigen::Index>(c)).squaredNorm());
+  if (sparse()) {
+    s = input.SquaredNorm();
+  } else {
+    for (std::size_t c = 0; c < touched.size(); ++c)
+      if (touched[c]) s += static_cast<double>(blocks[0].col(static_cast<Eigen::Index>(c)).squaredNorm());
+  }
   for (std::size_t b = 1; b < blocks.size(); ++b) s += static_cast<double>(blocks[b].squaredNorm());
   return s;
 }

@@ -126,18 +126,37 @@ void VisitFields(Params& p, Visitor&& v) {
 }
 void Validate(const MlpParams& p);
 
-// A gradient (or update) shaped like an agent's parameter blocks. Block 0
-// has one column per input neuron; `touched` marks the columns written,
-// so clearing and reducing cost what the episode's input touched.
+// A gradient (or update) shaped like an agent's parameter blocks, in one of
+// two forms:
+//  * sparse (the ball agents' MakeGradient): block 0, one column per input
+//    neuron, is `input`, which stores only the columns written (a ball
+//    episode drives a few hundred of its 12 299 inputs); blocks[0] is empty
+//    (0 x 0) and blocks[1], ... are dense;
+//  * dense (input.rows() == 0): every block in `blocks`, `touched` marking
+//    the columns of block 0 written.
+// Clear, Add, the squared norm, the reduce's records and the update cost the
+// touched columns of block 0 (plus the small dense blocks), in both forms.
 struct AgentGradient {
-  std::vector<snn::Weights> blocks;
-  std::vector<std::uint8_t> touched;  // (block 0 columns)
+  snn::SparseColumns input;           // sparse form: block 0
+  std::vector<snn::Weights> blocks;   // sparse form: blocks[0] empty
+  std::vector<std::uint8_t> touched;  // dense form: (block 0 columns)
 
+  bool sparse() const { return input.rows() > 0; }
+  // Block 0's shape (either form).
+  Eigen::Index input_rows() const { return sparse() ? input.rows() : blocks[0].rows(); }
+  Eigen::Index input_cols() const { return sparse() ? input.cols() : blocks[0].cols(); }
   void Clear();
-  // this += other, columns of block 0 in ascending order, other blocks whole.
+  // this += other (the same form): the columns of block 0 other touched,
+  // the other blocks whole.
   void Add(const AgentGradient& other);
+  // Block 0's columns in ascending order (each column's sum of squares in
+  // Scalar, added in double), then the other blocks.
   double SquaredNorm() const;
 };
+
+// A zero gradient in the sparse form, shaped like `blocks` (block 0 sparse,
+// with room for `reserve` columns before its storage grows).
+AgentGradient MakeSparseGradient(const std::vector<snn::Weights>& blocks, int reserve = 256);
 
 // What one decision gives.
 struct BallDecision {

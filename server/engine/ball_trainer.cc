@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <optional>
 #include <random>
 #include <stdexcept>
 
@@ -439,31 +440,34 @@ nlohmann::json BallPolicyResult::ToJson() const {
   return j;
 }
 
-BallPolicyResult RunBallPolicy(const std::string& policy_name, const scenarios::BallAvoidanceParams& p,
-                               std::span<const std::uint64_t> seeds, int threads) {
-  InRange("threads", threads, 1, 256);
-  BallPolicyResult out;
-  out.policy = policy_name;
-  out.episodes = static_cast<int>(seeds.size());
-  // The blind-best plan is searched on these very throws, then flown in the world.
-  scenarios::BlindBest blind;
-  const bool blind_best = policy_name == "blind-best";
-  if (blind_best) {
-    blind = scenarios::SearchBlindBest(p, seeds);
-    out.plan = blind.Name();
-  } else {
-    scenarios::MakeBallPolicy(policy_name, p);  // validates the name
-  }
+namespace {
+
+// One reference-policy episode's outcome.
+struct PolicyEpisode {
+  bool success = false, hit = false, harmless = false;
+  double ret = 0.0, max_distance = 0.0;
+};
+
+// The blind-best plan searched on `seeds` (the same on every rank: a model
+// of the throws, no physics), or none for the other policies (name checked).
+std::optional<scenarios::BlindBest> SearchPlan(const std::string& policy_name, const scenarios::BallAvoidanceParams& p,
+                                               std::span<const std::uint64_t> seeds) {
+  if (policy_name == "blind-best") return scenarios::SearchBlindBest(p, seeds);
+  scenarios::MakeBallPolicy(policy_name, p);  // validates the name
+  return std::nullopt;
+}
+
+// Flies the policy (blind-best: `blind`'s plan) on `seeds` with `threads` workers.
+std::vector<PolicyEpisode> FlyPolicy(const std::string& policy_name, const scenarios::BallAvoidanceParams& p,
+                                     std::span<const std::uint64_t> seeds, int threads,
+                                     const std::optional<scenarios::BlindBest>& blind) {
   auto make = [&]() -> std::unique_ptr<scenarios::BallPolicy> {
-    if (!blind_best) return scenarios::MakeBallPolicy(policy_name, p);
-    if (blind.constant) return std::make_unique<scenarios::ConstantPolicy>(blind.constant_action);
-    return std::make_unique<scenarios::BlindPolicy>(p, blind.plan);
+    if (!blind) return scenarios::MakeBallPolicy(policy_name, p);
+    if (blind->constant) return std::make_unique<scenarios::ConstantPolicy>(blind->constant_action);
+    return std::make_unique<scenarios::BlindPolicy>(p, blind->plan);
   };
-  struct Episode {
-    bool success = false, hit = false, harmless = false;
-    double ret = 0.0, max_distance = 0.0;
-  };
-  std::vector<Episode> episodes(seeds.size());
+  std::vector<PolicyEpisode> episodes(seeds.size());
+  if (seeds.empty()) return episodes;
   ThreadPool pool(std::min<int>(threads, std::max<int>(1, static_cast<int>(seeds.size()))));
   std::vector<std::unique_ptr<scenarios::BallAvoidance>> envs;
   std::vector<std::unique_ptr<scenarios::BallPolicy>> policies;
@@ -487,9 +491,18 @@ BallPolicyResult RunBallPolicy(const std::string& policy_name, const scenarios::
     episodes[static_cast<std::size_t>(task)] = {info.success, info.hit, info.harmless, info.episode_return,
                                                 info.max_distance_m};
   });
+  return episodes;
+}
+
+// The episodes summed in order (the same bits however they were flown).
+BallPolicyResult Summarise(const std::string& policy_name, const std::optional<scenarios::BlindBest>& blind,
+                           const std::vector<PolicyEpisode>& episodes, double stay) {
+  BallPolicyResult out;
+  out.policy = policy_name;
+  out.episodes = static_cast<int>(episodes.size());
+  if (blind) out.plan = blind->Name();
   int harmless = 0, threatening = 0;
-  const double stay = p.episode.stay_radius_m;
-  for (const Episode& e : episodes) {
+  for (const PolicyEpisode& e : episodes) {
     out.success_rate += e.success;
     out.mean_return += e.ret;
     out.mean_max_distance_m += e.max_distance;
@@ -510,6 +523,52 @@ BallPolicyResult RunBallPolicy(const std::string& policy_name, const scenarios::
   return out;
 }
 
+// RunBallPolicy with the episodes split over the reducer's processes (each
+// flies its share on `threads`, every process receives every episode):
+// the same result on every process, bit for bit that of one process.
+BallPolicyResult RunBallPolicySplit(const std::string& policy_name, const scenarios::BallAvoidanceParams& p,
+                                    std::span<const std::uint64_t> seeds, int threads, GradientReducer& reducer) {
+  const std::optional<scenarios::BlindBest> blind = SearchPlan(policy_name, p, seeds);
+  const Share share = reducer.ShareOf(static_cast<int>(seeds.size()));
+  const std::vector<PolicyEpisode> mine =
+      FlyPolicy(policy_name, p, seeds.subspan(static_cast<std::size_t>(share.begin), static_cast<std::size_t>(share.size())),
+                threads, blind);
+  std::vector<std::string> local;
+  for (const PolicyEpisode& e : mine) {
+    const std::vector<std::uint8_t> cbor = nlohmann::json::to_cbor({e.success, e.hit, e.harmless, e.ret, e.max_distance});
+    local.emplace_back(cbor.begin(), cbor.end());
+  }
+  const std::vector<std::string> all = reducer.AllGather(std::move(local));
+  if (all.size() != seeds.size())
+    throw std::runtime_error("ball: gathered " + std::to_string(all.size()) + " reference episodes, expected " +
+                             std::to_string(seeds.size()));
+  std::vector<PolicyEpisode> episodes;
+  for (const std::string& r : all) {
+    const nlohmann::json j = nlohmann::json::from_cbor(r);
+    episodes.push_back({j[0].get<bool>(), j[1].get<bool>(), j[2].get<bool>(), j[3].get<double>(), j[4].get<double>()});
+  }
+  return Summarise(policy_name, blind, episodes, p.episode.stay_radius_m);
+}
+
+BallLevels LevelsOf(const BallPolicyResult& oracle, const BallPolicyResult& blind) {
+  BallLevels l;
+  l.oracle_return = oracle.mean_return;
+  l.oracle_success_rate = oracle.success_rate;
+  l.blind_best_return = blind.mean_return;
+  l.blind_best_plan = blind.plan;
+  return l;
+}
+
+}  // namespace
+
+BallPolicyResult RunBallPolicy(const std::string& policy_name, const scenarios::BallAvoidanceParams& p,
+                               std::span<const std::uint64_t> seeds, int threads) {
+  InRange("threads", threads, 1, 256);
+  // The blind-best plan is searched on these very throws, then flown in the world.
+  const std::optional<scenarios::BlindBest> blind = SearchPlan(policy_name, p, seeds);
+  return Summarise(policy_name, blind, FlyPolicy(policy_name, p, seeds, threads, blind), p.episode.stay_radius_m);
+}
+
 double BallLevels::Score(double mean_return) const {
   const double span = oracle_return - blind_best_return;
   return std::abs(span) < 1e-12 ? 0.0 : (mean_return - blind_best_return) / span;
@@ -524,14 +583,7 @@ nlohmann::json BallLevels::ToJson() const {
 
 BallLevels MeasureBallLevels(const scenarios::BallAvoidanceParams& p, std::span<const std::uint64_t> seeds,
                              int threads) {
-  BallLevels l;
-  const BallPolicyResult oracle = RunBallPolicy("oracle", p, seeds, threads);
-  const BallPolicyResult blind = RunBallPolicy("blind-best", p, seeds, threads);
-  l.oracle_return = oracle.mean_return;
-  l.oracle_success_rate = oracle.success_rate;
-  l.blind_best_return = blind.mean_return;
-  l.blind_best_plan = blind.plan;
-  return l;
+  return LevelsOf(RunBallPolicy("oracle", p, seeds, threads), RunBallPolicy("blind-best", p, seeds, threads));
 }
 
 nlohmann::json EvaluateBallPolicy(const std::string& policy_name, const scenarios::BallAvoidanceParams& p,
@@ -745,16 +797,30 @@ void BallTrainer::GatherResults(const Share& share, std::vector<BallEpisodeResul
   for (std::size_t e = 0; e < all.size(); ++e) results[e] = DecodeResult(all[e]);
 }
 
+// Over MPI the reference episodes are split across the ranks like the
+// agent's (each rank flies its share, all receive every episode): the
+// levels cost 1 / ranks of them on each rank, not all of them on every rank.
+namespace {
+
+BallLevels MeasureLevels(const BallConfig& c, std::span<const std::uint64_t> seeds, GradientReducer& reducer) {
+  const int threads = c.training.threads;
+  if (reducer.size() == 1) return MeasureBallLevels(c.scenario, seeds, threads);
+  return LevelsOf(RunBallPolicySplit("oracle", c.scenario, seeds, threads, reducer),
+                  RunBallPolicySplit("blind-best", c.scenario, seeds, threads, reducer));
+}
+
+}  // namespace
+
 const BallLevels& BallTrainer::ValidationLevels() const {
   if (!validation_levels_)
-    validation_levels_ = MeasureBallLevels(
-        config_.scenario, BallThrowSeeds(seed_, kValidationStream, config_.training.validation_episodes), config_.training.threads);
+    validation_levels_ =
+        MeasureLevels(config_, BallThrowSeeds(seed_, kValidationStream, config_.training.validation_episodes), *reducer_);
   return *validation_levels_;
 }
 
 const BallLevels& BallTrainer::EvaluationLevels(std::uint64_t seed, int episodes) const {
   auto& l = eval_levels_[{seed, episodes}];
-  if (!l) l = MeasureBallLevels(config_.scenario, BallThrowSeeds(seed, kEvalStream, episodes), config_.training.threads);
+  if (!l) l = MeasureLevels(config_, BallThrowSeeds(seed, kEvalStream, episodes), *reducer_);
   return *l;
 }
 

@@ -47,31 +47,51 @@ GatherReducer::Buffer GatherReducer::AllocateBuffer(std::size_t bytes) {
   return Buffer(static_cast<char*>(p));
 }
 
-std::size_t EncodedSize(const AgentGradient& g) {
+namespace {
+
+// Block 0's touched columns: their count, then calls col(index, data) in
+// the order the record lists them (sparse: first-touch order; dense:
+// ascending).
+std::size_t TouchedColumns(const AgentGradient& g) {
+  if (g.sparse()) return static_cast<std::size_t>(g.input.n_touched());
   std::size_t cols = 0;
   for (const std::uint8_t t : g.touched) cols += t ? 1 : 0;
-  std::size_t size = sizeof(std::uint32_t) * (1 + cols) + cols * static_cast<std::size_t>(g.blocks[0].rows()) * sizeof(Scalar);
+  return cols;
+}
+
+template <class Fn>
+void ForEachTouchedColumn(const AgentGradient& g, Fn&& fn) {
+  if (g.sparse()) {
+    for (int k = 0; k < g.input.n_touched(); ++k) fn(g.input.touched()[static_cast<std::size_t>(k)], g.input.stored(k).data());
+    return;
+  }
+  for (std::size_t c = 0; c < g.touched.size(); ++c)
+    if (g.touched[c]) fn(static_cast<std::int32_t>(c), g.blocks[0].col(static_cast<Eigen::Index>(c)).data());
+}
+
+}  // namespace
+
+std::size_t EncodedSize(const AgentGradient& g) {
+  const std::size_t cols = TouchedColumns(g);
+  std::size_t size = sizeof(std::uint32_t) * (1 + cols) + cols * static_cast<std::size_t>(g.input_rows()) * sizeof(Scalar);
   for (std::size_t b = 1; b < g.blocks.size(); ++b) size += static_cast<std::size_t>(g.blocks[b].size()) * sizeof(Scalar);
   return size;
 }
 
 void EncodeGradientTo(const AgentGradient& g, char* out) {
-  const Weights& b0 = g.blocks[0];
-  const std::size_t col_bytes = static_cast<std::size_t>(b0.rows()) * sizeof(Scalar);
-  std::uint32_t n = 0;
-  for (const std::uint8_t t : g.touched) n += t ? 1 : 0;
+  const std::size_t col_bytes = static_cast<std::size_t>(g.input_rows()) * sizeof(Scalar);
+  const auto n = static_cast<std::uint32_t>(TouchedColumns(g));
   std::memcpy(out, &n, sizeof n);
   char* index = out + sizeof n;
   char* data = index + n * sizeof(std::uint32_t);
-  // Weights are column-major: a column is contiguous.
-  for (std::size_t c = 0; c < g.touched.size(); ++c) {
-    if (!g.touched[c]) continue;
+  // Weights are column-major: a column is contiguous (sparse: its storage column).
+  ForEachTouchedColumn(g, [&](std::int32_t c, const Scalar* column) {
     const auto c32 = static_cast<std::uint32_t>(c);
     std::memcpy(index, &c32, sizeof c32);
     index += sizeof c32;
-    std::memcpy(data, b0.col(static_cast<Eigen::Index>(c)).data(), col_bytes);
+    std::memcpy(data, column, col_bytes);
     data += col_bytes;
-  }
+  });
   for (std::size_t b = 1; b < g.blocks.size(); ++b) {
     const std::size_t bytes = static_cast<std::size_t>(g.blocks[b].size()) * sizeof(Scalar);
     std::memcpy(data, g.blocks[b].data(), bytes);
@@ -90,9 +110,9 @@ const char* AddEncodedGradient(const char* at, const char* end, AgentGradient& t
   need(sizeof n);
   std::memcpy(&n, at, sizeof n);
   at += sizeof n;
-  if (n > total.touched.size()) throw std::runtime_error("gradient record: more columns than the agent has");
-  Weights& b0 = total.blocks[0];
-  const Eigen::Index rows = b0.rows();
+  const auto cols = static_cast<std::size_t>(total.input_cols());
+  if (n > cols) throw std::runtime_error("gradient record: more columns than the agent has");
+  const Eigen::Index rows = total.input_rows();
   need(n * (sizeof(std::uint32_t) + static_cast<std::size_t>(rows) * sizeof(Scalar)));
   const char* index = at;
   const char* data = at + n * sizeof(std::uint32_t);
@@ -101,9 +121,14 @@ const char* AddEncodedGradient(const char* at, const char* end, AgentGradient& t
   for (std::uint32_t i = 0; i < n; ++i) {
     std::uint32_t c = 0;
     std::memcpy(&c, index + i * sizeof c, sizeof c);
-    if (c >= total.touched.size()) throw std::runtime_error("gradient record: column out of range");
-    b0.col(static_cast<Eigen::Index>(c)) += Column(reinterpret_cast<const Scalar*>(data), rows);
-    total.touched[c] = 1;
+    if (c >= cols) throw std::runtime_error("gradient record: column out of range");
+    const Column column(reinterpret_cast<const Scalar*>(data), rows);
+    if (total.sparse()) {
+      total.input.col(static_cast<int>(c)) += column;
+    } else {
+      total.blocks[0].col(static_cast<Eigen::Index>(c)) += column;
+      total.touched[c] = 1;
+    }
     data += static_cast<std::size_t>(rows) * sizeof(Scalar);
   }
   at = data;

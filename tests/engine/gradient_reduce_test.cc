@@ -1,5 +1,6 @@
 #include "server/engine/gradient_reduce.h"
 
+#include <algorithm>
 #include <cstring>
 #include <random>
 #include <vector>
@@ -9,8 +10,9 @@
 namespace spikefly::engine {
 namespace {
 
-// A small gradient shaped like the spiking ball agent's, with random
-// touched columns of block 0 and random values.
+// A small gradient shaped like the spiking ball agent's (sparse form), with
+// random touched columns of block 0, touched in random order, and random
+// values.
 std::vector<AgentGradient> RandomGradients(int n, std::uint64_t seed) {
   snn::LifParams lif;
   snn::HiddenActorCriticParams p;
@@ -21,12 +23,13 @@ std::vector<AgentGradient> RandomGradients(int n, std::uint64_t seed) {
   std::vector<AgentGradient> gs;
   for (int e = 0; e < n; ++e) {
     AgentGradient g = agent->MakeGradient();
-    for (std::size_t c = 0; c < g.touched.size(); ++c) {
-      if (rng() % 3 != 0) continue;
-      g.touched[c] = 1;
-      for (Eigen::Index r = 0; r < g.blocks[0].rows(); ++r)
-        g.blocks[0](r, static_cast<Eigen::Index>(c)) = static_cast<snn::Scalar>(value(rng));
-    }
+    EXPECT_TRUE(g.sparse());
+    std::vector<int> cols;
+    for (int c = 0; c < g.input.cols(); ++c)
+      if (rng() % 3 == 0) cols.push_back(c);
+    std::shuffle(cols.begin(), cols.end(), rng);
+    for (const int c : cols)
+      for (Eigen::Index r = 0; r < g.input.rows(); ++r) g.input.col(c)(r) = static_cast<snn::Scalar>(value(rng));
     for (std::size_t b = 1; b < g.blocks.size(); ++b)
       for (Eigen::Index i = 0; i < g.blocks[b].size(); ++i) g.blocks[b].data()[i] = static_cast<snn::Scalar>(value(rng));
     gs.push_back(std::move(g));
@@ -34,11 +37,37 @@ std::vector<AgentGradient> RandomGradients(int n, std::uint64_t seed) {
   return gs;
 }
 
+// The same gradients in the dense form (block 0 a matrix, touched marks).
+std::vector<AgentGradient> Densified(const std::vector<AgentGradient>& gs) {
+  std::vector<AgentGradient> out;
+  for (const AgentGradient& g : gs) {
+    AgentGradient d;
+    d.blocks = g.blocks;
+    d.blocks[0] = g.input.ToDense();
+    d.touched.assign(static_cast<std::size_t>(g.input.cols()), 0);
+    for (const std::int32_t c : g.input.touched()) d.touched[static_cast<std::size_t>(c)] = 1;
+    out.push_back(std::move(d));
+  }
+  return out;
+}
+
+bool SameMatrixBits(const snn::Weights& a, const snn::Weights& b) {
+  return a.rows() == b.rows() && a.cols() == b.cols() &&
+         std::memcmp(a.data(), b.data(), sizeof(snn::Scalar) * static_cast<std::size_t>(a.size())) == 0;
+}
+
+// Equal bits and equal touched columns, whatever the forms.
 bool SameBits(const AgentGradient& a, const AgentGradient& b) {
-  if (a.touched != b.touched || a.blocks.size() != b.blocks.size()) return false;
-  for (std::size_t k = 0; k < a.blocks.size(); ++k)
-    if (std::memcmp(a.blocks[k].data(), b.blocks[k].data(), sizeof(snn::Scalar) * static_cast<std::size_t>(a.blocks[k].size())) != 0)
-      return false;
+  const auto dense = [](const AgentGradient& g) { return g.sparse() ? g.input.ToDense() : g.blocks[0]; };
+  const auto marks = [](const AgentGradient& g) {
+    if (!g.sparse()) return g.touched;
+    std::vector<std::uint8_t> t(static_cast<std::size_t>(g.input.cols()), 0);
+    for (const std::int32_t c : g.input.touched()) t[static_cast<std::size_t>(c)] = 1;
+    return t;
+  };
+  if (marks(a) != marks(b) || a.blocks.size() != b.blocks.size() || !SameMatrixBits(dense(a), dense(b))) return false;
+  for (std::size_t k = 1; k < a.blocks.size(); ++k)
+    if (!SameMatrixBits(a.blocks[k], b.blocks[k])) return false;
   return true;
 }
 
@@ -129,6 +158,55 @@ TEST(GradientReduceTest, AnySplitOverRanksGivesTheOneProcessBits) {
       }
     }
   }
+}
+
+// The sparse form sums, encodes and reduces to the bits of the dense form
+// (which stores block 0 whole), in any split over ranks; a dense sum of
+// whole matrices (untouched columns adding exact zeros) agrees too.
+TEST(GradientReduceTest, SparseAndDenseFormsGiveTheSameBits) {
+  const int n = 9;
+  const auto sparse = RandomGradients(n, 5);
+  const auto dense = Densified(sparse);
+  std::vector<const AgentGradient*> all_sparse, all_dense;
+  for (int e = 0; e < n; ++e) {
+    all_sparse.push_back(&sparse[static_cast<std::size_t>(e)]);
+    all_dense.push_back(&dense[static_cast<std::size_t>(e)]);
+    EXPECT_TRUE(SameBits(sparse[static_cast<std::size_t>(e)], dense[static_cast<std::size_t>(e)]));
+    // The records are the same bytes but for the order of the columns.
+    EXPECT_EQ(EncodedSize(sparse[static_cast<std::size_t>(e)]), EncodedSize(dense[static_cast<std::size_t>(e)]));
+  }
+  AgentGradient total_sparse = sparse[0], total_dense = dense[0];
+  LocalReducer local;
+  local.Reduce(all_sparse, total_sparse);
+  local.Reduce(all_dense, total_dense);
+  EXPECT_TRUE(SameBits(total_sparse, total_dense));
+  EXPECT_NEAR(total_sparse.SquaredNorm(), total_dense.SquaredNorm(), 1e-5 * total_dense.SquaredNorm());
+  snn::Weights whole = snn::Weights::Zero(dense[0].blocks[0].rows(), dense[0].blocks[0].cols());
+  for (const AgentGradient& g : dense) whole += g.blocks[0];
+  EXPECT_TRUE(SameMatrixBits(whole, total_sparse.input.ToDense()));
+  // A dense record decodes into a sparse total and back.
+  AgentGradient back = sparse[0];
+  DecodeGradient(EncodeGradient(dense[3]), back);
+  EXPECT_TRUE(SameBits(back, dense[3]));
+  AgentGradient back_dense = dense[0];
+  DecodeGradient(EncodeGradient(sparse[4]), back_dense);
+  EXPECT_TRUE(SameBits(back_dense, sparse[4]));
+  // Two simulated ranks reducing the sparse records into sparse totals.
+  std::vector<std::string> shares(2);
+  for (int r = 0; r < 2; ++r) {
+    const Share s = SimulatedRanks(r, 2, nullptr).ShareOf(n);
+    shares[static_cast<std::size_t>(r)] = ShareBytes(sparse, s.begin, s.end);
+  }
+  for (int r = 0; r < 2; ++r) {
+    SimulatedRanks ranks(r, 2, &shares);
+    const Share s = ranks.ShareOf(n);
+    std::vector<const AgentGradient*> mine(all_sparse.begin() + s.begin, all_sparse.begin() + s.end);
+    AgentGradient total = sparse[0];
+    ranks.Reduce(mine, total);
+    EXPECT_TRUE(SameBits(total, total_dense)) << "rank " << r;
+  }
+  // Mixing the forms in one sum is a programming error.
+  EXPECT_THROW(total_sparse.Add(dense[0]), std::logic_error);
 }
 
 TEST(GradientReduceTest, SharesAreContiguousAndCoverTheBatch) {

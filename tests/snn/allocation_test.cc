@@ -115,5 +115,38 @@ TEST(AllocationTest, HiddenActorCriticWindowsAndUpdatesAllocateNothing) {
   }
 }
 
+// The sparse first-layer gradient: once its storage holds the columns
+// (a warm-up round of the same windows), updates and Clear allocate nothing.
+TEST(AllocationTest, SparseUpdatesAllocateNothingOnceSized) {
+  LifParams lif;
+  lif.window_ms = 60;
+  HiddenActorCriticParams p;
+  HiddenActorCritic ac(lif, p, 64 * 48);
+  std::mt19937_64 rng(2);
+  ac.InitWeights(rng);
+  HiddenWindow w = ac.MakeWindow();
+  const auto& layers = ac.network().layers;
+  SparseColumns g0(static_cast<int>(layers[0].rows()), static_cast<int>(layers[0].cols()));
+  Weights g1 = Weights::Zero(layers[1].rows(), layers[1].cols());
+  std::vector<std::int32_t> pixels;
+  pixels.reserve(200);
+  HiddenDecision d = ac.MakeDecision();
+  for (int round = 0; round < 2; ++round) {
+    const long before = spikefly::HeapAllocations();
+    g0.Clear();
+    for (int window = 0; window < 10; ++window) {
+      pixels.clear();
+      for (int k = 0; k < 40 + window; ++k) pixels.push_back((k * 37 + window * 11) % (64 * 48));
+      ac.Begin(w, pixels);
+      ac.Decide(w);
+      ac.Finish(w);
+      ac.Readout(w, d);
+      ac.AccumulateUpdate(w, d, 0, 0.1, g0, g1);
+    }
+    if (round == 1) EXPECT_EQ(spikefly::HeapAllocations() - before, 0);
+  }
+  EXPECT_GT(g0.n_touched(), 40);
+}
+
 }  // namespace
 }  // namespace spikefly::snn

@@ -1,6 +1,7 @@
 #include "snn/gradients.h"
 
 #include <cmath>
+#include <cstring>
 #include <random>
 #include <type_traits>
 
@@ -10,6 +11,50 @@
 
 namespace spikefly::snn {
 namespace {
+
+// Sparse columns against a dense matrix on random touched sets, touched in
+// random order, summed over several gradients in a fixed order: the same
+// bits, the same squared norm; Clear forgets every column.
+TEST(SparseColumnsTest, SumsHaveTheDenseBits) {
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> value(0.0, 1.0);
+  const int rows = 48, cols = 300;
+  SparseColumns total(rows, cols);
+  Weights dense_total = Weights::Zero(rows, cols);
+  SparseColumns part(rows, cols, 1);
+  for (int round = 0; round < 6; ++round) {
+    part.Clear();
+    Weights dense_part = Weights::Zero(rows, cols);
+    const int n = 1 + static_cast<int>(rng() % 120);
+    for (int k = 0; k < n; ++k) {
+      const int c = static_cast<int>(rng() % cols);  // repeats add to the column
+      Vector v(rows);
+      for (int r = 0; r < rows; ++r) v[r] = static_cast<Scalar>(value(rng));
+      part.col(c) += v;
+      dense_part.col(c) += v;
+    }
+    Weights back = part.ToDense();
+    EXPECT_EQ(std::memcmp(back.data(), dense_part.data(), sizeof(Scalar) * static_cast<std::size_t>(back.size())), 0);
+    total.Add(part);
+    dense_total += dense_part;  // whole matrices: untouched columns add exact zeros
+  }
+  const Weights back = total.ToDense();
+  EXPECT_EQ(std::memcmp(back.data(), dense_total.data(), sizeof(Scalar) * static_cast<std::size_t>(back.size())), 0);
+  // The norm: ascending columns, each column's squaredNorm in Scalar. (Not
+  // compared bit for bit: where the compiler fuses Eigen's multiply-adds
+  // depends on where the reduction is inlined; the trainer's norm is one
+  // function, the same on every thread and rank.)
+  double norm = 0.0;
+  for (int c = 0; c < cols; ++c)
+    if (total.has(c)) norm += static_cast<double>(dense_total.col(c).squaredNorm());
+  EXPECT_NEAR(total.SquaredNorm(), norm, 1e-5 * norm);
+  for (int c = 0; c < cols; ++c) EXPECT_EQ(total.find(c) != nullptr, total.has(c));
+  EXPECT_LE(total.capacity(), cols);
+  total.Clear();
+  EXPECT_EQ(total.n_touched(), 0);
+  EXPECT_EQ(total.ToDense().cwiseAbs().sum(), Scalar{0});
+  EXPECT_EQ(total.col(3).cwiseAbs().sum(), Scalar{0});  // zero when touched again
+}
 
 using testing::RandomWeights;
 using testing::Simulate;

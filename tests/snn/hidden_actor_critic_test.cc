@@ -5,6 +5,7 @@
 #include "snn/hidden_actor_critic.h"
 
 #include <cmath>
+#include <cstring>
 #include <random>
 #include <type_traits>
 
@@ -180,6 +181,63 @@ TEST(HiddenActorCriticTest, EntropyLatencyAndValueClipStandInAreTheirGradients) 
   }
   EXPECT_GT(compared, 100);
   EXPECT_GT(nonzero, 50);
+}
+
+// The sparse first-layer gradient (only the written columns stored) holds
+// the dense gradient's bits, summed over windows with different pixels, and
+// the sparse update gives the dense update's weights bit for bit.
+TEST(HiddenActorCriticTest, SparseUpdateHasTheDenseBits) {
+  LifParams lif;
+  lif.window_ms = 60;
+  HiddenActorCriticParams p;
+  p.n_hidden = 32;
+  const int n_pixels = 400;
+  HiddenActorCritic ac(lif, p, n_pixels), dense_ac(lif, p, n_pixels);
+  std::mt19937_64 rng(11);
+  ac.InitWeights(rng);
+  dense_ac.SetWeights(ac.network().layers);
+  const auto& layers = ac.network().layers;
+  std::vector<Weights> grads = {Weights::Zero(layers[0].rows(), layers[0].cols()),
+                                Weights::Zero(layers[1].rows(), layers[1].cols())};
+  std::vector<std::uint8_t> touched(static_cast<std::size_t>(ac.n_inputs()), 0);
+  SparseColumns g0(static_cast<int>(layers[0].rows()), static_cast<int>(layers[0].cols()), 4);
+  Weights g1 = Weights::Zero(layers[1].rows(), layers[1].cols());
+  HiddenWindow w = ac.MakeWindow();
+  HiddenDecision d = ac.MakeDecision();
+  std::vector<std::int32_t> pixels;
+  for (int window = 0; window < 12; ++window) {
+    pixels.clear();
+    for (int k = 0; k < 30 + 3 * window; ++k) pixels.push_back(static_cast<std::int32_t>(rng() % n_pixels));
+    ac.Begin(w, pixels);
+    ac.Decide(w);
+    ac.Finish(w);
+    ac.Readout(w, d);
+    const double delta = window % 2 ? 0.4 : -0.3;
+    ac.AccumulateUpdate(w, d, window % 3, delta, grads, touched);
+    ac.AccumulateUpdate(w, d, window % 3, delta, g0, g1);
+  }
+  ASSERT_GT(g0.n_touched(), 100);
+  EXPECT_GT(g0.capacity(), 4);  // grew
+  const Weights sparse_dense = g0.ToDense();
+  EXPECT_EQ(std::memcmp(sparse_dense.data(), grads[0].data(), sizeof(Scalar) * static_cast<std::size_t>(grads[0].size())), 0);
+  EXPECT_EQ(std::memcmp(g1.data(), grads[1].data(), sizeof(Scalar) * static_cast<std::size_t>(g1.size())), 0);
+  // Every stored column was marked by the dense call (which may mark more: inputs it wrote zeros to).
+  for (const std::int32_t c : g0.touched()) EXPECT_TRUE(touched[static_cast<std::size_t>(c)]) << c;
+  EXPECT_GT(grads[0].cwiseAbs().sum(), Scalar{0});
+  ac.ApplyUpdate(g0, g1, 0.7);
+  dense_ac.ApplyUpdate(grads, 0.7, touched);
+  for (std::size_t l = 0; l < 2; ++l)
+    EXPECT_EQ(std::memcmp(ac.network().layers[l].data(), dense_ac.network().layers[l].data(),
+                          sizeof(Scalar) * static_cast<std::size_t>(layers[l].size())),
+              0)
+        << "layer " << l;
+  // Cleared: zero, no column stored, the storage kept.
+  const int capacity = g0.capacity();
+  g0.Clear();
+  EXPECT_EQ(g0.n_touched(), 0);
+  EXPECT_EQ(g0.capacity(), capacity);
+  EXPECT_EQ(g0.find(pixels[0]), nullptr);
+  EXPECT_EQ(g0.SquaredNorm(), 0.0);
 }
 
 TEST(HiddenActorCriticTest, FirstActorDecidesAndBlocksHold) {
