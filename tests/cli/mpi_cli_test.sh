@@ -38,6 +38,11 @@ for agent in snn ann; do
   [ "$d1" = "$d2" ] || fail "ball $agent: --threads 1 ($d1) != --threads 2 ($d2)"
   [ "$d1" = "$dm" ] || fail "ball $agent: mpirun -np 2 ($dm) != one process ($d1)"
   [ "$(grep -c . <<<"$mpi")" = 1 ] || fail "ball $agent: under mpirun only rank 0 prints: $mpi"
+  # The reference levels of the summary (oracle, blind-best), flown split over the ranks.
+  for field in oracle_return blind_best_return score; do
+    v1=$(sed -n "s/.*\"$field\":\([^,}]*\).*/\1/p" <<<"$one"); vm=$(sed -n "s/.*\"$field\":\([^,}]*\).*/\1/p" <<<"$mpi")
+    [ -n "$v1" ] && [ "$v1" = "$vm" ] || fail "ball $agent: $field: one process '$v1', mpirun -np 2 '$vm'"
+  done
   for f in run.json status.json metrics.jsonl checkpoint.bin weights.json final.json batches.csv; do
     [ -s "$work/ball_$agent/$f" ] || fail "ball $agent: rank 0 did not write $f"
   done
