@@ -143,7 +143,9 @@ TEST(AllocationTest, SparseUpdatesAllocateNothingOnceSized) {
       ac.Readout(w, d);
       ac.AccumulateUpdate(w, d, 0, 0.1, g0, g1);
     }
-    if (round == 1) EXPECT_EQ(spikefly::HeapAllocations() - before, 0);
+    if (round == 1) {
+      EXPECT_EQ(spikefly::HeapAllocations() - before, 0);
+    }
   }
   EXPECT_GT(g0.n_touched(), 40);
 }
