@@ -192,6 +192,23 @@ inline Lanes4 LoadLanes4(const Scalar* p) {
 inline std::int32_t NeuronOf(const Spike& sp) { return sp.neuron; }
 inline std::int32_t NeuronOf(std::int32_t j) { return j; }
 
+// Calls add(k % 4, presynaptic neuron of pre[k]) for every k in order,
+// four at a time, so that four partial sums do not wait on one another.
+template <class Pre, class Add>
+inline void ForEachInFourLanes(std::span<const Pre> pre, Add& add) {
+  const std::size_t m = pre.size();
+  std::size_t k = 0;
+  for (; k + 4 <= m; k += 4) {
+    add(0, NeuronOf(pre[k]));
+    add(1, NeuronOf(pre[k + 1]));
+    add(2, NeuronOf(pre[k + 2]));
+    add(3, NeuronOf(pre[k + 3]));
+  }
+  if (k < m) add(0, NeuronOf(pre[k]));
+  if (k + 1 < m) add(1, NeuronOf(pre[k + 1]));
+  if (k + 2 < m) add(2, NeuronOf(pre[k + 2]));
+}
+
 // Adds first spikes of the layer below (interpolated, each already decayed
 // by its age at the end of its step). N > 0: a layer of exactly N neurons
 // (unrolled; the ball's output layer has 4, its actor-only window 3).
@@ -204,7 +221,6 @@ void IntegrateSpikesN(const Weights& w, const LayerState& below, LayerState& s, 
     // additions do not wait on one another. Spike k always goes to sum
     // k % 4, so that spikes appended after these (weights 0 for these
     // outputs: the other head of a block network) leave the sums as they are.
-    const std::size_t m = pre.size();
     if (w.rows() >= 4) {
       // A column holds at least 4 rows: one vector per column (lanes >= N
       // are the rows of neurons outside the state, never read back).
@@ -214,16 +230,7 @@ void IntegrateSpikesN(const Weights& w, const LayerState& below, LayerState& s, 
         a0[q] += static_cast<Scalar>(r0s[j]) * col;
         a1[q] += static_cast<Scalar>(r1s[j]) * col;
       };
-      std::size_t k = 0;
-      for (; k + 4 <= m; k += 4) {
-        add(0, NeuronOf(pre[k]));
-        add(1, NeuronOf(pre[k + 1]));
-        add(2, NeuronOf(pre[k + 2]));
-        add(3, NeuronOf(pre[k + 3]));
-      }
-      if (k < m) add(0, NeuronOf(pre[k]));
-      if (k + 1 < m) add(1, NeuronOf(pre[k + 1]));
-      if (k + 2 < m) add(2, NeuronOf(pre[k + 2]));
+      ForEachInFourLanes(pre, add);
       const Lanes4 s0 = (a0[0] + a0[1]) + (a0[2] + a0[3]);
       const Lanes4 s1 = (a1[0] + a1[1]) + (a1[2] + a1[3]);
       for (int i = 0; i < N; ++i) {
@@ -242,16 +249,7 @@ void IntegrateSpikesN(const Weights& w, const LayerState& below, LayerState& s, 
         a1[q][i] += r1 * col[i];
       }
     };
-    std::size_t k = 0;
-    for (; k + 4 <= m; k += 4) {
-      add(0, NeuronOf(pre[k]));
-      add(1, NeuronOf(pre[k + 1]));
-      add(2, NeuronOf(pre[k + 2]));
-      add(3, NeuronOf(pre[k + 3]));
-    }
-    if (k < m) add(0, NeuronOf(pre[k]));
-    if (k + 1 < m) add(1, NeuronOf(pre[k + 1]));
-    if (k + 2 < m) add(2, NeuronOf(pre[k + 2]));
+    ForEachInFourLanes(pre, add);
     for (int i = 0; i < N; ++i) {
       s.u0[i] += (a0[0][i] + a0[1][i]) + (a0[2][i] + a0[3][i]);
       s.u1[i] += (a1[0][i] + a1[1][i]) + (a1[2][i] + a1[3][i]);
