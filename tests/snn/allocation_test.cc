@@ -75,31 +75,51 @@ TEST(AllocationTest, EventDrivenWindowsAllocateNothing) {
   EXPECT_GT(fired, 0);
 }
 
+// A ball-sized agent (64 x 48 event pixels, 60 ms windows) with one window
+// and one decision, and the changing event pixels of window k.
+struct BallWindows {
+  static LifParams Lif() {
+    LifParams lif;
+    lif.window_ms = 60;
+    return lif;
+  }
+  HiddenActorCritic ac{Lif(), HiddenActorCriticParams{}, 64 * 48};
+  HiddenWindow w;
+  HiddenDecision d;
+  std::vector<std::int32_t> pixels;
+
+  BallWindows() {
+    std::mt19937_64 rng(2);
+    ac.InitWeights(rng);
+    w = ac.MakeWindow();
+    d = ac.MakeDecision();
+    pixels.reserve(200);
+  }
+  // Opens window k on 40 + k event pixels.
+  void Begin(int k) {
+    pixels.clear();
+    for (int i = 0; i < 40 + k; ++i) pixels.push_back((i * 37 + k * 11) % (64 * 48));
+    ac.Begin(w, pixels);
+  }
+};
+
 // The ball agent's decision loop: windows opened on changing event pixels,
 // stepped to the first actor spike, run on, and their TD updates.
 TEST(AllocationTest, HiddenActorCriticWindowsAndUpdatesAllocateNothing) {
-  LifParams lif;
-  lif.window_ms = 60;
-  HiddenActorCriticParams p;
-  HiddenActorCritic ac(lif, p, 64 * 48);
-  std::mt19937_64 rng(2);
-  ac.InitWeights(rng);
-  HiddenWindow w = ac.MakeWindow();
+  BallWindows b;
+  HiddenActorCritic& ac = b.ac;
+  HiddenWindow& w = b.w;
+  HiddenDecision& d = b.d;
   std::vector<Weights> grads = {Weights::Zero(ac.network().layers[0].rows(), ac.network().layers[0].cols()),
                                 Weights::Zero(ac.network().layers[1].rows(), ac.network().layers[1].cols())};
   std::vector<std::uint8_t> touched(static_cast<std::size_t>(ac.n_inputs()), 0);
-  std::vector<std::int32_t> pixels;
-  pixels.reserve(200);
-  HiddenDecision d = ac.MakeDecision();
 
   // Both solvers; the read-out into the caller's decision is counted too.
   for (const bool stepped : {false, true}) {
     const long before = spikefly::HeapAllocations();
     int decisions = 0;
     for (int window = 0; window < 20; ++window) {
-      pixels.clear();
-      for (int k = 0; k < 40 + window; ++k) pixels.push_back((k * 37 + window * 11) % (64 * 48));
-      ac.Begin(w, pixels);
+      b.Begin(window);
       if (stepped) {
         while (!ac.ended(w) && ac.FirstActor(w) < 0) ac.Step(w);
       } else {
@@ -118,26 +138,18 @@ TEST(AllocationTest, HiddenActorCriticWindowsAndUpdatesAllocateNothing) {
 // The sparse first-layer gradient: once its storage holds the columns
 // (a warm-up round of the same windows), updates and Clear allocate nothing.
 TEST(AllocationTest, SparseUpdatesAllocateNothingOnceSized) {
-  LifParams lif;
-  lif.window_ms = 60;
-  HiddenActorCriticParams p;
-  HiddenActorCritic ac(lif, p, 64 * 48);
-  std::mt19937_64 rng(2);
-  ac.InitWeights(rng);
-  HiddenWindow w = ac.MakeWindow();
+  BallWindows b;
+  HiddenActorCritic& ac = b.ac;
+  HiddenWindow& w = b.w;
+  HiddenDecision& d = b.d;
   const auto& layers = ac.network().layers;
   SparseColumns g0(static_cast<int>(layers[0].rows()), static_cast<int>(layers[0].cols()));
   Weights g1 = Weights::Zero(layers[1].rows(), layers[1].cols());
-  std::vector<std::int32_t> pixels;
-  pixels.reserve(200);
-  HiddenDecision d = ac.MakeDecision();
   for (int round = 0; round < 2; ++round) {
     const long before = spikefly::HeapAllocations();
     g0.Clear();
     for (int window = 0; window < 10; ++window) {
-      pixels.clear();
-      for (int k = 0; k < 40 + window; ++k) pixels.push_back((k * 37 + window * 11) % (64 * 48));
-      ac.Begin(w, pixels);
+      b.Begin(window);
       ac.Decide(w);
       ac.Finish(w);
       ac.Readout(w, d);
