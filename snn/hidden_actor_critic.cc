@@ -113,7 +113,12 @@ HiddenWindow HiddenActorCritic::MakeWindow(bool actor_only) const {
     w.net.layers.push_back(MakeLayerState(params_.n_actions, params_.n_hidden, model_.window_steps()));
     w.actor_only = true;
   } else {
-    w.net = MakeNetworkState(model_, net_);
+    // MakeNetworkState without its check of every weight: net_ was checked
+    // when it was set, and a worker makes one window per decision slot (64
+    // checks of 6 M weights were a quarter of a short run's set-up).
+    w.net.input = MakeInputState(model_, n_inputs());
+    for (const Weights& l : net_.layers)
+      w.net.layers.push_back(MakeLayerState(static_cast<int>(l.rows()), static_cast<int>(l.cols()), model_.window_steps()));
   }
   w.pixels.reserve(static_cast<std::size_t>(n_pixels_));
   w.driven.reserve(static_cast<std::size_t>(n_pixels_ + 1));

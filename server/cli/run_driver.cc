@@ -29,10 +29,10 @@ void Ranks::AbortIfDistributed(int code) const {
   if (world_ && world_->size() > 1) world_->Abort(code);
 }
 
-void Distribute(engine::Trainer& trainer, const Ranks& ranks) {
+void Distribute(engine::Trainer& trainer, const Ranks& ranks, engine::ReduceProtocol protocol) {
   if (!ranks.distributed()) return;
   if (auto* ball = dynamic_cast<engine::BallTrainer*>(&trainer)) {
-    ball->SetReducer(std::make_unique<engine::MpiReducer>(*ranks.world()));
+    ball->SetReducer(std::make_unique<engine::MpiReducer>(*ranks.world(), protocol));
     return;
   }
   if (auto* grid = dynamic_cast<engine::GridworldTrainer*>(&trainer)) {
@@ -182,11 +182,12 @@ json DriveRun(engine::Trainer& trainer, engine::EventSink& sink, RunFolder* fold
   json summary = trainer.Summary();
   summary["weights_digest"] = WeightsDigest(trainer.ExportWeights());
   if (const auto* ball = dynamic_cast<const engine::BallTrainer*>(&trainer)) {
-    if (const auto* g = dynamic_cast<const engine::GatherReducer*>(&ball->reducer()); g && g->stats().reduces > 0) {
+    if (const auto* g = dynamic_cast<const engine::RankReducer*>(&ball->reducer()); g && g->stats().reduces > 0) {
       const auto& st = g->stats();
       summary["mpi"] = {{"ranks", g->size()},
                         {"reduces", st.reduces},
                         {"bytes_per_reduce", st.bytes / static_cast<double>(st.reduces)},
+                        {"bytes_sent_per_reduce", st.bytes_sent / static_cast<double>(st.reduces)},
                         {"ms_per_reduce", 1e3 * st.seconds / static_cast<double>(st.reduces)},
                         {"wait_ms_per_reduce", 1e3 * st.wait_seconds / static_cast<double>(st.reduces)}};
     }
@@ -207,6 +208,12 @@ void AddTrainFlags(CLI::App* cmd, TrainFlags& flags) {
   cmd->add_option("--checkpoint-every", flags.checkpoint_every,
                   "Checkpoint the run folder every N units (batches or sweeps); 0: at the end only")
       ->check(CLI::Range(std::int64_t{0}, std::int64_t{1'000'000'000}))
+      ->capture_default_str();
+  cmd->add_option("--mpi-reduce", flags.mpi_reduce,
+                  "Under mpirun, how the ranks sum a batch's gradients (the same bits either way): gather (every "
+                  "rank sums every episode; fastest on a few ranks) or owner (each rank sums its columns, "
+                  "then the slices are gathered; traffic and summing per rank shrink as 1/ranks)")
+      ->check(CLI::IsMember({"gather", "owner"}))
       ->capture_default_str();
 }
 
@@ -240,7 +247,8 @@ TrainResult RunTrainCommand(RunRequest request, const TrainFlags& flags, engine:
   }
   out.trainer = engine::MakeTrainer(request.scenario, request.seed, request.config, request.budget,
                                     init ? &*init : request.init);
-  Distribute(*out.trainer, ranks);
+  Distribute(*out.trainer, ranks,
+             flags.mpi_reduce == "owner" ? engine::ReduceProtocol::kOwner : engine::ReduceProtocol::kGather);
   if (!flags.resume.empty()) {
     out.trainer->LoadCheckpoint(checkpoint);
     if (out.folder) out.folder->Resumed(*out.trainer);

@@ -53,7 +53,8 @@ class Ranks {
 
 // Over MPI, gives `trainer` the MPI reduce backend (ball; gridworld in sweep
 // mode). A scenario that cannot be split throws std::invalid_argument.
-void Distribute(engine::Trainer& trainer, const Ranks& ranks);
+void Distribute(engine::Trainer& trainer, const Ranks& ranks,
+                engine::ReduceProtocol protocol = engine::ReduceProtocol::kGather);
 
 // What a run was created with (run.json's request fields).
 struct RunRequest {
@@ -125,6 +126,7 @@ struct TrainFlags {
   std::string out;                 // new run folder
   std::string resume;              // existing run folder to continue
   std::int64_t checkpoint_every = 0;  // units (batches, sweeps) between checkpoints; 0: at the end only
+  std::string mpi_reduce = "gather";  // under mpirun: how ranks reduce a batch (gather, owner)
 };
 // Adds --out's companions --resume and --checkpoint-every to cmd.
 void AddTrainFlags(CLI::App* cmd, TrainFlags& flags);

@@ -36,7 +36,7 @@ void GetBlock(std::string_view in, std::size_t& at, Weights& w) {
 
 }  // namespace
 
-GatherReducer::Buffer GatherReducer::AllocateBuffer(std::size_t bytes) {
+RankReducer::Buffer RankReducer::AllocateBuffer(std::size_t bytes) {
   // Aligned to and advised as transparent huge pages (2 MiB): the first
   // touch of a 20 MB buffer is then ten page faults, not five thousand.
   constexpr std::size_t kHuge = std::size_t{2} << 20;
@@ -99,7 +99,7 @@ void EncodeGradientTo(const AgentGradient& g, char* out) {
   }
 }
 
-const char* AddEncodedGradient(const char* at, const char* end, AgentGradient& total) {
+const char* AddEncodedOwned(const char* at, const char* end, bool with_blocks, AgentGradient& total) {
   using Column = Eigen::Map<const Eigen::Matrix<Scalar, Eigen::Dynamic, 1>, Eigen::Unaligned>;
   using Block = Eigen::Map<const Weights, Eigen::Unaligned>;
   const auto need = [&](std::size_t bytes) {
@@ -132,6 +132,7 @@ const char* AddEncodedGradient(const char* at, const char* end, AgentGradient& t
     data += static_cast<std::size_t>(rows) * sizeof(Scalar);
   }
   at = data;
+  if (!with_blocks) return at;
   for (std::size_t b = 1; b < total.blocks.size(); ++b) {
     Weights& w = total.blocks[b];
     const std::size_t bytes = static_cast<std::size_t>(w.size()) * sizeof(Scalar);
@@ -140,6 +141,44 @@ const char* AddEncodedGradient(const char* at, const char* end, AgentGradient& t
     at += bytes;
   }
   return at;
+}
+
+std::size_t OwnedSize(const AgentGradient& g, int owner, int ranks, bool with_blocks) {
+  std::size_t cols = 0;
+  ForEachTouchedColumn(g, [&](std::int32_t c, const Scalar*) { cols += OwnerOf(c, ranks) == owner ? 1 : 0; });
+  std::size_t size = sizeof(std::uint32_t) * (1 + cols) + cols * static_cast<std::size_t>(g.input_rows()) * sizeof(Scalar);
+  if (with_blocks)
+    for (std::size_t b = 1; b < g.blocks.size(); ++b) size += static_cast<std::size_t>(g.blocks[b].size()) * sizeof(Scalar);
+  return size;
+}
+
+char* EncodeOwnedTo(const AgentGradient& g, int owner, int ranks, bool with_blocks, char* out) {
+  const std::size_t col_bytes = static_cast<std::size_t>(g.input_rows()) * sizeof(Scalar);
+  std::uint32_t n = 0;
+  ForEachTouchedColumn(g, [&](std::int32_t c, const Scalar*) { n += OwnerOf(c, ranks) == owner ? 1 : 0; });
+  std::memcpy(out, &n, sizeof n);
+  char* index = out + sizeof n;
+  char* data = index + n * sizeof(std::uint32_t);
+  ForEachTouchedColumn(g, [&](std::int32_t c, const Scalar* column) {
+    if (OwnerOf(c, ranks) != owner) return;
+    const auto c32 = static_cast<std::uint32_t>(c);
+    std::memcpy(index, &c32, sizeof c32);
+    index += sizeof c32;
+    std::memcpy(data, column, col_bytes);
+    data += col_bytes;
+  });
+  if (with_blocks) {
+    for (std::size_t b = 1; b < g.blocks.size(); ++b) {
+      const std::size_t bytes = static_cast<std::size_t>(g.blocks[b].size()) * sizeof(Scalar);
+      std::memcpy(data, g.blocks[b].data(), bytes);
+      data += bytes;
+    }
+  }
+  return data;
+}
+
+const char* AddEncodedGradient(const char* at, const char* end, AgentGradient& total) {
+  return AddEncodedOwned(at, end, true, total);
 }
 
 std::string EncodeGradient(const AgentGradient& g) {
@@ -167,42 +206,147 @@ void DecodeBlocks(std::string_view bytes, std::vector<Weights>& blocks) {
   if (at != bytes.size()) throw std::runtime_error("update record: size mismatch between ranks");
 }
 
-void GatherReducer::Reduce(std::span<const AgentGradient* const> parts, AgentGradient& total) {
+char* RankReducer::Grown::Reserve(std::size_t bytes) {
+  if (capacity < bytes) {
+    capacity = bytes + bytes / 4;
+    data = AllocateBuffer(capacity);
+  }
+  return data.get();
+}
+
+namespace {
+
+// Adds g's columns of block 0 that `owner` owns (and, with_blocks, the other
+// blocks) to total: what AddEncodedOwned does with g's record, read in place.
+void AddOwned(const AgentGradient& g, int owner, int ranks, bool with_blocks, AgentGradient& total) {
+  ForEachTouchedColumn(g, [&](std::int32_t c, const Scalar* column) {
+    if (OwnerOf(c, ranks) != owner) return;
+    const Eigen::Map<const Eigen::Matrix<Scalar, Eigen::Dynamic, 1>> col(column, g.input_rows());
+    if (total.sparse()) {
+      total.input.col(static_cast<int>(c)) += col;
+    } else {
+      total.blocks[0].col(static_cast<Eigen::Index>(c)) += col;
+      total.touched[static_cast<std::size_t>(c)] = 1;
+    }
+  });
+  if (with_blocks)
+    for (std::size_t b = 1; b < total.blocks.size(); ++b) total.blocks[b] += g.blocks[b];
+}
+
+// Copies the owned slice record at [at, end) into total (its columns are
+// untouched there: owners are disjoint) and returns where it ends.
+const char* CopyOwnedSlice(const char* at, const char* end, bool with_blocks, AgentGradient& total) {
+  // Adding into untouched (zero) columns of total copies the owner's sums:
+  // x + 0 is x for every x the sum can hold (never -0: it starts from +0).
+  return AddEncodedOwned(at, end, with_blocks, total);
+}
+
+}  // namespace
+
+void RankReducer::Reduce(std::span<const AgentGradient* const> parts, AgentGradient& total) {
+  using Clock = std::chrono::steady_clock;
+  const auto t0 = Clock::now();
+  total.Clear();
+  if (size() == 1) {
+    for (const AgentGradient* g : parts) total.Add(*g);
+  } else if (protocol_ == ReduceProtocol::kGather) {
+    GatherAll(parts, total);
+  } else {
+    ByOwner(parts, total);
+  }
+  ++stats_.reduces;
+  stats_.seconds += std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+void RankReducer::GatherAll(std::span<const AgentGradient* const> parts, AgentGradient& total) {
   using Clock = std::chrono::steady_clock;
   const auto t0 = Clock::now();
   std::size_t mine = 0;
   for (const AgentGradient* g : parts) mine += EncodedSize(*g);
   const std::vector<std::size_t> sizes = GatherSizes(mine);
-  const auto t1 = Clock::now();
-  if (sizes.size() != static_cast<std::size_t>(size())) throw std::logic_error("GatherReducer: one size per rank expected");
+  stats_.wait_seconds += std::chrono::duration<double>(Clock::now() - t0).count();
+  if (sizes.size() != static_cast<std::size_t>(size())) throw std::logic_error("RankReducer: one size per rank expected");
   std::size_t offset = 0, bytes = 0;
   for (int r = 0; r < size(); ++r) {
     if (r == rank()) offset = bytes;
     bytes += sizes[static_cast<std::size_t>(r)];
   }
-  // Grown with headroom to the largest batch seen, never shrunk and never
-  // zero-filled: its pages are faulted in once, not per batch (on a VM a
-  // fresh page costs far more than copying it).
-  if (capacity_ < bytes) {
-    capacity_ = bytes + bytes / 4;
-    buffer_ = AllocateBuffer(capacity_);
-  }
-  char* at = buffer_.get() + offset;
+  char* all = gather_.Reserve(bytes);
+  char* at = all + offset;
   for (const AgentGradient* g : parts) {
     EncodeGradientTo(*g, at);
     at += EncodedSize(*g);
   }
-  GatherInPlace(buffer_.get(), sizes);
+  GatherInPlace(all, sizes);
   // Every rank's records in rank order are the episodes in index order
   // (contiguous shares): sum them in that order.
-  total.Clear();
-  const char* next = buffer_.get();
-  const char* end = buffer_.get() + bytes;
+  const char* next = all;
+  const char* end = all + bytes;
   while (next != end) next = AddEncodedGradient(next, end, total);
-  ++stats_.reduces;
-  stats_.bytes += static_cast<double>(bytes);
+  stats_.bytes += static_cast<double>(bytes - mine);
+  stats_.bytes_sent += static_cast<double>(mine);
+}
+
+void RankReducer::ByOwner(std::span<const AgentGradient* const> parts, AgentGradient& total) {
+  using Clock = std::chrono::steady_clock;
+  const auto t0 = Clock::now();
+  const int ranks = size(), me = rank();
+  // (1) My episodes' records for each other rank's columns (the small
+  // blocks for rank 0), back to back in rank order, episodes in order.
+  to_each_.assign(static_cast<std::size_t>(ranks), 0);
+  for (int d = 0; d < ranks; ++d) {
+    if (d == me) continue;
+    for (const AgentGradient* g : parts) to_each_[static_cast<std::size_t>(d)] += OwnedSize(*g, d, ranks, d == 0);
+  }
+  const std::vector<std::size_t> from_each = ExchangeSizes(to_each_);
+  const auto t1 = Clock::now();
+  if (from_each.size() != static_cast<std::size_t>(ranks)) throw std::logic_error("RankReducer: one size per rank expected");
+  std::size_t sent = 0, received = 0;
+  for (int r = 0; r < ranks; ++r) {
+    sent += to_each_[static_cast<std::size_t>(r)];
+    received += from_each[static_cast<std::size_t>(r)];
+  }
+  char* out = send_.Reserve(sent);
+  for (int d = 0; d < ranks; ++d) {
+    if (d == me) continue;
+    for (const AgentGradient* g : parts) out = EncodeOwnedTo(*g, d, ranks, d == 0, out);
+  }
+  char* in = recv_.Reserve(received);
+  Exchange(send_.data.get(), to_each_, in, from_each);
+  // (2) My columns over every episode in episode order: the ranks' shares
+  // are contiguous, so rank order is episode order.
+  const bool blocks_here = me == 0;
+  const char* next = in;
+  for (int r = 0; r < ranks; ++r) {
+    if (r == me) {
+      for (const AgentGradient* g : parts) AddOwned(*g, me, ranks, blocks_here, total);
+      continue;
+    }
+    const char* end = next + from_each[static_cast<std::size_t>(r)];
+    while (next != end) next = AddEncodedOwned(next, end, blocks_here, total);
+  }
+  // (3) Every rank's slice of the total, to every rank.
+  const std::size_t mine = OwnedSize(total, me, ranks, blocks_here);
+  const std::vector<std::size_t> sizes = GatherSizes(mine);
+  if (sizes.size() != static_cast<std::size_t>(ranks)) throw std::logic_error("RankReducer: one size per rank expected");
+  std::size_t bytes = 0, offset = 0;
+  for (int r = 0; r < ranks; ++r) {
+    if (r == me) offset = bytes;
+    bytes += sizes[static_cast<std::size_t>(r)];
+  }
+  char* all = gather_.Reserve(bytes);
+  EncodeOwnedTo(total, me, ranks, blocks_here, all + offset);
+  GatherInPlace(all, sizes);
+  const char* at = all;
+  for (int r = 0; r < ranks; ++r) {
+    const char* end = at + sizes[static_cast<std::size_t>(r)];
+    if (r != me && CopyOwnedSlice(at, end, r == 0, total) != end)
+      throw std::runtime_error("gradient slice: size mismatch between ranks");
+    at = end;
+  }
+  stats_.bytes += static_cast<double>(received + bytes - mine);
+  stats_.bytes_sent += static_cast<double>(sent + mine);
   stats_.wait_seconds += std::chrono::duration<double>(t1 - t0).count();
-  stats_.seconds += std::chrono::duration<double>(Clock::now() - t0).count();
 }
 
 }  // namespace spikefly::engine

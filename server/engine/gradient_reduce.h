@@ -5,11 +5,16 @@
 // + g_{n-1}, summed in that order, starting from zero. One process sums its
 // episodes' gradients directly (LocalReducer). Several processes (MPI ranks,
 // server/engine/mpi_reducer.h) each run a contiguous share of the episodes
-// (rank r: ShareOf(n)), then every process gathers every episode's sparse
-// gradient and sums them in the same episode order (GatherReducer), so any
-// split over processes and threads gives the same bits. (An allreduce of
-// per-rank partial sums would not: floating-point addition is not
-// associative, and MPI_Allreduce fixes no order.)
+// (rank r: ShareOf(n)) and reduce in one of two ways (RankReducer): every
+// rank gathers every episode's sparse gradient and sums them all in episode
+// order (kGather), or by column owner (kOwner): block 0's column c belongs
+// to rank c mod R, every rank sends each owner its episodes' entries in the
+// owner's columns, each owner sums its columns over all episodes in episode
+// order, and the owned slices of the total are gathered by every rank. Each
+// entry's sum is the one-process sum either way, so any split over
+// processes and threads gives the same bits. (An allreduce of per-rank
+// partial sums would not: floating-point addition is not associative, and
+// MPI_Allreduce fixes no order.)
 #ifndef SPIKEFLY_SERVER_ENGINE_GRADIENT_REDUCE_H_
 #define SPIKEFLY_SERVER_ENGINE_GRADIENT_REDUCE_H_
 
@@ -66,33 +71,60 @@ class LocalReducer final : public GradientReducer {
   std::vector<std::string> AllGather(std::vector<std::string> local) override { return local; }
 };
 
-// Several processes whose transport is a byte gather: each process encodes
-// its parts into one buffer (sparse: the touched columns of block 0, then
-// the other blocks whole), the buffers of every process are gathered in
-// rank order into one buffer on every process, and the records are added to
-// the total straight from it in episode order, exactly as LocalReducer sums
-// them. The buffer lives as long as the reducer (no allocation, page fault
-// or copy per batch once it reached the largest batch's size).
-class GatherReducer : public GradientReducer {
+// How several processes reduce (RankReducer).
+//  kGather: each process encodes its episodes' records into one buffer, the
+//    buffers of every process are gathered in rank order on every process
+//    (one allgather), and every process adds all records to its total in
+//    episode order. Per rank per batch: receives (R-1)/R of the records,
+//    sums all of them.
+//  kOwner: (1) each process encodes, for every other one, its episodes'
+//    records restricted to that rank's columns of block 0 (column c belongs
+//    to rank c mod R; the other, small blocks go to rank 0), delivered by an
+//    all-to-all; (2) each sums its own columns over every episode in episode
+//    order, its own episodes read in place; (3) the owned slices of the
+//    total (rank 0's with the small blocks) are allgathered and copied into
+//    every total. Per rank: receives 1/R of the others' records plus (R-1)/R
+//    of the total's touched columns, sums 1/R of the records.
+// On 2 ranks of one machine kGather is the faster (docs/multi-machine.md:
+// the total's touched columns, the union over a batch, outweigh the records
+// kOwner saves); kOwner's traffic and summing per rank shrink as 1/R.
+enum class ReduceProtocol { kGather, kOwner };
+
+// Several processes over a byte transport (two collectives: an all-to-all
+// and an allgather). The buffers live as long as the reducer (no
+// allocation, page fault or copy per batch once they reached the largest
+// batch's size).
+class RankReducer : public GradientReducer {
  public:
+  explicit RankReducer(ReduceProtocol protocol = ReduceProtocol::kGather) : protocol_(protocol) {}
+  ReduceProtocol protocol() const { return protocol_; }
   void Reduce(std::span<const AgentGradient* const> parts, AgentGradient& total) override;
 
-  // What the reduces cost so far: count, gathered bytes (every episode's
-  // gradient, as each rank holds them after the gather), wall seconds of
-  // the whole reduce (encode, gather, sum; waiting for the slowest rank
-  // included) and the part of them spent waiting: the exchange of the
-  // buffer sizes, which returns when the slowest rank has finished its share.
+  // What the reduces cost so far: count, bytes received (records of other
+  // ranks' episodes; kOwner: and the other ranks' slices of the total), bytes sent,
+  // wall seconds of the whole reduce (encode, exchange, sum, gather; waiting
+  // for the slowest rank included) and the part of them spent waiting: the
+  // exchange of the buffer sizes, which returns when the slowest rank has
+  // finished its share.
   struct Stats {
     std::int64_t reduces = 0;
     double bytes = 0;
+    double bytes_sent = 0;
     double seconds = 0;
     double wait_seconds = 0;
   };
   const Stats& stats() const { return stats_; }
 
  protected:
-  // The transport, in two steps. Every process's buffer size, in rank
-  // order (returns when every process has called it).
+  // The transport. Sizes: `to_each[d]` bytes for rank d (to_each[rank()]
+  // is 0); returns what every rank sends this one, in rank order (returns
+  // when every process has called it).
+  virtual std::vector<std::size_t> ExchangeSizes(std::span<const std::size_t> to_each) = 0;
+  // Sends send[offsets of to_each] to each rank and receives each rank's
+  // bytes for this one at recv, back to back in rank order.
+  virtual void Exchange(const char* send, std::span<const std::size_t> to_each, char* recv,
+                        std::span<const std::size_t> from_each) = 0;
+  // Every process's buffer size, in rank order.
   virtual std::vector<std::size_t> GatherSizes(std::size_t mine) = 0;
   // `all` holds this process's bytes at its offset (the sum of the sizes
   // of the ranks before it); fills in every other rank's bytes.
@@ -103,12 +135,25 @@ class GatherReducer : public GradientReducer {
     void operator()(char* p) const { std::free(p); }
   };
   using Buffer = std::unique_ptr<char, Free>;
+  // A buffer of at least `bytes`, grown with headroom, never shrunk and
+  // never zero-filled.
+  struct Grown {
+    Buffer data;
+    std::size_t capacity = 0;
+    char* Reserve(std::size_t bytes);
+  };
   static Buffer AllocateBuffer(std::size_t bytes);
+  void GatherAll(std::span<const AgentGradient* const> parts, AgentGradient& total);
+  void ByOwner(std::span<const AgentGradient* const> parts, AgentGradient& total);
 
-  Buffer buffer_;
-  std::size_t capacity_ = 0;
+  ReduceProtocol protocol_;
+  Grown send_, recv_, gather_;
+  std::vector<std::size_t> to_each_;
   Stats stats_;
 };
+
+// Block 0's column c belongs to rank OwnerOf(c, ranks) in the reduce.
+inline int OwnerOf(std::int32_t c, int ranks) { return static_cast<int>(c % ranks); }
 
 // The sparse record of a gradient: touched column count and indices, the
 // touched columns of block 0, then every other block whole (raw Scalars).
@@ -119,6 +164,14 @@ void EncodeGradientTo(const AgentGradient& g, char* out);
 // AgentGradient::Add does) and returns where the next record starts.
 // Throws std::runtime_error if the record does not fit total's shape.
 const char* AddEncodedGradient(const char* at, const char* end, AgentGradient& total);
+
+// The same record restricted to the columns of block 0 that rank `owner`
+// of `ranks` owns, with the other blocks only if `with_blocks`: its size,
+// the record, and adding one to a total (AddEncodedGradient when
+// with_blocks and ranks == 1).
+std::size_t OwnedSize(const AgentGradient& g, int owner, int ranks, bool with_blocks);
+char* EncodeOwnedTo(const AgentGradient& g, int owner, int ranks, bool with_blocks, char* out);
+const char* AddEncodedOwned(const char* at, const char* end, bool with_blocks, AgentGradient& total);
 // The same record as a string, and back into `g` (shaped like the encoded
 // gradient; cleared first).
 std::string EncodeGradient(const AgentGradient& g);

@@ -109,6 +109,44 @@ void MpiWorld::AllGatherInPlace(char* all, std::span<const std::size_t> sizes) c
         "MPI_Allgatherv");
 }
 
+std::vector<std::size_t> MpiWorld::AllToAllSizes(std::span<const std::size_t> to_each) const {
+  if (to_each.size() != static_cast<std::size_t>(size_)) throw std::logic_error("AllToAllSizes: one size per rank expected");
+  const std::vector<std::uint64_t> mine(to_each.begin(), to_each.end());
+  std::vector<std::uint64_t> from(mine.size());
+  Check(MPI_Alltoall(mine.data(), 1, MPI_UINT64_T, from.data(), 1, MPI_UINT64_T, MPI_COMM_WORLD), "MPI_Alltoall");
+  return {from.begin(), from.end()};
+}
+
+namespace {
+
+// MPI's int counts and displacements of buffers laid out back to back.
+void Layout(std::span<const std::size_t> sizes, std::vector<int>& counts, std::vector<int>& displs) {
+  counts.resize(sizes.size());
+  displs.resize(sizes.size());
+  std::uint64_t total = 0;
+  for (std::size_t r = 0; r < sizes.size(); ++r) {
+    if (total + sizes[r] > static_cast<std::uint64_t>(INT32_MAX))
+      throw std::runtime_error("MPI exchange: more than 2 GiB in one exchange");
+    displs[r] = static_cast<int>(total);
+    counts[r] = static_cast<int>(sizes[r]);
+    total += sizes[r];
+  }
+}
+
+}  // namespace
+
+void MpiWorld::AllToAll(const char* send, std::span<const std::size_t> to_each, char* recv,
+                        std::span<const std::size_t> from_each) const {
+  if (to_each.size() != static_cast<std::size_t>(size_) || from_each.size() != static_cast<std::size_t>(size_))
+    throw std::logic_error("AllToAll: one size per rank expected");
+  std::vector<int> send_counts, send_displs, recv_counts, recv_displs;
+  Layout(to_each, send_counts, send_displs);
+  Layout(from_each, recv_counts, recv_displs);
+  Check(MPI_Alltoallv(send, send_counts.data(), send_displs.data(), MPI_BYTE, recv, recv_counts.data(),
+                      recv_displs.data(), MPI_BYTE, MPI_COMM_WORLD),
+        "MPI_Alltoallv");
+}
+
 std::string MpiWorld::Broadcast(std::string bytes) const {
   std::uint64_t len = bytes.size();
   Check(MPI_Bcast(&len, 1, MPI_UINT64_T, 0, MPI_COMM_WORLD), "MPI_Bcast");

@@ -1,6 +1,7 @@
 // The MPI backend of the engine's reduce (gradient_reduce.h): one process
-// per MPI rank, the episodes of a batch split across ranks by index, every
-// episode's gradient gathered by every rank and summed in episode order.
+// per MPI rank, the episodes of a batch split across ranks by index, each
+// column of the gradient summed by its owner rank in episode order and the
+// owners' slices of the total gathered by every rank.
 // This header shows no MPI type; only mpi_reducer.cc includes <mpi.h>, and
 // only the engine's MPI library and the CLI link MPI.
 #ifndef SPIKEFLY_SERVER_ENGINE_MPI_REDUCER_H_
@@ -41,6 +42,14 @@ class MpiWorld {
   // the sizes before it); receives every other rank's bytes at theirs
   // (MPI_Allgatherv in place: no staging copy).
   void AllGatherInPlace(char* all, std::span<const std::size_t> sizes) const;
+  // What every rank sends this one, given what this one sends each
+  // (MPI_Alltoall).
+  std::vector<std::size_t> AllToAllSizes(std::span<const std::size_t> to_each) const;
+  // Each rank's slice of `send` (to_each, back to back in rank order) to
+  // that rank; every rank's bytes for this one into `recv`, back to back in
+  // rank order (MPI_Alltoallv).
+  void AllToAll(const char* send, std::span<const std::size_t> to_each, char* recv,
+                std::span<const std::size_t> from_each) const;
   // Rank 0's bytes on every rank.
   std::string Broadcast(std::string bytes) const;
   void Barrier() const;
@@ -53,14 +62,22 @@ class MpiWorld {
 };
 
 // A reducer over the ranks of `world` (which must outlive it).
-class MpiReducer final : public GatherReducer {
+class MpiReducer final : public RankReducer {
  public:
-  explicit MpiReducer(const MpiWorld& world) : world_(world) {}
+  explicit MpiReducer(const MpiWorld& world, ReduceProtocol protocol = ReduceProtocol::kGather)
+      : RankReducer(protocol), world_(world) {}
   int size() const override { return world_.size(); }
   int rank() const override { return world_.rank(); }
   std::vector<std::string> AllGather(std::vector<std::string> local) override { return world_.AllGather(local); }
 
  protected:
+  std::vector<std::size_t> ExchangeSizes(std::span<const std::size_t> to_each) override {
+    return world_.AllToAllSizes(to_each);
+  }
+  void Exchange(const char* send, std::span<const std::size_t> to_each, char* recv,
+                std::span<const std::size_t> from_each) override {
+    world_.AllToAll(send, to_each, recv, from_each);
+  }
   std::vector<std::size_t> GatherSizes(std::size_t mine) override { return world_.AllGatherSizes(mine); }
   void GatherInPlace(char* all, std::span<const std::size_t> sizes) override { world_.AllGatherInPlace(all, sizes); }
 

@@ -27,7 +27,7 @@ awk -v w1="$w1" -v w2="$w2" -v n="$episodes" -v b="$batch" -v bytes="$(field byt
     -v wt="$wt" -v dt="$(str weights_digest "$threads")" 'BEGIN {
   printf "ball %s episodes, batch %d: 1 rank x 1 thread %.2f s (%.1f episodes/s); 2 ranks x 1 thread %.2f s (%.1f episodes/s): %.2fx\n",
          n, b, w1, n / w1, w2, n / w2, w1 / w2
-  printf "reduce per batch (2 ranks): %.0f bytes gathered (%.0f per episode), %.1f ms, of which %.1f ms waiting for the slower rank (%.1f ms encode, gather, sum)\n",
+  printf "reduce per batch (2 ranks): %.0f bytes received per rank (%.0f per episode), %.1f ms, of which %.1f ms waiting for the slower rank (%.1f ms encode, gather, sum)\n",
          bytes, bytes / b, ms, wait, ms - wait
   printf "baseline, 1 process x 2 threads: %.2f s (%.1f episodes/s): %.2fx 1 rank x 1 thread\n", wt, n / wt, w1 / wt
   printf "weights digest: 1 rank %s, 2 ranks %s, 2 threads %s (%s)\n", d1, d2, dt, d1 == d2 && d1 == dt ? "identical" : "DIFFERENT"

@@ -38,6 +38,9 @@ for agent in snn ann; do
   [ "$d1" = "$d2" ] || fail "ball $agent: --threads 1 ($d1) != --threads 2 ($d2)"
   [ "$d1" = "$dm" ] || fail "ball $agent: mpirun -np 2 ($dm) != one process ($d1)"
   [ "$(grep -c . <<<"$mpi")" = 1 ] || fail "ball $agent: under mpirun only rank 0 prints: $mpi"
+  # The column-owner reduce gives the same bits.
+  owner=$("${mpirun[@]}" "$spikefly" "${ball[@]}" --agent "$agent" --threads 1 --mpi-reduce owner)
+  [ "$(digest "$owner")" = "$d1" ] || fail "ball $agent: mpirun -np 2 --mpi-reduce owner ($(digest "$owner")) != one process ($d1)"
   # The reference levels of the summary (oracle, blind-best), flown split over the ranks.
   for field in oracle_return blind_best_return score; do
     v1=$(sed -n "s/.*\"$field\":\([^,}]*\).*/\1/p" <<<"$one"); vm=$(sed -n "s/.*\"$field\":\([^,}]*\).*/\1/p" <<<"$mpi")
@@ -48,7 +51,7 @@ for agent in snn ann; do
   done
   [ "$(wc -l <"$work/ball_$agent/metrics.jsonl")" = 6 ] || fail "ball $agent: metrics.jsonl should have 6 rows"
   grep -q '"status":"succeeded"' "$work/ball_$agent/status.json" || fail "ball $agent: status not succeeded"
-  echo "ball $agent: $d1 (1 thread = 2 threads = 2 ranks)"
+  echo "ball $agent: $d1 (1 thread = 2 threads = 2 ranks, gather or owner reduce)"
 done
 
 grid=(train gridworld --seed 3 --iterations 40)

@@ -1,6 +1,9 @@
 #include "server/engine/gradient_reduce.h"
 
 #include <algorithm>
+#include <barrier>
+#include <mutex>
+#include <thread>
 #include <cstring>
 #include <random>
 #include <vector>
@@ -71,49 +74,113 @@ bool SameBits(const AgentGradient& a, const AgentGradient& b) {
   return true;
 }
 
-// The bytes one rank's share gathers: its records back to back.
-std::string ShareBytes(const std::vector<AgentGradient>& gs, int begin, int end) {
-  std::string out;
-  for (int e = begin; e < end; ++e) out += EncodeGradient(gs[static_cast<std::size_t>(e)]);
-  return out;
-}
-
-// Ranks simulated in one process: each "rank" reduces with the bytes of
-// every rank's share, as MPI's allgather hands them over.
-class SimulatedRanks final : public GatherReducer {
+// Ranks simulated by threads of one process: the transport hands over
+// bytes between them as MPI's all-to-all and allgather do (each call is a
+// rendezvous of every rank).
+class ThreadHub {
  public:
-  SimulatedRanks(int rank, int size, const std::vector<std::string>* shares)
-      : rank_(rank), size_(size), shares_(shares) {}
-  int size() const override { return size_; }
+  explicit ThreadHub(int size)
+      : size_(size), barrier_(size), to_each_(static_cast<std::size_t>(size)), send_(static_cast<std::size_t>(size)),
+        mine_(static_cast<std::size_t>(size)), all_(static_cast<std::size_t>(size)) {}
+  int size() const { return size_; }
+
+  std::vector<std::size_t> ExchangeSizes(int me, std::span<const std::size_t> to_each) {
+    EXPECT_EQ(to_each[static_cast<std::size_t>(me)], 0u);
+    to_each_[static_cast<std::size_t>(me)].assign(to_each.begin(), to_each.end());
+    barrier_.arrive_and_wait();
+    std::vector<std::size_t> from;
+    for (int r = 0; r < size_; ++r) from.push_back(to_each_[static_cast<std::size_t>(r)][static_cast<std::size_t>(me)]);
+    barrier_.arrive_and_wait();
+    return from;
+  }
+  void Exchange(int me, const char* send, char* recv, std::span<const std::size_t> from_each) {
+    send_[static_cast<std::size_t>(me)] = send;
+    barrier_.arrive_and_wait();
+    for (int r = 0; r < size_; ++r) {
+      // Rank r's bytes for me sit after its bytes for the ranks before me.
+      const std::vector<std::size_t>& sizes = to_each_[static_cast<std::size_t>(r)];
+      std::size_t offset = 0;
+      for (int d = 0; d < me; ++d) offset += sizes[static_cast<std::size_t>(d)];
+      EXPECT_EQ(sizes[static_cast<std::size_t>(me)], from_each[static_cast<std::size_t>(r)]);
+      std::memcpy(recv, send_[static_cast<std::size_t>(r)] + offset, sizes[static_cast<std::size_t>(me)]);
+      recv += sizes[static_cast<std::size_t>(me)];
+    }
+    barrier_.arrive_and_wait();
+  }
+  std::vector<std::size_t> GatherSizes(int me, std::size_t mine) {
+    mine_[static_cast<std::size_t>(me)] = mine;
+    barrier_.arrive_and_wait();
+    std::vector<std::size_t> sizes = mine_;
+    barrier_.arrive_and_wait();
+    return sizes;
+  }
+  void GatherInPlace(int me, char* all, std::span<const std::size_t> sizes) {
+    all_[static_cast<std::size_t>(me)] = all;
+    barrier_.arrive_and_wait();
+    std::size_t at = 0;
+    for (int r = 0; r < size_; ++r) {
+      if (r != me) std::memcpy(all + at, all_[static_cast<std::size_t>(r)] + at, sizes[static_cast<std::size_t>(r)]);
+      at += sizes[static_cast<std::size_t>(r)];
+    }
+    barrier_.arrive_and_wait();
+  }
+
+ private:
+  int size_;
+  std::barrier<> barrier_;
+  std::vector<std::vector<std::size_t>> to_each_;
+  std::vector<const char*> send_;
+  std::vector<std::size_t> mine_;
+  std::vector<char*> all_;
+};
+
+class ThreadRanks final : public RankReducer {
+ public:
+  ThreadRanks(int rank, ThreadHub* hub, ReduceProtocol protocol = ReduceProtocol::kGather)
+      : RankReducer(protocol), rank_(rank), hub_(hub) {}
+  int size() const override { return hub_->size(); }
   int rank() const override { return rank_; }
   std::vector<std::string> AllGather(std::vector<std::string> local) override { return local; }
 
  protected:
-  std::vector<std::size_t> GatherSizes(std::size_t mine) override {
-    EXPECT_EQ(mine, (*shares_)[static_cast<std::size_t>(rank_)].size());
-    std::vector<std::size_t> sizes;
-    for (const auto& s : *shares_) sizes.push_back(s.size());
-    return sizes;
+  std::vector<std::size_t> ExchangeSizes(std::span<const std::size_t> to_each) override {
+    return hub_->ExchangeSizes(rank_, to_each);
   }
-  void GatherInPlace(char* all, std::span<const std::size_t> sizes) override {
-    std::size_t at = 0;
-    for (int r = 0; r < size_; ++r) {
-      const std::string& s = (*shares_)[static_cast<std::size_t>(r)];
-      EXPECT_EQ(sizes[static_cast<std::size_t>(r)], s.size());
-      // This rank's own bytes must already be in place; the others arrive.
-      if (r == rank_) {
-        EXPECT_EQ(std::string(all + at, s.size()), s);
-      } else {
-        std::memcpy(all + at, s.data(), s.size());
-      }
-      at += s.size();
-    }
+  void Exchange(const char* send, std::span<const std::size_t>, char* recv,
+                std::span<const std::size_t> from_each) override {
+    hub_->Exchange(rank_, send, recv, from_each);
   }
+  std::vector<std::size_t> GatherSizes(std::size_t mine) override { return hub_->GatherSizes(rank_, mine); }
+  void GatherInPlace(char* all, std::span<const std::size_t> sizes) override { hub_->GatherInPlace(rank_, all, sizes); }
 
  private:
-  int rank_, size_;
-  const std::vector<std::string>* shares_;
+  int rank_;
+  ThreadHub* hub_;
 };
+
+// Reduces `all` split over `size` thread ranks, `rounds` times each (the
+// later rounds reuse the buffers and totals); fn(rank, round, total) checks.
+template <class Check>
+void ReduceOverThreadRanks(const std::vector<const AgentGradient*>& all, const AgentGradient& shape, int size,
+                           int rounds, ReduceProtocol protocol, Check&& check) {
+  ThreadHub hub(size);
+  std::vector<std::thread> threads;
+  std::vector<AgentGradient> totals(static_cast<std::size_t>(size), shape);
+  for (int r = 0; r < size; ++r) {
+    threads.emplace_back([&, r] {
+      ThreadRanks ranks(r, &hub, protocol);
+      const Share s = ranks.ShareOf(static_cast<int>(all.size()));
+      const std::vector<const AgentGradient*> mine(all.begin() + s.begin, all.begin() + s.end);
+      AgentGradient& total = totals[static_cast<std::size_t>(r)];
+      for (int round = 1; round <= rounds; ++round) {
+        ranks.Reduce(mine, total);
+        EXPECT_EQ(ranks.stats().reduces, round);
+        check(r, round, total);
+      }
+    });
+  }
+  for (std::thread& t : threads) t.join();
+}
 
 TEST(GradientReduceTest, EncodingRoundTripsExactly) {
   const auto gs = RandomGradients(3, 7);
@@ -142,23 +209,16 @@ TEST(GradientReduceTest, AnySplitOverRanksGivesTheOneProcessBits) {
   const std::vector<const AgentGradient*> halves = {&first, &second};
   local.Reduce(halves, partials);
   EXPECT_FALSE(SameBits(partials, expected));
-  for (int size : {1, 2, 3, 5, 11}) {
-    std::vector<std::string> shares(static_cast<std::size_t>(size));
-    for (int r = 0; r < size; ++r) {
-      const Share s = SimulatedRanks(r, size, nullptr).ShareOf(n);
-      shares[static_cast<std::size_t>(r)] = ShareBytes(gs, s.begin, s.end);
-    }
-    for (int r = 0; r < size; ++r) {
-      SimulatedRanks ranks(r, size, &shares);
-      const Share s = ranks.ShareOf(n);
-      std::vector<const AgentGradient*> mine(all.begin() + s.begin, all.begin() + s.end);
-      AgentGradient total = gs[0];
-      // Twice: the second reduce reuses the buffer and the total of the first.
-      for (int round = 1; round <= 2; ++round) {
-        ranks.Reduce(mine, total);
-        EXPECT_TRUE(SameBits(total, expected)) << size << " ranks, rank " << r << ", round " << round;
-        EXPECT_EQ(ranks.stats().reduces, round);
-      }
+  for (const ReduceProtocol protocol : {ReduceProtocol::kGather, ReduceProtocol::kOwner}) {
+    for (int size : {1, 2, 3, 5, 11}) {
+      std::mutex mu;
+      // Twice: the second reduce reuses the buffers and the total of the first.
+      ReduceOverThreadRanks(all, gs[0], size, 2, protocol, [&](int rank, int round, const AgentGradient& total) {
+        const bool same = SameBits(total, expected);
+        std::lock_guard lock(mu);
+        EXPECT_TRUE(same) << size << " ranks, rank " << rank << ", round " << round << ", protocol "
+                          << static_cast<int>(protocol);
+      });
     }
   }
 }
@@ -194,19 +254,21 @@ TEST(GradientReduceTest, SparseAndDenseFormsGiveTheSameBits) {
   AgentGradient back_dense = dense[0];
   DecodeGradient(EncodeGradient(sparse[4]), back_dense);
   EXPECT_TRUE(SameBits(back_dense, sparse[4]));
-  // Two simulated ranks reducing the sparse records into sparse totals.
-  std::vector<std::string> shares(2);
-  for (int r = 0; r < 2; ++r) {
-    const Share s = SimulatedRanks(r, 2, nullptr).ShareOf(n);
-    shares[static_cast<std::size_t>(r)] = ShareBytes(sparse, s.begin, s.end);
-  }
-  for (int r = 0; r < 2; ++r) {
-    SimulatedRanks ranks(r, 2, &shares);
-    const Share s = ranks.ShareOf(n);
-    std::vector<const AgentGradient*> mine(all_sparse.begin() + s.begin, all_sparse.begin() + s.end);
-    AgentGradient total = sparse[0];
-    ranks.Reduce(mine, total);
-    EXPECT_TRUE(SameBits(total, total_dense)) << "rank " << r;
+  // Two and three thread ranks reducing the sparse gradients, and the dense ones, into totals of their form.
+  std::mutex mu;
+  for (const ReduceProtocol protocol : {ReduceProtocol::kGather, ReduceProtocol::kOwner}) {
+    for (int size : {2, 3}) {
+      ReduceOverThreadRanks(all_sparse, sparse[0], size, 1, protocol, [&](int rank, int, const AgentGradient& total) {
+        const bool same = SameBits(total, total_dense);
+        std::lock_guard lock(mu);
+        EXPECT_TRUE(same) << size << " ranks, sparse, rank " << rank << ", protocol " << static_cast<int>(protocol);
+      });
+      ReduceOverThreadRanks(all_dense, dense[0], size, 1, protocol, [&](int rank, int, const AgentGradient& total) {
+        const bool same = SameBits(total, total_dense) && !total.sparse();
+        std::lock_guard lock(mu);
+        EXPECT_TRUE(same) << size << " ranks, dense, rank " << rank << ", protocol " << static_cast<int>(protocol);
+      });
+    }
   }
   // Mixing the forms in one sum is a programming error.
   EXPECT_THROW(total_sparse.Add(dense[0]), std::logic_error);
@@ -216,7 +278,8 @@ TEST(GradientReduceTest, SharesAreContiguousAndCoverTheBatch) {
   for (int size : {1, 2, 3, 7}) {
     int next = 0;
     for (int r = 0; r < size; ++r) {
-      const Share s = SimulatedRanks(r, size, nullptr).ShareOf(16);
+      ThreadHub hub(size);
+      const Share s = ThreadRanks(r, &hub).ShareOf(16);
       EXPECT_EQ(s.begin, next);
       EXPECT_LE(s.size() - 16 / size, 1);
       next = s.end;
