@@ -31,11 +31,28 @@ constexpr int kMoveCol[kMoves + kDiagonals] = {0, 0, -1, 1, -1, 1, -1, 1};
 constexpr const char* kMoveName[kMoves + kDiagonals] = {"up",      "down",     "left",      "right",
                                                         "up-left", "up-right", "down-left", "down-right"};
 int MoveActions(const WindowTrainingParams& p) { return kMoves + (p.diagonal_moves ? kDiagonals : 0); }
+// The move with the given cell offsets (-1: none).
+int MoveWith(int d_row, int d_col) {
+  for (int a = 0; a < kMoves + kDiagonals; ++a)
+    if (kMoveRow[a] == d_row && kMoveCol[a] == d_col) return a;
+  return -1;
+}
+// A move reversed (up <-> down, left <-> right, up-left <-> down-right, ...); anything else is itself.
+int Reversed(int a) { return a >= 0 && a < kMoves + kDiagonals ? MoveWith(-kMoveRow[a], -kMoveCol[a]) : a; }
+// A move seen in the left-right mirror (left <-> right, up-left <-> up-right, ...); anything else is itself.
+int Mirrored(int a) { return a >= 0 && a < kMoves + kDiagonals ? MoveWith(kMoveRow[a], -kMoveCol[a]) : a; }
 constexpr int kCentreCell = 12;  // (2, 2)
 constexpr int kCells = 25;
 // Code 3: the window not found and never seen in this flight (nothing to dead-reckon from): one of
 // kSearch neurons fires, the k-th after k such looks (the last one for k >= kSearch - 1).
 constexpr int kSearch = 3;
+// An input seen in the left-right mirror: cell (r, c) <-> (r, 4 - c); code 1's window right <-> left of the cell
+// centre; the others are themselves.
+int MirroredInput(int c, int input_code) {
+  if (c < kCells) return (c / 5) * 5 + 4 - c % 5;
+  if (input_code == 1 && (c == kCells + 1 || c == kCells + 2)) return c == kCells + 1 ? kCells + 2 : kCells + 1;
+  return c;
+}
 constexpr const char* kWeightsName = "output.weight";
 
 class NullSink final : public EventSink {
@@ -210,6 +227,9 @@ void Validate(const WindowTrainingParams& p) {
   if (p.search_move >= kMoves && !p.diagonal_moves)
     Reject("search_move", p.search_move, "is a diagonal: needs diagonal_moves 1");
   if (p.search_move < 0 && !p.look_action) Reject("search_move", p.search_move, "-1 (look again) needs look_action 1");
+  if (p.search_sweep != 0 && p.search_sweep != 1) Reject("search_sweep", p.search_sweep, "must be 0 or 1");
+  if (p.search_give_up != 0 && p.search_give_up != 1) Reject("search_give_up", p.search_give_up, "must be 0 or 1");
+  if (p.mirror_updates != 0 && p.mirror_updates != 1) Reject("mirror_updates", p.mirror_updates, "must be 0 or 1");
   if (p.raster_every < 0) Reject("raster_every", p.raster_every, "must be >= 0");
   if (p.eval_every < 0) Reject("eval_every", p.eval_every, "must be >= 0");
   if (p.validate_every < 0) Reject("validate_every", p.validate_every, "must be >= 0");
@@ -556,6 +576,7 @@ WindowFlight WindowTrainer::Fly(WindowPilot pilot, int worker, std::uint64_t see
   int previous_move = -1;
   std::optional<physics::GridState> remembered;  // code 2: the dead-reckoned cell
   int misses = 0;  // code 3: looks so far without any sighting in this flight
+  bool search_turned = false;  // code 3 (search_sweep): the search move was blocked; its decisions are flown reversed
   while (!ended) {
     if (obs.window_seen) remembered = obs.state;
     ++f.looks;
@@ -636,6 +657,24 @@ WindowFlight WindowTrainer::Fly(WindowPilot pilot, int worker, std::uint64_t see
         f.truncated = true;
         break;
       }
+      // Code 3's search (the window never seen in this flight): blocked at a limit, it turns (search_sweep) and
+      // its decisions are flown reversed; blocked with nowhere left to sweep, the flight is given up.
+      const bool searching = pilot == WindowPilot::kSpiking && tp.input_code == 3 && !obs.window_seen && !remembered &&
+                             tp.search_move >= 0;
+      const auto search_blocked = [&] {
+        return !allowed[static_cast<std::size_t>(search_turned ? Reversed(tp.search_move) : tp.search_move)];
+      };
+      if (searching && tp.search_sweep && !search_turned && search_blocked()) search_turned = true;
+      if (searching && tp.search_give_up && search_blocked()) {
+        f.lost = true;
+        break;
+      }
+      const bool reversed = searching && search_turned;
+      if (reversed) {  // the network decides in the reversed frame
+        std::array<std::uint8_t, kMaxActions> flown = allowed;
+        for (int b = 0; b < moves; ++b)
+          allowed[static_cast<std::size_t>(b)] = flown[static_cast<std::size_t>(Reversed(b))];
+      }
       snn::NetworkState& s = (*st)[static_cast<std::size_t>(slot)];
       snn::Decision d = net->MakeDecision();
       net->Decide(s, std::span<const int>(inputs, static_cast<std::size_t>(n_in)),
@@ -648,23 +687,24 @@ WindowFlight WindowTrainer::Fly(WindowPilot pilot, int worker, std::uint64_t see
       while (!allowed[static_cast<std::size_t>(a)]) a = (a + 1) % n_act;
       if (!obs.window_seen) ++f.not_found_decisions;
       const bool is_look = n_act > moves && a == look;
+      const int m = reversed && !is_look ? Reversed(a) : a;  // the move flown
       // A reversal: the move undoes the previous one (both cell offsets opposite).
-      if (!is_look && previous_move >= 0 && kMoveRow[a] == -kMoveRow[previous_move] &&
-          kMoveCol[a] == -kMoveCol[previous_move])
+      if (!is_look && previous_move >= 0 && kMoveRow[m] == -kMoveRow[previous_move] &&
+          kMoveCol[m] == -kMoveCol[previous_move])
         ++f.reversals;
-      if (!is_look) previous_move = a;
+      if (!is_look) previous_move = m;
       if (is_look) ++f.relooks;
       if (remembered && !is_look) {
         // Dead reckoning: the cell the move should lead to (up = row - 1, left = col - 1).
-        remembered->row = std::clamp(remembered->row + kMoveRow[a], 0, 4);
-        remembered->col = std::clamp(remembered->col + kMoveCol[a], 0, 4);
+        remembered->row = std::clamp(remembered->row + kMoveRow[m], 0, 4);
+        remembered->col = std::clamp(remembered->col + kMoveCol[m], 0, 4);
       }
       if (sample && sample->full && sample->raster.is_null()) sample->raster = RasterOf(*net, s, moves);
-      action_name = is_look ? "look again" : kMoveName[a];
+      action_name = is_look ? "look again" : kMoveName[m];
       if (sample) sample->decisions.push_back(DecisionJson(obs, info, action_name, sample->full));
       if (is_look) step = env.StepOffset(Eigen::Vector2d::Zero());
-      else if (gridworld) step = env.Step(a);
-      else step = env.StepCells(kMoveRow[a], kMoveCol[a], tp.centring_moves != 0);
+      else if (gridworld) step = env.Step(m);
+      else step = env.StepCells(kMoveRow[m], kMoveCol[m], tp.centring_moves != 0);
       pending = {true, slot, std::move(d), allowed, a, step.reward};
       slot = 1 - slot;
     }
@@ -767,6 +807,20 @@ nlohmann::json WindowTrainer::Advance(EventSink& sink) {
     for (int a = 0; a < kMoves; ++a) keep[a] = u(n_critic + a, kCentreCell);
     u.block(n_critic, 0, kMoves, first_free).setZero();
     for (int a = 0; a < kMoves; ++a) u(n_critic + a, kCentreCell) = keep[a];
+  }
+  if (tp.mirror_updates) {
+    // The task is left-right symmetric: a weight learns the mean of its own update and its mirror image's
+    // (cell (r, c) <-> (r, 4 - c), left <-> right), which halves the noise of what flights teach.
+    const snn::Weights& u = total_.blocks[0];
+    snn::Weights mirrored(u.rows(), u.cols());
+    const int n_critic = agent_.params().n_critic;
+    for (int r = 0; r < u.rows(); ++r) {
+      const int act = r - n_critic;  // look again (after the moves) is itself
+      const int mr = act < 0 || act >= MoveActions(tp) ? r : n_critic + Mirrored(act);
+      for (int c = 0; c < u.cols(); ++c)
+        mirrored(r, c) = static_cast<snn::Scalar>(0.5) * (u(r, c) + u(mr, MirroredInput(c, tp.input_code)));
+    }
+    total_.blocks[0] = mirrored;
   }
   const double scale = tp.update_scale * 16.0 / tp.episodes_per_batch;
   total_.blocks[0] *= static_cast<snn::Scalar>(scale);

@@ -85,6 +85,13 @@ struct WindowTrainingParams {
   int search_looks = 0;          // code 3: with the window never seen, look again this many times first (at most 2)
   int search_move = 1;           // code 3: ... then this move starts as the favourite (0 up, 1 down, 2 left, 3 right,
                                  // 4-7 the diagonals; -1: look again throughout); flights refine it
+  int search_sweep = 1;          // code 3: with the window never seen, when the search move is blocked (altitude
+                                 // limit) the search turns: its decisions are flown reversed (down <-> up, left <->
+                                 // right), so it sweeps back past the start to the other limit
+  int search_give_up = 1;        // code 3: with the window never seen, the flight is given up (lost) when the search
+                                 // move is blocked with nowhere left to sweep; 0: look again until max_moves
+  int mirror_updates = 1;        // 1: each batch's update is averaged with its left-right mirror image (cell (r, c)
+                                 // <-> (r, 4 - c), left <-> right): the task is left-right symmetric
   int raster_every = 5;          // publish a raster and a sampled flight's decisions every N batches (0 = never)
   int eval_every = 0;            // evaluate on held-out placements every N batches (0 = never)
   int validate_every = 10;       // validate every N batches (and before the first, and after the last; 0 = never)
@@ -137,6 +144,12 @@ void VisitFields(Params& p, Visitor&& v) {
   v("search_looks", p.search_looks, "code 3: with the window never seen, look again this many times first (0-2)");
   v("search_move", p.search_move,
     "code 3: ... then this move starts as the favourite (0 up, 1 down, 2 left, 3 right, 4-7 diagonals; -1: look again)");
+  v("search_sweep", p.search_sweep,
+    "code 3: window never seen, search move blocked (altitude limit): the search turns (moves flown reversed)");
+  v("search_give_up", p.search_give_up,
+    "code 3: window never seen, search move blocked with nowhere left to sweep: give the flight up (0: look again)");
+  v("mirror_updates", p.mirror_updates,
+    "1: each batch's update is averaged with its left-right mirror image (cells (r, c) <-> (r, 4 - c), left <-> right)");
   v("raster_every", p.raster_every, "publish a raster and a sampled flight every N batches (0 = never)");
   v("eval_every", p.eval_every, "evaluate on held-out placements every N batches (0 = never)");
   v("validate_every", p.validate_every,

@@ -46,6 +46,9 @@ TEST(WindowTrainerTest, RejectsBadFieldsNamingThem) {
   ExpectRejected({{"training", {{"search_move", 5}, {"diagonal_moves", 0}}}}, "training.search_move");
   ExpectRejected({{"training", {{"search_looks", 3}}}}, "training.search_looks");
   ExpectRejected({{"training", {{"forward_on_memory", 2}}}}, "training.forward_on_memory");
+  ExpectRejected({{"training", {{"search_sweep", 2}}}}, "training.search_sweep");
+  ExpectRejected({{"training", {{"search_give_up", -1}}}}, "training.search_give_up");
+  ExpectRejected({{"training", {{"mirror_updates", 3}}}}, "training.mirror_updates");
   ExpectRejected({{"training", {{"validation_placements", 0}}}}, "training.validation_placements");
   ExpectRejected({{"training", {{"keep_best", -1}}}}, "training.keep_best");
   ExpectRejected({{"scenario", {{"episode", {{"start_yaw_max_deg", 45.0}}}}}}, "scenario.start_yaw_max_deg");
@@ -105,6 +108,68 @@ TEST(WindowTrainerTest, KeepBestEndsTheRunWithTheBestValidatedWeights) {
   }
   // The validation placements are not the held-out ones.
   EXPECT_NE(w.Validate().ToJson().dump(), w.EvaluatePilot(WindowPilot::kSpiking, 2, 8).ToJson().dump());
+}
+
+TEST(WindowTrainerTest, TheSearchSweepsBothWaysAndGivesUpInsteadOfLoopingToTheMoveLimit) {
+  // A blind camera (Canny finds no edge): the window is never found. The search flies down to the altitude
+  // limit, turns, flies up to the other one and gives the flight up; without the sweep and the give-up it
+  // looked again at the limit until max_moves.
+  const nlohmann::json blind = {{"perception", {{"canny_low", 2000.0}, {"canny_high", 2000.0}}}};
+  const auto fly = [&](const nlohmann::json& training, std::vector<nlohmann::json>* log) {
+    nlohmann::json c = {{"training", training}, {"scenario", blind}, {"placements", 4}};
+    c["training"]["raster_every"] = 0;
+    auto t = MakeTrainer("window", 1, c, {{"episodes", 0}});
+    return dynamic_cast<const WindowTrainer&>(*t).EvaluatePilot(WindowPilot::kSpiking, 3, 4, log, false);
+  };
+  std::vector<nlohmann::json> log;
+  const WindowEvaluation e = fly(nlohmann::json::object(), &log);
+  EXPECT_EQ(e.lost_rate, 1.0) << e.ToJson().dump();
+  EXPECT_LE(e.mean_moves, 10.0) << e.ToJson().dump();  // at most 4 rows down and 4 up, and a look or two
+  for (const nlohmann::json& f : log) {
+    int down = 0, up = 0;
+    for (const nlohmann::json& d : f["decisions"]) {
+      down += d["action"] == "down";
+      up += d["action"] == "up";
+      if (up > 0) EXPECT_NE(d["action"], "down") << f.dump();  // one sweep: down, then up
+    }
+    EXPECT_GE(up, 1) << f.dump();
+    EXPECT_LE(f["moves"].get<int>(), down + up + 2) << f.dump();
+  }
+  const WindowEvaluation looping = fly({{"search_sweep", 0}, {"search_give_up", 0}}, nullptr);
+  EXPECT_EQ(looping.mean_moves, 30.0) << looping.ToJson().dump();
+  EXPECT_EQ(looping.lost_rate, 0.0);
+}
+
+TEST(WindowTrainerTest, MirrorImageCellsShareTheirUpdates) {
+  // One batch from the gridworld start: with mirror_updates each weight moves as its left-right mirror image's
+  // (cell (r, c) <-> (r, 4 - c), left <-> right, up-left <-> up-right, ...), but where a clip stops it.
+  const nlohmann::json c = {{"training", {{"episodes_per_batch", 8}, {"raster_every", 0}, {"validate_every", 0}}},
+                            {"scenario", {{"episode", {{"max_moves", 6}}}}}};
+  auto t = MakeTrainer("window", 4, c, {{"episodes", 8}});
+  const auto& w = dynamic_cast<const WindowTrainer&>(*t);
+  const snn::Weights before = w.agent().weights();
+  Collect sink;
+  t->Advance(sink);
+  const snn::Weights after = w.agent().weights();
+  const snn::Weights d = after - before;
+  const auto& ap = w.agent().params();
+  const int mirror_action[] = {0, 1, 3, 2, 5, 4, 7, 6, 8};  // up, down, left, right, the diagonals, look again
+  const auto inside = [&](int r, int col) {
+    const double x = after(r, col);
+    return r < ap.n_critic ? x > ap.critic_w_min && x < ap.critic_w_max : x > ap.actor_w_min && x < ap.actor_w_max;
+  };
+  int compared = 0, moved = 0;
+  for (int r = 0; r < d.rows(); ++r) {
+    const int mr = r < ap.n_critic ? r : ap.n_critic + mirror_action[r - ap.n_critic];
+    for (int col = 0; col < d.cols(); ++col) {
+      const int mc = col < 25 ? (col / 5) * 5 + 4 - col % 5 : col;
+      if (!inside(r, col) || !inside(mr, mc)) continue;
+      ++compared;
+      moved += d(r, col) != 0;
+      EXPECT_NEAR(d(r, col), d(mr, mc), 1e-6) << "row " << r << " input " << col;
+    }
+  }
+  EXPECT_GT(moved, 20) << compared;
 }
 
 TEST(WindowTrainerTest, ShortTrainingFromScratchBeatsTheUntrainedActor) {
