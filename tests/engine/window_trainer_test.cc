@@ -174,12 +174,13 @@ TEST(WindowTrainerTest, MirrorImageCellsShareTheirUpdates) {
 
 TEST(WindowTrainerTest, ShortTrainingFromScratchBeatsTheUntrainedActor) {
   // The clean task, short flights: the random actor rarely reaches the centre in 6 moves.
-  // The grid moves only (no diagonals, one cell exactly), as the gridworld's.
+  // The grid moves only (no diagonals, one cell exactly), as the gridworld's; the from-scratch recipe has no
+  // mirrored updates (with them, 3 seeds x 60 placements: 28% against 38% success, docs/results.md).
   const nlohmann::json c = {{"training", {{"threads", 2}, {"episodes_per_batch", 16}, {"input_code", 0},
                                           {"init_gridworld", 0}, {"temperature_start_ms", 40.0},
                                           {"diagonal_moves", 0}, {"centring_moves", 0},
                                           {"update_scale", 1.0}, {"max_update_norm", 0.0}, {"raster_every", 0},
-                                          {"validate_every", 0}}},
+                                          {"validate_every", 0}, {"mirror_updates", 0}}},
                             {"scenario", {{"clean", true}, {"episode", {{"max_moves", 6}, {"settle_ms", 1200.0}}}}},
                             {"placements", 30}};
   auto untrained = MakeTrainer("window", 3, c, {{"episodes", 0}});
