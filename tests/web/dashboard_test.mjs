@@ -456,7 +456,7 @@ async function main() {
     document.querySelector('#camera').dataset.image === '1' && document.querySelector('#episode-view').dataset.image === '1' &&
     document.querySelectorAll('#decisions tbody tr').length > 0, null, 'reopened, the finished window run shows its raster, flight, camera image and decisions');
   check(/^\(episode \d+ of batch \d+, \d+ spikes\)$/.test(await text(page, '#raster-info')), `the raster says its episode, as the curves count (${await text(page, '#raster-info')})`);
-  check(/^(up|down|left|right)$/.test(await page.$eval('#raster', c => c.dataset.action)), `the window raster names the actor's move (${await page.$eval('#raster', c => c.dataset.action)})`);
+  check(/^(up|down|left|right|up-left|up-right|down-left|down-right)$/.test(await page.$eval('#raster', c => c.dataset.action)), `the window raster names the actor's move (${await page.$eval('#raster', c => c.dataset.action)})`);
   check(await inkedPixels(page, '#flight-side') > 500 && await inkedPixels(page, '#flight-top') > 500 && await inkedPixels(page, '#camera') > 5000,
     'the side and top views of the flight and the camera image are painted');
   check(await page.$eval('#polarity', p => p.hidden) && /camera image/.test(await text(page, '#episode-info')),
