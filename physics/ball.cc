@@ -85,8 +85,7 @@ Eigen::Vector3d AimThrow(const BallParams& p, double gravity_mps2, double dt_s,
   return v0;
 }
 
-Throw SampleThrow(const BallParams& p, double gravity_mps2, double dt_s,
-                  const Eigen::Vector3d& target_W, std::mt19937_64& rng) {
+Throw DrawThrow(const BallParams& p, const Eigen::Vector3d& target_W, std::mt19937_64& rng) {
   std::uniform_real_distribution<double> distance(p.throw_distance_min_m, p.throw_distance_max_m);
   std::uniform_real_distribution<double> lateral(-p.throw_lateral_max_m, p.throw_lateral_max_m);
   std::uniform_real_distribution<double> height(p.release_height_min_m, p.release_height_max_m);
@@ -113,7 +112,14 @@ Throw SampleThrow(const BallParams& p, double gravity_mps2, double dt_s,
   if (harmless) out.aim_W.y() += side * miss_m;
   out.release_ms = release_ms;
   out.harmless = harmless;
-  out.v0_W = AimThrow(p, gravity_mps2, dt_s, out.p0_W, out.aim_W, s);
+  out.horizontal_speed_mps = s;
+  return out;
+}
+
+Throw SampleThrow(const BallParams& p, double gravity_mps2, double dt_s,
+                  const Eigen::Vector3d& target_W, std::mt19937_64& rng) {
+  Throw out = DrawThrow(p, target_W, rng);
+  out.v0_W = AimThrow(p, gravity_mps2, dt_s, out.p0_W, out.aim_W, out.horizontal_speed_mps);
   return out;
 }
 

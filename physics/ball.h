@@ -77,6 +77,7 @@ struct Throw {
   Eigen::Vector3d aim_W = Eigen::Vector3d::Zero();  // the point it was aimed through
   double release_ms = 0.0;  // when it leaves the hand (it rests at p0_W until then)
   bool harmless = false;    // aimed to pass beside the target
+  double horizontal_speed_mps = 0.0;  // the speed it was thrown at, horizontally
 };
 
 // The launch velocity from p0_W that passes through aim_W at the given
@@ -92,6 +93,9 @@ Eigen::Vector3d AimThrow(const BallParams& p, double gravity_mps2, double dt_s,
 // distributions of p, with rng the episode's generator.
 Throw SampleThrow(const BallParams& p, double gravity_mps2, double dt_s,
                   const Eigen::Vector3d& target_W, std::mt19937_64& rng);
+// SampleThrow's draws alone (the same numbers from the same rng), without
+// aiming: v0_W is zero. Microseconds instead of the aim's shooting.
+Throw DrawThrow(const BallParams& p, const Eigen::Vector3d& target_W, std::mt19937_64& rng);
 
 }  // namespace spikefly::physics
 

@@ -208,4 +208,16 @@ BallInfo BallAvoidance::MakeInfo() {
   return info;
 }
 
+double ExpectedEpisodeMs(const BallAvoidanceParams& p, std::uint64_t seed) {
+  // The same generator and the same draws as Reset's throw.
+  std::mt19937_64 rng(seed);
+  const Eigen::Vector3d start_W(0.0, 0.0, p.episode.altitude_m);
+  const physics::Throw t = physics::DrawThrow(p.ball, start_W, rng);
+  // From the uniform draws only (the aim's normal noise goes through libm's
+  // log, which may differ in the last bit between machines; these are
+  // exact IEEE operations, so every MPI rank computes the same number).
+  const double flight_ms = 1e3 * (t.p0_W - start_W).head<2>().norm() / std::max(t.horizontal_speed_mps, 1e-3);
+  return std::min(p.episode.time_limit_ms, std::max(t.release_ms, 0.0) + flight_ms + p.episode.after_outcome_ms);
+}
+
 }  // namespace spikefly::scenarios

@@ -204,6 +204,12 @@ class BallAvoidance {
   BallInfo last_info_;
 };
 
+// What an episode of Reset(seed) is expected to last, in ms, from its throw
+// alone (no physics, microseconds): the release, the ball's horizontal
+// flight to its aim point, then after_outcome_ms, within the time limit. A
+// hit ends an episode earlier. For balancing work, not for results.
+double ExpectedEpisodeMs(const BallAvoidanceParams& p, std::uint64_t seed);
+
 }  // namespace spikefly::scenarios
 
 #endif  // SPIKEFLY_SCENARIOS_BALL_AVOIDANCE_H_

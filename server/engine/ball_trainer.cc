@@ -655,9 +655,20 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
   const double progress = episodes_ > 1 ? static_cast<double>(first) / static_cast<double>(episodes_) : 1.0;
   if (tp.temperature_start_ms > 0)
     agent_->SetTemperature(GeometricAnneal(tp.temperature_start_ms, config_.snn.policy_temperature_ms, progress, 1.0));
-  // This process's share of the batch (all of it without MPI); episode
-  // `share.begin + task` uses gradient slot `task`.
-  const Share share = reducer_->ShareOf(n);
+  // This process's share of the batch (all of it without MPI): contiguous,
+  // balanced by each throw's expected length (the ranks then finish
+  // together); episode `share.begin + task` uses gradient slot `task`.
+  Share share{0, n};
+  if (reducer_->size() > 1) {
+    costs_.resize(static_cast<std::size_t>(n));
+    for (int e = 0; e < n; ++e) {
+      const bool curriculum = first + e < tp.curriculum_episodes;
+      costs_[static_cast<std::size_t>(e)] = scenarios::ExpectedEpisodeMs(
+          curriculum ? config_.curriculum : config_.scenario,
+          SeedFor(seed_, kTrainStream, static_cast<std::uint64_t>(first + e)));
+    }
+    share = reducer_->ShareOf(costs_);
+  }
   EnsureGradients();
   Slots().Run(share.size(), [&](int task, int worker) {
     AgentGradient& g = grads_[static_cast<std::size_t>(task)];

@@ -261,6 +261,7 @@ class BallTrainer final : public Trainer {
   std::vector<AgentGradient> grads_;
   AgentGradient total_;
   mutable std::vector<BallEpisodeResult> results_;
+  std::vector<double> costs_;  // over MPI: the batch's expected episode lengths (ShareOf)
   nlohmann::json last_eval_;
   nlohmann::json Scored(const BallEvaluation& e, std::uint64_t seed) const;
   mutable std::optional<BallLevels> validation_levels_;

@@ -2,6 +2,7 @@
 
 #include <sys/mman.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdlib>
 #include <new>
@@ -35,6 +36,31 @@ void GetBlock(std::string_view in, std::size_t& at, Weights& w) {
 }
 
 }  // namespace
+
+Share GradientReducer::ShareOf(std::span<const double> costs) const {
+  const int n = static_cast<int>(costs.size());
+  if (size() == 1) return {0, n};
+  std::vector<double> prefix(static_cast<std::size_t>(n) + 1, 0.0);
+  for (int i = 0; i < n; ++i) {
+    if (!(costs[static_cast<std::size_t>(i)] >= 0.0)) throw std::invalid_argument("ShareOf: costs must be >= 0");
+    prefix[static_cast<std::size_t>(i) + 1] = prefix[static_cast<std::size_t>(i)] + costs[static_cast<std::size_t>(i)];
+  }
+  const double total = prefix.back();
+  if (total <= 0.0) return ShareOf(n);
+  // The boundary before rank r: the unit edge whose prefix is nearest
+  // total * r / size() (ties to the later edge), never before the last one.
+  const auto boundary = [&](int r) {
+    if (r <= 0) return 0;
+    if (r >= size()) return n;
+    const double target = total * r / size();
+    const int k = static_cast<int>(std::lower_bound(prefix.begin(), prefix.end(), target) - prefix.begin());
+    if (k > 0 && target - prefix[static_cast<std::size_t>(k) - 1] < prefix[static_cast<std::size_t>(k)] - target) return k - 1;
+    return k;
+  };
+  int begin = 0;
+  for (int r = 1; r <= rank(); ++r) begin = std::max(begin, boundary(r));
+  return {begin, std::max(begin, boundary(rank() + 1))};
+}
 
 RankReducer::Buffer RankReducer::AllocateBuffer(std::size_t bytes) {
   // Aligned to and advised as transparent huge pages (2 MiB): the first

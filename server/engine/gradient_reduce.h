@@ -49,6 +49,12 @@ class GradientReducer {
   // This process's share of n units: contiguous blocks in rank order, sizes
   // differing by at most one. One process: all of them.
   Share ShareOf(int n) const { return {n * rank() / size(), n * (rank() + 1) / size()}; }
+  // This process's share of units with these expected costs: contiguous
+  // blocks in rank order whose cost sums are as even as the boundaries
+  // allow (each boundary at the unit edge nearest its even split of the
+  // total, summed in index order). Every process computes the same shares
+  // from the same costs. One process: all of them.
+  Share ShareOf(std::span<const double> costs) const;
 
   // `parts`: the gradients of this process's share, in episode order.
   // total = the sum over every process's parts in episode order (total

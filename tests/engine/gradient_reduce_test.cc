@@ -4,6 +4,7 @@
 #include <barrier>
 #include <mutex>
 #include <thread>
+#include <cmath>
 #include <cstring>
 #include <random>
 #include <vector>
@@ -286,6 +287,46 @@ TEST(GradientReduceTest, SharesAreContiguousAndCoverTheBatch) {
     }
     EXPECT_EQ(next, 16);
   }
+}
+
+TEST(GradientReduceTest, CostSharesAreContiguousBalancedAndTheSameOnEveryRank) {
+  const auto shares = [](int size, const std::vector<double>& costs) {
+    ThreadHub hub(size);
+    std::vector<Share> out;
+    for (int r = 0; r < size; ++r) out.push_back(ThreadRanks(r, &hub).ShareOf(costs));
+    return out;
+  };
+  // Two long episodes at the ends, short ones between: 5 + 5, not 8 + 2.
+  const std::vector<double> costs = {3.7, 2.4, 2.4, 2.5, 2.4, 2.5, 2.4, 2.4, 2.5, 3.6};
+  const std::vector<Share> two = shares(2, costs);
+  EXPECT_EQ(two[0].begin, 0);
+  EXPECT_EQ(two[0].end, 5);
+  EXPECT_EQ(two[1].begin, 5);
+  EXPECT_EQ(two[1].end, 10);
+  const std::vector<double> skewed = {9, 1, 1, 1, 1, 1, 1, 1, 1, 1};
+  EXPECT_EQ(shares(2, skewed)[0].end, 1) << "the long episode alone against the nine short ones";
+  for (int size : {1, 2, 3, 4, 7, 12}) {
+    for (const auto& c : {costs, skewed, std::vector<double>(16, 1.0), std::vector<double>(3, 0.0)}) {
+      const std::vector<Share> s = shares(size, c);
+      int next = 0;
+      for (const Share& sh : s) {
+        EXPECT_EQ(sh.begin, next);
+        EXPECT_GE(sh.size(), 0);
+        next = sh.end;
+      }
+      EXPECT_EQ(next, static_cast<int>(c.size()));
+    }
+  }
+  // Equal costs split as the count does.
+  for (int size : {2, 3, 7}) {
+    ThreadHub hub(size);
+    for (int r = 0; r < size; ++r) {
+      const Share by_cost = ThreadRanks(r, &hub).ShareOf(std::vector<double>(16, 1.0));
+      const Share by_count = ThreadRanks(r, &hub).ShareOf(16);
+      EXPECT_LE(std::abs(by_cost.size() - by_count.size()), 1) << size << " ranks, rank " << r;
+    }
+  }
+  EXPECT_THROW(shares(2, {1.0, -1.0}), std::invalid_argument);
 }
 
 }  // namespace

@@ -5,6 +5,7 @@
 #include <string>
 #include <cstring>
 #include <limits>
+#include <random>
 #include <thread>
 #include <vector>
 
@@ -358,6 +359,53 @@ TEST(BallAvoidanceTest, HomeFliesBackToTheStartAsTheReferencePoliciesDo) {
   EXPECT_STREQ(BallActionName(BallAction::kHome), "home");
   // At the start home is hover.
   EXPECT_EQ(ReturnToStart(p.uav, 0.0, 0.0), BallAction::kHover);
+}
+
+// The expected length that balances MPI shares: the throw's own draws (the
+// episode's generator), and within a few hundred ms of what a UAV that is
+// not hit flies (the oracle's episodes run to the ball's pass + 1 s).
+TEST(BallAvoidanceTest, ExpectedEpisodeLengthFollowsTheThrow) {
+  const BallAvoidanceParams p;
+  OraclePolicy oracle{p};
+  BallAvoidance env(p);
+  int close = 0, episodes = 0;
+  double prev_expected = -1.0;
+  bool varies = false;
+  for (std::uint64_t seed = 2000; seed < 2012; ++seed) {
+    std::mt19937_64 a(seed), b(seed);
+    const physics::Throw drawn = physics::DrawThrow(p.ball, {0.0, 0.0, p.episode.altitude_m}, a);
+    const physics::Throw thrown = physics::SampleThrow(p.ball, p.world.gravity_mps2, 1e-3, {0.0, 0.0, p.episode.altitude_m}, b);
+    EXPECT_EQ(drawn.p0_W, thrown.p0_W);
+    EXPECT_EQ(drawn.aim_W, thrown.aim_W);
+    EXPECT_EQ(drawn.release_ms, thrown.release_ms);
+    EXPECT_EQ(drawn.harmless, thrown.harmless);
+    const double expected = ExpectedEpisodeMs(p, seed);
+    EXPECT_GE(expected, p.episode.after_outcome_ms);
+    EXPECT_LE(expected, p.episode.time_limit_ms);
+    varies = varies || (prev_expected >= 0 && std::abs(expected - prev_expected) > 100.0);
+    prev_expected = expected;
+    env.Reset(seed);
+    oracle.Reset(seed + 17);
+    BallObservation obs = env.Reset(seed);
+    BallInfo info;
+    info.uav = env.world().uav();
+    info.ball = env.world().ball();
+    BallStep step;
+    int ms = 0;
+    do {
+      step = env.Step(oracle.Act(obs, info));
+      obs = step.observation;
+      info = step.info;
+      ++ms;
+    } while (!step.terminated && !step.truncated);
+    if (info.hit) continue;
+    ++episodes;
+    close += std::abs(ms - expected) <= 300.0 ? 1 : 0;
+    std::printf("seed %d: %d ms flown, %.0f expected\n", static_cast<int>(seed), ms, expected);
+  }
+  EXPECT_TRUE(varies);
+  EXPECT_GE(episodes, 10);
+  EXPECT_GE(close, episodes - 1) << close << " of " << episodes << " within 300 ms";
 }
 
 }  // namespace
