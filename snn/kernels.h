@@ -29,19 +29,34 @@ namespace spikefly::snn::detail {
 // V(n) = v: the interpolated time, the potentials around the crossing, the
 // two trace factors at the end of step n, the spike. The one record of every
 // solver (stepped, event-driven, synchronous).
-inline void RecordFirstSpike(const LifModel& model, LayerState& s, std::int32_t i, int n, double v_prev, double v) {
+// RecordFirstSpike without the two trace factors (left as they are): for a
+// solver that computes them afterwards for all its spikes at once
+// (SubstepDecaysOfFired).
+inline void RecordFirstSpikeTime(const LifModel& model, LayerState& s, std::int32_t i, int n, double v_prev,
+                                 double v) {
   const LifParams& p = model.params();
   const double t_ms = (n - 1 + (p.theta - v_prev) / (v - v_prev)) * p.dt_ms;
   s.first_step[static_cast<std::size_t>(i)] = n;
   s.first_ms[i] = t_ms;
   s.v_before[i] = v_prev;
   s.v_at[i] = v;
-  s.decay0_at[i] = model.SubstepDecay0(n * p.dt_ms - t_ms);
-  s.decay1_at[i] = LifModel::SubstepDecay1From0(s.decay0_at[i]);
   s.silent[i] = 0;
   s.spikes.push_back({i, n, t_ms});
   ++s.n_fired;
 }
+
+inline void RecordFirstSpike(const LifModel& model, LayerState& s, std::int32_t i, int n, double v_prev, double v) {
+  RecordFirstSpikeTime(model, s, i, n, v_prev, v);
+  const double t_ms = s.first_ms[i];
+  s.decay0_at[i] = model.SubstepDecay0(n * model.params().dt_ms - t_ms);
+  s.decay1_at[i] = LifModel::SubstepDecay1From0(s.decay0_at[i]);
+}
+
+// The trace factors RecordFirstSpike writes, for every neuron of s that has
+// fired (first_step >= 0), from its recorded step and time; the others' are
+// left as they are. The same values as RecordFirstSpike's, in one
+// vectorised pass when the substep polynomial applies (dt / tau0 < 0.0199).
+void SubstepDecaysOfFired(const LifModel& model, LayerState& s);
 
 // add = sum of the m columns cols[0..m) of length n (m >= 0; add = 0 if m = 0).
 void SumColumns(Scalar* __restrict add, const Scalar* const* cols, int m, int n);

@@ -246,6 +246,44 @@ void SumColumns(Scalar* __restrict add, const Scalar* const* cols, int m, int n)
   }
 }
 
+namespace {
+
+// SubstepDecaysOfFired's loop: ExpNeg's polynomial of x = (n dt - t) / tau0
+// (x < 0.02 for every spike: its age is at most dt), the same operations
+// element by element, so the same bits as LifModel::SubstepDecay0.
+SPIKEFLY_CLONES
+void SubstepDecaysLoop(const std::int32_t* __restrict first_step, const double* __restrict first_ms, double dt,
+                       double tau0, int n, double* __restrict d0, double* __restrict d1) {
+  constexpr double kInv[] = {0.0, 1.0, 1.0 / 2, 1.0 / 3, 1.0 / 4, 1.0 / 5, 1.0 / 6, 1.0 / 7};
+  for (int i = 0; i < n; ++i) {
+    const int f = first_step[i];
+    const double x = (static_cast<double>(f) * dt - first_ms[i]) / tau0;
+    double e = 1.0;
+    for (int k = 7; k >= 1; --k) e = 1.0 - x * kInv[k] * e;  // LifModel::ExpNeg's loop
+    const double e4 = (e * e) * (e * e);
+    d0[i] = f >= 0 ? e : d0[i];
+    d1[i] = f >= 0 ? e4 : d1[i];
+  }
+}
+
+}  // namespace
+
+void SubstepDecaysOfFired(const LifModel& model, LayerState& s) {
+  const LifParams& p = model.params();
+  const auto n = static_cast<int>(s.first_step.size());
+  if (p.dt_ms / p.tau0_ms < 0.0199) {
+    SubstepDecaysLoop(s.first_step.data(), s.first_ms.data(), p.dt_ms, p.tau0_ms, n, s.decay0_at.data(),
+                      s.decay1_at.data());
+    return;
+  }
+  for (int i = 0; i < n; ++i) {
+    const std::int32_t f = s.first_step[static_cast<std::size_t>(i)];
+    if (f < 0) continue;
+    s.decay0_at[i] = model.SubstepDecay0(f * p.dt_ms - s.first_ms[i]);
+    s.decay1_at[i] = LifModel::SubstepDecay1From0(s.decay0_at[i]);
+  }
+}
+
 }  // namespace detail
 
 using detail::SumColumns;
@@ -384,34 +422,65 @@ int RunSynchronousWindow(const LifModel& model, const Network& net, NetworkState
   const int n_out = static_cast<int>(w.rows());
   const int last_step = model.window_steps() - 1;
 
-  // The first crossing of each neuron, from its summed weight of driven inputs.
+  // The first crossing of each neuron, from its summed weight of driven
+  // inputs. The state after the last step (traces, potential) is written in
+  // the same pass for the window's last step, where it ends unless every
+  // neuron fires early (then it is rewritten below for that step).
   int end = stop_early ? 0 : last_step;
+  const auto a_last = model.TrainTrace0(last_step), b_last = model.TrainTrace1(last_step);
+  const auto v_last = model.TrainResponse(last_step);
   for (int i = 0; i < n_out; ++i) {
     double w_sum = 0.0;
     for (const std::int32_t j : s.input.active) w_sum += static_cast<double>(w(i, j));
+    out.u0[i] = static_cast<Scalar>(w_sum * a_last);
+    out.u1[i] = static_cast<Scalar>(w_sum * b_last);
+    out.v[i] = static_cast<Scalar>(w_sum * v_last);
     const int n = model.FirstTrainCrossing(w_sum);
     if (n < 0) {
       end = last_step;
       continue;
     }
-    detail::RecordFirstSpike(model, out, i, n, w_sum * model.TrainResponse(n - 1), w_sum * model.TrainResponse(n));
+    detail::RecordFirstSpikeTime(model, out, i, n, w_sum * model.TrainResponse(n - 1),
+                                 w_sum * model.TrainResponse(n));
     end = std::max(end, n);
   }
-  // In time order (step, then neuron), as stepping records them.
-  std::sort(out.spikes.begin(), out.spikes.end(), [](const Spike& a, const Spike& b) {
-    return a.step != b.step ? a.step < b.step : a.neuron < b.neuron;
-  });
+  detail::SubstepDecaysOfFired(model, out);
+  // In time order (step, then neuron), as stepping records them: the spikes
+  // were recorded by neuron, so a stable sort by step (insertion for a few).
+  std::vector<Spike>& sp = out.spikes;
+  if (sp.size() <= 32) {
+    for (std::size_t k = 1; k < sp.size(); ++k) {
+      const Spike x = sp[k];
+      std::size_t m = k;
+      for (; m > 0 && sp[m - 1].step > x.step; --m) sp[m] = sp[m - 1];
+      sp[m] = x;
+    }
+  } else {
+    std::sort(sp.begin(), sp.end(), [](const Spike& a, const Spike& b) {
+      return a.step != b.step ? a.step < b.step : a.neuron < b.neuron;
+    });
+  }
   // The state after step `end`, as if stepped: traces, potentials, inputs.
-  for (int i = 0; i < n_out; ++i) {
-    double w_sum = 0.0;
-    for (const std::int32_t j : s.input.active) w_sum += static_cast<double>(w(i, j));
-    out.u0[i] = static_cast<Scalar>(w_sum * model.TrainTrace0(end));
-    out.u1[i] = static_cast<Scalar>(w_sum * model.TrainTrace1(end));
-    out.v[i] = static_cast<Scalar>(w_sum * model.TrainResponse(end));
+  if (end != last_step) {
+    for (int i = 0; i < n_out; ++i) {
+      double w_sum = 0.0;
+      for (const std::int32_t j : s.input.active) w_sum += static_cast<double>(w(i, j));
+      out.u0[i] = static_cast<Scalar>(w_sum * model.TrainTrace0(end));
+      out.u1[i] = static_cast<Scalar>(w_sum * model.TrainTrace1(end));
+      out.v[i] = static_cast<Scalar>(w_sum * model.TrainResponse(end));
+    }
   }
   const int isi = model.isi_steps();
-  for (int m = 0; m <= end; m += isi)
-    for (const std::int32_t j : s.input.active) s.input.spikes.push_back({j, m, m * p.dt_ms});
+  {
+    // The inputs' spikes at steps 0, isi, ... <= end (room reserved by MakeInputState).
+    std::vector<Spike>& in = s.input.spikes;
+    const std::size_t n_active = s.input.active.size();
+    const std::size_t base = in.size();
+    in.resize(base + static_cast<std::size_t>(end / isi + 1) * n_active);
+    Spike* q = in.data() + base;
+    for (int m = 0; m <= end; m += isi)
+      for (const std::int32_t j : s.input.active) *q++ = {j, m, m * p.dt_ms};
+  }
   for (const std::int32_t j : s.input.active) {
     s.input.v[j] = model.DcAfterSpike(end % isi);
     s.input.since[static_cast<std::size_t>(j)] = end;
