@@ -29,9 +29,10 @@ namespace spikefly::snn::detail {
 // V(n) = v: the interpolated time, the potentials around the crossing, the
 // two trace factors at the end of step n, the spike. The one record of every
 // solver (stepped, event-driven, synchronous).
-// RecordFirstSpike without the two trace factors (left as they are): for a
-// solver that computes them afterwards for all its spikes at once
-// (SubstepDecaysOfFired).
+// RecordFirstSpike without the two trace factors (left as they are): for the
+// last layer of a one-layer window (RunWindow's synchronous shortcut), whose
+// factors nothing reads (they serve a layer above and the backward pass of
+// the layer above).
 inline void RecordFirstSpikeTime(const LifModel& model, LayerState& s, std::int32_t i, int n, double v_prev,
                                  double v) {
   const LifParams& p = model.params();
@@ -51,12 +52,6 @@ inline void RecordFirstSpike(const LifModel& model, LayerState& s, std::int32_t 
   s.decay0_at[i] = model.SubstepDecay0(n * model.params().dt_ms - t_ms);
   s.decay1_at[i] = LifModel::SubstepDecay1From0(s.decay0_at[i]);
 }
-
-// The trace factors RecordFirstSpike writes, for every neuron of s that has
-// fired (first_step >= 0), from its recorded step and time; the others' are
-// left as they are. The same values as RecordFirstSpike's, in one
-// vectorised pass when the substep polynomial applies (dt / tau0 < 0.0199).
-void SubstepDecaysOfFired(const LifModel& model, LayerState& s);
 
 // add = sum of the m columns cols[0..m) of length n (m >= 0; add = 0 if m = 0).
 void SumColumns(Scalar* __restrict add, const Scalar* const* cols, int m, int n);

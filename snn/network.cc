@@ -78,12 +78,16 @@ void ResetInputs(InputState& s) {
 
 void ResetInputs(InputState& s, std::span<const std::int32_t> driven) {
   ClearInputs(s);
+  // No neuron is dirty after ClearInputs and `driven` is ascending without
+  // repeats: every one of them becomes active and dirty, in that order.
+  s.active.assign(driven.begin(), driven.end());
+  s.dirty.assign(driven.begin(), driven.end());
   for (const std::int32_t i : driven) {
     assert(s.driven[static_cast<std::size_t>(i)]);
-    assert(s.active.empty() || s.active.back() < i);
-    s.active.push_back(i);
-    MarkDirty(s, i);
+    s.is_dirty[static_cast<std::size_t>(i)] = 1;
   }
+  assert(std::is_sorted(driven.begin(), driven.end()) &&
+         std::adjacent_find(driven.begin(), driven.end()) == driven.end());
 }
 
 void SetDriven(const LifModel& model, InputState& s, int i, bool driven, int step) {
@@ -246,44 +250,6 @@ void SumColumns(Scalar* __restrict add, const Scalar* const* cols, int m, int n)
   }
 }
 
-namespace {
-
-// SubstepDecaysOfFired's loop: ExpNeg's polynomial of x = (n dt - t) / tau0
-// (x < 0.02 for every spike: its age is at most dt), the same operations
-// element by element, so the same bits as LifModel::SubstepDecay0.
-SPIKEFLY_CLONES
-void SubstepDecaysLoop(const std::int32_t* __restrict first_step, const double* __restrict first_ms, double dt,
-                       double tau0, int n, double* __restrict d0, double* __restrict d1) {
-  constexpr double kInv[] = {0.0, 1.0, 1.0 / 2, 1.0 / 3, 1.0 / 4, 1.0 / 5, 1.0 / 6, 1.0 / 7};
-  for (int i = 0; i < n; ++i) {
-    const int f = first_step[i];
-    const double x = (static_cast<double>(f) * dt - first_ms[i]) / tau0;
-    double e = 1.0;
-    for (int k = 7; k >= 1; --k) e = 1.0 - x * kInv[k] * e;  // LifModel::ExpNeg's loop
-    const double e4 = (e * e) * (e * e);
-    d0[i] = f >= 0 ? e : d0[i];
-    d1[i] = f >= 0 ? e4 : d1[i];
-  }
-}
-
-}  // namespace
-
-void SubstepDecaysOfFired(const LifModel& model, LayerState& s) {
-  const LifParams& p = model.params();
-  const auto n = static_cast<int>(s.first_step.size());
-  if (p.dt_ms / p.tau0_ms < 0.0199) {
-    SubstepDecaysLoop(s.first_step.data(), s.first_ms.data(), p.dt_ms, p.tau0_ms, n, s.decay0_at.data(),
-                      s.decay1_at.data());
-    return;
-  }
-  for (int i = 0; i < n; ++i) {
-    const std::int32_t f = s.first_step[static_cast<std::size_t>(i)];
-    if (f < 0) continue;
-    s.decay0_at[i] = model.SubstepDecay0(f * p.dt_ms - s.first_ms[i]);
-    s.decay1_at[i] = LifModel::SubstepDecay1From0(s.decay0_at[i]);
-  }
-}
-
 }  // namespace detail
 
 using detail::SumColumns;
@@ -440,11 +406,12 @@ int RunSynchronousWindow(const LifModel& model, const Network& net, NetworkState
       end = last_step;
       continue;
     }
+    // No trace factors: they serve a layer above and the backward pass into
+    // this layer's inputs' layer, neither of which a one-layer window has.
     detail::RecordFirstSpikeTime(model, out, i, n, w_sum * model.TrainResponse(n - 1),
                                  w_sum * model.TrainResponse(n));
     end = std::max(end, n);
   }
-  detail::SubstepDecaysOfFired(model, out);
   // In time order (step, then neuron), as stepping records them: the spikes
   // were recorded by neuron, so a stable sort by step (insertion for a few).
   std::vector<Spike>& sp = out.spikes;

@@ -87,7 +87,10 @@ struct LayerState {
   std::vector<double> back_terms;  // (8 n_out) scratch of the backward pass: per-spike kernel coefficients
   // exp(-(step * dt - time_ms) / tau0) and the same for tau1 of each first
   // spike: how much of it a downstream trace has lost when it is integrated
-  // at the end of its step (1 for on-grid spikes). Valid if fired.
+  // at the end of its step (1 for on-grid spikes). Valid if fired, in every
+  // layer below another (the only readers are the layer above and the
+  // backward pass of the layer above); the one-layer shortcut of RunWindow
+  // does not compute them.
   Eigen::VectorXd decay0_at;       // (n_out)
   Eigen::VectorXd decay1_at;       // (n_out)
 

@@ -173,12 +173,10 @@ TEST(NetworkTest, SynchronousShortcutMatchesStepping) {
         EXPECT_EQ(a.spikes[k].neuron, b.spikes[k].neuron);
         EXPECT_NEAR(a.spikes[k].time_ms, b.spikes[k].time_ms, 1e-2);  // stepping is float
         EXPECT_EQ(a.spikes[k].step, b.spikes[k].step);
-        // The trace factors (computed after the records, in one pass) are
-        // RecordFirstSpike's, bit for bit, for the shortcut's own times.
         const std::int32_t i = a.spikes[k].neuron;
-        const double age = a.spikes[k].step * model.params().dt_ms - a.first_ms[i];
-        EXPECT_EQ(a.decay0_at[i], model.SubstepDecay0(age)) << trial;
-        EXPECT_EQ(a.decay1_at[i], LifModel::SubstepDecay1From0(model.SubstepDecay0(age))) << trial;
+        EXPECT_EQ(a.first_ms[i], a.spikes[k].time_ms);
+        EXPECT_NEAR(a.v_before[i], b.v_before[i], 1e-4);
+        EXPECT_NEAR(a.v_at[i], b.v_at[i], 1e-4);
       }
       ASSERT_EQ(fast.input.spikes.size(), slow.input.spikes.size());
       for (std::size_t k = 0; k < fast.input.spikes.size(); ++k) {
