@@ -78,12 +78,16 @@ void ResetInputs(InputState& s) {
 
 void ResetInputs(InputState& s, std::span<const std::int32_t> driven) {
   ClearInputs(s);
+  // No neuron is dirty after ClearInputs and `driven` is ascending without
+  // repeats: every one of them becomes active and dirty, in that order.
+  s.active.assign(driven.begin(), driven.end());
+  s.dirty.assign(driven.begin(), driven.end());
   for (const std::int32_t i : driven) {
     assert(s.driven[static_cast<std::size_t>(i)]);
-    assert(s.active.empty() || s.active.back() < i);
-    s.active.push_back(i);
-    MarkDirty(s, i);
+    s.is_dirty[static_cast<std::size_t>(i)] = 1;
   }
+  assert(std::is_sorted(driven.begin(), driven.end()) &&
+         std::adjacent_find(driven.begin(), driven.end()) == driven.end());
 }
 
 void SetDriven(const LifModel& model, InputState& s, int i, bool driven, int step) {
@@ -384,34 +388,66 @@ int RunSynchronousWindow(const LifModel& model, const Network& net, NetworkState
   const int n_out = static_cast<int>(w.rows());
   const int last_step = model.window_steps() - 1;
 
-  // The first crossing of each neuron, from its summed weight of driven inputs.
+  // The first crossing of each neuron, from its summed weight of driven
+  // inputs. The state after the last step (traces, potential) is written in
+  // the same pass for the window's last step, where it ends unless every
+  // neuron fires early (then it is rewritten below for that step).
   int end = stop_early ? 0 : last_step;
+  const auto a_last = model.TrainTrace0(last_step), b_last = model.TrainTrace1(last_step);
+  const auto v_last = model.TrainResponse(last_step);
   for (int i = 0; i < n_out; ++i) {
     double w_sum = 0.0;
     for (const std::int32_t j : s.input.active) w_sum += static_cast<double>(w(i, j));
+    out.u0[i] = static_cast<Scalar>(w_sum * a_last);
+    out.u1[i] = static_cast<Scalar>(w_sum * b_last);
+    out.v[i] = static_cast<Scalar>(w_sum * v_last);
     const int n = model.FirstTrainCrossing(w_sum);
     if (n < 0) {
       end = last_step;
       continue;
     }
-    detail::RecordFirstSpike(model, out, i, n, w_sum * model.TrainResponse(n - 1), w_sum * model.TrainResponse(n));
+    // No trace factors: they serve a layer above and the backward pass into
+    // this layer's inputs' layer, neither of which a one-layer window has.
+    detail::RecordFirstSpikeTime(model, out, i, n, w_sum * model.TrainResponse(n - 1),
+                                 w_sum * model.TrainResponse(n));
     end = std::max(end, n);
   }
-  // In time order (step, then neuron), as stepping records them.
-  std::sort(out.spikes.begin(), out.spikes.end(), [](const Spike& a, const Spike& b) {
-    return a.step != b.step ? a.step < b.step : a.neuron < b.neuron;
-  });
+  // In time order (step, then neuron), as stepping records them: the spikes
+  // were recorded by neuron, so a stable sort by step (insertion for a few).
+  std::vector<Spike>& sp = out.spikes;
+  if (sp.size() <= 32) {
+    for (std::size_t k = 1; k < sp.size(); ++k) {
+      const Spike x = sp[k];
+      std::size_t m = k;
+      for (; m > 0 && sp[m - 1].step > x.step; --m) sp[m] = sp[m - 1];
+      sp[m] = x;
+    }
+  } else {
+    std::sort(sp.begin(), sp.end(), [](const Spike& a, const Spike& b) {
+      return a.step != b.step ? a.step < b.step : a.neuron < b.neuron;
+    });
+  }
   // The state after step `end`, as if stepped: traces, potentials, inputs.
-  for (int i = 0; i < n_out; ++i) {
-    double w_sum = 0.0;
-    for (const std::int32_t j : s.input.active) w_sum += static_cast<double>(w(i, j));
-    out.u0[i] = static_cast<Scalar>(w_sum * model.TrainTrace0(end));
-    out.u1[i] = static_cast<Scalar>(w_sum * model.TrainTrace1(end));
-    out.v[i] = static_cast<Scalar>(w_sum * model.TrainResponse(end));
+  if (end != last_step) {
+    for (int i = 0; i < n_out; ++i) {
+      double w_sum = 0.0;
+      for (const std::int32_t j : s.input.active) w_sum += static_cast<double>(w(i, j));
+      out.u0[i] = static_cast<Scalar>(w_sum * model.TrainTrace0(end));
+      out.u1[i] = static_cast<Scalar>(w_sum * model.TrainTrace1(end));
+      out.v[i] = static_cast<Scalar>(w_sum * model.TrainResponse(end));
+    }
   }
   const int isi = model.isi_steps();
-  for (int m = 0; m <= end; m += isi)
-    for (const std::int32_t j : s.input.active) s.input.spikes.push_back({j, m, m * p.dt_ms});
+  {
+    // The inputs' spikes at steps 0, isi, ... <= end (room reserved by MakeInputState).
+    std::vector<Spike>& in = s.input.spikes;
+    const std::size_t n_active = s.input.active.size();
+    const std::size_t base = in.size();
+    in.resize(base + static_cast<std::size_t>(end / isi + 1) * n_active);
+    Spike* q = in.data() + base;
+    for (int m = 0; m <= end; m += isi)
+      for (const std::int32_t j : s.input.active) *q++ = {j, m, m * p.dt_ms};
+  }
   for (const std::int32_t j : s.input.active) {
     s.input.v[j] = model.DcAfterSpike(end % isi);
     s.input.since[static_cast<std::size_t>(j)] = end;
