@@ -174,6 +174,7 @@ void OraclePolicy::Reset(std::uint64_t) {
   plan_ = Plan{};
   plan_k_ = 0;
   released_seen_ = false;
+  returning_ = false;
 }
 
 BallAction OraclePolicy::PlanAction(const Plan& plan, int k, double y, double v) const {
@@ -275,10 +276,13 @@ void OraclePolicy::Replan(const BallInfo& info, double now_ms) {
 }
 
 BallAction OraclePolicy::Act(const BallObservation& obs, const BallInfo& info) {
+  returning_ = false;
   if (!info.released) return BallAction::kHover;  // the ball still rests in the hand
   if (!released_seen_ || (o_.replan_every_frame && obs.frame_ready)) Replan(info, obs.time_ms);
   released_seen_ = true;
-  return PlanAction(plan_, plan_k_++, info.uav.p_W.y(), info.uav.v_W.y());
+  const int k = plan_k_++;
+  returning_ = plan_.dir != 0 && k >= plan_.start_ms + plan_.dodge_ms + plan_.hold_ms;
+  return PlanAction(plan_, k, info.uav.p_W.y(), info.uav.v_W.y());
 }
 
 // ---------------------------------------------------------------- blind policies

@@ -159,6 +159,10 @@ class OraclePolicy final : public BallPolicy {
   explicit OraclePolicy(const BallAvoidanceParams& p, const BallOracleParams& o = {});
   void Reset(std::uint64_t) override;
   BallAction Act(const BallObservation& obs, const BallInfo& info) override;
+  // Whether the action of the last Act was its plan's fly-back phase
+  // (UavLateralModel::Return: what BallAction::kHome flies), for a teacher
+  // that labels it `home`.
+  bool returning() const { return returning_; }
 
  private:
   struct Plan {
@@ -178,6 +182,7 @@ class OraclePolicy final : public BallPolicy {
   Plan plan_;
   int plan_k_ = 0;  // ms since the plan was made
   bool released_seen_ = false;
+  bool returning_ = false;
 };
 
 // Hover T ms, dodge `dir` (+1 left, -1 right) for D ms, fly back; blind: it

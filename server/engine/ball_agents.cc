@@ -53,6 +53,70 @@ nlohmann::json OutputNames(int n_actions) {
 
 class SpikingAgent;
 
+// The imitation step of a learning window (BallAgentWorker::Imitate): the
+// critic's term as in HiddenActorCritic::AccumulateUpdate (alpha *
+// critic_delta * dV/dt), the actor's the cross-entropy step weight *
+// dlog pi(label)/dt_b over the actors that fired, pi = softmax(-t / T),
+// both through the exact first-spike-time gradient (snn/gradients.h).
+// A silent label has no spike time to move: its weights from the fired
+// actor hidden neurons are pushed up (the fired actors are left alone).
+// The recruit push of silent hidden neurons is the actor-critic's.
+constexpr double kSilentLabelPush = 0.01;  // per fired hidden neuron, times weight
+
+void SpikingImitate(const snn::HiddenActorCritic& ac, snn::HiddenWindow& w, const snn::HiddenDecision& d, int label,
+                    double weight, double temperature_ms, double critic_delta, snn::SparseColumns& g0, Weights& g1) {
+  const snn::HiddenActorCriticParams& p = ac.params();
+  const int na = p.n_actions, h = p.n_hidden;
+  const double tau_v = ac.model().params().tau_v_ms;
+  w.dloss_dt.setZero();
+  const double t_c = d.first_ms[static_cast<std::size_t>(na)];
+  if (t_c >= 0.0 && t_c > p.value_one_ms) {
+    w.dloss_dt[na] = p.alpha * critic_delta * (-(d.value - p.value_min) / tau_v);
+  } else if (t_c >= 0.0 && critic_delta < 0.0) {
+    w.dloss_dt[na] = p.alpha * critic_delta * (-(p.value_max - p.value_min) / tau_v);
+  }
+  // Softmax of -t / T over the fired actors (shifted by the earliest).
+  double t_min = 1e300;
+  for (int b = 0; b < na; ++b) {
+    const double t = d.first_ms[static_cast<std::size_t>(b)];
+    if (t >= 0.0) t_min = std::min(t_min, t);
+  }
+  const bool label_fired = d.first_ms[static_cast<std::size_t>(label)] >= 0.0;
+  if (t_min < 1e300 && label_fired) {
+    double pi[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+    double total = 0.0;
+    for (int b = 0; b < na; ++b) {
+      const double t = d.first_ms[static_cast<std::size_t>(b)];
+      if (t >= 0.0) total += (pi[b] = std::exp(-(t - t_min) / temperature_ms));
+    }
+    for (int b = 0; b < na; ++b) {
+      if (d.first_ms[static_cast<std::size_t>(b)] < 0.0) continue;
+      const double gb = weight * ((b == label ? 1.0 : 0.0) - pi[b] / total);
+      w.dloss_dt[b] = gb * (-1.0 / temperature_ms);
+    }
+  }
+  snn::AccumulateSpikeTimeGradient(ac.model(), ac.network(), w.net, w.dloss_dt, g0, std::span<Weights>(&g1, 1));
+  g1.topRightCorner(na, h).setZero();
+  g1.bottomLeftCorner(1, h).setZero();
+  const snn::LayerState& hidden = w.net.layers[0];
+  const snn::LayerState& out = w.net.layers[1];
+  if (!label_fired) {
+    const auto r = static_cast<Scalar>(kSilentLabelPush * weight);
+    for (const snn::Spike& sp : hidden.spikes)
+      if (sp.neuron < h) g1(label, sp.neuron) += r;
+  }
+  if (p.recruit_hidden > 0.0 && hidden.n_fired < 2 * h) {
+    const auto r = static_cast<Scalar>(p.recruit_hidden);
+    for (const std::int32_t j : w.pixels) g0.col(j) += r * hidden.silent;
+    if (p.bias_input) g0.col(ac.n_pixels()) += r * hidden.silent;
+  }
+  if (p.recruit_output > 0.0 && out.first_step[static_cast<std::size_t>(na)] < 0 && critic_delta > 0.0) {
+    const auto r = static_cast<Scalar>(p.recruit_output);
+    for (const snn::Spike& sp : hidden.spikes)
+      if (sp.neuron >= h && sp.neuron < 2 * h) g1(na, sp.neuron) += r;
+  }
+}
+
 class SpikingWorker final : public BallAgentWorker {
  public:
   SpikingWorker(const snn::HiddenActorCritic& ac, int slots)
@@ -94,6 +158,11 @@ class SpikingWorker final : public BallAgentWorker {
   void Learn(int slot, int action, double delta, AgentGradient& g) override {
     const auto k = static_cast<std::size_t>(slot);
     ac_.AccumulateUpdate(slots_[k], dec_[k], action, delta, g.input, g.blocks[1]);
+  }
+  void Imitate(int slot, int label, double weight, double temperature_ms, double critic_delta,
+               AgentGradient& g) override {
+    const auto k = static_cast<std::size_t>(slot);
+    SpikingImitate(ac_, slots_[k], dec_[k], label, weight, temperature_ms, critic_delta, g.input, g.blocks[1]);
   }
   int window_ms() const override { return ticks_; }
   bool decides_on_newest_frame() const override { return false; }
@@ -190,12 +259,23 @@ class MlpWorker final : public BallAgentWorker {
   void Open(std::span<const std::int32_t>) override { ms_ = 0; }
   bool Tick(bool frame_ready, std::span<const std::int32_t> inputs) override;
   const BallDecision& Finish(bool) override { return slots_[cur_].d; }
-  void Learn(int slot, int action, double delta, AgentGradient& g) override;
+  void Learn(int slot, int action, double delta, AgentGradient& g) override {
+    LearnWith(slot, action, delta, agent_params_beta(), agent_params_entropy(), delta, g);
+  }
+  void Imitate(int slot, int label, double weight, double, double critic_delta, AgentGradient& g) override {
+    LearnWith(slot, label, weight, 1.0, 0.0, critic_delta, g);
+  }
   int window_ms() const override { return ms_; }
   bool decides_on_newest_frame() const override { return true; }
   nlohmann::json Raster() const override;
 
  private:
+  double agent_params_beta() const;
+  double agent_params_entropy() const;
+  // Output gradients rate * (actor_delta (1[b = action] - pi_b) + entropy_bonus dH/dz_b)
+  // for the actor, alpha * critic_delta for the critic, back through tanh.
+  void LearnWith(int slot, int action, double actor_delta, double rate, double entropy_bonus, double critic_delta,
+                 AgentGradient& g);
   struct Slot {
     std::vector<std::int32_t> active;
     Eigen::VectorXf h;  // (2H) hidden activations
@@ -321,7 +401,11 @@ bool MlpWorker::Tick(bool frame_ready, std::span<const std::int32_t> inputs) {
   return true;
 }
 
-void MlpWorker::Learn(int slot, int action, double delta, AgentGradient& g) {
+double MlpWorker::agent_params_beta() const { return agent_.params().beta; }
+double MlpWorker::agent_params_entropy() const { return agent_.params().entropy_bonus; }
+
+void MlpWorker::LearnWith(int slot, int action, double actor_delta, double rate, double entropy_bonus,
+                          double critic_delta, AgentGradient& g) {
   const Slot& s = slots_[static_cast<std::size_t>(slot)];
   const MlpParams& p = agent_.params();
   const auto& w = agent_.blocks();
@@ -333,11 +417,11 @@ void MlpWorker::Learn(int slot, int action, double delta, AgentGradient& g) {
   float g_out[4];
   for (int b = 0; b < 3; ++b) {
     const double pb = s.d.policy[static_cast<std::size_t>(b)];
-    double gb = delta * ((b == action ? 1.0 : 0.0) - pb);
-    if (pb > 0.0) gb += p.entropy_bonus * (-pb * (std::log(pb) + entropy));
-    g_out[b] = static_cast<float>(p.beta * gb);
+    double gb = actor_delta * ((b == action ? 1.0 : 0.0) - pb);
+    if (pb > 0.0) gb += entropy_bonus * (-pb * (std::log(pb) + entropy));
+    g_out[b] = static_cast<float>(rate * gb);
   }
-  g_out[3] = static_cast<float>(p.alpha * delta);
+  g_out[3] = static_cast<float>(p.alpha * critic_delta);
   g_h_.setZero();
   for (int b = 0; b < 3; ++b) {
     g.blocks[2].row(b).head(h) += g_out[b] * s.h.head(h).transpose();

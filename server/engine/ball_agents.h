@@ -226,6 +226,15 @@ class BallAgentWorker {
   // Adds the actor-critic update of the decision in `slot` for `action`
   // with TD error (or lambda-advantage) `delta`.
   virtual void Learn(int slot, int action, double delta, AgentGradient& g) = 0;
+  // Adds the imitation step of the decision in `slot` (a teacher's label,
+  // docs/results.md "Fourth wave"): the actor's cross-entropy step towards
+  // `label`, weight * dlog pi(label)/dW with pi = softmax(-t / temperature_ms)
+  // over the actors that fired (the spiking agent: through the same
+  // first-spike-time gradient as Learn; a silent label is pushed up from the
+  // hidden neurons that fired; the conventional agent: its softmax logits,
+  // temperature unused), plus the critic's TD step with `critic_delta`.
+  virtual void Imitate(int slot, int label, double weight, double temperature_ms, double critic_delta,
+                       AgentGradient& g) = 0;
   // Milliseconds since the current window opened.
   virtual int window_ms() const = 0;
   // True when a decision reads the frame that arrived at its own Tick (the

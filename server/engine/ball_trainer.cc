@@ -24,6 +24,7 @@ constexpr std::uint64_t kTrainStream = 1;
 constexpr std::uint64_t kEvalStream = kBallEvalStream;
 constexpr std::uint64_t kValidationStream = kBallValidationStream;
 constexpr std::uint64_t kPolicySalt = 0x5bd1e995ull;
+constexpr std::uint64_t kTeacherSalt = 0x7feb352dull;  // whether the oracle flies an imitation throw
 constexpr int kHistBins = 128;  // decision-time histogram: 1 ms bins, the last one open
 
 using physics::check::InRange;
@@ -53,9 +54,13 @@ BallEvaluation Aggregate(const std::vector<BallEpisodeResult>& results, std::siz
   e.episodes = static_cast<int>(n);
   e.decision_hist.assign(kHistBins, 0);
   double decisions = 0, ms = 0, us = 0, f2a = 0, value = 0, to_go = 0, sq_error = 0;
-  int threatening = 0, harmless = 0;
+  int threatening = 0, harmless = 0, labelled = 0, agreed = 0, labelled_move = 0, agreed_move = 0;
   for (std::size_t i = 0; i < n; ++i) {
     const BallEpisodeResult& r = results[i];
+    labelled += r.labelled;
+    agreed += r.agreed;
+    labelled_move += r.labelled_move;
+    agreed_move += r.agreed_move;
     e.success_rate += r.success ? 1.0 : 0.0;
     f2a += r.frame_to_action_ms_sum;
     value += r.values_measured ? r.value_sum : 0.0;
@@ -93,6 +98,8 @@ BallEvaluation Aggregate(const std::vector<BallEpisodeResult>& results, std::siz
     e.hit_rate_threatening /= threatening;
     e.mean_return_threatening /= threatening;
   }
+  if (labelled > 0) e.teacher_agreement = static_cast<double>(agreed) / labelled;
+  if (labelled_move > 0) e.teacher_agreement_move = static_cast<double>(agreed_move) / labelled_move;
   int valued = 0;
   for (std::size_t i = 0; i < n; ++i) valued += results[i].values_measured;
   e.value_measured = valued > 0;
@@ -114,7 +121,8 @@ std::string EncodeResult(const BallEpisodeResult& r) {
   nlohmann::json j = {r.success, r.hit, r.episode_return, r.decisions, r.decision_ms_sum, r.compute_us,
                       r.hidden_active_sum, r.value_sum, r.duration_ms, r.decision_hist,
                       r.harmless, r.max_distance_m, r.stay_radius_m, r.frame_to_action_ms_sum,
-                      r.final_distance_m, r.values_measured, r.return_to_go_sum, r.value_sq_error_sum};
+                      r.final_distance_m, r.values_measured, r.return_to_go_sum, r.value_sq_error_sum,
+                      r.labelled, r.agreed, r.labelled_move, r.agreed_move};
   const std::vector<std::uint8_t> cbor = nlohmann::json::to_cbor(j);  // doubles stay exact
   return std::string(cbor.begin(), cbor.end());
 }
@@ -140,6 +148,10 @@ BallEpisodeResult DecodeResult(const std::string& bytes) {
   r.values_measured = j[15].get<int>();
   r.return_to_go_sum = j[16].get<double>();
   r.value_sq_error_sum = j[17].get<double>();
+  r.labelled = j[18].get<int>();
+  r.agreed = j[19].get<int>();
+  r.labelled_move = j[20].get<int>();
+  r.agreed_move = j[21].get<int>();
   return r;
 }
 
@@ -161,6 +173,13 @@ void Validate(const BallTrainingParams& p) {
   if (p.keep_best != 0 && p.keep_best != 1) Reject("keep_best", p.keep_best, "must be 0 or 1");
   if (p.reference_levels != 0 && p.reference_levels != 1) Reject("reference_levels", p.reference_levels, "must be 0 or 1");
   NonNegative("curriculum_episodes", static_cast<double>(p.curriculum_episodes));
+  NonNegative("imitation_episodes", static_cast<double>(p.imitation_episodes));
+  NonNegative("imitation_rate", p.imitation_rate);
+  Positive("imitation_temperature_ms", p.imitation_temperature_ms);
+  InRange("imitation_oracle_start", p.imitation_oracle_start, 0, 1);
+  InRange("imitation_oracle_end", p.imitation_oracle_end, 0, 1);
+  if (p.imitation_home != 0 && p.imitation_home != 1) Reject("imitation_home", p.imitation_home, "must be 0 or 1");
+  NonNegative("imitation_hover_weight", p.imitation_hover_weight);
 }
 
 BallConfig BallDefaults(const std::string& agent) {
@@ -281,12 +300,16 @@ nlohmann::json BallEvaluation::ToJson() const {
           {"mean_max_distance_m", mean_max_distance_m},
           {"mean_value", value_measured ? nlohmann::json(mean_value) : nlohmann::json(nullptr)},
           {"mean_return_to_go", value_measured ? nlohmann::json(mean_return_to_go) : nlohmann::json(nullptr)},
-          {"value_rmse", value_measured ? nlohmann::json(value_rmse) : nlohmann::json(nullptr)}};
+          {"value_rmse", value_measured ? nlohmann::json(value_rmse) : nlohmann::json(nullptr)},
+          {"teacher_agreement", teacher_agreement >= 0 ? nlohmann::json(teacher_agreement) : nlohmann::json(nullptr)},
+          {"teacher_agreement_move",
+           teacher_agreement_move >= 0 ? nlohmann::json(teacher_agreement_move) : nlohmann::json(nullptr)}};
 }
 
 BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker, BallInputEncoder& encoder,
                                  scenarios::BallAvoidance& env, std::uint64_t seed, double discount_horizon_ms,
-                                 double lambda, AgentGradient* g, nlohmann::json* raster) {
+                                 double lambda, AgentGradient* g, nlohmann::json* raster,
+                                 const BallTeacher* teacher) {
   using Clock = std::chrono::steady_clock;
   (void)agent;
   const bool learning = g != nullptr;
@@ -304,7 +327,9 @@ BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker
     double value;
     double reward;
     double discount;
+    int label;  // the teacher's action (-1: none)
   };
+  const bool imitate = teacher && teacher->learn && teacher->oracle;
   std::vector<Pending> chunk;
   chunk.reserve(static_cast<std::size_t>(capacity));
   // For the critic's diagnosis: each ms's reward and each decision's (ms, V).
@@ -323,12 +348,21 @@ BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker
       const double v_next = k + 1 < n ? chunk[k + 1].value : 0.0;
       const double delta = p.reward + p.discount * v_next - p.value;
       adv = k + 1 < learn ? delta + p.discount * lambda * adv : delta;
-      worker.Learn(p.slot, p.action, adv, *g);
+      if (imitate && p.label >= 0)
+        worker.Imitate(p.slot, p.label,
+                       teacher->weight * (p.label == static_cast<int>(scenarios::BallAction::kHover) ? teacher->hover_weight : 1.0),
+                       teacher->temperature_ms, adv, *g);
+      else
+        worker.Learn(p.slot, p.action, adv, *g);
     }
     if (!terminal) chunk.erase(chunk.begin(), chunk.begin() + static_cast<std::ptrdiff_t>(n - 1));
   };
 
   scenarios::BallObservation obs = env.Reset(seed);
+  if (teacher && teacher->oracle) teacher->oracle->Reset(seed);
+  // The teacher's view: the true state now (frame_ready and time of the observation).
+  scenarios::BallObservation t_obs = obs;
+  scenarios::BallInfo t_info = env.info();
   encoder.Reset();
   encoder.PushFrame(obs.events);
   const double y0 = env.start_W().y();
@@ -347,7 +381,18 @@ BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker
   worker.Open(inputs);
   double compute_s = 0.0;
   const int raster_at = 8;  // the decision whose raster is published
+  int teacher_action = -1;
   for (;;) {
+    // The oracle acts every ms on the true state (it replans at each frame).
+    int label = -1;
+    if (teacher && teacher->oracle) {
+      teacher_action = static_cast<int>(teacher->oracle->Act(t_obs, t_info));
+      label = teacher_action;
+      if (teacher->n_actions > static_cast<int>(scenarios::BallAction::kHome) && teacher->home_label &&
+          teacher->oracle->returning() && teacher_action != static_cast<int>(scenarios::BallAction::kHover))
+        label = static_cast<int>(scenarios::BallAction::kHome);
+      if (label >= teacher->n_actions) label = static_cast<int>(scenarios::BallAction::kHover);
+    }
     const auto t0 = Clock::now();
     if (frame_ready && worker.decides_on_newest_frame()) inputs = encoder.Encode(y_now, v_now);
     const bool decided = worker.Tick(frame_ready, inputs);
@@ -370,9 +415,17 @@ BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker
       r.value_sum += d.value;
       // The spiking critic's value is complete only when the window ran on (learning).
       if (learning) values.emplace_back(rewards.size(), d.value);
+      if (label >= 0) {
+        ++r.labelled;
+        r.agreed += d.greedy == label ? 1 : 0;
+        if (label != static_cast<int>(scenarios::BallAction::kHover)) {
+          ++r.labelled_move;
+          r.agreed_move += d.greedy == label ? 1 : 0;
+        }
+      }
       if (raster && r.decisions == raster_at) *raster = worker.Raster();
       if (learning) {
-        chunk.push_back({slot, next, d.value, 0.0, 1.0});
+        chunk.push_back({slot, next, d.value, 0.0, 1.0, label});
         if (static_cast<int>(chunk.size()) == capacity) flush(false);
       }
       action = next;
@@ -384,7 +437,10 @@ BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker
     } else {
       compute_s += std::chrono::duration<double>(Clock::now() - t0).count();
     }
-    const scenarios::BallStep step = env.Step(action);
+    const scenarios::BallStep step =
+        env.Step(teacher && teacher->flies && teacher_action >= 0 ? teacher_action : action);
+    t_obs = step.observation;
+    t_info = step.info;
     rewards.push_back(step.reward);
     if (!chunk.empty()) {
       Pending& p = chunk.back();
@@ -626,6 +682,7 @@ Executor& BallTrainer::Slots() const {
     workers_.push_back(agent_->MakeWorker(config_.training.decision_slots));
     encoders_.push_back(std::make_unique<BallInputEncoder>(
         config_.input, config_.scenario.camera.width_px, config_.scenario.camera.height_px));
+    teachers_.push_back(std::make_unique<scenarios::OraclePolicy>(config_.scenario));
   }
   return *exec_;
 }
@@ -659,17 +716,37 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
   // `share.begin + task` uses gradient slot `task`.
   const Share share = reducer_->ShareOf(n);
   EnsureGradients();
+  const int n_actions = config_.agent == "snn" ? config_.snn.n_actions : 3;
   Slots().Run(share.size(), [&](int task, int worker) {
     AgentGradient& g = grads_[static_cast<std::size_t>(task)];
     g.Clear();
     const int episode = share.begin + task;
-    const std::uint64_t s = SeedFor(seed_, kTrainStream, static_cast<std::uint64_t>(first + episode));
-    const bool curriculum = first + episode < tp.curriculum_episodes;
+    const std::int64_t index = first + episode;
+    const std::uint64_t s = SeedFor(seed_, kTrainStream, static_cast<std::uint64_t>(index));
+    const bool curriculum = index < tp.curriculum_episodes;
     scenarios::BallAvoidance& env =
         curriculum ? *curriculum_envs_[static_cast<std::size_t>(worker)] : *envs_[static_cast<std::size_t>(worker)];
+    // Imitation: the oracle labels every decision; it flies a share of the
+    // throws (decided by the throw's seed: the same for any thread count).
+    BallTeacher teacher;
+    const bool imitation = index < tp.imitation_episodes;
+    if (imitation) {
+      const double u = static_cast<double>(index) / static_cast<double>(tp.imitation_episodes);
+      const double share_oracle = tp.imitation_oracle_start + (tp.imitation_oracle_end - tp.imitation_oracle_start) * u;
+      std::mt19937_64 coin(Mix64(s ^ kTeacherSalt));
+      teacher.oracle = teachers_[static_cast<std::size_t>(worker)].get();
+      teacher.flies = std::uniform_real_distribution<double>(0.0, 1.0)(coin) < share_oracle;
+      teacher.learn = true;
+      teacher.weight = tp.imitation_rate;
+      teacher.temperature_ms = tp.imitation_temperature_ms;
+      teacher.n_actions = n_actions;
+      teacher.home_label = tp.imitation_home != 0;
+      teacher.hover_weight = tp.imitation_hover_weight;
+    }
     results_[static_cast<std::size_t>(episode)] =
         RunBallEpisode(*agent_, *workers_[static_cast<std::size_t>(worker)], *encoders_[static_cast<std::size_t>(worker)],
-                       env, s, tp.discount_horizon_ms, tp.lambda, &g, want_raster && episode == 0 ? &raster : nullptr);
+                       env, s, tp.discount_horizon_ms, tp.lambda, &g, want_raster && episode == 0 ? &raster : nullptr,
+                       imitation ? &teacher : nullptr);
   });
   std::vector<const AgentGradient*> parts;
   for (int i = 0; i < share.size(); ++i) parts.push_back(&grads_[static_cast<std::size_t>(i)]);
@@ -706,10 +783,13 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
     last_eval_ = e.ToJson();
   }
   const auto t_validate = std::chrono::steady_clock::now();
-  double validation = -1, validation_return = 0, validation_score = 0;
+  double validation = -1, validation_return = 0, validation_score = 0, validation_agreement = -1,
+         validation_agreement_move = -1;
   bool validated = false;
   if (tp.validate_every > 0 && (batches_ % tp.validate_every == 0 || episodes_done_ >= episodes_)) {
-    const BallEvaluation v = EvaluateStream(seed_, kValidationStream, tp.validation_episodes);
+    const BallEvaluation v = EvaluateStream(seed_, kValidationStream, tp.validation_episodes, tp.imitation_episodes > 0);
+    validation_agreement = v.teacher_agreement;
+    validation_agreement_move = v.teacher_agreement_move;
     validated = true;
     validation = v.success_rate;
     sink.Publish({"episode_record", RecordBallEpisode(*agent_, config_.scenario, config_.input, SeedFor(seed_, kValidationStream, 0))});
@@ -757,6 +837,16 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
                         {"blind_best_return",
                          levels ? nlohmann::json(ValidationLevels().blind_best_return) : nlohmann::json(nullptr)},
                         {"best_batch", best_batch_},
+                        {"train_agreement", train.teacher_agreement >= 0 ? nlohmann::json(train.teacher_agreement)
+                                                                         : nlohmann::json(nullptr)},
+                        {"validation_agreement",
+                         validation_agreement >= 0 ? nlohmann::json(validation_agreement) : nlohmann::json(nullptr)},
+                        {"train_agreement_move", train.teacher_agreement_move >= 0
+                                                     ? nlohmann::json(train.teacher_agreement_move)
+                                                     : nlohmann::json(nullptr)},
+                        {"validation_agreement_move", validation_agreement_move >= 0
+                                                          ? nlohmann::json(validation_agreement_move)
+                                                          : nlohmann::json(nullptr)},
                         {"wall_s", wall_s_}};
   sink.Publish({"iteration", row});
   if (!raster.is_null()) {
@@ -772,16 +862,22 @@ BallEvaluation BallTrainer::EvaluateAgent(std::uint64_t seed, int episodes) cons
   return EvaluateStream(seed, kEvalStream, episodes);
 }
 
-BallEvaluation BallTrainer::EvaluateStream(std::uint64_t seed, std::uint64_t stream, int episodes) const {
+BallEvaluation BallTrainer::EvaluateStream(std::uint64_t seed, std::uint64_t stream, int episodes,
+                                           bool with_teacher) const {
   std::vector<BallEpisodeResult> results(static_cast<std::size_t>(episodes));
   const Share share = reducer_->ShareOf(episodes);
+  const int n_actions = config_.agent == "snn" ? config_.snn.n_actions : 3;
   Slots().Run(share.size(), [&](int task, int worker) {
     const int episode = share.begin + task;
     const std::uint64_t s = SeedFor(seed, stream, static_cast<std::uint64_t>(episode));
+    BallTeacher teacher;
+    teacher.oracle = teachers_[static_cast<std::size_t>(worker)].get();
+    teacher.n_actions = n_actions;
+    teacher.home_label = config_.training.imitation_home != 0;
     results[static_cast<std::size_t>(episode)] =
         RunBallEpisode(*agent_, *workers_[static_cast<std::size_t>(worker)], *encoders_[static_cast<std::size_t>(worker)],
                        *envs_[static_cast<std::size_t>(worker)], s, config_.training.discount_horizon_ms,
-                       config_.training.lambda, nullptr);
+                       config_.training.lambda, nullptr, nullptr, with_teacher ? &teacher : nullptr);
   });
   GatherResults(share, results);
   return Aggregate(results, results.size());
@@ -835,7 +931,9 @@ nlohmann::json BallTrainer::Scored(const BallEvaluation& e, std::uint64_t seed) 
 }
 
 nlohmann::json BallTrainer::Summary() const {
-  const BallEvaluation e = EvaluateAgent(seed_, config_.training.eval_episodes);
+  // With imitation the oracle also labels the evaluation's decisions (teacher_agreement).
+  const BallEvaluation e =
+      EvaluateStream(seed_, kEvalStream, config_.training.eval_episodes, config_.training.imitation_episodes > 0);
   nlohmann::json s = Scored(e, seed_);
   s["scenario"] = "ball";
   s["agent"] = config_.agent;

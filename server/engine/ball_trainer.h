@@ -29,6 +29,7 @@
 #include <nlohmann/json.hpp>
 
 #include "scenarios/ball_avoidance.h"
+#include "scenarios/ball_policies.h"
 #include "server/engine/ball_agents.h"
 #include "server/engine/gradient_reduce.h"
 #include "server/engine/thread_pool.h"
@@ -56,6 +57,21 @@ struct BallTrainingParams {
   int keep_best = 1;                  // 1: the run ends on the weights that validated best (early stopping)
   int reference_levels = 1;           // 1: measure the oracle and blind-best on the validation throws (score)
   std::int64_t curriculum_episodes = 0;  // the first N training throws come from the `curriculum` scenario
+  // Imitation warm start (docs/results.md, "Fourth wave"): the first N
+  // training throws learn the planning oracle's action (it knows the true
+  // ball state: a teacher for the network, which sees only its camera),
+  // DAgger-style: each decision of the agent is labelled with what the
+  // oracle would do from the true state at that millisecond; a share of the
+  // throws (linearly from imitation_oracle_start to imitation_oracle_end)
+  // is flown by the oracle itself, the others by the agent's own policy.
+  // The critic learns its usual TD(lambda) target on those flights.
+  std::int64_t imitation_episodes = 0;
+  double imitation_rate = 0.02;           // weight of the actor's cross-entropy step per decision
+  double imitation_temperature_ms = 1.0;  // pi = softmax(-t / T) of the imitation loss (spiking agent)
+  double imitation_oracle_start = 1.0;    // share of imitation throws the oracle flies, at the start
+  double imitation_oracle_end = 0.0;      // ... at the end of the imitation phase
+  int imitation_home = 1;                 // 1: with 4 actions the oracle's fly-back is labelled `home`
+  double imitation_hover_weight = 1.0;    // the step of a `hover` label is scaled by this (hover is most labels)
 };
 
 template <class Params, class Visitor>
@@ -81,6 +97,17 @@ void VisitFields(Params& p, Visitor&& v) {
     "1: the oracle's and blind-best's returns on the validation throws give validation_score (measured once)");
   v("curriculum_episodes", p.curriculum_episodes,
     "the first N training throws are drawn from the `curriculum` scenario (validation and evaluation never are)");
+  v("imitation_episodes", p.imitation_episodes,
+    "the first N training throws imitate the planning oracle (a teacher with the true ball state; DAgger labels)");
+  v("imitation_rate", p.imitation_rate, "weight of the actor's cross-entropy step towards the oracle's action");
+  v("imitation_temperature_ms", p.imitation_temperature_ms,
+    "temperature of the imitation loss's softmax(-t/T) over the actor spike times");
+  v("imitation_oracle_start", p.imitation_oracle_start,
+    "share of imitation throws flown by the oracle (the others by the agent), at the start of imitation");
+  v("imitation_oracle_end", p.imitation_oracle_end, "... at the end of imitation (linear in between)");
+  v("imitation_home", p.imitation_home, "1: with snn.n_actions 4 the oracle's fly-back phase is labelled `home`");
+  v("imitation_hover_weight", p.imitation_hover_weight,
+    "the imitation step of a decision labelled `hover` is scaled by this (most labels are hover)");
 }
 void Validate(const BallTrainingParams& p);
 
@@ -130,6 +157,25 @@ struct BallEpisodeResult {
   double value_sq_error_sum = 0.0;
   double duration_ms = 0.0;
   std::vector<int> decision_hist;  // decisions per 1 ms bin of decision time
+  // With a teacher: decisions labelled and those whose first spike (the
+  // greedy action) was the teacher's.
+  int labelled = 0;
+  int agreed = 0;
+  int labelled_move = 0;  // ... of them, labels other than hover
+  int agreed_move = 0;
+};
+
+// The imitation teacher of an episode (RunBallEpisode): the planning
+// oracle, run beside the agent on the true state every millisecond.
+struct BallTeacher {
+  scenarios::OraclePolicy* oracle = nullptr;
+  bool flies = false;            // the oracle's actions fly the UAV (else the agent's)
+  bool learn = false;            // decisions learn the label (Imitate) instead of the TD actor step
+  double weight = 0.0;           // imitation_rate
+  double temperature_ms = 1.0;   // imitation_temperature_ms
+  int n_actions = 3;             // labels are clipped to the agent's actions
+  bool home_label = true;        // with 4 actions: the fly-back phase is `home`
+  double hover_weight = 1.0;     // imitation_hover_weight
 };
 
 // Aggregate of an evaluation on held-out throws.
@@ -154,6 +200,8 @@ struct BallEvaluation {
   double mean_return_to_go = 0.0;       // the discounted return that followed them
   double value_rmse = 0.0;              // sqrt(mean (V - return_to_go)^2)
   std::vector<int> decision_hist;
+  double teacher_agreement = -1.0;      // greedy decisions equal to the oracle's label (-1: no teacher)
+  double teacher_agreement_move = -1.0; // ... among the decisions the oracle labels other than hover
   nlohmann::json ToJson() const;
 };
 
@@ -221,7 +269,8 @@ class BallTrainer final : public Trainer {
   // Greedy evaluation on `episodes` held-out throws of `seed`.
   BallEvaluation EvaluateAgent(std::uint64_t seed, int episodes) const;
   // The same on `episodes` throws of seed stream `stream`.
-  BallEvaluation EvaluateStream(std::uint64_t seed, std::uint64_t stream, int episodes) const;
+  // With `teacher`, the oracle labels every decision (teacher_agreement).
+  BallEvaluation EvaluateStream(std::uint64_t seed, std::uint64_t stream, int episodes, bool teacher = false) const;
   void ImportWeights(const WeightsExport& w);
   const BallAgent& agent() const { return *agent_; }
   double wall_s() const { return wall_s_; }
@@ -258,6 +307,7 @@ class BallTrainer final : public Trainer {
   mutable std::vector<std::unique_ptr<scenarios::BallAvoidance>> curriculum_envs_;  // when curriculum_episodes > 0
   mutable std::vector<std::unique_ptr<BallAgentWorker>> workers_;
   mutable std::vector<std::unique_ptr<BallInputEncoder>> encoders_;
+  mutable std::vector<std::unique_ptr<scenarios::OraclePolicy>> teachers_;  // one per slot
   std::vector<AgentGradient> grads_;
   AgentGradient total_;
   mutable std::vector<BallEpisodeResult> results_;
@@ -276,7 +326,8 @@ class BallTrainer final : public Trainer {
 // greedy action is taken and only the forward pass is timed.
 BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker, BallInputEncoder& encoder,
                                  scenarios::BallAvoidance& env, std::uint64_t seed, double discount_horizon_ms,
-                                 double lambda, AgentGradient* g, nlohmann::json* raster = nullptr);
+                                 double lambda, AgentGradient* g, nlohmann::json* raster = nullptr,
+                                 const BallTeacher* teacher = nullptr);
 
 // A reference policy on the same held-out throws as
 // BallTrainer::EvaluateAgent(seed, episodes), with its score.
