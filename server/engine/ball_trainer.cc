@@ -180,6 +180,7 @@ void Validate(const BallTrainingParams& p) {
   InRange("imitation_oracle_end", p.imitation_oracle_end, 0, 1);
   if (p.imitation_home != 0 && p.imitation_home != 1) Reject("imitation_home", p.imitation_home, "must be 0 or 1");
   NonNegative("imitation_hover_weight", p.imitation_hover_weight);
+  InRange("imitation_margin_m", p.imitation_margin_m, 0, 2);
 }
 
 BallConfig BallDefaults(const std::string& agent) {
@@ -682,7 +683,9 @@ Executor& BallTrainer::Slots() const {
     workers_.push_back(agent_->MakeWorker(config_.training.decision_slots));
     encoders_.push_back(std::make_unique<BallInputEncoder>(
         config_.input, config_.scenario.camera.width_px, config_.scenario.camera.height_px));
-    teachers_.push_back(std::make_unique<scenarios::OraclePolicy>(config_.scenario));
+    scenarios::BallOracleParams teacher;
+    teacher.margin_m = config_.training.imitation_margin_m;
+    teachers_.push_back(std::make_unique<scenarios::OraclePolicy>(config_.scenario, teacher));
   }
   return *exec_;
 }

@@ -72,6 +72,7 @@ struct BallTrainingParams {
   double imitation_oracle_end = 0.0;      // ... at the end of the imitation phase
   int imitation_home = 1;                 // 1: with 4 actions the oracle's fly-back is labelled `home`
   double imitation_hover_weight = 1.0;    // the step of a `hover` label is scaled by this (hover is most labels)
+  double imitation_margin_m = 0.03;       // the teacher oracle's safety margin (the reference oracle's: 0.03)
 };
 
 template <class Params, class Visitor>
@@ -108,6 +109,8 @@ void VisitFields(Params& p, Visitor&& v) {
   v("imitation_home", p.imitation_home, "1: with snn.n_actions 4 the oracle's fly-back phase is labelled `home`");
   v("imitation_hover_weight", p.imitation_hover_weight,
     "the imitation step of a decision labelled `hover` is scaled by this (most labels are hover)");
+  v("imitation_margin_m", p.imitation_margin_m,
+    "safety margin of the teacher oracle's plans (wider: it dodges earlier and farther, easier to imitate)");
 }
 void Validate(const BallTrainingParams& p);
 

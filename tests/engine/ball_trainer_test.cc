@@ -189,6 +189,43 @@ TEST(BallTrainerTest, SameSeedSameWeightsWithOneAndTwoThreads) {
   }
 }
 
+// The imitation warm start (docs/results.md, "Fourth wave"): the oracle
+// flies the throws (share 1) and labels every decision; the same weights
+// on one and two threads, the labels reach the update, and the oracle-flown
+// training throws earn what the oracle earns (none hit).
+TEST(BallTrainerTest, ImitationLearnsTheOraclesLabelsOnAnyThreadCount) {
+  for (const char* agent : {"snn", "ann"}) {
+    auto config = [&](int threads) {
+      BallConfig c = SmallRun(agent, threads);
+      c.training.imitation_episodes = 8;
+      c.training.imitation_oracle_start = 1.0;
+      c.training.imitation_oracle_end = 1.0;
+      c.training.imitation_hover_weight = 0.2;
+      c.training.validate_every = 0;
+      return c;
+    };
+    BallTrainer one(7, config(1), 8), two(7, config(2), 8);
+    NullSink sink;
+    nlohmann::json row;
+    while (!one.finished()) row = one.Advance(sink);
+    Train(two, sink);
+    const WeightsExport a = one.ExportWeights(), b = two.ExportWeights();
+    for (std::size_t i = 0; i < a.tensors.size(); ++i)
+      EXPECT_EQ(a.tensors[i].data, b.tensors[i].data) << agent << " " << a.tensors[i].name;
+    BallTrainer fresh(7, config(1), 0);
+    EXPECT_NE(fresh.ExportWeights().tensors[0].data, a.tensors[0].data) << agent;
+    EXPECT_EQ(row["success_rate"].get<double>(), 1.0) << agent << ": the oracle flew these throws";
+    EXPECT_GT(row["return"].get<double>(), 2.0) << agent;
+    const double agreement = row["train_agreement"].get<double>();
+    EXPECT_GT(agreement, 0.0) << agent;
+    EXPECT_LE(agreement, 1.0) << agent;
+    // The oracle labels held-out decisions too; the greedy agent flies them.
+    const BallEvaluation e = one.EvaluateStream(3, kBallEvalStream, 4, true);
+    EXPECT_GE(e.teacher_agreement, 0.0) << agent;
+    EXPECT_LT(one.EvaluateStream(3, kBallEvalStream, 4).teacher_agreement, 0.0) << agent << ": no teacher";
+  }
+}
+
 TEST(BallTrainerTest, SpikingAgentLearnsToDodgeInAShortRun) {
   BallConfig c = EasyRun("snn", 2);
   c.training.episodes_per_batch = 16;
@@ -319,6 +356,15 @@ TEST(BallTrainerTest, BadConfigIsRejectedNamingTheField) {
   EXPECT_EQ(message({{"snn", {{"n_actions", 5}}}}).rfind("snn.n_actions: ", 0), 0u);
   EXPECT_EQ(message({{"snn", {{"n_actions", 4}}}}), "accepted") << "left, right, hover and home";
   EXPECT_EQ(message({{"training", {{"curriculum_episodes", -1}}}}).rfind("training.curriculum_episodes: ", 0), 0u);
+  EXPECT_EQ(message({{"training", {{"imitation_episodes", -1}}}}).rfind("training.imitation_episodes: ", 0), 0u);
+  EXPECT_EQ(message({{"training", {{"imitation_rate", -1.0}}}}).rfind("training.imitation_rate: ", 0), 0u);
+  EXPECT_EQ(message({{"training", {{"imitation_temperature_ms", 0.0}}}}).rfind("training.imitation_temperature_ms: ", 0),
+            0u);
+  EXPECT_EQ(message({{"training", {{"imitation_oracle_start", 1.5}}}}).rfind("training.imitation_oracle_start: ", 0), 0u);
+  EXPECT_EQ(message({{"training", {{"imitation_oracle_end", -0.1}}}}).rfind("training.imitation_oracle_end: ", 0), 0u);
+  EXPECT_EQ(message({{"training", {{"imitation_home", 2}}}}).rfind("training.imitation_home: ", 0), 0u);
+  EXPECT_EQ(message({{"training", {{"imitation_hover_weight", -1.0}}}}).rfind("training.imitation_hover_weight: ", 0), 0u);
+  EXPECT_EQ(message({{"training", {{"imitation_margin_m", -0.1}}}}).rfind("training.imitation_margin_m: ", 0), 0u);
   EXPECT_EQ(message({{"curriculum", {{"reward", {{"hit_penalty_factor", 0.5}}}}}}).rfind("curriculum.hit_penalty_factor", 0),
             0u);
   EXPECT_EQ(message({{"curriculum", {{"nope", nlohmann::json::object()}}}}).rfind("curriculum.nope: ", 0), 0u);
