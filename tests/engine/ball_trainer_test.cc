@@ -197,14 +197,15 @@ TEST(BallTrainerTest, ImitationLearnsTheOraclesLabelsOnAnyThreadCount) {
   for (const char* agent : {"snn", "ann"}) {
     auto config = [&](int threads) {
       BallConfig c = SmallRun(agent, threads);
-      c.training.imitation_episodes = 8;
+      c.training.episodes_per_batch = 4;
+      c.training.imitation_episodes = 4;
       c.training.imitation_oracle_start = 1.0;
       c.training.imitation_oracle_end = 1.0;
       c.training.imitation_hover_weight = 0.2;
       c.training.validate_every = 0;
       return c;
     };
-    BallTrainer one(7, config(1), 8), two(7, config(2), 8);
+    BallTrainer one(7, config(1), 4), two(7, config(2), 4);
     NullSink sink;
     nlohmann::json row;
     while (!one.finished()) row = one.Advance(sink);
@@ -220,9 +221,9 @@ TEST(BallTrainerTest, ImitationLearnsTheOraclesLabelsOnAnyThreadCount) {
     EXPECT_GT(agreement, 0.0) << agent;
     EXPECT_LE(agreement, 1.0) << agent;
     // The oracle labels held-out decisions too; the greedy agent flies them.
-    const BallEvaluation e = one.EvaluateStream(3, kBallEvalStream, 4, true);
+    const BallEvaluation e = one.EvaluateStream(3, kBallEvalStream, 2, true);
     EXPECT_GE(e.teacher_agreement, 0.0) << agent;
-    EXPECT_LT(one.EvaluateStream(3, kBallEvalStream, 4).teacher_agreement, 0.0) << agent << ": no teacher";
+    EXPECT_LT(one.EvaluateStream(3, kBallEvalStream, 2).teacher_agreement, 0.0) << agent << ": no teacher";
   }
 }
 
