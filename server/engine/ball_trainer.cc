@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <optional>
 #include <random>
 #include <stdexcept>
@@ -116,42 +117,58 @@ BallEvaluation Aggregate(const std::vector<BallEpisodeResult>& results, std::siz
   return e;
 }
 
-// One episode's result as bytes for the ranks' gather (fixed fields, then the histogram).
+// One episode's result as bytes for the ranks' gather: the fields raw, in
+// a fixed order (doubles stay exact), then the histogram's count and bins.
+// Both ends run the same binary.
+template <class Result, class Fn>
+void ForEachResultField(Result& r, Fn&& fn) {
+  fn(r.success);
+  fn(r.hit);
+  fn(r.harmless);
+  fn(r.max_distance_m);
+  fn(r.final_distance_m);
+  fn(r.stay_radius_m);
+  fn(r.frame_to_action_ms_sum);
+  fn(r.episode_return);
+  fn(r.decisions);
+  fn(r.decision_ms_sum);
+  fn(r.compute_us);
+  fn(r.hidden_active_sum);
+  fn(r.value_sum);
+  fn(r.values_measured);
+  fn(r.return_to_go_sum);
+  fn(r.value_sq_error_sum);
+  fn(r.duration_ms);
+  fn(r.labelled);
+  fn(r.agreed);
+  fn(r.labelled_move);
+  fn(r.agreed_move);
+}
+
 std::string EncodeResult(const BallEpisodeResult& r) {
-  nlohmann::json j = {r.success, r.hit, r.episode_return, r.decisions, r.decision_ms_sum, r.compute_us,
-                      r.hidden_active_sum, r.value_sum, r.duration_ms, r.decision_hist,
-                      r.harmless, r.max_distance_m, r.stay_radius_m, r.frame_to_action_ms_sum,
-                      r.final_distance_m, r.values_measured, r.return_to_go_sum, r.value_sq_error_sum,
-                      r.labelled, r.agreed, r.labelled_move, r.agreed_move};
-  const std::vector<std::uint8_t> cbor = nlohmann::json::to_cbor(j);  // doubles stay exact
-  return std::string(cbor.begin(), cbor.end());
+  std::string out;
+  const auto put = [&](const auto& v) { out.append(reinterpret_cast<const char*>(&v), sizeof v); };
+  ForEachResultField(r, put);
+  put(static_cast<std::uint32_t>(r.decision_hist.size()));
+  out.append(reinterpret_cast<const char*>(r.decision_hist.data()), r.decision_hist.size() * sizeof(int));
+  return out;
 }
 
 BallEpisodeResult DecodeResult(const std::string& bytes) {
-  const nlohmann::json j = nlohmann::json::from_cbor(bytes);
   BallEpisodeResult r;
-  r.success = j[0].get<bool>();
-  r.hit = j[1].get<bool>();
-  r.episode_return = j[2].get<double>();
-  r.decisions = j[3].get<int>();
-  r.decision_ms_sum = j[4].get<double>();
-  r.compute_us = j[5].get<double>();
-  r.hidden_active_sum = j[6].get<int>();
-  r.value_sum = j[7].get<double>();
-  r.duration_ms = j[8].get<double>();
-  r.decision_hist = j[9].get<std::vector<int>>();
-  r.harmless = j[10].get<bool>();
-  r.max_distance_m = j[11].get<double>();
-  r.stay_radius_m = j[12].get<double>();
-  r.frame_to_action_ms_sum = j[13].get<double>();
-  r.final_distance_m = j[14].get<double>();
-  r.values_measured = j[15].get<int>();
-  r.return_to_go_sum = j[16].get<double>();
-  r.value_sq_error_sum = j[17].get<double>();
-  r.labelled = j[18].get<int>();
-  r.agreed = j[19].get<int>();
-  r.labelled_move = j[20].get<int>();
-  r.agreed_move = j[21].get<int>();
+  std::size_t at = 0;
+  const auto get = [&](auto& v) {
+    if (at + sizeof v > bytes.size()) throw std::runtime_error("ball: truncated episode result from another rank");
+    std::memcpy(&v, bytes.data() + at, sizeof v);
+    at += sizeof v;
+  };
+  ForEachResultField(r, get);
+  std::uint32_t bins = 0;
+  get(bins);
+  if (at + std::size_t{bins} * sizeof(int) != bytes.size())
+    throw std::runtime_error("ball: episode result of the wrong size from another rank");
+  r.decision_hist.resize(bins);
+  std::memcpy(r.decision_hist.data(), bytes.data() + at, std::size_t{bins} * sizeof(int));
   return r;
 }
 
@@ -683,9 +700,11 @@ Executor& BallTrainer::Slots() const {
     workers_.push_back(agent_->MakeWorker(config_.training.decision_slots));
     encoders_.push_back(std::make_unique<BallInputEncoder>(
         config_.input, config_.scenario.camera.width_px, config_.scenario.camera.height_px));
-    scenarios::BallOracleParams teacher;
-    teacher.margin_m = config_.training.imitation_margin_m;
-    teachers_.push_back(std::make_unique<scenarios::OraclePolicy>(config_.scenario, teacher));
+    if (config_.training.imitation_episodes > 0) {  // the oracle's set-up (its dodge profiles) only when it teaches
+      scenarios::BallOracleParams teacher;
+      teacher.margin_m = config_.training.imitation_margin_m;
+      teachers_.push_back(std::make_unique<scenarios::OraclePolicy>(config_.scenario, teacher));
+    }
   }
   return *exec_;
 }
@@ -885,7 +904,7 @@ BallEvaluation BallTrainer::EvaluateStream(std::uint64_t seed, std::uint64_t str
     const int episode = share.begin + task;
     const std::uint64_t s = SeedFor(seed, stream, static_cast<std::uint64_t>(episode));
     BallTeacher teacher;
-    teacher.oracle = teachers_[static_cast<std::size_t>(worker)].get();
+    if (with_teacher) teacher.oracle = teachers_.at(static_cast<std::size_t>(worker)).get();
     teacher.n_actions = n_actions;
     teacher.home_label = config_.training.imitation_home != 0;
     results[static_cast<std::size_t>(episode)] =
