@@ -48,7 +48,7 @@ Share GradientReducer::ShareOf(std::span<const double> costs) const {
   const double total = prefix.back();
   if (total <= 0.0) return ShareOf(n);
   // The boundary before rank r: the unit edge whose prefix is nearest
-  // total * r / size() (ties to the later edge), never before the last one.
+  // total * r / size() (ties to the later edge).
   const auto boundary = [&](int r) {
     if (r <= 0) return 0;
     if (r >= size()) return n;
@@ -75,16 +75,8 @@ RankReducer::Buffer RankReducer::AllocateBuffer(std::size_t bytes) {
 
 namespace {
 
-// Block 0's touched columns: their count, then calls col(index, data) in
-// the order the record lists them (sparse: first-touch order; dense:
-// ascending).
-std::size_t TouchedColumns(const AgentGradient& g) {
-  if (g.sparse()) return static_cast<std::size_t>(g.input.n_touched());
-  std::size_t cols = 0;
-  for (const std::uint8_t t : g.touched) cols += t ? 1 : 0;
-  return cols;
-}
-
+// Calls col(index, data) for block 0's touched columns in the order the
+// record lists them (sparse: first-touch order; dense: ascending).
 template <class Fn>
 void ForEachTouchedColumn(const AgentGradient& g, Fn&& fn) {
   if (g.sparse()) {
@@ -97,33 +89,9 @@ void ForEachTouchedColumn(const AgentGradient& g, Fn&& fn) {
 
 }  // namespace
 
-std::size_t EncodedSize(const AgentGradient& g) {
-  const std::size_t cols = TouchedColumns(g);
-  std::size_t size = sizeof(std::uint32_t) * (1 + cols) + cols * static_cast<std::size_t>(g.input_rows()) * sizeof(Scalar);
-  for (std::size_t b = 1; b < g.blocks.size(); ++b) size += static_cast<std::size_t>(g.blocks[b].size()) * sizeof(Scalar);
-  return size;
-}
+std::size_t EncodedSize(const AgentGradient& g) { return OwnedSize(g, 0, 1, true); }
 
-void EncodeGradientTo(const AgentGradient& g, char* out) {
-  const std::size_t col_bytes = static_cast<std::size_t>(g.input_rows()) * sizeof(Scalar);
-  const auto n = static_cast<std::uint32_t>(TouchedColumns(g));
-  std::memcpy(out, &n, sizeof n);
-  char* index = out + sizeof n;
-  char* data = index + n * sizeof(std::uint32_t);
-  // Weights are column-major: a column is contiguous (sparse: its storage column).
-  ForEachTouchedColumn(g, [&](std::int32_t c, const Scalar* column) {
-    const auto c32 = static_cast<std::uint32_t>(c);
-    std::memcpy(index, &c32, sizeof c32);
-    index += sizeof c32;
-    std::memcpy(data, column, col_bytes);
-    data += col_bytes;
-  });
-  for (std::size_t b = 1; b < g.blocks.size(); ++b) {
-    const std::size_t bytes = static_cast<std::size_t>(g.blocks[b].size()) * sizeof(Scalar);
-    std::memcpy(data, g.blocks[b].data(), bytes);
-    data += bytes;
-  }
-}
+void EncodeGradientTo(const AgentGradient& g, char* out) { EncodeOwnedTo(g, 0, 1, true, out); }
 
 const char* AddEncodedOwned(const char* at, const char* end, bool with_blocks, AgentGradient& total) {
   using Column = Eigen::Map<const Eigen::Matrix<Scalar, Eigen::Dynamic, 1>, Eigen::Unaligned>;
@@ -259,14 +227,6 @@ void AddOwned(const AgentGradient& g, int owner, int ranks, bool with_blocks, Ag
     for (std::size_t b = 1; b < total.blocks.size(); ++b) total.blocks[b] += g.blocks[b];
 }
 
-// Copies the owned slice record at [at, end) into total (its columns are
-// untouched there: owners are disjoint) and returns where it ends.
-const char* CopyOwnedSlice(const char* at, const char* end, bool with_blocks, AgentGradient& total) {
-  // Adding into untouched (zero) columns of total copies the owner's sums:
-  // x + 0 is x for every x the sum can hold (never -0: it starts from +0).
-  return AddEncodedOwned(at, end, with_blocks, total);
-}
-
 }  // namespace
 
 void RankReducer::Reduce(std::span<const AgentGradient* const> parts, AgentGradient& total) {
@@ -366,7 +326,9 @@ void RankReducer::ByOwner(std::span<const AgentGradient* const> parts, AgentGrad
   const char* at = all;
   for (int r = 0; r < ranks; ++r) {
     const char* end = at + sizes[static_cast<std::size_t>(r)];
-    if (r != me && CopyOwnedSlice(at, end, r == 0, total) != end)
+    // Adding into total's untouched (zero) columns copies the owner's sums
+    // exactly: x + 0 is x for every x a sum from +0 can hold (never -0).
+    if (r != me && AddEncodedOwned(at, end, r == 0, total) != end)
       throw std::runtime_error("gradient slice: size mismatch between ranks");
     at = end;
   }

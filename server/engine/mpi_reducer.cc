@@ -19,6 +19,20 @@ void Check(int rc, const char* call) {
                            " (did another rank die?)");
 }
 
+// MPI's int counts and displacements of buffers laid out back to back.
+void Layout(std::span<const std::size_t> sizes, std::vector<int>& counts, std::vector<int>& displs) {
+  counts.resize(sizes.size());
+  displs.resize(sizes.size());
+  std::uint64_t total = 0;
+  for (std::size_t r = 0; r < sizes.size(); ++r) {
+    if (total + sizes[r] > static_cast<std::uint64_t>(INT32_MAX))
+      throw std::runtime_error("MPI: more than 2 GiB in one collective");
+    displs[r] = static_cast<int>(total);
+    counts[r] = static_cast<int>(sizes[r]);
+    total += sizes[r];
+  }
+}
+
 }  // namespace
 
 bool LaunchedByMpi() {
@@ -96,15 +110,8 @@ std::vector<std::size_t> MpiWorld::AllGatherSizes(std::size_t mine) const {
 
 void MpiWorld::AllGatherInPlace(char* all, std::span<const std::size_t> sizes) const {
   if (sizes.size() != static_cast<std::size_t>(size_)) throw std::logic_error("AllGatherInPlace: one size per rank expected");
-  std::vector<int> counts(sizes.size()), displs(sizes.size());
-  std::uint64_t total = 0;
-  for (std::size_t r = 0; r < sizes.size(); ++r) {
-    if (total + sizes[r] > static_cast<std::uint64_t>(INT32_MAX))
-      throw std::runtime_error("MPI gather: more than 2 GiB in one gather");
-    displs[r] = static_cast<int>(total);
-    counts[r] = static_cast<int>(sizes[r]);
-    total += sizes[r];
-  }
+  std::vector<int> counts, displs;
+  Layout(sizes, counts, displs);
   Check(MPI_Allgatherv(MPI_IN_PLACE, 0, MPI_DATATYPE_NULL, all, counts.data(), displs.data(), MPI_BYTE, MPI_COMM_WORLD),
         "MPI_Allgatherv");
 }
@@ -117,23 +124,6 @@ std::vector<std::size_t> MpiWorld::AllToAllSizes(std::span<const std::size_t> to
   return {from.begin(), from.end()};
 }
 
-namespace {
-
-// MPI's int counts and displacements of buffers laid out back to back.
-void Layout(std::span<const std::size_t> sizes, std::vector<int>& counts, std::vector<int>& displs) {
-  counts.resize(sizes.size());
-  displs.resize(sizes.size());
-  std::uint64_t total = 0;
-  for (std::size_t r = 0; r < sizes.size(); ++r) {
-    if (total + sizes[r] > static_cast<std::uint64_t>(INT32_MAX))
-      throw std::runtime_error("MPI exchange: more than 2 GiB in one exchange");
-    displs[r] = static_cast<int>(total);
-    counts[r] = static_cast<int>(sizes[r]);
-    total += sizes[r];
-  }
-}
-
-}  // namespace
 
 void MpiWorld::AllToAll(const char* send, std::span<const std::size_t> to_each, char* recv,
                         std::span<const std::size_t> from_each) const {
