@@ -210,7 +210,7 @@ void AddTrainFlags(CLI::App* cmd, TrainFlags& flags) {
       ->check(CLI::Range(std::int64_t{0}, std::int64_t{1'000'000'000}))
       ->capture_default_str();
   cmd->add_option("--mpi-reduce", flags.mpi_reduce,
-                  "Under mpirun, how the ranks sum a batch's gradients (the same bits either way): gather (every "
+                  "Under mpirun, how the ranks sum a ball batch's gradients (the same bits either way): gather (every "
                   "rank sums every episode; fastest on a few ranks) or owner (each rank sums its columns, "
                   "then the slices are gathered; traffic and summing per rank shrink as 1/ranks)")
       ->check(CLI::IsMember({"gather", "owner"}))
