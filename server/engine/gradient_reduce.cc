@@ -259,10 +259,7 @@ void RankReducer::GatherAll(std::span<const AgentGradient* const> parts, AgentGr
   }
   char* all = gather_.Reserve(bytes);
   char* at = all + offset;
-  for (const AgentGradient* g : parts) {
-    EncodeGradientTo(*g, at);
-    at += EncodedSize(*g);
-  }
+  for (const AgentGradient* g : parts) at = EncodeOwnedTo(*g, 0, 1, true, at);  // the whole record
   GatherInPlace(all, sizes);
   // Every rank's records in rank order are the episodes in index order
   // (contiguous shares): sum them in that order.
