@@ -734,10 +734,11 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
   const double progress = episodes_ > 1 ? static_cast<double>(first) / static_cast<double>(episodes_) : 1.0;
   if (tp.temperature_start_ms > 0)
     agent_->SetTemperature(GeometricAnneal(tp.temperature_start_ms, config_.snn.policy_temperature_ms, progress, 1.0));
-  // This process's share of the batch (all of it without MPI): contiguous,
-  // balanced by each throw's expected length (the ranks then finish
-  // together); episode `share.begin + task` uses gradient slot `task`.
-  Share share{0, n};
+  // This process's episodes of the batch (all of them without MPI),
+  // balanced over the ranks by each throw's expected length (the ranks
+  // then finish together); the process's task k runs episode mine_[k] with
+  // gradient slot k.
+  rank_of_.assign(static_cast<std::size_t>(n), 0);
   if (reducer_->size() > 1) {
     costs_.resize(static_cast<std::size_t>(n));
     for (int e = 0; e < n; ++e) {
@@ -746,14 +747,15 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
           curriculum ? config_.curriculum : config_.scenario,
           SeedFor(seed_, kTrainStream, static_cast<std::uint64_t>(first + e)));
     }
-    share = reducer_->ShareOf(costs_);
+    rank_of_ = reducer_->AssignByCost(costs_);
   }
+  mine_ = reducer_->MineOf(rank_of_);
   EnsureGradients();
   const int n_actions = config_.agent == "snn" ? config_.snn.n_actions : 3;
-  Slots().Run(share.size(), [&](int task, int worker) {
+  Slots().Run(static_cast<int>(mine_.size()), [&](int task, int worker) {
     AgentGradient& g = grads_[static_cast<std::size_t>(task)];
     g.Clear();
-    const int episode = share.begin + task;
+    const int episode = mine_[static_cast<std::size_t>(task)];
     const std::int64_t index = first + episode;
     const std::uint64_t s = SeedFor(seed_, kTrainStream, static_cast<std::uint64_t>(index));
     const bool curriculum = index < tp.curriculum_episodes;
@@ -782,9 +784,9 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
                        imitation ? &teacher : nullptr);
   });
   std::vector<const AgentGradient*> parts;
-  for (int i = 0; i < share.size(); ++i) parts.push_back(&grads_[static_cast<std::size_t>(i)]);
-  reducer_->Reduce(parts, total_);
-  GatherResults(share, results_);
+  for (std::size_t i = 0; i < mine_.size(); ++i) parts.push_back(&grads_[i]);
+  reducer_->Reduce(parts, rank_of_, total_);
+  GatherResults(rank_of_, results_);
   double scale = std::pow(tp.rate_end_scale, progress) / n;
   const double norm = std::sqrt(total_.SquaredNorm()) * scale;
   if (agent_->max_grad_norm() > 0 && norm > agent_->max_grad_norm()) scale *= agent_->max_grad_norm() / norm;
@@ -899,6 +901,7 @@ BallEvaluation BallTrainer::EvaluateStream(std::uint64_t seed, std::uint64_t str
                                            bool with_teacher) const {
   std::vector<BallEpisodeResult> results(static_cast<std::size_t>(episodes));
   const Share share = reducer_->ShareOf(episodes);
+  const std::vector<int> rank_of = reducer_->RanksOfShares(episodes);
   const int n_actions = config_.agent == "snn" ? config_.snn.n_actions : 3;
   Slots().Run(share.size(), [&](int task, int worker) {
     const int episode = share.begin + task;
@@ -912,20 +915,26 @@ BallEvaluation BallTrainer::EvaluateStream(std::uint64_t seed, std::uint64_t str
                        *envs_[static_cast<std::size_t>(worker)], s, config_.training.discount_horizon_ms,
                        config_.training.lambda, nullptr, nullptr, with_teacher ? &teacher : nullptr);
   });
-  GatherResults(share, results);
+  GatherResults(rank_of, results);
   return Aggregate(results, results.size());
 }
 
 // Over MPI, every rank receives every episode's result of the batch (the
 // metrics row and the validation score are then the same on every rank).
-void BallTrainer::GatherResults(const Share& share, std::vector<BallEpisodeResult>& results) const {
+void BallTrainer::GatherResults(std::span<const int> rank_of, std::vector<BallEpisodeResult>& results) const {
   if (reducer_->size() == 1) return;
   std::vector<std::string> local;
-  for (int e = share.begin; e < share.end; ++e) local.push_back(EncodeResult(results[static_cast<std::size_t>(e)]));
+  for (const int e : reducer_->MineOf(rank_of)) local.push_back(EncodeResult(results[static_cast<std::size_t>(e)]));
   const std::vector<std::string> all = reducer_->AllGather(std::move(local));
-  if (all.size() != results.size()) throw std::runtime_error("ball: gathered " + std::to_string(all.size()) +
-                                                             " episode results, expected " + std::to_string(results.size()));
-  for (std::size_t e = 0; e < all.size(); ++e) results[e] = DecodeResult(all[e]);
+  if (all.size() != results.size() || rank_of.size() != results.size())
+    throw std::runtime_error("ball: gathered " + std::to_string(all.size()) + " episode results, expected " +
+                             std::to_string(results.size()));
+  // `all` is every rank's episodes in rank order, each rank's in index
+  // order: rank r's k-th record is its k-th episode.
+  std::vector<std::size_t> start(static_cast<std::size_t>(reducer_->size()) + 1, 0);
+  for (const int r : rank_of) ++start[static_cast<std::size_t>(r) + 1];
+  for (std::size_t r = 1; r < start.size(); ++r) start[r] += start[r - 1];
+  for (std::size_t e = 0; e < results.size(); ++e) results[e] = DecodeResult(all[start[static_cast<std::size_t>(rank_of[e])]++]);
 }
 
 // Over MPI the reference episodes are split across the ranks like the

@@ -287,7 +287,8 @@ class BallTrainer final : public Trainer {
   const GradientReducer& reducer() const { return *reducer_; }
 
  private:
-  void GatherResults(const Share& share, std::vector<BallEpisodeResult>& results) const;
+  // rank_of: the rank of each episode (GradientReducer::AssignByCost, RanksOfShares).
+  void GatherResults(std::span<const int> rank_of, std::vector<BallEpisodeResult>& results) const;
   // The executor (the own pool made on first use) with one environment,
   // agent worker and input encoder per slot; the batch's gradients.
   Executor& Slots() const;
@@ -314,7 +315,8 @@ class BallTrainer final : public Trainer {
   std::vector<AgentGradient> grads_;
   AgentGradient total_;
   mutable std::vector<BallEpisodeResult> results_;
-  std::vector<double> costs_;  // over MPI: the batch's expected episode lengths (ShareOf)
+  std::vector<double> costs_;  // over MPI: the batch's expected episode lengths (AssignByCost)
+  std::vector<int> rank_of_, mine_;  // the batch's episodes' ranks, this process's episodes
   nlohmann::json last_eval_;
   nlohmann::json Scored(const BallEvaluation& e, std::uint64_t seed) const;
   mutable std::optional<BallLevels> validation_levels_;

@@ -37,29 +37,39 @@ void GetBlock(std::string_view in, std::size_t& at, Weights& w) {
 
 }  // namespace
 
-Share GradientReducer::ShareOf(std::span<const double> costs) const {
+std::vector<int> GradientReducer::RanksOfShares(int n) const {
+  std::vector<int> rank_of(static_cast<std::size_t>(std::max(n, 0)), 0);
+  for (int r = 0, e = 0; r < size(); ++r)
+    for (const int end = n * (r + 1) / size(); e < end; ++e) rank_of[static_cast<std::size_t>(e)] = r;
+  return rank_of;
+}
+
+std::vector<int> GradientReducer::AssignByCost(std::span<const double> costs) const {
   const int n = static_cast<int>(costs.size());
-  if (size() == 1) return {0, n};
-  std::vector<double> prefix(static_cast<std::size_t>(n) + 1, 0.0);
-  for (int i = 0; i < n; ++i) {
-    if (!(costs[static_cast<std::size_t>(i)] >= 0.0)) throw std::invalid_argument("ShareOf: costs must be >= 0");
-    prefix[static_cast<std::size_t>(i) + 1] = prefix[static_cast<std::size_t>(i)] + costs[static_cast<std::size_t>(i)];
+  std::vector<int> rank_of(static_cast<std::size_t>(n), 0);
+  for (const double c : costs)
+    if (!(c >= 0.0)) throw std::invalid_argument("AssignByCost: costs must be >= 0");
+  if (size() == 1 || n == 0) return rank_of;
+  std::vector<int> order;
+  for (int i = 1; i < n; ++i) order.push_back(i);
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
+    return costs[static_cast<std::size_t>(a)] > costs[static_cast<std::size_t>(b)];
+  });
+  std::vector<double> load(static_cast<std::size_t>(size()), 0.0);
+  load[0] = costs[0];
+  for (const int i : order) {
+    const auto r = static_cast<std::size_t>(std::min_element(load.begin(), load.end()) - load.begin());
+    rank_of[static_cast<std::size_t>(i)] = static_cast<int>(r);
+    load[r] += costs[static_cast<std::size_t>(i)];
   }
-  const double total = prefix.back();
-  if (total <= 0.0) return ShareOf(n);
-  // The boundary before rank r: the unit edge whose prefix is nearest
-  // total * r / size() (ties to the later edge).
-  const auto boundary = [&](int r) {
-    if (r <= 0) return 0;
-    if (r >= size()) return n;
-    const double target = total * r / size();
-    const int k = static_cast<int>(std::lower_bound(prefix.begin(), prefix.end(), target) - prefix.begin());
-    if (k > 0 && target - prefix[static_cast<std::size_t>(k) - 1] < prefix[static_cast<std::size_t>(k)] - target) return k - 1;
-    return k;
-  };
-  int begin = 0;
-  for (int r = 1; r <= rank(); ++r) begin = std::max(begin, boundary(r));
-  return {begin, std::max(begin, boundary(rank() + 1))};
+  return rank_of;
+}
+
+std::vector<int> GradientReducer::MineOf(std::span<const int> rank_of) const {
+  std::vector<int> mine;
+  for (std::size_t i = 0; i < rank_of.size(); ++i)
+    if (rank_of[i] == rank()) mine.push_back(static_cast<int>(i));
+  return mine;
 }
 
 RankReducer::Buffer RankReducer::AllocateBuffer(std::size_t bytes) {
@@ -229,22 +239,45 @@ void AddOwned(const AgentGradient& g, int owner, int ranks, bool with_blocks, Ag
 
 }  // namespace
 
-void RankReducer::Reduce(std::span<const AgentGradient* const> parts, AgentGradient& total) {
+int RankReducer::CheckedRank(int r) const {
+  if (r < 0 || r >= size()) throw std::logic_error("RankReducer: an episode assigned to no rank");
+  return r;
+}
+
+void RankReducer::StartCursors(const char* at, std::span<const std::size_t> sizes) {
+  cursor_.resize(sizes.size());
+  end_.resize(sizes.size());
+  for (std::size_t r = 0; r < sizes.size(); ++r) {
+    cursor_[r] = at;
+    at += sizes[r];
+    end_[r] = at;
+  }
+}
+
+void RankReducer::EndCursors() const {
+  for (std::size_t r = 0; r < cursor_.size(); ++r)
+    if (cursor_[r] != end_[r])
+      throw std::runtime_error("RankReducer: a rank sent more records than it was assigned");
+}
+
+void RankReducer::Reduce(std::span<const AgentGradient* const> parts, std::span<const int> rank_of,
+                         AgentGradient& total) {
   using Clock = std::chrono::steady_clock;
   const auto t0 = Clock::now();
   total.Clear();
   if (size() == 1) {
     for (const AgentGradient* g : parts) total.Add(*g);
   } else if (protocol_ == ReduceProtocol::kGather) {
-    GatherAll(parts, total);
+    GatherAll(parts, rank_of, total);
   } else {
-    ByOwner(parts, total);
+    ByOwner(parts, rank_of, total);
   }
   ++stats_.reduces;
   stats_.seconds += std::chrono::duration<double>(Clock::now() - t0).count();
 }
 
-void RankReducer::GatherAll(std::span<const AgentGradient* const> parts, AgentGradient& total) {
+void RankReducer::GatherAll(std::span<const AgentGradient* const> parts, std::span<const int> rank_of,
+                            AgentGradient& total) {
   using Clock = std::chrono::steady_clock;
   const auto t0 = Clock::now();
   std::size_t mine = 0;
@@ -261,16 +294,28 @@ void RankReducer::GatherAll(std::span<const AgentGradient* const> parts, AgentGr
   char* at = all + offset;
   for (const AgentGradient* g : parts) at = EncodeOwnedTo(*g, 0, 1, true, at);  // the whole record
   GatherInPlace(all, sizes);
-  // Every rank's records in rank order are the episodes in index order
-  // (contiguous shares): sum them in that order.
-  const char* next = all;
-  const char* end = all + bytes;
-  while (next != end) next = AddEncodedGradient(next, end, total);
+  // Sum every rank's records in episode order: rank r's records are its
+  // episodes in index order, so episode e's is the next one of rank_of[e]
+  // (contiguous shares, rank_of empty: rank order is episode order).
+  if (rank_of.empty()) {
+    const char* next = all;
+    const char* end = all + bytes;
+    while (next != end) next = AddEncodedGradient(next, end, total);
+  } else {
+    StartCursors(all, sizes);
+    for (const int r : rank_of) {
+      const auto k = static_cast<std::size_t>(CheckedRank(r));
+      if (cursor_[k] == end_[k]) throw std::runtime_error("RankReducer: a rank sent fewer records than it was assigned");
+      cursor_[k] = AddEncodedGradient(cursor_[k], end_[k], total);
+    }
+    EndCursors();
+  }
   stats_.bytes += static_cast<double>(bytes - mine);
   stats_.bytes_sent += static_cast<double>(mine);
 }
 
-void RankReducer::ByOwner(std::span<const AgentGradient* const> parts, AgentGradient& total) {
+void RankReducer::ByOwner(std::span<const AgentGradient* const> parts, std::span<const int> rank_of,
+                          AgentGradient& total) {
   using Clock = std::chrono::steady_clock;
   const auto t0 = Clock::now();
   const int ranks = size(), me = rank();
@@ -296,17 +341,35 @@ void RankReducer::ByOwner(std::span<const AgentGradient* const> parts, AgentGrad
   }
   char* in = recv_.Reserve(received);
   Exchange(send_.data.get(), to_each_, in, from_each);
-  // (2) My columns over every episode in episode order: the ranks' shares
-  // are contiguous, so rank order is episode order.
+  // (2) My columns over every episode in episode order: rank r's records
+  // are its episodes in index order (contiguous shares, rank_of empty: rank
+  // order is episode order), mine are read in place.
   const bool blocks_here = me == 0;
-  const char* next = in;
-  for (int r = 0; r < ranks; ++r) {
-    if (r == me) {
-      for (const AgentGradient* g : parts) AddOwned(*g, me, ranks, blocks_here, total);
-      continue;
+  if (rank_of.empty()) {
+    const char* next = in;
+    for (int r = 0; r < ranks; ++r) {
+      if (r == me) {
+        for (const AgentGradient* g : parts) AddOwned(*g, me, ranks, blocks_here, total);
+        continue;
+      }
+      const char* end = next + from_each[static_cast<std::size_t>(r)];
+      while (next != end) next = AddEncodedOwned(next, end, blocks_here, total);
     }
-    const char* end = next + from_each[static_cast<std::size_t>(r)];
-    while (next != end) next = AddEncodedOwned(next, end, blocks_here, total);
+  } else {
+    StartCursors(in, from_each);
+    std::size_t own = 0;
+    for (const int r : rank_of) {
+      const auto k = static_cast<std::size_t>(CheckedRank(r));
+      if (r == me) {
+        if (own == parts.size()) throw std::logic_error("RankReducer: fewer parts than episodes assigned here");
+        AddOwned(*parts[own++], me, ranks, blocks_here, total);
+        continue;
+      }
+      if (cursor_[k] == end_[k]) throw std::runtime_error("RankReducer: a rank sent fewer records than it was assigned");
+      cursor_[k] = AddEncodedOwned(cursor_[k], end_[k], blocks_here, total);
+    }
+    if (own != parts.size()) throw std::logic_error("RankReducer: more parts than episodes assigned here");
+    EndCursors();
   }
   // (3) Every rank's slice of the total, to every rank.
   const std::size_t mine = OwnedSize(total, me, ranks, blocks_here);

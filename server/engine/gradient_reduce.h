@@ -4,8 +4,9 @@
 // The reduction is defined by episode index alone: total = g_0 + g_1 + ...
 // + g_{n-1}, summed in that order, starting from zero. One process sums its
 // episodes' gradients directly (LocalReducer). Several processes (MPI ranks,
-// server/engine/mpi_reducer.h) each run a contiguous share of the episodes
-// (rank r: ShareOf(n)) and reduce in one of two ways (RankReducer): every
+// server/engine/mpi_reducer.h) each run a share of the episodes (a
+// contiguous one, ShareOf(n), or any assignment, AssignByCost) and reduce
+// in one of two ways (RankReducer): every
 // rank gathers every episode's sparse gradient and sums them all in episode
 // order (kGather), or by column owner (kOwner): block 0's column c belongs
 // to rank c mod R, every rank sends each owner its episodes' entries in the
@@ -49,17 +50,28 @@ class GradientReducer {
   // This process's share of n units: contiguous blocks in rank order, sizes
   // differing by at most one. One process: all of them.
   Share ShareOf(int n) const { return {n * rank() / size(), n * (rank() + 1) / size()}; }
-  // This process's share of units with these expected costs: contiguous
-  // blocks in rank order whose cost sums are as even as the boundaries
-  // allow (each boundary at the unit edge nearest its even split of the
-  // total, summed in index order). Every process computes the same shares
-  // from the same costs. One process: all of them.
-  Share ShareOf(std::span<const double> costs) const;
+  // The rank of each of n units under ShareOf(n).
+  std::vector<int> RanksOfShares(int n) const;
+  // Which process runs each of the units with these expected costs
+  // (rank_of[i]), balanced: the costliest unit first, each to the process
+  // with the least cost so far (ties to the lower rank; unit 0, whose
+  // episode carries the batch's raster, to process 0). Unlike contiguous
+  // shares this is not bound to unit edges: two shares of eight ~8 ms
+  // episodes end within a fraction of an episode of each other, not up to
+  // one. Every process computes the same assignment from the same costs
+  // (summed in a fixed order). One process: all zeros.
+  std::vector<int> AssignByCost(std::span<const double> costs) const;
+  // The units rank_of gives this process, in index order.
+  std::vector<int> MineOf(std::span<const int> rank_of) const;
 
-  // `parts`: the gradients of this process's share, in episode order.
-  // total = the sum over every process's parts in episode order (total
-  // cleared first), the same on every process.
-  virtual void Reduce(std::span<const AgentGradient* const> parts, AgentGradient& total) = 0;
+  // `parts`: the gradients of this process's units, in index order; rank_of:
+  // the process of each of the batch's units (empty: contiguous shares in
+  // rank order, as ShareOf gives). total = the sum over every process's
+  // parts in unit (episode) order (total cleared first), the same on every
+  // process.
+  virtual void Reduce(std::span<const AgentGradient* const> parts, std::span<const int> rank_of,
+                      AgentGradient& total) = 0;
+  void Reduce(std::span<const AgentGradient* const> parts, AgentGradient& total) { Reduce(parts, {}, total); }
 
   // Every process's records in rank order (rank 0's first), on every
   // process: how per-unit results of a share reach everyone. One process:
@@ -70,7 +82,8 @@ class GradientReducer {
 // One process: a fixed-order sum.
 class LocalReducer final : public GradientReducer {
  public:
-  void Reduce(std::span<const AgentGradient* const> parts, AgentGradient& total) override {
+  using GradientReducer::Reduce;
+  void Reduce(std::span<const AgentGradient* const> parts, std::span<const int>, AgentGradient& total) override {
     total.Clear();
     for (const AgentGradient* g : parts) total.Add(*g);
   }
@@ -104,7 +117,9 @@ class RankReducer : public GradientReducer {
  public:
   explicit RankReducer(ReduceProtocol protocol = ReduceProtocol::kGather) : protocol_(protocol) {}
   ReduceProtocol protocol() const { return protocol_; }
-  void Reduce(std::span<const AgentGradient* const> parts, AgentGradient& total) override;
+  using GradientReducer::Reduce;
+  void Reduce(std::span<const AgentGradient* const> parts, std::span<const int> rank_of,
+              AgentGradient& total) override;
 
   // What the reduces cost so far: count, bytes received (records of other
   // ranks' episodes; kOwner: and the other ranks' slices of the total), bytes sent,
@@ -149,12 +164,18 @@ class RankReducer : public GradientReducer {
     char* Reserve(std::size_t bytes);
   };
   static Buffer AllocateBuffer(std::size_t bytes);
-  void GatherAll(std::span<const AgentGradient* const> parts, AgentGradient& total);
-  void ByOwner(std::span<const AgentGradient* const> parts, AgentGradient& total);
+  void GatherAll(std::span<const AgentGradient* const> parts, std::span<const int> rank_of, AgentGradient& total);
+  // Cursors over records back to back, `sizes` bytes per rank from `at`;
+  // EndCursors throws unless every other rank's records were all read.
+  int CheckedRank(int r) const;
+  void StartCursors(const char* at, std::span<const std::size_t> sizes);
+  void EndCursors() const;
+  void ByOwner(std::span<const AgentGradient* const> parts, std::span<const int> rank_of, AgentGradient& total);
 
   ReduceProtocol protocol_;
   Grown send_, recv_, gather_;
   std::vector<std::size_t> to_each_;
+  std::vector<const char*> cursor_, end_;  // per rank: its next record and its records' end
   Stats stats_;
 };
 

@@ -289,44 +289,99 @@ TEST(GradientReduceTest, SharesAreContiguousAndCoverTheBatch) {
   }
 }
 
-TEST(GradientReduceTest, CostSharesAreContiguousBalancedAndTheSameOnEveryRank) {
-  const auto shares = [](int size, const std::vector<double>& costs) {
+TEST(GradientReduceTest, CostAssignmentsCoverBalanceAndAreTheSameOnEveryRank) {
+  const auto assign = [](int size, const std::vector<double>& costs) {
     ThreadHub hub(size);
-    std::vector<Share> out;
-    for (int r = 0; r < size; ++r) out.push_back(ThreadRanks(r, &hub).ShareOf(costs));
+    std::vector<std::vector<int>> out;
+    for (int r = 0; r < size; ++r) out.push_back(ThreadRanks(r, &hub).AssignByCost(costs));
     return out;
   };
-  // Two long episodes at the ends, short ones between: 5 + 5, not 8 + 2.
-  const std::vector<double> costs = {3.7, 2.4, 2.4, 2.5, 2.4, 2.5, 2.4, 2.4, 2.5, 3.6};
-  const std::vector<Share> two = shares(2, costs);
-  EXPECT_EQ(two[0].begin, 0);
-  EXPECT_EQ(two[0].end, 5);
-  EXPECT_EQ(two[1].begin, 5);
-  EXPECT_EQ(two[1].end, 10);
-  const std::vector<double> skewed = {9, 1, 1, 1, 1, 1, 1, 1, 1, 1};
-  EXPECT_EQ(shares(2, skewed)[0].end, 1) << "the long episode alone against the nine short ones";
+  const auto loads = [](int size, const std::vector<double>& costs, const std::vector<int>& rank_of) {
+    std::vector<double> l(static_cast<std::size_t>(size), 0.0);
+    for (std::size_t e = 0; e < costs.size(); ++e) l[static_cast<std::size_t>(rank_of[e])] += costs[e];
+    return l;
+  };
+  // Sixteen throws of 2.4-3.7 s: contiguous shares end up to one throw
+  // apart; the assignment within a small fraction of one.
+  const std::vector<double> costs = {3.7, 2.4, 2.9, 2.5, 3.1, 2.5, 2.4, 3.3, 2.5, 3.6, 2.6, 2.8, 3.0, 2.4, 3.5, 2.7};
+  const std::vector<int> two = assign(2, costs)[0];
+  EXPECT_EQ(two[0], 0) << "episode 0 (the raster's) stays on rank 0";
+  const std::vector<double> l = loads(2, costs, two);
+  EXPECT_LT(std::abs(l[0] - l[1]), 0.25) << l[0] << " vs " << l[1];
+  const std::vector<double> skewed = {1, 9, 1, 1, 1, 1, 1, 1, 1, 1};
+  const std::vector<int> sk = assign(2, skewed)[0];
+  EXPECT_EQ(sk[1], 1) << "the long episode alone against the nine short ones";
+  for (int e = 2; e < 10; ++e) EXPECT_EQ(sk[static_cast<std::size_t>(e)], 0);
   for (int size : {1, 2, 3, 4, 7, 12}) {
     for (const auto& c : {costs, skewed, std::vector<double>(16, 1.0), std::vector<double>(3, 0.0)}) {
-      const std::vector<Share> s = shares(size, c);
-      int next = 0;
-      for (const Share& sh : s) {
-        EXPECT_EQ(sh.begin, next);
-        EXPECT_GE(sh.size(), 0);
-        next = sh.end;
+      const std::vector<std::vector<int>> a = assign(size, c);
+      ASSERT_EQ(a[0].size(), c.size());
+      for (int r = 1; r < size; ++r) EXPECT_EQ(a[static_cast<std::size_t>(r)], a[0]) << size << " ranks, rank " << r;
+      // Every unit on one rank, each rank's list in index order, together all of them.
+      ThreadHub hub(size);
+      std::size_t total = 0;
+      for (int r = 0; r < size; ++r) {
+        const std::vector<int> mine = ThreadRanks(r, &hub).MineOf(a[0]);
+        EXPECT_TRUE(std::is_sorted(mine.begin(), mine.end()));
+        for (const int e : mine) EXPECT_EQ(a[0][static_cast<std::size_t>(e)], r);
+        total += mine.size();
       }
-      EXPECT_EQ(next, static_cast<int>(c.size()));
+      EXPECT_EQ(total, c.size());
+      // Equal costs: counts differing by at most one.
+      if (c == std::vector<double>(16, 1.0)) {
+        std::vector<int> count(static_cast<std::size_t>(size), 0);
+        for (const int r : a[0]) ++count[static_cast<std::size_t>(r)];
+        EXPECT_LE(*std::max_element(count.begin(), count.end()) - *std::min_element(count.begin(), count.end()), 1);
+      }
     }
   }
-  // Equal costs split as the count does.
-  for (int size : {2, 3, 7}) {
+  EXPECT_THROW(assign(2, {1.0, -1.0}), std::invalid_argument);
+  // ShareOf's ranks as a list.
+  for (int size : {1, 2, 3, 7}) {
     ThreadHub hub(size);
+    const std::vector<int> rank_of = ThreadRanks(0, &hub).RanksOfShares(16);
     for (int r = 0; r < size; ++r) {
-      const Share by_cost = ThreadRanks(r, &hub).ShareOf(std::vector<double>(16, 1.0));
-      const Share by_count = ThreadRanks(r, &hub).ShareOf(16);
-      EXPECT_LE(std::abs(by_cost.size() - by_count.size()), 1) << size << " ranks, rank " << r;
+      const Share s = ThreadRanks(r, &hub).ShareOf(16);
+      for (int e = s.begin; e < s.end; ++e) EXPECT_EQ(rank_of[static_cast<std::size_t>(e)], r);
     }
   }
-  EXPECT_THROW(shares(2, {1.0, -1.0}), std::invalid_argument);
+}
+
+// Episodes assigned to ranks out of order (any rank_of) reduce to the one
+// process's bits with either protocol.
+TEST(GradientReduceTest, AnyAssignmentOverRanksGivesTheOneProcessBits) {
+  const int n = 12;
+  const auto gs = RandomGradients(n, 11);
+  std::vector<const AgentGradient*> all;
+  for (const AgentGradient& g : gs) all.push_back(&g);
+  AgentGradient expected = gs[0];
+  LocalReducer().Reduce(all, expected);
+  std::mt19937 rng(5);
+  std::mutex mu;
+  for (const ReduceProtocol protocol : {ReduceProtocol::kGather, ReduceProtocol::kOwner}) {
+    for (int size : {2, 3, 5}) {
+      std::vector<int> rank_of(static_cast<std::size_t>(n));
+      for (int& r : rank_of) r = std::uniform_int_distribution<int>(0, size - 1)(rng);
+      rank_of[0] = size - 1;  // rank 0 may have none of the first
+      ThreadHub hub(size);
+      std::vector<std::thread> threads;
+      for (int r = 0; r < size; ++r) {
+        threads.emplace_back([&, r] {
+          ThreadRanks ranks(r, &hub, protocol);
+          std::vector<const AgentGradient*> mine;
+          for (const int e : ranks.MineOf(rank_of)) mine.push_back(all[static_cast<std::size_t>(e)]);
+          AgentGradient total = gs[0];
+          for (int round = 0; round < 2; ++round) {
+            ranks.Reduce(mine, rank_of, total);
+            const bool same = SameBits(total, expected);
+            std::lock_guard lock(mu);
+            EXPECT_TRUE(same) << size << " ranks, rank " << r << ", protocol " << static_cast<int>(protocol);
+          }
+        });
+      }
+      for (std::thread& t : threads) t.join();
+    }
+  }
 }
 
 }  // namespace
