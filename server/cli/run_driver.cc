@@ -189,7 +189,9 @@ json DriveRun(engine::Trainer& trainer, engine::EventSink& sink, RunFolder* fold
                         {"bytes_per_reduce", st.bytes / static_cast<double>(st.reduces)},
                         {"bytes_sent_per_reduce", st.bytes_sent / static_cast<double>(st.reduces)},
                         {"ms_per_reduce", 1e3 * st.seconds / static_cast<double>(st.reduces)},
-                        {"wait_ms_per_reduce", 1e3 * st.wait_seconds / static_cast<double>(st.reduces)}};
+                        {"wait_ms_per_reduce", 1e3 * st.wait_seconds / static_cast<double>(st.reduces)},
+                        {"exchange_ms_per_reduce", 1e3 * st.exchange_seconds / static_cast<double>(st.reduces)},
+                        {"sum_ms_per_reduce", 1e3 * st.sum_seconds / static_cast<double>(st.reduces)}};
     }
   }
   if (folder) folder->Finish(trainer, summary);

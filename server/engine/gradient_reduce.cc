@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdlib>
 #include <new>
 #include <cstdint>
@@ -61,6 +62,31 @@ std::vector<int> GradientReducer::AssignByCost(std::span<const double> costs) co
     const auto r = static_cast<std::size_t>(std::min_element(load.begin(), load.end()) - load.begin());
     rank_of[static_cast<std::size_t>(i)] = static_cast<int>(r);
     load[r] += costs[static_cast<std::size_t>(i)];
+  }
+  // Then moves and swaps between the heaviest and the lightest rank while
+  // one narrows their gap (the greedy pass leaves up to its last unit's cost
+  // between them), the largest narrowing first; unit 0 stays.
+  for (int round = 0; round < 4 * n; ++round) {
+    const auto h = static_cast<int>(std::max_element(load.begin(), load.end()) - load.begin());
+    const auto l = static_cast<int>(std::min_element(load.begin(), load.end()) - load.begin());
+    const double gap = load[static_cast<std::size_t>(h)] - load[static_cast<std::size_t>(l)];
+    double best = 0.0;  // the cost that moves from h to l
+    int give = -1, take = -1;
+    for (int i = 1; i < n; ++i) {
+      if (rank_of[static_cast<std::size_t>(i)] != h) continue;
+      const double ci = costs[static_cast<std::size_t>(i)];
+      if (ci < gap && std::abs(gap - 2 * ci) < std::abs(gap - 2 * best)) best = ci, give = i, take = -1;
+      for (int j = 1; j < n; ++j) {
+        if (rank_of[static_cast<std::size_t>(j)] != l) continue;
+        const double d = ci - costs[static_cast<std::size_t>(j)];
+        if (d > 0 && d < gap && std::abs(gap - 2 * d) < std::abs(gap - 2 * best)) best = d, give = i, take = j;
+      }
+    }
+    if (give < 0) break;
+    rank_of[static_cast<std::size_t>(give)] = l;
+    if (take >= 0) rank_of[static_cast<std::size_t>(take)] = h;
+    load[static_cast<std::size_t>(h)] -= best;
+    load[static_cast<std::size_t>(l)] += best;
   }
   return rank_of;
 }
@@ -293,23 +319,25 @@ void RankReducer::GatherAll(std::span<const AgentGradient* const> parts, std::sp
   char* all = gather_.Reserve(bytes);
   char* at = all + offset;
   for (const AgentGradient* g : parts) at = EncodeOwnedTo(*g, 0, 1, true, at);  // the whole record
+  const auto t_exchange = Clock::now();
   GatherInPlace(all, sizes);
+  StartCursors(all, sizes);
+  const auto t_sum = Clock::now();
+  stats_.exchange_seconds += std::chrono::duration<double>(t_sum - t_exchange).count();
   // Sum every rank's records in episode order: rank r's records are its
   // episodes in index order, so episode e's is the next one of rank_of[e]
   // (contiguous shares, rank_of empty: rank order is episode order).
   if (rank_of.empty()) {
-    const char* next = all;
-    const char* end = all + bytes;
-    while (next != end) next = AddEncodedGradient(next, end, total);
-  } else {
-    StartCursors(all, sizes);
-    for (const int r : rank_of) {
-      const auto k = static_cast<std::size_t>(CheckedRank(r));
-      if (cursor_[k] == end_[k]) throw std::runtime_error("RankReducer: a rank sent fewer records than it was assigned");
-      cursor_[k] = AddEncodedGradient(cursor_[k], end_[k], total);
-    }
-    EndCursors();
+    for (std::size_t k = 0; k < cursor_.size(); ++k)
+      while (cursor_[k] != end_[k]) cursor_[k] = AddEncodedGradient(cursor_[k], end_[k], total);
   }
+  for (const int r : rank_of) {
+    const auto k = static_cast<std::size_t>(CheckedRank(r));
+    if (cursor_[k] == end_[k]) throw std::runtime_error("RankReducer: a rank sent fewer records than it was assigned");
+    cursor_[k] = AddEncodedGradient(cursor_[k], end_[k], total);
+  }
+  EndCursors();
+  stats_.sum_seconds += std::chrono::duration<double>(Clock::now() - t_sum).count();
   stats_.bytes += static_cast<double>(bytes - mine);
   stats_.bytes_sent += static_cast<double>(mine);
 }
@@ -340,7 +368,9 @@ void RankReducer::ByOwner(std::span<const AgentGradient* const> parts, std::span
     for (const AgentGradient* g : parts) out = EncodeOwnedTo(*g, d, ranks, d == 0, out);
   }
   char* in = recv_.Reserve(received);
+  const auto t_exchange = Clock::now();
   Exchange(send_.data.get(), to_each_, in, from_each);
+  const auto t_sum = Clock::now();
   // (2) My columns over every episode in episode order: rank r's records
   // are its episodes in index order (contiguous shares, rank_of empty: rank
   // order is episode order), mine are read in place.
@@ -371,6 +401,7 @@ void RankReducer::ByOwner(std::span<const AgentGradient* const> parts, std::span
     if (own != parts.size()) throw std::logic_error("RankReducer: more parts than episodes assigned here");
     EndCursors();
   }
+  const auto t_slices = Clock::now();
   // (3) Every rank's slice of the total, to every rank.
   const std::size_t mine = OwnedSize(total, me, ranks, blocks_here);
   const std::vector<std::size_t> sizes = GatherSizes(mine);
@@ -382,7 +413,9 @@ void RankReducer::ByOwner(std::span<const AgentGradient* const> parts, std::span
   }
   char* all = gather_.Reserve(bytes);
   EncodeOwnedTo(total, me, ranks, blocks_here, all + offset);
+  const auto t_gather = Clock::now();
   GatherInPlace(all, sizes);
+  const auto t_copy = Clock::now();
   const char* at = all;
   for (int r = 0; r < ranks; ++r) {
     const char* end = at + sizes[static_cast<std::size_t>(r)];
@@ -392,6 +425,9 @@ void RankReducer::ByOwner(std::span<const AgentGradient* const> parts, std::span
       throw std::runtime_error("gradient slice: size mismatch between ranks");
     at = end;
   }
+  const auto t_end = Clock::now();
+  stats_.exchange_seconds += std::chrono::duration<double>((t_sum - t_exchange) + (t_copy - t_gather)).count();
+  stats_.sum_seconds += std::chrono::duration<double>((t_slices - t_sum) + (t_end - t_copy)).count();
   stats_.bytes += static_cast<double>(received + bytes - mine);
   stats_.bytes_sent += static_cast<double>(sent + mine);
   stats_.wait_seconds += std::chrono::duration<double>(t1 - t0).count();

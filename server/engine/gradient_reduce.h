@@ -126,13 +126,16 @@ class RankReducer : public GradientReducer {
   // wall seconds of the whole reduce (encode, exchange, sum, gather; waiting
   // for the slowest rank included) and the part of them spent waiting: the
   // exchange of the buffer sizes, which returns when the slowest rank has
-  // finished its share.
+  // finished its share; the time the exchanges of the records took, and the
+  // summing (the rest of `seconds` is encoding).
   struct Stats {
     std::int64_t reduces = 0;
     double bytes = 0;
     double bytes_sent = 0;
     double seconds = 0;
     double wait_seconds = 0;
+    double exchange_seconds = 0;  // in the transport's exchanges of the records (and kOwner's slices)
+    double sum_seconds = 0;       // adding the records (and kOwner's slices) into the total
   };
   const Stats& stats() const { return stats_; }
 

@@ -302,12 +302,12 @@ TEST(GradientReduceTest, CostAssignmentsCoverBalanceAndAreTheSameOnEveryRank) {
     return l;
   };
   // Sixteen throws of 2.4-3.7 s: contiguous shares end up to one throw
-  // apart; the assignment within a small fraction of one.
+  // apart; the assignment as close as their tenths allow (45.9 in all).
   const std::vector<double> costs = {3.7, 2.4, 2.9, 2.5, 3.1, 2.5, 2.4, 3.3, 2.5, 3.6, 2.6, 2.8, 3.0, 2.4, 3.5, 2.7};
   const std::vector<int> two = assign(2, costs)[0];
   EXPECT_EQ(two[0], 0) << "episode 0 (the raster's) stays on rank 0";
   const std::vector<double> l = loads(2, costs, two);
-  EXPECT_LT(std::abs(l[0] - l[1]), 0.25) << l[0] << " vs " << l[1];
+  EXPECT_LT(std::abs(l[0] - l[1]), 0.11) << l[0] << " vs " << l[1];
   const std::vector<double> skewed = {1, 9, 1, 1, 1, 1, 1, 1, 1, 1};
   const std::vector<int> sk = assign(2, skewed)[0];
   EXPECT_EQ(sk[1], 1) << "the long episode alone against the nine short ones";
