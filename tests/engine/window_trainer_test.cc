@@ -130,7 +130,9 @@ TEST(WindowTrainerTest, TheSearchSweepsBothWaysAndGivesUpInsteadOfLoopingToTheMo
     for (const nlohmann::json& d : f["decisions"]) {
       down += d["action"] == "down";
       up += d["action"] == "up";
-      if (up > 0) EXPECT_NE(d["action"], "down") << f.dump();  // one sweep: down, then up
+      if (up > 0) {
+        EXPECT_NE(d["action"], "down") << f.dump();  // one sweep: down, then up
+      }
     }
     EXPECT_GE(up, 1) << f.dump();
     EXPECT_LE(f["moves"].get<int>(), down + up + 2) << f.dump();
