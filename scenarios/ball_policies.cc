@@ -3,7 +3,10 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <stdexcept>
+
+#include <Eigen/Cholesky>
 
 #include "physics/param_checks.h"
 
@@ -387,13 +390,250 @@ BlindBest SearchBlindBest(const BallAvoidanceParams& p, std::span<const std::uin
   return best;
 }
 
-std::unique_ptr<BallPolicy> MakeBallPolicy(const std::string& name, const BallAvoidanceParams& p) {
+// ---------------------------------------------------------------- the camera-only policy
+
+BallBlob MeasureBlob(std::span<const physics::PixelEvent> events, int width_px, int height_px) {
+  BallBlob b;
+  if (events.empty() || width_px <= 0) return b;
+  int cmin = width_px, cmax = -1, rmin = height_px, rmax = -1;
+  double su = 0.0, sv = 0.0;
+  for (const physics::PixelEvent& e : events) {
+    const int row = e.pixel / width_px, col = e.pixel % width_px;
+    cmin = std::min(cmin, col);
+    cmax = std::max(cmax, col);
+    rmin = std::min(rmin, row);
+    rmax = std::max(rmax, row);
+    su += col + 0.5;
+    sv += row + 0.5;
+  }
+  b.events = static_cast<int>(events.size());
+  b.u_px = su / b.events;
+  b.v_px = sv / b.events;
+  b.width_px = cmax - cmin + 1;
+  b.height_px = rmax - rmin + 1;
+  b.touches_border = cmin == 0 || rmin == 0 || cmax == width_px - 1 || rmax == height_px - 1;
+  return b;
+}
+
+void Validate(const BallCameraParams& p) {
+  if (p.min_events < 1 || p.min_events > 1000) check::Reject("min_events", p.min_events, "must be in [1, 1000]");
+  check::InRange("size_scale", p.size_scale, 0.1, 3.0);
+  check::InRange("size_bias_px", p.size_bias_px, -5.0, 5.0);
+  check::InRange("size_motion", p.size_motion, 0.0, 2.0);
+  check::NonNegative("still_mps", p.still_mps);
+  check::Positive("rise_px", p.rise_px);
+  if (p.min_frames < 2 || p.min_frames > 100) check::Reject("min_frames", p.min_frames, "must be in [2, 100]");
+  if (p.max_frames < p.min_frames || p.max_frames > 1000)
+    check::Reject("max_frames", p.max_frames, "must be in [min_frames, 1000]");
+  check::Positive("bearing_sigma_px", p.bearing_sigma_px);
+  check::Positive("size_sigma_px", p.size_sigma_px);
+  if (p.fit_iterations < 1 || p.fit_iterations > 100)
+    check::Reject("fit_iterations", p.fit_iterations, "must be in [1, 100]");
+  check::InRange("margin_m", p.margin_m, 0.0, 2.0);
+}
+
+namespace {
+
+BallOracleParams PlannerParams(const BallCameraParams& c) {
+  Validate(c);
+  BallOracleParams o;
+  o.margin_m = c.margin_m;
+  return o;
+}
+
+}  // namespace
+
+CameraPolicy::CameraPolicy(const BallAvoidanceParams& p, const BallCameraParams& c)
+    : p_(p), c_(c), camera_(p.camera), planner_(p, PlannerParams(c)) {
+  x_.setZero();
+}
+
+void CameraPolicy::Reset(std::uint64_t seed) {
+  planner_.Reset(seed);
+  sightings_.clear();
+  seen_ = released_ = returning_ = false;
+  first_v_px_ = 0.0;
+  last_blob_ = BallBlob{};
+  last_camera_y_m_ = 0.0;
+  ref_t_s_ = 0.0;
+  x_.setZero();
+  estimate_ = BallEstimate{};
+}
+
+BallAction CameraPolicy::Act(const BallObservation& obs, const BallInfo& info) {
+  // Odometry only: the UAV's lateral offset from the start (at y = 0) and its rate.
+  return Decide(obs, info.uav.p_W.y(), info.uav.v_W.y());
+}
+
+Eigen::Vector3d CameraPolicy::PositionAt(const Eigen::Matrix<double, 6, 1>& x, double t_s) const {
+  const double dt = t_s - ref_t_s_;
+  Eigen::Vector3d pos = x.head<3>() + dt * x.tail<3>();
+  pos.z() -= 0.5 * p_.world.gravity_mps2 * dt * dt;
+  return pos;
+}
+
+void CameraPolicy::AddFrame(const BallObservation& obs, double y_m, double v_mps) {
+  const double camera_y = y_m;
+  const BallBlob blob = MeasureBlob(obs.events, p_.camera.width_px, p_.camera.height_px);
+  const bool had_blob = last_blob_.events >= c_.min_events;
+  const double previous_camera_y = last_camera_y_m_;
+  last_camera_y_m_ = camera_y;
+  if (blob.events < c_.min_events) {
+    last_blob_ = BallBlob{};
+    return;
+  }
+  const BallBlob previous = last_blob_;
+  last_blob_ = blob;
+  if (!seen_) {
+    seen_ = true;
+    first_v_px_ = blob.v_px;
+    // Nothing else moves: events while the UAV is still are the release.
+    if (std::abs(v_mps) < c_.still_mps) released_ = true;
+  }
+  // A ball in the hand only moves in the image when the UAV does (sideways);
+  // a thrown one rises first (every throw is a lob).
+  if (!released_ && first_v_px_ - blob.v_px > c_.rise_px) released_ = true;
+  if (!released_) return;
+  // The blob is the union of the ball's discs of this frame and the last:
+  // half a frame ago, seen from half-way between the two camera positions.
+  const double shift = had_blob ? std::abs(blob.u_px - previous.u_px) : 0.0;
+  Sighting s;
+  s.t_s = (obs.frame_time_ms - 0.5 * camera_.frame_period_ms()) * 1e-3;
+  const double mid_y = had_blob || sightings_.empty() ? 0.5 * (camera_y + previous_camera_y) : camera_y;
+  s.c_W = Eigen::Vector3d(p_.uav.camera_forward_m, mid_y, p_.episode.altitude_m);
+  s.u_px = blob.u_px;
+  s.v_px = blob.v_px;
+  s.d_px = std::max(0.5, c_.size_scale * blob.width_px - c_.size_bias_px - c_.size_motion * shift);
+  s.whole = !blob.touches_border;
+  sightings_.push_back(s);
+  if (static_cast<int>(sightings_.size()) > c_.max_frames) sightings_.erase(sightings_.begin());
+  if (static_cast<int>(sightings_.size()) >= c_.min_frames) Fit();
+}
+
+void CameraPolicy::Fit() {
+  using Vec6 = Eigen::Matrix<double, 6, 1>;
+  const double f = camera_.focal_px();
+  const double r = p_.ball.radius_m;
+  const double g = p_.world.gravity_mps2;
+  const double new_ref = sightings_.back().t_s;
+  Vec6 x;
+  if (estimate_.valid) {
+    // The last estimate carried to the newest sighting.
+    const double dt = new_ref - ref_t_s_;
+    x.head<3>() = PositionAt(x_, new_ref);
+    x.tail<3>() = x_.tail<3>();
+    x(5) -= g * dt;
+  } else {
+    // From the first and the newest sightings, each placed at the range its size gives.
+    auto place = [&](const Sighting& s) {
+      const Eigen::Vector3d d = camera_.Direction(Eigen::Vector2d(s.u_px, s.v_px));
+      return Eigen::Vector3d(s.c_W + (f * 2.0 * r / std::max(s.d_px, 0.5)) * d);
+    };
+    const Sighting& a = sightings_.front();
+    const Sighting& b = sightings_.back();
+    const Eigen::Vector3d pa = place(a), pb = place(b);
+    const double dt = std::max(1e-3, b.t_s - a.t_s);
+    x.head<3>() = pb;
+    Eigen::Vector3d v = (pb - pa) / dt;
+    v.z() += 0.5 * g * dt;  // pb = pa + v_a dt - g dt^2 / 2 and v_b = v_a - g dt
+    x.tail<3>() = v;
+  }
+  ref_t_s_ = new_ref;
+  const int n = static_cast<int>(sightings_.size());
+  auto residuals = [&](const Vec6& xs, Eigen::VectorXd& res) {
+    res.resize(3 * n);
+    for (int i = 0; i < n; ++i) {
+      const Sighting& s = sightings_[static_cast<std::size_t>(i)];
+      const Eigen::Vector3d pos = PositionAt(xs, s.t_s);
+      const Eigen::Vector3d rel = pos - s.c_W;
+      const double w = s.whole ? 1.0 : 0.5;
+      const std::optional<Eigen::Vector2d> px = camera_.Project(s.c_W, pos);
+      if (px) {
+        res(3 * i) = w * (px->x() - s.u_px) / c_.bearing_sigma_px;
+        res(3 * i + 1) = w * (px->y() - s.v_px) / c_.bearing_sigma_px;
+      } else {
+        res(3 * i) = res(3 * i + 1) = 100.0;  // behind the camera
+      }
+      const double dist = std::max(rel.norm(), r * 1.01);
+      res(3 * i + 2) = s.whole ? (2.0 * f * std::asin(r / dist) - s.d_px) / c_.size_sigma_px : 0.0;
+    }
+  };
+  Eigen::VectorXd res, res_h, res_try;
+  Eigen::MatrixXd J(3 * n, 6);
+  residuals(x, res);
+  double cost = res.squaredNorm();
+  double lambda = 1e-3;
+  for (int it = 0; it < c_.fit_iterations; ++it) {
+    for (int j = 0; j < 6; ++j) {
+      Vec6 xh = x;
+      const double h = 1e-6 * (1.0 + std::abs(x(j)));
+      xh(j) += h;
+      residuals(xh, res_h);
+      J.col(j) = (res_h - res) / h;
+    }
+    const Eigen::Matrix<double, 6, 6> JtJ = J.transpose() * J;
+    const Vec6 Jtr = J.transpose() * res;
+    bool improved = false;
+    for (int tries = 0; tries < 6 && !improved; ++tries) {
+      Eigen::Matrix<double, 6, 6> A = JtJ;
+      for (int j = 0; j < 6; ++j) A(j, j) += lambda * (JtJ(j, j) + 1e-9);
+      const Vec6 step = A.ldlt().solve(-Jtr);
+      if (!step.allFinite()) break;
+      const Vec6 xt = x + step;
+      residuals(xt, res_try);
+      const double c = res_try.squaredNorm();
+      if (c < cost) {
+        x = xt;
+        res = res_try;
+        cost = c;
+        lambda = std::max(1e-7, lambda * 0.3);
+        improved = true;
+      } else {
+        lambda *= 10.0;
+      }
+    }
+    if (!improved) break;
+  }
+  x_ = x;
+  estimate_.valid = x.allFinite();
+  estimate_.frames = n;
+  estimate_.p_W = x.head<3>();
+  estimate_.v_W = x.tail<3>();
+}
+
+BallAction CameraPolicy::Decide(const BallObservation& obs, double y_m, double v_mps) {
+  if (obs.frame_ready) AddFrame(obs, y_m, v_mps);
+  returning_ = false;
+  if (!estimate_.valid) {
+    // Nothing seen in flight yet: hold the start (fly back to it when off it).
+    const BallAction a = ReturnToStart(p_.uav, y_m, v_mps);
+    returning_ = a != BallAction::kHover;
+    return a;
+  }
+  // The planner's view: the estimated ball now (no drag, as fitted) and the odometry.
+  const double now_s = obs.time_ms * 1e-3;
+  const double dt = now_s - ref_t_s_;
+  view_ = BallInfo{};
+  view_.released = true;
+  view_.ball.p_W = PositionAt(x_, now_s);
+  view_.ball.v_W = x_.tail<3>();
+  view_.ball.v_W.z() -= p_.world.gravity_mps2 * dt;
+  view_.uav.p_W = Eigen::Vector3d(0.0, y_m, p_.episode.altitude_m);
+  view_.uav.v_W = Eigen::Vector3d(0.0, v_mps, 0.0);
+  return planner_.Act(obs, view_);
+}
+
+bool CameraPolicy::returning() const { return returning_ || (estimate_.valid && planner_.returning()); }
+
+std::unique_ptr<BallPolicy> MakeBallPolicy(const std::string& name, const BallAvoidanceParams& p,
+                                           const BallCameraParams& camera) {
   if (name == "hover") return std::make_unique<HoverPolicy>();
   if (name == "random") return std::make_unique<RandomPolicy>();
   if (name == "left") return std::make_unique<ConstantPolicy>(BallAction::kLeft);
   if (name == "right") return std::make_unique<ConstantPolicy>(BallAction::kRight);
   if (name == "oracle") return std::make_unique<OraclePolicy>(p);
-  throw std::invalid_argument("policy: must be hover, random, left, right or oracle (got \"" + name + "\")");
+  if (name == "camera") return std::make_unique<CameraPolicy>(p, camera);
+  throw std::invalid_argument("policy: must be hover, random, left, right, oracle or camera (got \"" + name + "\")");
 }
 
 }  // namespace spikefly::scenarios

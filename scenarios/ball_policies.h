@@ -26,6 +26,9 @@ class BallPolicy {
   // Called at the start of each episode; seed is that episode's policy seed.
   virtual void Reset(std::uint64_t seed) = 0;
   virtual BallAction Act(const BallObservation& obs, const BallInfo& info) = 0;
+  // Whether the last action was a fly-back to the start (what `home` flies),
+  // for a teacher that labels it `home`.
+  virtual bool returning() const { return false; }
 };
 
 // Always hovers.
@@ -162,7 +165,7 @@ class OraclePolicy final : public BallPolicy {
   // Whether the action of the last Act was its plan's fly-back phase
   // (UavLateralModel::Return: what BallAction::kHome flies), for a teacher
   // that labels it `home`.
-  bool returning() const { return returning_; }
+  bool returning() const override { return returning_; }
 
  private:
   struct Plan {
@@ -223,9 +226,117 @@ struct BlindBest {
 BlindBest SearchBlindBest(const BallAvoidanceParams& p, std::span<const std::uint64_t> seeds, int grid_ms = 50,
                           int max_hover_ms = 2000, int max_dodge_ms = 1500);
 
-// "hover", "random", "left", "right" or "oracle"; throws
+// ---------------------------------------------------------------- seeing, camera only
+
+// The ball's event blob of one frame: every event of a frame is the ball's
+// (the ground is uniform sideways and static; only the ball changes the
+// image), so the blob is the union of its previous and current discs.
+struct BallBlob {
+  int events = 0;
+  double u_px = 0.0, v_px = 0.0;  // centroid (continuous image coordinates, as Camera::Project's)
+  int width_px = 0, height_px = 0;  // bounding box
+  bool touches_border = false;      // part of it may be out of view (centroid and size biased)
+};
+// The blob of one frame's events (events == 0 when there are none).
+BallBlob MeasureBlob(std::span<const physics::PixelEvent> events, int width_px, int height_px);
+
+// Settings of the camera-only policy (CameraPolicy): its vision, its ball
+// estimator and its planner. Fitted on training throws (docs/results.md,
+// "Sixth pass (ball6)").
+struct BallCameraParams {
+  int min_events = 2;            // a frame's blob counts with at least this many events
+  double size_scale = 0.8;       // the ball's diameter: size_scale * blob width - size_bias_px - size_motion * |shift|
+  double size_bias_px = -0.3;    // ... (shift: the centroid's sideways move since the last blob, px)
+  double size_motion = 1.0;
+  double still_mps = 0.05;       // UAV slower than this when the first events come: they are the release
+  double rise_px = 0.7;          // ... else released once the ball rose this far above its first sighting
+  int min_frames = 3;            // ball frames before the first estimate (and plan)
+  int max_frames = 40;           // the estimator fits at most the last N ball frames
+  double bearing_sigma_px = 0.5; // noise of the centroid in the fit
+  double size_sigma_px = 0.7;    // noise of the diameter in the fit
+  int fit_iterations = 6;        // Gauss-Newton steps per new frame
+  double margin_m = 0.15;        // the planner's safety margin (covers the estimate's error)
+};
+
+template <class Params, class Visitor>
+  requires std::is_same_v<std::remove_const_t<Params>, BallCameraParams>
+void VisitFields(Params& p, Visitor&& v) {
+  v("min_events", p.min_events, "a frame's event blob counts as the ball with at least this many events");
+  v("size_scale", p.size_scale, "ball diameter = size_scale * blob width - size_bias_px - size_motion * |centroid shift|");
+  v("size_bias_px", p.size_bias_px, "see size_scale (px)");
+  v("size_motion", p.size_motion, "share of the centroid's shift between frames taken off the blob's width");
+  v("still_mps", p.still_mps, "UAV slower than this at the first events: they are the release");
+  v("rise_px", p.rise_px, "else the ball counts as released once it rose this far above its first sighting (px)");
+  v("min_frames", p.min_frames, "ball frames before the first estimate and plan");
+  v("max_frames", p.max_frames, "the estimator fits at most the last N ball frames");
+  v("bearing_sigma_px", p.bearing_sigma_px, "noise of the blob centroid in the estimator's fit (px)");
+  v("size_sigma_px", p.size_sigma_px, "noise of the ball's diameter in the estimator's fit (px)");
+  v("fit_iterations", p.fit_iterations, "Gauss-Newton steps of the estimator per new frame");
+  v("margin_m", p.margin_m, "safety margin of the planner on the estimated ball path (covers the estimate's error)");
+}
+void Validate(const BallCameraParams& p);
+
+// The ball's state as the camera estimates it (world frame, start at y = 0).
+struct BallEstimate {
+  bool valid = false;
+  int frames = 0;  // ball frames fitted
+  Eigen::Vector3d p_W = Eigen::Vector3d::Zero(), v_W = Eigen::Vector3d::Zero();
+};
+
+// Sees what the agent sees and nothing else: the events of each camera
+// frame (physics::PixelEvent, at the frames' times) and the UAV's own
+// odometry (lateral offset from the start and its rate). Classic vision, no
+// learning: each frame's event blob gives the ball's bearing (pinhole
+// model) and its apparent size (range: the ball's radius is known); a
+// ballistic path (gravity, no drag) is fitted to the blobs of the frames
+// since the release by Gauss-Newton (bearing and size residuals), and the
+// estimated ball state drives the oracle's planner (OraclePolicy's plans:
+// hover, dodge left / right now or later for D ms, hold, fly back; its
+// margin widened to margin_m). Until the release is seen it hovers (or
+// flies back to the start).
+class CameraPolicy final : public BallPolicy {
+ public:
+  explicit CameraPolicy(const BallAvoidanceParams& p, const BallCameraParams& c = {});
+  void Reset(std::uint64_t seed) override;
+  // Reads obs (events, frame flags, time) and info.uav's lateral offset and
+  // rate only: Decide(obs, info.uav.p_W.y(), info.uav.v_W.y()).
+  BallAction Act(const BallObservation& obs, const BallInfo& info) override;
+  // The policy proper: events and odometry in, action out.
+  BallAction Decide(const BallObservation& obs, double y_m, double v_mps);
+  bool returning() const override;
+  const BallEstimate& estimate() const { return estimate_; }
+  bool released() const { return released_; }
+
+ private:
+  struct Sighting {
+    double t_s;                 // when the ball was where the blob shows it (mid-frame)
+    Eigen::Vector3d c_W;        // camera position then
+    double u_px, v_px, d_px;    // centroid and diameter
+    bool whole;                 // the blob does not touch the image's border (its size counts)
+  };
+  void AddFrame(const BallObservation& obs, double y_m, double v_mps);
+  void Fit();
+  Eigen::Vector3d PositionAt(const Eigen::Matrix<double, 6, 1>& x, double t_s) const;
+
+  BallAvoidanceParams p_;
+  BallCameraParams c_;
+  physics::Camera camera_;
+  OraclePolicy planner_;
+  std::vector<Sighting> sightings_;
+  bool seen_ = false, released_ = false, returning_ = false;
+  double first_v_px_ = 0.0;
+  BallBlob last_blob_;
+  double last_camera_y_m_ = 0.0;
+  double ref_t_s_ = 0.0;                // time of the fitted state
+  Eigen::Matrix<double, 6, 1> x_;       // fitted (p, v) at ref_t_s_
+  BallEstimate estimate_;
+  BallInfo view_;                       // what the planner is given: the estimate and the odometry
+};
+
+// "hover", "random", "left", "right", "oracle" or "camera"; throws
 // std::invalid_argument naming "policy" otherwise.
-std::unique_ptr<BallPolicy> MakeBallPolicy(const std::string& name, const BallAvoidanceParams& p);
+std::unique_ptr<BallPolicy> MakeBallPolicy(const std::string& name, const BallAvoidanceParams& p,
+                                           const BallCameraParams& camera = {});
 
 }  // namespace spikefly::scenarios
 

@@ -57,6 +57,7 @@ gtest_discover_tests(physics_test DISCOVERY_TIMEOUT 60)
 add_executable(scenarios_test
   scenarios/gridworld_test.cc
   scenarios/ball_avoidance_test.cc
+  scenarios/ball_policies_test.cc
   scenarios/window_crossing_test.cc
   scenarios/allocation_test.cc
   allocation_counter.cc

@@ -1,0 +1,93 @@
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <gtest/gtest.h>
+#include "scenarios/ball_policies.h"
+
+namespace spikefly::scenarios {
+namespace {
+TEST(BallExplore, DISABLED_Blobs) {
+  BallAvoidanceParams p;
+  BallAvoidance env(p);
+  const physics::Camera& cam = env.camera();
+  const int W = p.camera.width_px;
+  const int N = std::getenv("N") ? std::atoi(std::getenv("N")) : 12;
+  for (std::uint64_t s = 1; s <= static_cast<std::uint64_t>(N); ++s) {
+    env.Reset(s);
+    const auto& th = env.current_throw();
+    std::printf("# seed %llu harmless %d release %.0f p0 %.2f %.2f %.2f aim %.2f\n", (unsigned long long)s, th.harmless,
+                th.release_ms, th.p0_W.x(), th.p0_W.y(), th.p0_W.z(), th.aim_W.y());
+    BallStep st;
+    do {
+      st = env.Step(BallAction::kHover);
+      if (!st.observation.frame_ready) continue;
+      const auto& ev = st.observation.events;
+      if (ev.empty()) continue;
+      int cmin = 99, cmax = -1, rmin = 99, rmax = -1, pos = 0;
+      double cu = 0, cv = 0;
+      for (const auto& e : ev) {
+        int r = e.pixel / W, c = e.pixel % W;
+        cmin = std::min(cmin, c); cmax = std::max(cmax, c); rmin = std::min(rmin, r); rmax = std::max(rmax, r);
+        cu += c + 0.5; cv += r + 0.5; pos += e.polarity > 0;
+      }
+      cu /= ev.size(); cv /= ev.size();
+      const Eigen::Vector3d cW = env.world().camera_W();
+      const Eigen::Vector3d b = st.info.ball.p_W;
+      auto pr = cam.Project(cW, b);
+      const double dist = (b - cW).norm();
+      std::printf("t %5.0f n %3zu pos %3d w %2d h %2d c %5.1f %5.1f | true %5.1f %5.1f diam %4.1f dist %4.2f x %5.2f y %5.2f z %4.2f\n",
+                  st.observation.time_ms, ev.size(), pos, cmax - cmin + 1, rmax - rmin + 1, cu, cv,
+                  pr ? pr->x() : -1, pr ? pr->y() : -1, 2 * cam.focal_px() * p.ball.radius_m / dist, dist, b.x(), b.y(), b.z());
+    } while (!st.terminated && !st.truncated);
+    std::printf("# end hit %d success %d\n", st.info.hit, st.info.success);
+  }
+}
+}  // namespace
+}  // namespace spikefly::scenarios
+namespace spikefly::scenarios {
+namespace {
+TEST(BallExplore, DISABLED_Estimates) {
+  BallAvoidanceParams p;
+  BallAvoidance env(p);
+  double sum_cam = 0, sum_or = 0; int hits = 0, hits_or = 0, stay = 0, harmless = 0;
+  const int N = std::getenv("N") ? std::atoi(std::getenv("N")) : 40;
+  const bool verbose = std::getenv("V") != nullptr;
+  for (int k = 0; k < N; ++k) {
+    const std::uint64_t s = 1000 + k;
+    CameraPolicy cam(p);
+    OraclePolicy oracle(p);
+    for (int which = 0; which < 2; ++which) {
+      BallObservation obs = env.Reset(s);
+      BallPolicy& pol = which == 0 ? static_cast<BallPolicy&>(cam) : oracle;
+      pol.Reset(s);
+      BallInfo info = env.info();
+      BallStep st;
+      int frames = 0;
+      do {
+        const BallAction a = pol.Act(obs, info);
+        if (which == 0 && verbose && obs.frame_ready && cam.estimate().valid) {
+          ++frames;
+          const auto& e = cam.estimate();
+          std::printf("  t %5.0f fr %2d est p %5.2f %5.2f %5.2f v %5.2f %5.2f %5.2f | true p %5.2f %5.2f %5.2f v %5.2f %5.2f %5.2f a %s y %.2f\n",
+                      obs.time_ms, e.frames, e.p_W.x(), e.p_W.y(), e.p_W.z(), e.v_W.x(), e.v_W.y(), e.v_W.z(),
+                      info.ball.p_W.x(), info.ball.p_W.y(), info.ball.p_W.z(), info.ball.v_W.x(), info.ball.v_W.y(),
+                      info.ball.v_W.z(), BallActionName(a), info.uav.p_W.y());
+        }
+        st = env.Step(a);
+        obs = st.observation;
+        info = st.info;
+      } while (!st.terminated && !st.truncated);
+      if (which == 0) {
+        sum_cam += info.episode_return; hits += info.hit;
+        if (info.harmless) { ++harmless; stay += info.max_distance_m < 0.2; }
+        std::printf("seed %llu harmless %d cam ret %.3f hit %d maxd %.2f", (unsigned long long)s, info.harmless, info.episode_return, info.hit, info.max_distance_m);
+      } else {
+        sum_or += info.episode_return; hits_or += info.hit;
+        std::printf(" | oracle ret %.3f hit %d\n", info.episode_return, info.hit);
+      }
+    }
+  }
+  std::printf("camera mean %.3f hits %d stay %d/%d | oracle mean %.3f hits %d\n", sum_cam / N, hits, stay, harmless, sum_or / N, hits_or);
+}
+}  // namespace
+}  // namespace spikefly::scenarios
