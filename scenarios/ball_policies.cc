@@ -163,6 +163,9 @@ void Validate(const BallOracleParams& p) {
   if (p.band_ms < 1 || p.band_ms > 50) check::Reject("band_ms", p.band_ms, "must be in [1, 50]");
   if (p.replan_every_frame != 0 && p.replan_every_frame != 1)
     check::Reject("replan_every_frame", p.replan_every_frame, "must be 0 or 1");
+  if (p.start_lead_ms < 0 || p.start_lead_ms > 1000) check::Reject("start_lead_ms", p.start_lead_ms, "must be in [0, 1000]");
+  if (p.escape_when_hit != 0 && p.escape_when_hit != 1)
+    check::Reject("escape_when_hit", p.escape_when_hit, "must be 0 or 1");
 }
 
 OraclePolicy::OraclePolicy(const BallAvoidanceParams& p, const BallOracleParams& o) : p_(p), o_(o), model_(p) {
@@ -237,19 +240,21 @@ void OraclePolicy::Replan(const BallInfo& info, double now_ms) {
       for (const int dir : {1, -1}) {
         for (int h = (k0 / o_.start_step_ms) * o_.start_step_ms; h >= 0; h -= o_.start_step_ms) {
           if (k0 - h > static_cast<int>(prof.y_m.size())) break;  // back at the start before the ball
-          bool hit = false;
-          for (const BallThreat::Band& band : t.bands) {
-            const double off = dir * prof.Offset(band.k - h);
-            if (off > band.lo_m && off < band.hi_m) {
-              hit = true;
-              break;
+          auto hits = [&](int start) {
+            for (const BallThreat::Band& band : t.bands) {
+              const double off = dir * prof.Offset(band.k - start);
+              if (off > band.lo_m && off < band.hi_m) return true;
             }
-          }
-          if (hit) continue;
-          const double value = h * r0 + prof.RewardUpTo(t.end_k - h, settled);
+            return false;
+          };
+          if (hits(h)) continue;
+          // The latest safe start, or start_lead_ms before it when that is safe too.
+          int start = std::max(0, h - o_.start_lead_ms);
+          if (start != h && hits(start)) start = h;
+          const double value = start * r0 + prof.RewardUpTo(t.end_k - start, settled);
           if (value > best) {
             best = value;
-            best_plan = Plan{h, dir, prof.dodge_ms, prof.hold_ms};
+            best_plan = Plan{start, dir, prof.dodge_ms, prof.hold_ms};
           }
           break;
         }
@@ -275,6 +280,11 @@ void OraclePolicy::Replan(const BallInfo& info, double now_ms) {
   for (const int dir : {1, -1})
     for (int d = o_.dodge_step_ms; d <= o_.dodge_max_ms; d += 2 * o_.dodge_step_ms)
       for (const int h : holds_) consider(Plan{0, dir, d, h});
+  if (o_.escape_when_hit && best < -1e8) {
+    // No plan misses: keep flying the way it moves (away from the start when still).
+    const int dir = std::abs(v) > 1e-3 ? (v > 0.0 ? 1 : -1) : (y >= 0.0 ? 1 : -1);
+    best_plan = Plan{0, dir, o_.dodge_max_ms, 0};
+  }
   plan_ = best_plan;
 }
 
@@ -430,6 +440,7 @@ void Validate(const BallCameraParams& p) {
   if (p.fit_iterations < 1 || p.fit_iterations > 100)
     check::Reject("fit_iterations", p.fit_iterations, "must be in [1, 100]");
   check::InRange("margin_m", p.margin_m, 0.0, 2.0);
+  if (p.lead_ms < 0 || p.lead_ms > 1000) check::Reject("lead_ms", p.lead_ms, "must be in [0, 1000]");
 }
 
 namespace {
@@ -438,6 +449,8 @@ BallOracleParams PlannerParams(const BallCameraParams& c) {
   Validate(c);
   BallOracleParams o;
   o.margin_m = c.margin_m;
+  o.start_lead_ms = c.lead_ms;
+  o.escape_when_hit = 1;
   return o;
 }
 

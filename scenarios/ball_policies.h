@@ -136,6 +136,8 @@ struct BallOracleParams {
   int start_step_ms = 5;       // grid of the dodge start h
   int replan_every_frame = 1;  // 1: replan at every camera frame (and at the release)
   int band_ms = 4;             // the ball's path checked in groups of this many ms (conservatively widened)
+  int start_lead_ms = 0;       // at rest: start a dodge this much before the latest safe start (0: the latest)
+  int escape_when_hit = 0;     // 1: when every plan hits, keep dodging the way it moves (0: the latest hit)
 };
 
 template <class Params, class Visitor>
@@ -147,6 +149,8 @@ void VisitFields(Params& p, Visitor&& v) {
   v("start_step_ms", p.start_step_ms, "grid of the oracle's dodge start times");
   v("replan_every_frame", p.replan_every_frame, "1: replan at every camera frame (and at release)");
   v("band_ms", p.band_ms, "the predicted ball path is checked in groups of this many ms (widened to stay safe)");
+  v("start_lead_ms", p.start_lead_ms, "at rest: start a dodge this many ms before the latest safe start");
+  v("escape_when_hit", p.escape_when_hit, "1: when every plan hits, keep dodging the way it moves (0: the latest hit)");
 }
 void Validate(const BallOracleParams& p);
 
@@ -256,6 +260,7 @@ struct BallCameraParams {
   double size_sigma_px = 0.7;    // noise of the diameter in the fit
   int fit_iterations = 6;        // Gauss-Newton steps per new frame
   double margin_m = 0.15;        // the planner's safety margin (covers the estimate's error)
+  int lead_ms = 0;               // the planner starts a dodge this much before the latest safe start
 };
 
 template <class Params, class Visitor>
@@ -273,6 +278,7 @@ void VisitFields(Params& p, Visitor&& v) {
   v("size_sigma_px", p.size_sigma_px, "noise of the ball's diameter in the estimator's fit (px)");
   v("fit_iterations", p.fit_iterations, "Gauss-Newton steps of the estimator per new frame");
   v("margin_m", p.margin_m, "safety margin of the planner on the estimated ball path (covers the estimate's error)");
+  v("lead_ms", p.lead_ms, "the planner starts a dodge this many ms before the latest safe start (estimate's error)");
 }
 void Validate(const BallCameraParams& p);
 

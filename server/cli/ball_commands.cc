@@ -99,7 +99,8 @@ void AddBall(CLI::App* train, CLI::App* eval) {
   ev->add_option("--threads", e->threads, "Worker threads")->check(CLI::Range(1, 256))->capture_default_str();
   ev->add_option("--hist", e->hist, "Write the decision-time histogram (CSV decision_ms,count) here");
   ev->add_flag("--baselines", e->baselines,
-               "Also run hover, random, left, right, oracle and blind-best on the same throws (with their score)");
+               "Also run hover, random, left, right, oracle, camera (camera-only heuristic) and blind-best on the same throws "
+               "(with their score)");
   ev->add_option("--config", e->config,
                  "Evaluate on other throws: scenario overrides as JSON or @FILE, {\"scenario\": {\"ball\": {...}}} "
                  "(scenario fields only, and {\"ann\": {\"sparse_input\": 0}} for the conventional dense forward pass; "
@@ -122,9 +123,13 @@ void AddBall(CLI::App* train, CLI::App* eval) {
         config["ann"]["sparse_input"] = value["sparse_input"];  // how the forward pass computes, not what it decides
         continue;
       }
+      if (key == "camera_policy") {  // the settings of the `camera` baseline (a reference, not the agent)
+        config["camera_policy"] = value;
+        continue;
+      }
       if (key != "scenario")
         throw std::invalid_argument("config." + key +
-                                    ": eval ball --config takes scenario fields (and ann.sparse_input) only");
+                                    ": eval ball --config takes scenario fields (and ann.sparse_input, camera_policy) only");
       for (const auto& [group, fields] : value.items()) {
         if (!fields.is_object()) throw std::invalid_argument("config.scenario." + group + ": must be a JSON object");
         for (const auto& [field, v] : fields.items()) config["scenario"][group][field] = v;
@@ -144,8 +149,8 @@ void AddBall(CLI::App* train, CLI::App* eval) {
       engine::BallLevels levels;
       levels.oracle_return = result["oracle_return"].get<double>();
       levels.blind_best_return = result["blind_best_return"].get<double>();
-      for (const char* p : {"hover", "random", "left", "right", "oracle", "blind-best"}) {
-        json b = engine::RunBallPolicy(p, c.scenario, seeds, e->threads).ToJson();
+      for (const char* p : {"hover", "random", "left", "right", "oracle", "camera", "blind-best"}) {
+        json b = engine::RunBallPolicy(p, c.scenario, seeds, e->threads, c.camera_policy).ToJson();
         b["score"] = levels.Score(b["mean_return"].get<double>());
         result["baselines"][p] = b;
       }

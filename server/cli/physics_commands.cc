@@ -220,10 +220,17 @@ void RenderWindow(const scenarios::WindowCrossingParams& params, std::uint64_t s
 // score between blind-best (0) and the oracle (1) on the same throws.
 json RunBaseline(scenarios::BallAvoidanceParams params, const std::string& policy_name, int episodes,
                  std::uint64_t seed, const std::string& config, int threads) {
+  scenarios::BallCameraParams camera;
   if (episodes < 1) throw std::invalid_argument("episodes: must be >= 1 (got " + std::to_string(episodes) + ")");
   if (!config.empty()) {
     // Scenario overrides as in `train ball --config`: {"scenario": {"ball": {...}}} (or the groups alone).
     json j = ReadConfigArgument(config);
+    if (j.contains("camera_policy")) {  // the `camera` policy's settings
+      engine::UpdateFromJson(j["camera_policy"], camera, "camera_policy");
+      engine::ValidateAs(camera, "camera_policy");
+      j.erase("camera_policy");
+      if (j.empty()) j = json{{"scenario", json::object()}};
+    }
     if (!j.contains("scenario")) j = json{{"scenario", j}};
     engine::BallConfig c = engine::BallDefaults("snn");
     c.scenario = params;
@@ -242,7 +249,7 @@ json RunBaseline(scenarios::BallAvoidanceParams params, const std::string& polic
     params = c.scenario;
   }
   scenarios::Validate(params);
-  json j = engine::EvaluateBallPolicy(policy_name, params, seed, episodes, threads);
+  json j = engine::EvaluateBallPolicy(policy_name, params, seed, episodes, threads, camera);
   j["scenario"] = "ball";
   return j;
 }
@@ -309,10 +316,11 @@ void AddPhysicsCommands(CLI::App& app) {
         "ball", "Run the ball task with a reference policy on the throws of `eval ball --seed N`; prints JSON "
                 "(success_rate, mean_return, score, hit_rate_threatening, stay_rate_harmless, oracle_return, "
                 "blind_best_return, ...)");
-    cmd->add_option("--policy", *policy, "hover, random, left, right, oracle or blind-best")->capture_default_str();
+    cmd->add_option("--policy", *policy, "hover, random, left, right, oracle, camera (camera-only heuristic) or blind-best")
+        ->capture_default_str();
     cmd->add_option("--config", *config,
                     "Scenario overrides as JSON or @FILE: {\"scenario\": {\"ball\": {...}, \"episode\": {...}}} "
-                    "(docs/scenarios.md: paper-easy)");
+                    "(docs/scenarios.md: paper-easy); {\"camera_policy\": {...}}: the camera policy's settings");
     cmd->add_option("--threads", *threads, "Worker threads (the result does not depend on it)")->capture_default_str();
     cmd->add_option("--episodes", *episodes, "Number of throws")->capture_default_str();
     cmd->add_option("--seed", *seed, "Run seed (episode i uses a seed derived from it)")->capture_default_str();

@@ -198,6 +198,8 @@ void Validate(const BallTrainingParams& p) {
   if (p.imitation_home != 0 && p.imitation_home != 1) Reject("imitation_home", p.imitation_home, "must be 0 or 1");
   NonNegative("imitation_hover_weight", p.imitation_hover_weight);
   InRange("imitation_margin_m", p.imitation_margin_m, 0, 2);
+  if (p.imitation_teacher != "oracle" && p.imitation_teacher != "camera")
+    throw ConfigError("imitation_teacher", "must be \"oracle\" or \"camera\" (got \"" + p.imitation_teacher + "\")");
 }
 
 BallConfig BallDefaults(const std::string& agent) {
@@ -240,7 +242,7 @@ nlohmann::json ToJson(const BallConfig& c) {
   VisitGroups(c.curriculum, [&](const char* name, const auto& group) { curriculum[name] = ToJson(group); });
   return {{"agent", c.agent},        {"lif", ToJson(c.lif)},      {"snn", ToJson(c.snn)},
           {"ann", ToJson(c.ann)},    {"input", ToJson(c.input)},  {"scenario", scenario},
-          {"curriculum", curriculum}, {"training", ToJson(c.training)}};
+          {"curriculum", curriculum}, {"training", ToJson(c.training)}, {"camera_policy", ToJson(c.camera_policy)}};
 }
 
 namespace {
@@ -281,9 +283,11 @@ BallConfig BallConfigFromJson(const nlohmann::json& overrides) {
     else if (key == "input") UpdateFromJson(value, c.input, "input");
     else if (key == "training") UpdateFromJson(value, c.training, "training");
     else if (key == "scenario") UpdateScenario(value, c.scenario, "scenario");
+    else if (key == "camera_policy") UpdateFromJson(value, c.camera_policy, "camera_policy");
     else if (key == "curriculum") continue;  // below: it starts from the scenario
     else
-      throw ConfigError(key, "unknown section (known: agent, lif, snn, ann, input, scenario, curriculum, training)");
+      throw ConfigError(key,
+                        "unknown section (known: agent, lif, snn, ann, input, scenario, curriculum, training, camera_policy)");
   }
   c.curriculum = c.scenario;
   if (overrides.contains("curriculum")) UpdateScenario(overrides["curriculum"], c.curriculum, "curriculum");
@@ -292,6 +296,7 @@ BallConfig BallConfigFromJson(const nlohmann::json& overrides) {
   ValidateAs(c.ann, "ann");
   ValidateAs(c.input, "input");
   ValidateAs(c.training, "training");
+  ValidateAs(c.camera_policy, "camera_policy");
   if (c.snn.n_actions != 3 && c.snn.n_actions != scenarios::kBallActionCount)
     throw ConfigError("snn.n_actions", "must be 3 (left, right, hover) or 4 (and home: fly back to the start)");
   WithinField("scenario", [&] { scenarios::Validate(c.scenario); });
@@ -527,18 +532,20 @@ struct PolicyEpisode {
 // The blind-best plan searched on `seeds` (the same on every rank: a model
 // of the throws, no physics), or none for the other policies (name checked).
 std::optional<scenarios::BlindBest> SearchPlan(const std::string& policy_name, const scenarios::BallAvoidanceParams& p,
-                                               std::span<const std::uint64_t> seeds) {
+                                               std::span<const std::uint64_t> seeds,
+                                               const scenarios::BallCameraParams& camera = {}) {
   if (policy_name == "blind-best") return scenarios::SearchBlindBest(p, seeds);
-  scenarios::MakeBallPolicy(policy_name, p);  // validates the name
+  scenarios::MakeBallPolicy(policy_name, p, camera);  // validates the name (and the camera's settings)
   return std::nullopt;
 }
 
 // Flies the policy (blind-best: `blind`'s plan) on `seeds` with `threads` workers.
 std::vector<PolicyEpisode> FlyPolicy(const std::string& policy_name, const scenarios::BallAvoidanceParams& p,
                                      std::span<const std::uint64_t> seeds, int threads,
-                                     const std::optional<scenarios::BlindBest>& blind) {
+                                     const std::optional<scenarios::BlindBest>& blind,
+                                     const scenarios::BallCameraParams& camera = {}) {
   auto make = [&]() -> std::unique_ptr<scenarios::BallPolicy> {
-    if (!blind) return scenarios::MakeBallPolicy(policy_name, p);
+    if (!blind) return scenarios::MakeBallPolicy(policy_name, p, camera);
     if (blind->constant) return std::make_unique<scenarios::ConstantPolicy>(blind->constant_action);
     return std::make_unique<scenarios::BlindPolicy>(p, blind->plan);
   };
@@ -638,11 +645,13 @@ BallLevels LevelsOf(const BallPolicyResult& oracle, const BallPolicyResult& blin
 }  // namespace
 
 BallPolicyResult RunBallPolicy(const std::string& policy_name, const scenarios::BallAvoidanceParams& p,
-                               std::span<const std::uint64_t> seeds, int threads) {
+                               std::span<const std::uint64_t> seeds, int threads,
+                               const scenarios::BallCameraParams& camera) {
   InRange("threads", threads, 1, 256);
   // The blind-best plan is searched on these very throws, then flown in the world.
-  const std::optional<scenarios::BlindBest> blind = SearchPlan(policy_name, p, seeds);
-  return Summarise(policy_name, blind, FlyPolicy(policy_name, p, seeds, threads, blind), p.episode.stay_radius_m);
+  const std::optional<scenarios::BlindBest> blind = SearchPlan(policy_name, p, seeds, camera);
+  return Summarise(policy_name, blind, FlyPolicy(policy_name, p, seeds, threads, blind, camera),
+                   p.episode.stay_radius_m);
 }
 
 double BallLevels::Score(double mean_return) const {
@@ -663,10 +672,11 @@ BallLevels MeasureBallLevels(const scenarios::BallAvoidanceParams& p, std::span<
 }
 
 nlohmann::json EvaluateBallPolicy(const std::string& policy_name, const scenarios::BallAvoidanceParams& p,
-                                  std::uint64_t seed, int episodes, int threads) {
+                                  std::uint64_t seed, int episodes, int threads,
+                                  const scenarios::BallCameraParams& camera) {
   InRange("episodes", episodes, 1, 1000000);
   const std::vector<std::uint64_t> seeds = BallThrowSeeds(seed, kEvalStream, episodes);
-  const BallPolicyResult r = RunBallPolicy(policy_name, p, seeds, threads);
+  const BallPolicyResult r = RunBallPolicy(policy_name, p, seeds, threads, camera);
   const BallLevels l = MeasureBallLevels(p, seeds, threads);
   nlohmann::json j = r.ToJson();
   j["seed"] = seed;
@@ -700,10 +710,14 @@ Executor& BallTrainer::Slots() const {
     workers_.push_back(agent_->MakeWorker(config_.training.decision_slots));
     encoders_.push_back(std::make_unique<BallInputEncoder>(
         config_.input, config_.scenario.camera.width_px, config_.scenario.camera.height_px));
-    if (config_.training.imitation_episodes > 0) {  // the oracle's set-up (its dodge profiles) only when it teaches
-      scenarios::BallOracleParams teacher;
-      teacher.margin_m = config_.training.imitation_margin_m;
-      teachers_.push_back(std::make_unique<scenarios::OraclePolicy>(config_.scenario, teacher));
+    if (config_.training.imitation_episodes > 0) {  // the teacher's set-up (its dodge profiles) only when it teaches
+      if (config_.training.imitation_teacher == "camera") {
+        teachers_.push_back(std::make_unique<scenarios::CameraPolicy>(config_.scenario, config_.camera_policy));
+      } else {
+        scenarios::BallOracleParams teacher;
+        teacher.margin_m = config_.training.imitation_margin_m;
+        teachers_.push_back(std::make_unique<scenarios::OraclePolicy>(config_.scenario, teacher));
+      }
     }
   }
   return *exec_;

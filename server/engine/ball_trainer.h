@@ -73,6 +73,9 @@ struct BallTrainingParams {
   int imitation_home = 1;                 // 1: with 4 actions the oracle's fly-back is labelled `home`
   double imitation_hover_weight = 1.0;    // the step of a `hover` label is scaled by this (hover is most labels)
   double imitation_margin_m = 0.03;       // the teacher oracle's safety margin (the reference oracle's: 0.03)
+  // Who labels: "oracle" (the true ball state) or "camera" (CameraPolicy:
+  // the agent's own events and odometry, so its labels are realisable).
+  std::string imitation_teacher = "oracle";
 };
 
 template <class Params, class Visitor>
@@ -111,6 +114,8 @@ void VisitFields(Params& p, Visitor&& v) {
     "the imitation step of a decision labelled `hover` is scaled by this (most labels are hover)");
   v("imitation_margin_m", p.imitation_margin_m,
     "safety margin of the teacher oracle's plans (wider: it dodges earlier and farther, easier to imitate)");
+  v("imitation_teacher", p.imitation_teacher,
+    "who labels: oracle (reads the true ball state) or camera (the camera-only policy: the agent's own inputs)");
 }
 void Validate(const BallTrainingParams& p);
 
@@ -126,6 +131,9 @@ struct BallConfig {
   // the scenario with the "curriculum" section's overrides (same groups).
   scenarios::BallAvoidanceParams curriculum;
   BallTrainingParams training;
+  // The camera-only reference policy (`camera` in the baselines) and the
+  // imitation teacher with training.imitation_teacher "camera".
+  scenarios::BallCameraParams camera_policy;
 };
 nlohmann::json ToJson(const BallConfig& c);
 // The defaults (what README's results use) for an agent kind.
@@ -169,10 +177,11 @@ struct BallEpisodeResult {
 };
 
 // The imitation teacher of an episode (RunBallEpisode): the planning
-// oracle, run beside the agent on the true state every millisecond.
+// oracle (on the true state) or the camera-only policy (on the agent's own
+// events and odometry), run beside the agent every millisecond.
 struct BallTeacher {
-  scenarios::OraclePolicy* oracle = nullptr;
-  bool flies = false;            // the oracle's actions fly the UAV (else the agent's)
+  scenarios::BallPolicy* oracle = nullptr;
+  bool flies = false;            // the teacher's actions fly the UAV (else the agent's)
   bool learn = false;            // decisions learn the label (Imitate) instead of the TD actor step
   double weight = 0.0;           // imitation_rate
   double temperature_ms = 1.0;   // imitation_temperature_ms
@@ -228,11 +237,13 @@ struct BallPolicyResult {
   nlohmann::json ToJson() const;
 };
 
-// Runs hover, random, left, right, oracle or blind-best (the best blind
-// plan in hindsight on these throws, then replayed in the world) on the
-// throws of `seeds`, with `threads` workers (the result does not depend on it).
+// Runs hover, random, left, right, oracle, camera (the camera-only
+// heuristic, settings `camera`) or blind-best (the best blind plan in
+// hindsight on these throws, then replayed in the world) on the throws of
+// `seeds`, with `threads` workers (the result does not depend on it).
 BallPolicyResult RunBallPolicy(const std::string& policy, const scenarios::BallAvoidanceParams& p,
-                               std::span<const std::uint64_t> seeds, int threads = 1);
+                               std::span<const std::uint64_t> seeds, int threads = 1,
+                               const scenarios::BallCameraParams& camera = {});
 
 // The two levels of `score` on a set of throws: the oracle's mean return
 // (1) and the best blind policy's (0).
@@ -310,7 +321,7 @@ class BallTrainer final : public Trainer {
   mutable std::vector<std::unique_ptr<scenarios::BallAvoidance>> curriculum_envs_;  // when curriculum_episodes > 0
   mutable std::vector<std::unique_ptr<BallAgentWorker>> workers_;
   mutable std::vector<std::unique_ptr<BallInputEncoder>> encoders_;
-  mutable std::vector<std::unique_ptr<scenarios::OraclePolicy>> teachers_;  // one per slot
+  mutable std::vector<std::unique_ptr<scenarios::BallPolicy>> teachers_;  // one per slot (oracle or camera)
   std::vector<AgentGradient> grads_;
   AgentGradient total_;
   mutable std::vector<BallEpisodeResult> results_;
@@ -336,7 +347,8 @@ BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker
 // A reference policy on the same held-out throws as
 // BallTrainer::EvaluateAgent(seed, episodes), with its score.
 nlohmann::json EvaluateBallPolicy(const std::string& policy, const scenarios::BallAvoidanceParams& p,
-                                  std::uint64_t seed, int episodes, int threads = 1);
+                                  std::uint64_t seed, int episodes, int threads = 1,
+                                  const scenarios::BallCameraParams& camera = {});
 
 }  // namespace spikefly::engine
 

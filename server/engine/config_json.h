@@ -94,6 +94,9 @@ void UpdateFromJson(const nlohmann::json& j, Params& p, const std::string& prefi
       if constexpr (std::is_same_v<T, bool>) {
         if (!value.is_boolean()) throw ConfigError(where, "must be true or false (got " + value.dump() + ")");
         field = value.template get<bool>();
+      } else if constexpr (std::is_same_v<T, std::string>) {
+        if (!value.is_string()) throw ConfigError(where, "must be a string (got " + value.dump() + ")");
+        field = value.template get<std::string>();
       } else if constexpr (std::is_integral_v<T>) {
         if (!value.is_number_integer()) throw ConfigError(where, "must be an integer (got " + value.dump() + ")");
         field = NumberAs<T>(value, where);

@@ -91,3 +91,68 @@ TEST(BallExplore, DISABLED_Estimates) {
 }
 }  // namespace
 }  // namespace spikefly::scenarios
+#include <sstream>
+#include <string>
+#include "server/engine/seeding.h"
+namespace spikefly::scenarios {
+namespace {
+// PARAMS="margin_m=0.2,size_scale=0.8" N=150 SEED=101: the camera policy on the
+// throws of `baseline ball --seed SEED --episodes N` (the evaluation stream 2).
+TEST(BallExplore, DISABLED_Grid) {
+  BallAvoidanceParams p;
+  BallCameraParams c;
+  if (const char* env = std::getenv("PARAMS")) {
+    std::stringstream ss(env);
+    std::string item;
+    while (std::getline(ss, item, ',')) {
+      const auto eq = item.find('=');
+      const std::string k = item.substr(0, eq);
+      const double val = std::stod(item.substr(eq + 1));
+      VisitFields(c, [&](const char* name, auto& field, const char*) {
+        if (k == name) field = static_cast<std::remove_reference_t<decltype(field)>>(val);
+      });
+    }
+  }
+  const int N = std::getenv("N") ? std::atoi(std::getenv("N")) : 150;
+  const std::uint64_t seed = std::getenv("SEED") ? std::strtoull(std::getenv("SEED"), nullptr, 10) : 101;
+  BallAvoidance env(p);
+  CameraPolicy cam(p, c);
+  double sum = 0; int hits = 0, stay = 0, harmless = 0, threat = 0;
+  for (int k = 0; k < N; ++k) {
+    const std::uint64_t s = engine::SeedFor(seed, 2, static_cast<std::uint64_t>(k));
+    BallObservation obs = env.Reset(s);
+    cam.Reset(s);
+    BallInfo info = env.info();
+    BallStep st;
+    std::string log;
+    char buf[400];
+    int last_frames = 0;
+    do {
+      const BallAction a = cam.Act(obs, info);
+      if (obs.frame_ready && cam.estimate().valid) {
+        const auto& e = cam.estimate();
+        // Where the estimated path (no drag) and the true one cross x = 0.
+        auto cross = [&](Eigen::Vector3d q, Eigen::Vector3d v) {
+          double t = 0;
+          while (q.x() > 0 && t < 3) { q += 0.001 * v; v.z() -= 0.00981; t += 0.001; }
+          return Eigen::Vector3d(t, q.y(), q.z());
+        };
+        const Eigen::Vector3d ce = cross(e.p_W, e.v_W), ct = cross(info.ball.p_W, info.ball.v_W);
+        std::snprintf(buf, sizeof buf, "  t %5.0f fr %2d%s est cross dt %.3f y %5.2f z %4.2f | true dt %.3f y %5.2f z %4.2f | a %s y %.2f\n",
+                      obs.time_ms, e.frames, e.frames == last_frames ? "*" : " ", ce.x() , ce.y(), ce.z(), ct.x(), ct.y(), ct.z(), BallActionName(a), info.uav.p_W.y());
+        last_frames = e.frames;
+        log += buf;
+      }
+      st = env.Step(a);
+      obs = st.observation;
+      info = st.info;
+    } while (!st.terminated && !st.truncated);
+    if (std::getenv("DIAG") && info.hit) std::printf("HIT episode %d t %.0f uav y %.2f\n%s", k, obs.time_ms, info.uav.p_W.y(), log.c_str());
+    sum += info.episode_return;
+    if (info.harmless) { ++harmless; stay += info.max_distance_m < 0.2; } else { ++threat; hits += info.hit; }
+  }
+  std::printf("GRID %s mean %.4f hit_threat %.3f stay %.3f\n", std::getenv("PARAMS") ? std::getenv("PARAMS") : "-",
+              sum / N, static_cast<double>(hits) / threat, static_cast<double>(stay) / harmless);
+}
+}  // namespace
+}  // namespace spikefly::scenarios
