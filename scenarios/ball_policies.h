@@ -260,7 +260,7 @@ struct BallCameraParams {
   double size_sigma_px = 0.7;    // noise of the diameter in the fit
   int fit_iterations = 6;        // Gauss-Newton steps per new frame
   double margin_m = 0.15;        // the planner's safety margin (covers the estimate's error)
-  int lead_ms = 0;               // the planner starts a dodge this much before the latest safe start
+  int lead_ms = 50;              // the planner starts a dodge this much before the latest safe start
 };
 
 template <class Params, class Visitor>

@@ -98,6 +98,25 @@ TEST(BallReferenceTest, TheTaskNeedsEyesBlindBestIsBelowEightTenthsOfTheOracle) 
   EXPECT_LT(l.Score(left.mean_return), 0.0);
 }
 
+// The camera-only heuristic (events and odometry, no true ball state; its
+// defaults fitted on other throws, docs/results.md "Sixth pass (ball6)")
+// beats the best blind plan in hindsight on a fixed set of default throws.
+TEST(BallReferenceTest, CameraHeuristicBeatsBlindBest) {
+  const scenarios::BallAvoidanceParams p;
+  const std::vector<std::uint64_t> seeds = BallThrowSeeds(7, kBallEvalStream, 12);
+  const BallPolicyResult camera = RunBallPolicy("camera", p, seeds, 2);
+  const BallPolicyResult blind = RunBallPolicy("blind-best", p, seeds, 2);
+  std::printf("12 throws: camera %.3f (success %.3f, hit %.3f, stay %.3f), blind-best %.3f (%s)\n", camera.mean_return,
+              camera.success_rate, camera.hit_rate_threatening, camera.stay_rate_harmless, blind.mean_return,
+              blind.plan.c_str());
+  // Measured: 2.751 against 2.133 (hover 1250 ms, right 350 ms, fly back), no hit, every harmless throw stayed.
+  EXPECT_GT(camera.mean_return, blind.mean_return + 0.3);
+  EXPECT_GT(camera.stay_rate_harmless, 0.8);
+  const std::vector<std::uint64_t> few(seeds.begin(), seeds.begin() + 3);
+  EXPECT_EQ(RunBallPolicy("camera", p, few, 1).mean_return, RunBallPolicy("camera", p, few, 2).mean_return)
+      << "any thread count";
+}
+
 TEST(BallReferenceTest, InputEncoderCountsTheFlightsClockInFrames) {
   BallInputParams p;
   p.clock_bins = 3;
@@ -225,6 +244,39 @@ TEST(BallTrainerTest, ImitationLearnsTheOraclesLabelsOnAnyThreadCount) {
     EXPECT_GE(e.teacher_agreement, 0.0) << agent;
     EXPECT_LT(one.EvaluateStream(3, kBallEvalStream, 2).teacher_agreement, 0.0) << agent << ": no teacher";
   }
+}
+
+// The same warm start with the camera-only teacher (its labels are a
+// function of the agent's own inputs): deterministic on one and two
+// threads, the labels reach the update, the teacher flies its throws.
+TEST(BallTrainerTest, ImitationOfTheCameraTeacherOnAnyThreadCount) {
+  auto config = [&](int threads) {
+    BallConfig c = SmallRun("snn", threads);
+    c.training.episodes_per_batch = 4;
+    c.training.imitation_episodes = 4;
+    c.training.imitation_teacher = "camera";
+    c.training.imitation_oracle_start = 1.0;
+    c.training.imitation_oracle_end = 1.0;
+    c.training.imitation_hover_weight = 0.2;
+    c.training.validate_every = 0;
+    return c;
+  };
+  BallTrainer one(7, config(1), 4), two(7, config(2), 4);
+  NullSink sink;
+  nlohmann::json row;
+  while (!one.finished()) row = one.Advance(sink);
+  Train(two, sink);
+  const WeightsExport a = one.ExportWeights(), b = two.ExportWeights();
+  for (std::size_t i = 0; i < a.tensors.size(); ++i) EXPECT_EQ(a.tensors[i].data, b.tensors[i].data) << a.tensors[i].name;
+  BallTrainer fresh(7, config(1), 0);
+  EXPECT_NE(fresh.ExportWeights().tensors[0].data, a.tensors[0].data);
+  std::printf("camera-flown imitation batch: success %.3f, return %.3f, agreement %.3f\n",
+              row["success_rate"].get<double>(), row["return"].get<double>(), row["train_agreement"].get<double>());
+  EXPECT_GT(row["return"].get<double>(), 1.5) << "the camera teacher flew these throws";
+  const double agreement = row["train_agreement"].get<double>();
+  EXPECT_GT(agreement, 0.0);
+  EXPECT_LE(agreement, 1.0);
+  EXPECT_EQ(one.config()["training"]["imitation_teacher"], "camera");
 }
 
 TEST(BallTrainerTest, SpikingAgentLearnsToDodgeInAShortRun) {
@@ -366,6 +418,12 @@ TEST(BallTrainerTest, BadConfigIsRejectedNamingTheField) {
   EXPECT_EQ(message({{"training", {{"imitation_home", 2}}}}).rfind("training.imitation_home: ", 0), 0u);
   EXPECT_EQ(message({{"training", {{"imitation_hover_weight", -1.0}}}}).rfind("training.imitation_hover_weight: ", 0), 0u);
   EXPECT_EQ(message({{"training", {{"imitation_margin_m", -0.1}}}}).rfind("training.imitation_margin_m: ", 0), 0u);
+  EXPECT_EQ(message({{"training", {{"imitation_teacher", "teacher"}}}}).rfind("training.imitation_teacher: ", 0), 0u);
+  EXPECT_EQ(message({{"training", {{"imitation_teacher", 1}}}}).rfind("training.imitation_teacher: ", 0), 0u);
+  EXPECT_EQ(message({{"training", {{"imitation_teacher", "camera"}}}}), "accepted");
+  EXPECT_EQ(message({{"camera_policy", {{"margin_m", -1.0}}}}).rfind("camera_policy.margin_m: ", 0), 0u);
+  EXPECT_EQ(message({{"camera_policy", {{"min_frames", 1}}}}).rfind("camera_policy.min_frames: ", 0), 0u);
+  EXPECT_EQ(message({{"camera_policy", {{"no_such", 1}}}}).rfind("camera_policy.no_such: unknown field", 0), 0u);
   EXPECT_EQ(message({{"curriculum", {{"reward", {{"hit_penalty_factor", 0.5}}}}}}).rfind("curriculum.hit_penalty_factor", 0),
             0u);
   EXPECT_EQ(message({{"curriculum", {{"nope", nlohmann::json::object()}}}}).rfind("curriculum.nope: ", 0), 0u);
