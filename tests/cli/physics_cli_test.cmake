@@ -53,6 +53,14 @@ if(NOT episodes EQUAL 20 OR oracle LESS 0.95 OR NOT hover LESS 0.5)
   message(FATAL_ERROR "baseline: oracle ${oracle}, hover ${hover}, episodes ${episodes}")
 endif()
 
+# the camera-only heuristic, with its settings from --config.
+run_ok(o baseline ball --policy camera --episodes 3 --seed 5 --config "{\"camera_policy\": {\"margin_m\": 0.2}}")
+string(JSON policy GET "${o}" policy)
+string(JSON score GET "${o}" score)
+if(NOT policy STREQUAL "camera")
+  message(FATAL_ERROR "baseline camera: ${o}")
+endif()
+
 # perceive: accuracy and detection over random placements.
 run_ok(o perceive window --placements 100 --seed 2 --sensor-noise-std-gray 0 --sensor-texture-contrast 0
        --sensor-light-gradient-max-per-m 0 --perception-blur-sigma-px 0 --episode-window-side-spread-m 0
@@ -65,6 +73,7 @@ endif()
 
 # Bad input: exit code 2 and the field's name.
 run_bad(policy baseline ball --policy teleport --episodes 3)
+run_bad(camera_policy.margin_m baseline ball --policy camera --episodes 2 --config "{\"camera_policy\": {\"margin_m\": -1}}")
 run_bad(episodes baseline ball --episodes 0)
 run_bad(radius_m baseline ball --episodes 2 --ball-radius-m -1)
 run_bad(scenario render --scenario moon --out ${OUT}/moon)
