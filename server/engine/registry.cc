@@ -82,6 +82,7 @@ nlohmann::json BallHelp(const BallConfig& c) {
   AddHelp(h, "ann.", Describe(c.ann));
   AddHelp(h, "input.", Describe(c.input));
   AddHelp(h, "training.", Describe(c.training));
+  AddHelp(h, "camera_policy.", Describe(c.camera_policy));
   VisitGroups(c.scenario, [&](const char* name, const auto& group) { AddHelp(h, std::string("scenario.") + name + ".", Describe(group)); });
   VisitGroups(c.curriculum, [&](const char* name, const auto& group) {
     AddHelp(h, std::string("curriculum.") + name + ".", Describe(group));
