@@ -14,7 +14,7 @@ SparseColumns::SparseColumns(int rows, int cols, int reserve)
   touched_.reserve(static_cast<std::size_t>(cols));
 }
 
-std::int32_t SparseColumns::Touch(int j) {
+std::int32_t SparseColumns::Touch(int j, bool zero) {
   assert(j >= 0 && j < cols_);
   const auto s = static_cast<std::int32_t>(touched_.size());
   if (s == data_.cols()) {
@@ -24,7 +24,7 @@ std::int32_t SparseColumns::Touch(int j) {
     data_.conservativeResize(Eigen::NoChange, grown);
   }
   touched_.push_back(j);
-  data_.col(s).setZero();
+  if (zero) data_.col(s).setZero();
   return s;
 }
 
@@ -110,11 +110,42 @@ bool SameNeurons(const std::vector<Spike>& s, std::size_t a, std::size_t a_end, 
   return true;
 }
 
-// The backward pass; input_col(j) is the first layer's gradient column j
-// (written with -=), layer(l) layer l's (l >= 1) dense gradient.
-template <class InputColumn, class Layer>
+// c = c - g, or c = (c - g) + push (fused), or for a fresh column (whose
+// entries are unset, standing for zeros) c = 0 - g, (0 - g) + push: the
+// same operations in the same order as the separate passes.
+SPIKEFLY_CLONES
+void SubtractColumn(Scalar* __restrict c, const Scalar* __restrict g, const Scalar* __restrict push, bool fresh,
+                    int n) {
+  if (push == nullptr) {
+    if (fresh) {
+      for (int i = 0; i < n; ++i) c[i] = Scalar(0) - g[i];
+    } else {
+      for (int i = 0; i < n; ++i) c[i] -= g[i];
+    }
+  } else if (fresh) {
+    for (int i = 0; i < n; ++i) c[i] = (Scalar(0) - g[i]) + push[i];
+  } else {
+    for (int i = 0; i < n; ++i) c[i] = (c[i] - g[i]) + push[i];
+  }
+}
+
+// The first layer's dense gradient: columns of a Weights.
+struct DenseInput {
+  Weights& g;
+  Scalar* col_for_write(int j, bool& fresh) {
+    fresh = false;
+    return g.col(j).data();
+  }
+};
+
+// The backward pass; input.col_for_write(j, fresh) is the first layer's
+// gradient column j, layer(l) layer l's (l >= 1) dense gradient; `push`
+// (optional) is added to its columns (see ColumnPush), fused into the last
+// write of each column by the input step loop.
+template <class Input, class Layer>
 void Accumulate(const LifModel& model, const Network& net, NetworkState& s,
-                const Eigen::Ref<const Eigen::VectorXd>& dloss_dt, InputColumn&& input_col, Layer&& layer) {
+                const Eigen::Ref<const Eigen::VectorXd>& dloss_dt, Input& input, Layer&& layer,
+                const ColumnPush& push) {
   assert(dloss_dt.size() == net.n_outputs());
   const LifParams& p = model.params();
   const double inv_kappa = 1.0 / model.kappa();
@@ -135,11 +166,31 @@ void Accumulate(const LifModel& model, const Network& net, NetworkState& s,
       // before the columns are written.
       const std::vector<Spike>& pre = s.input.spikes;
       Vector& g = post.back_col;
+      const auto rows = static_cast<int>(g.size());
+      // mark[j] for a pushed column j: the index in `pre` of its last spike
+      // (-2: none yet), then -3 once pushed; -1 for every other neuron.
+      std::int32_t* mark = s.input.back_mark.data();
+      const bool pushing = push.push != nullptr;
+      if (pushing) {
+        for (const std::int32_t j : push.cols) mark[j] = -2;
+        for (std::size_t q = 0; q < pre.size(); ++q)
+          if (mark[pre[q].neuron] != -1) mark[pre[q].neuron] = static_cast<std::int32_t>(q);
+      }
       bool pending = false;
       std::size_t ga = 0, gb = 0;  // the input spikes whose columns g is for
+      std::size_t ge = 0;          // the end of the last input step summed into g
       auto flush = [&] {
-        if (pending)
-          for (std::size_t q = ga; q < gb; ++q) input_col(pre[q].neuron) -= g;
+        if (pending) {
+          for (std::size_t q = ga; q < gb; ++q) {
+            const std::int32_t j = pre[q].neuron;
+            // The column's last write: its last spike was summed into g.
+            const bool last = pushing && mark[j] >= 0 && static_cast<std::size_t>(mark[j]) < ge;
+            bool fresh = false;
+            Scalar* c = input.col_for_write(j, fresh);
+            SubtractColumn(c, g.data(), last ? push.push : nullptr, fresh, rows);
+            if (last) mark[j] = -3;
+          }
+        }
         pending = false;
       };
       for (std::size_t a = 0; a < pre.size();) {
@@ -156,9 +207,21 @@ void Accumulate(const LifModel& model, const Network& net, NetworkState& s,
           ga = a;
           gb = b;
         }
+        if (pending) ge = b;
         a = b;
       }
       flush();
+      if (pushing) {
+        // Columns without a fused push (no spike, or none written at their last spike).
+        for (const std::int32_t j : push.cols) {
+          if (mark[j] != -3) {
+            bool fresh = false;
+            Scalar* c = input.col_for_write(j, fresh);
+            for (int i = 0; i < rows; ++i) c[i] = (fresh ? Scalar(0) : c[i]) + push.push[i];
+          }
+          mark[j] = -1;
+        }
+      }
       continue;
     }
     const LayerState& below = s.layers[l - 1];
@@ -222,19 +285,18 @@ void AccumulateSpikeTimeGradient(const LifModel& model, const Network& net, Netw
                                  const Eigen::Ref<const Eigen::VectorXd>& dloss_dt,
                                  std::vector<Weights>& grads) {
   assert(grads.size() == net.layers.size());
+  DenseInput input{grads[0]};
   Accumulate(
-      model, net, s, dloss_dt, [&](int j) { return grads[0].col(j); },
-      [&](std::size_t l) -> Weights& { return grads[l]; });
+      model, net, s, dloss_dt, input, [&](std::size_t l) -> Weights& { return grads[l]; }, ColumnPush{});
 }
 
 void AccumulateSpikeTimeGradient(const LifModel& model, const Network& net, NetworkState& s,
                                  const Eigen::Ref<const Eigen::VectorXd>& dloss_dt, SparseColumns& first,
-                                 std::span<Weights> upper) {
+                                 std::span<Weights> upper, const ColumnPush& push) {
   assert(upper.size() + 1 == net.layers.size());
   assert(first.rows() == net.layers[0].rows() && first.cols() == net.layers[0].cols());
   Accumulate(
-      model, net, s, dloss_dt, [&](int j) { return first.col(j); },
-      [&](std::size_t l) -> Weights& { return upper[l - 1]; });
+      model, net, s, dloss_dt, first, [&](std::size_t l) -> Weights& { return upper[l - 1]; }, push);
 }
 
 bool FirstSpikeGradient(const LifModel& model, const Network& net, NetworkState& s, int output,

@@ -51,8 +51,17 @@ class SparseColumns {
   // Column j for writing, zeroed when first touched.
   Column col(int j) {
     std::int32_t& s = slot_[static_cast<std::size_t>(j)];
-    if (s < 0) s = Touch(j);
+    if (s < 0) s = Touch(j, true);
     return data_.col(s);
+  }
+  // Column j's storage for writing; when it is first touched, `fresh` is
+  // set and its entries are left unset: the caller writes every one of
+  // them (as if it had been zero).
+  Scalar* col_for_write(int j, bool& fresh) {
+    std::int32_t& s = slot_[static_cast<std::size_t>(j)];
+    fresh = s < 0;
+    if (fresh) s = Touch(j, false);
+    return data_.col(s).data();
   }
   // The k-th touched column (k < n_touched()).
   ConstColumn stored(int k) const { return data_.col(k); }
@@ -76,7 +85,7 @@ class SparseColumns {
   Weights ToDense() const;
 
  private:
-  std::int32_t Touch(int j);
+  std::int32_t Touch(int j, bool zero);
 
   int rows_ = 0, cols_ = 0;
   std::vector<std::int32_t> slot_;     // (cols) storage column of a column, -1 = untouched
@@ -95,13 +104,23 @@ void AccumulateSpikeTimeGradient(const LifModel& model, const Network& net, Netw
                                  const Eigen::Ref<const Eigen::VectorXd>& dloss_dt,
                                  std::vector<Weights>& grads);
 
+// A vector added to some of the first layer's gradient columns after the
+// backward pass (the learning step's recruit push): column j += push for
+// every j of `cols` (no repeats).
+struct ColumnPush {
+  std::span<const std::int32_t> cols;
+  const Scalar* push = nullptr;  // (rows of layer 0); nullptr: no push
+};
+
 // The same with the first layer's gradient sparse (`first`, shaped like
 // net.layers[0]) and the layers above dense (upper[l - 1] for layer l):
 // the same additions on the same entries, so the same bits as the dense
-// call's columns.
+// call's columns. With a push, first.col(j) += push.push for j in push.cols
+// afterwards, fused into the backward pass's last write of the column where
+// it has one ((c - g) + push: the same bits as the two passes).
 void AccumulateSpikeTimeGradient(const LifModel& model, const Network& net, NetworkState& s,
                                  const Eigen::Ref<const Eigen::VectorXd>& dloss_dt, SparseColumns& first,
-                                 std::span<Weights> upper);
+                                 std::span<Weights> upper, const ColumnPush& push = {});
 
 // Gradient of one output's first spike time: grads = dt_o/dW (set, not
 // accumulated). Returns false, leaving grads zero, when the output is silent.

@@ -284,21 +284,25 @@ void AccumulateUpdateInto(const HiddenActorCritic& ac, HiddenWindow& w, const Hi
       if (late) w.dloss_dt[b] -= p.latency_weight;
     }
   }
-  backward(w.dloss_dt);
+  // Silent neurons have no gradient: push their weights from what fired.
+  // The push of the input columns (r times the silent mask: 1 silent, 0
+  // fired, + 0 leaves a fired neuron's entry as it is) is handed to the
+  // backward pass, which adds it in its own write of each column.
+  LayerState& hidden = w.net.layers[0];
+  const LayerState& out = w.net.layers[1];
+  ColumnPush push;
+  if (p.recruit_hidden > 0.0 && hidden.n_fired < 2 * h) {
+    hidden.back_push = static_cast<Scalar>(p.recruit_hidden) * hidden.silent;
+    push.cols = w.driven;  // the pixels, then the bias neuron
+    push.push = hidden.back_push.data();
+  }
+  if (!backward(w.dloss_dt, push) && push.push != nullptr) {
+    for (const std::int32_t j : w.driven) input_col(j) += hidden.back_push;
+  }
   // Layer 1 is block-structured: the entries held at zero get no update.
   g1.topRightCorner(na, h).setZero();
   g1.bottomLeftCorner(1, h).setZero();
 
-  // Silent neurons have no gradient: push their weights from what fired.
-  const LayerState& hidden = w.net.layers[0];
-  const LayerState& out = w.net.layers[1];
-  if (p.recruit_hidden > 0.0 && hidden.n_fired < 2 * h) {
-    const auto r = static_cast<Scalar>(p.recruit_hidden);
-    // Whole columns, r times the silent mask (1 silent, 0 fired: + 0 leaves
-    // a fired neuron's entry as it is), vectorised and branch-free.
-    for (const std::int32_t j : w.pixels) input_col(j) += r * hidden.silent;
-    if (p.bias_input) input_col(ac.n_pixels()) += r * hidden.silent;
-  }
   if (p.recruit_output > 0.0) {
     const auto r = static_cast<Scalar>(p.recruit_output);
     for (int o = 0; o <= na; ++o) {
@@ -318,7 +322,10 @@ void HiddenActorCritic::AccumulateUpdate(HiddenWindow& w, const HiddenDecision& 
                                          std::vector<Weights>& grads, std::vector<std::uint8_t>& touched) const {
   AccumulateUpdateInto(
       *this, w, d, action, delta, [&](int j) { return grads[0].col(j); }, grads[1],
-      [&](const Eigen::VectorXd& dloss) { AccumulateSpikeTimeGradient(model_, net_, w.net, dloss, grads); });
+      [&](const Eigen::VectorXd& dloss, const ColumnPush&) {
+        AccumulateSpikeTimeGradient(model_, net_, w.net, dloss, grads);
+        return false;  // the push is added afterwards
+      });
   for (const Spike& sp : w.net.input.spikes) touched[static_cast<std::size_t>(sp.neuron)] = 1;
   for (const std::int32_t j : w.pixels) touched[static_cast<std::size_t>(j)] = 1;
   if (params_.bias_input) touched[static_cast<std::size_t>(n_pixels_)] = 1;
@@ -328,8 +335,9 @@ void HiddenActorCritic::AccumulateUpdate(HiddenWindow& w, const HiddenDecision& 
                                          SparseColumns& g0, Weights& g1) const {
   AccumulateUpdateInto(
       *this, w, d, action, delta, [&](int j) { return g0.col(j); }, g1,
-      [&](const Eigen::VectorXd& dloss) {
-        AccumulateSpikeTimeGradient(model_, net_, w.net, dloss, g0, std::span<Weights>(&g1, 1));
+      [&](const Eigen::VectorXd& dloss, const ColumnPush& push) {
+        AccumulateSpikeTimeGradient(model_, net_, w.net, dloss, g0, std::span<Weights>(&g1, 1), push);
+        return true;
       });
 }
 

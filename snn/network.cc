@@ -35,6 +35,7 @@ InputState MakeInputState(const LifModel& model, int n_in) {
   s.since.assign(n, 0);
   s.train_start.assign(n, -1);
   s.next_fire.assign(n, 0);
+  s.back_mark.assign(n, -1);
   s.is_dirty.assign(n, 0);
   s.dirty.reserve(n);
   s.active.reserve(n);
@@ -183,6 +184,7 @@ LayerState MakeLayerState(int n_out, int n_pre, int window_steps) {
   s.back_f = Eigen::VectorXd::Zero(n_out);
   s.back_scale = Eigen::VectorXd::Zero(n_out);
   s.back_terms.assign(8 * n, 0.0);
+  s.back_push = Vector::Zero(n_out);
   s.spikes.reserve(static_cast<std::size_t>(n_out));
   return s;
 }

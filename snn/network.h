@@ -64,6 +64,9 @@ struct InputState {
   // the next spike step of each active neuron.
   std::vector<std::int32_t> train_start;  // (n_in)
   std::vector<std::int32_t> next_fire;    // (n_in)
+  // Scratch of the backward pass (AccumulateSpikeTimeGradient with a
+  // ColumnPush): -1 outside it.
+  std::vector<std::int32_t> back_mark;    // (n_in)
 };
 
 // State of one spike-driven layer during a window (structure of arrays).
@@ -85,6 +88,7 @@ struct LayerState {
   Eigen::VectorXd back_f;          // (n_out) scratch of the backward pass: crossing fraction f of each first spike
   Eigen::VectorXd back_scale;      // (n_out) ... adjoint * dt / max(dV, min_dV)
   std::vector<double> back_terms;  // (8 n_out) scratch of the backward pass: per-spike kernel coefficients
+  Vector back_push;                // (n_out) scratch of the learning step: a push added to some input columns
   // exp(-(step * dt - time_ms) / tau0) and the same for tau1 of each first
   // spike: how much of it a downstream trace has lost when it is integrated
   // at the end of its step (1 for on-grid spikes). Valid if fired, in every
