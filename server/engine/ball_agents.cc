@@ -4,6 +4,7 @@
 #include <cmath>
 #include <sstream>
 #include <stdexcept>
+#include <utility>
 
 #include "scenarios/ball_avoidance.h"
 #include "server/engine/config_json.h"
@@ -467,17 +468,69 @@ void Validate(const BallInputParams& p) {
   if (p.clock_bins < 0 || p.clock_bins > 1000) Reject("clock_bins", p.clock_bins, "must be in [0, 1000]");
   if (p.clock_bin_frames < 1 || p.clock_bin_frames > 1000)
     Reject("clock_bin_frames", p.clock_bin_frames, "must be in [1, 1000]");
+  if (p.pixels != 0 && p.pixels != 1) Reject("pixels", p.pixels, "must be 0 or 1");
+  const std::pair<const char*, int> bins[] = {
+      {"stats_x_bins", p.stats_x_bins},          {"stats_y_bins", p.stats_y_bins},
+      {"stats_extent_bins", p.stats_extent_bins}, {"stats_count_bins", p.stats_count_bins},
+      {"stats_shift_x_bins", p.stats_shift_x_bins}, {"stats_shift_y_bins", p.stats_shift_y_bins},
+      {"stats_growth_bins", p.stats_growth_bins}};
+  bool stats = false;
+  for (const auto& [name, n] : bins) {
+    if (n < 0 || n > 1000) Reject(name, n, "must be in [0, 1000]");
+    stats = stats || n > 0;
+  }
+  if (!std::isfinite(p.stats_extent_max_px) || p.stats_extent_max_px <= 1.0)
+    Reject("stats_extent_max_px", p.stats_extent_max_px, "must be a finite number > 1");
+  if (!std::isfinite(p.stats_count_max) || p.stats_count_max <= 1.0)
+    Reject("stats_count_max", p.stats_count_max, "must be a finite number > 1");
+  snn::check::Positive("stats_shift_range_px", p.stats_shift_range_px);
+  snn::check::Positive("stats_growth_range_px", p.stats_growth_range_px);
+  if (p.stats_lag_frames < 1 || p.stats_lag_frames > 64)
+    Reject("stats_lag_frames", p.stats_lag_frames, "must be in [1, 64]");
+  if (p.stats_spread < 0 || p.stats_spread > 100) Reject("stats_spread", p.stats_spread, "must be in [0, 100]");
+  if (p.stats_copies < 1 || p.stats_copies > 100) Reject("stats_copies", p.stats_copies, "must be in [1, 100]");
+  if (p.pixels == 0 && !stats && p.odometry_bins == 0 && p.clock_bins == 0)
+    Reject("pixels", p.pixels, "0 leaves no input: set stats_*_bins, odometry_bins or clock_bins");
 }
 
+namespace {
+
+// The bin of v among `bins` equal bins over [lo, hi] (outer bins open).
+int LinearBin(double v, double lo, double hi, int bins) {
+  return std::clamp(static_cast<int>(std::floor((v - lo) / (hi - lo) * bins)), 0, bins - 1);
+}
+
+// The bin of v >= 1 among `bins` log-spaced bins over [1, hi] (outer bins open).
+int LogBin(double v, double hi, int bins) {
+  return LinearBin(std::log(std::max(v, 1.0)), 0.0, std::log(hi), bins);
+}
+
+}  // namespace
+
 BallInputEncoder::BallInputEncoder(const BallInputParams& p, int width_px, int height_px)
-    : p_(p), width_(width_px), n_pixels_(width_px * height_px) {
+    : p_(p), width_(width_px), height_(height_px), n_pixels_(width_px * height_px) {
   Validate(p);
   if (width_px < 1 || height_px < 1) Reject("n_pixels", n_pixels_, "the camera must have at least one pixel");
   cells_x_ = (width_px + p.pool_px - 1) / p.pool_px;
   n_cells_ = cells_x_ * ((height_px + p.pool_px - 1) / p.pool_px);
-  odometry_first_ = n_cells_ * p.frames * (p.polarity ? 2 : 1);
+  odometry_first_ = p.pixels ? n_cells_ * p.frames * (p.polarity ? 2 : 1) : 0;
   clock_first_ = odometry_first_ + (p.odometry_bins > 0 ? p.odometry_bins + 2 : 0);
-  n_inputs_ = clock_first_ + p.clock_bins;
+  stats_first_ = clock_first_ + p.clock_bins;
+  int next = stats_first_;
+  auto place = [&](int& first, int bins) {
+    first = next;
+    next += bins * p.stats_copies;
+  };
+  place(stats_x_first_, p.stats_x_bins);
+  place(stats_y_first_, p.stats_y_bins);
+  place(stats_extent_first_, p.stats_extent_bins);
+  place(stats_count_first_, p.stats_count_bins);
+  place(stats_shift_x_first_, p.stats_shift_x_bins);
+  place(stats_shift_y_first_, p.stats_shift_y_bins);
+  place(stats_growth_first_, p.stats_growth_bins);
+  n_inputs_ = next;
+  stats_on_ = n_inputs_ > stats_first_;
+  stats_.assign(static_cast<std::size_t>(p.stats_lag_frames + 1), FrameStats{});
   history_.resize(static_cast<std::size_t>(p.frames));
   for (auto& h : history_) h.reserve(static_cast<std::size_t>(n_pixels_));
   active_.reserve(static_cast<std::size_t>(n_inputs_));
@@ -489,6 +542,9 @@ void BallInputEncoder::Reset() {
   newest_ = 0;
   stored_ = 0;
   frames_seen_ = 0;
+  for (FrameStats& f : stats_) f = FrameStats{};
+  stats_newest_ = 0;
+  stats_stored_ = 0;
 }
 
 void BallInputEncoder::PushFrame(std::span<const physics::PixelEvent> events) {
@@ -497,12 +553,40 @@ void BallInputEncoder::PushFrame(std::span<const physics::PixelEvent> events) {
   h.assign(events.begin(), events.end());
   stored_ = std::min(stored_ + 1, p_.frames);
   ++frames_seen_;
+  // The retina stage: this frame's statistics (pixel centres at +0.5).
+  const int ring = static_cast<int>(stats_.size());
+  stats_newest_ = (stats_newest_ + 1) % ring;
+  stats_stored_ = std::min(stats_stored_ + 1, ring);
+  FrameStats& f = stats_[static_cast<std::size_t>(stats_newest_)];
+  f = FrameStats{};
+  if (events.empty()) return;
+  int c_min = width_, c_max = -1, r_min = height_, r_max = -1;
+  double sx = 0.0, sy = 0.0;
+  for (const physics::PixelEvent& e : events) {
+    const int col = e.pixel % width_, row = e.pixel / width_;
+    sx += col;
+    sy += row;
+    c_min = std::min(c_min, col);
+    c_max = std::max(c_max, col);
+    r_min = std::min(r_min, row);
+    r_max = std::max(r_max, row);
+  }
+  f.count = static_cast<int>(events.size());
+  f.x_px = sx / f.count + 0.5;
+  f.y_px = sy / f.count + 0.5;
+  f.extent_px = std::max(c_max - c_min + 1, r_max - r_min + 1);
+}
+
+void BallInputEncoder::DriveBins(int first, int bins, int bin) {
+  const int lo = std::max(bin - p_.stats_spread, 0), hi = std::min(bin + p_.stats_spread, bins - 1);
+  for (int b = lo; b <= hi; ++b)
+    for (int c = 0; c < p_.stats_copies; ++c) active_.push_back(first + b * p_.stats_copies + c);
 }
 
 std::span<const std::int32_t> BallInputEncoder::Encode(double y_m, double v_mps) {
   active_.clear();
   const int copies = p_.polarity ? 2 : 1;
-  for (int age = 0; age < stored_; ++age) {
+  for (int age = 0; age < (p_.pixels ? stored_ : 0); ++age) {
     const auto& h = history_[static_cast<std::size_t>((newest_ - age + p_.frames) % p_.frames)];
     for (const physics::PixelEvent& e : h) {
       const int copy = age * copies + (p_.polarity && e.polarity < 0 ? 1 : 0);
@@ -525,6 +609,32 @@ std::span<const std::int32_t> BallInputEncoder::Encode(double y_m, double v_mps)
   if (p_.clock_bins > 0) {
     const int bin = std::min(std::max(frames_seen_ - 1, 0) / p_.clock_bin_frames, p_.clock_bins - 1);
     active_.push_back(clock_first_ + bin);
+  }
+  if (stats_on_ && stats_stored_ > 0) {
+    const FrameStats& f = stats_[static_cast<std::size_t>(stats_newest_)];
+    if (f.count > 0) {
+      if (p_.stats_x_bins > 0)
+        DriveBins(stats_x_first_, p_.stats_x_bins, LinearBin(f.x_px, 0.0, width_, p_.stats_x_bins));
+      if (p_.stats_y_bins > 0)
+        DriveBins(stats_y_first_, p_.stats_y_bins, LinearBin(f.y_px, 0.0, height_, p_.stats_y_bins));
+      if (p_.stats_extent_bins > 0)
+        DriveBins(stats_extent_first_, p_.stats_extent_bins,
+                  LogBin(f.extent_px, p_.stats_extent_max_px, p_.stats_extent_bins));
+      if (p_.stats_count_bins > 0)
+        DriveBins(stats_count_first_, p_.stats_count_bins, LogBin(f.count, p_.stats_count_max, p_.stats_count_bins));
+      const int ring = static_cast<int>(stats_.size());
+      const FrameStats& old = stats_[static_cast<std::size_t>((stats_newest_ + 1) % ring)];  // lag frames before
+      if (stats_stored_ == ring && old.count > 0) {
+        const double r = p_.stats_shift_range_px, g = p_.stats_growth_range_px;
+        if (p_.stats_shift_x_bins > 0)
+          DriveBins(stats_shift_x_first_, p_.stats_shift_x_bins, LinearBin(f.x_px - old.x_px, -r, r, p_.stats_shift_x_bins));
+        if (p_.stats_shift_y_bins > 0)
+          DriveBins(stats_shift_y_first_, p_.stats_shift_y_bins, LinearBin(f.y_px - old.y_px, -r, r, p_.stats_shift_y_bins));
+        if (p_.stats_growth_bins > 0)
+          DriveBins(stats_growth_first_, p_.stats_growth_bins,
+                    LinearBin(f.extent_px - old.extent_px, -g, g, p_.stats_growth_bins));
+      }
+    }
   }
   return active_;
 }

@@ -51,7 +51,26 @@ namespace spikefly::engine {
 //  * with clock_bins > 0, the time since the episode started, counted in
 //    camera frames (one-hot, clock_bin_frames frames per bin, the last bin
 //    open): the flight's own clock, which the blind policies time their
-//    dodge with (it tells nothing of the release, which the camera shows).
+//    dodge with (it tells nothing of the release, which the camera shows);
+//  * with any stats_*_bins > 0, an event-statistics code (a fixed, non-learned
+//    "retina" stage computed from the same events, docs/results.md "Sixth
+//    pass (ball7)"): of the newest frame's events, population-coded, each
+//    quantity on its own bins: the blob's horizontal and vertical centroid
+//    (over the image), its extent (the larger side of the events' bounding
+//    box, log-spaced bins from 1 px to stats_extent_max_px: looming), the
+//    event count (log-spaced from 1 to stats_count_max), and, against the
+//    frame stats_lag_frames before it (when both have events), the
+//    centroid's shift (bearing drift, horizontal and vertical, over
+//    +-stats_shift_range_px) and the extent's change (over
+//    +-stats_growth_range_px). Each value drives its bin and stats_spread
+//    bins on each side (0: one-hot; k: overlapping receptive fields, a
+//    coarse population code); each such neuron is repeated stats_copies
+//    times (its weight in the sum grows with the copies). A frame without
+//    events drives none of them. With pixels 0 the event grid is left out
+//    and the agent sees the statistics (with odometry and clock) alone.
+// The input layout: [event grid (pixels 1)] [odometry] [clock] [statistics];
+// with every stats_*_bins 0 and pixels 1 (the defaults) it is the layout of
+// the configurations before the statistics existed, index for index.
 struct BallInputParams {
   int frames = 1;                  // camera frames on the input, newest first
   int polarity = 0;                // 1: on and off events on separate neurons
@@ -61,6 +80,21 @@ struct BallInputParams {
   double odometry_speed_mps = 0.3;  // lateral speed above this drives a direction neuron
   int clock_bins = 0;              // one-hot bins of the time since the start (0 = no clock input)
   int clock_bin_frames = 3;        // camera frames per clock bin (3 frames = 97 ms at 31 fps)
+  int pixels = 1;                  // 1: the event grid on the input; 0: left out (statistics alone)
+  int stats_x_bins = 0;            // bins of the events' horizontal centroid (0 = none)
+  int stats_y_bins = 0;            // bins of the vertical centroid (0 = none)
+  int stats_extent_bins = 0;       // log-spaced bins of the blob's extent (0 = none)
+  double stats_extent_max_px = 24.0;  // the extent bins span [1, this] px (outer bins open)
+  int stats_count_bins = 0;        // log-spaced bins of the event count (0 = none)
+  double stats_count_max = 300.0;  // the count bins span [1, this] events (last bin open)
+  int stats_shift_x_bins = 0;      // bins of the horizontal centroid shift over the lag (0 = none)
+  int stats_shift_y_bins = 0;      // bins of the vertical centroid shift (0 = none)
+  double stats_shift_range_px = 3.0;  // the shift bins span +-this (outer bins open)
+  int stats_growth_bins = 0;       // bins of the extent's change over the lag (0 = none)
+  double stats_growth_range_px = 3.0;  // the growth bins span +-this (outer bins open)
+  int stats_lag_frames = 1;        // shift and growth: newest frame against the one this many frames before
+  int stats_spread = 0;            // bins driven on each side of the value's (0 = one-hot)
+  int stats_copies = 1;            // input neurons per statistics bin
 };
 
 template <class Params, class Visitor>
@@ -75,6 +109,23 @@ void VisitFields(Params& p, Visitor&& v) {
   v("odometry_speed_mps", p.odometry_speed_mps, "lateral speed above this drives a direction neuron");
   v("clock_bins", p.clock_bins, "one-hot bins of the time since the episode started (0 = no clock input)");
   v("clock_bin_frames", p.clock_bin_frames, "camera frames per clock bin (the last bin is open)");
+  v("pixels", p.pixels, "1: the event grid on the input; 0: left out (the statistics, odometry, clock alone)");
+  v("stats_x_bins", p.stats_x_bins, "bins of the newest frame's event centroid, horizontal (0 = none)");
+  v("stats_y_bins", p.stats_y_bins, "bins of the event centroid, vertical (0 = none)");
+  v("stats_extent_bins", p.stats_extent_bins,
+    "log-spaced bins of the events' extent (bounding box's larger side; 0 = none)");
+  v("stats_extent_max_px", p.stats_extent_max_px, "the extent bins span [1, this] px (outer bins open)");
+  v("stats_count_bins", p.stats_count_bins, "log-spaced bins of the frame's event count (0 = none)");
+  v("stats_count_max", p.stats_count_max, "the count bins span [1, this] events (last bin open)");
+  v("stats_shift_x_bins", p.stats_shift_x_bins,
+    "bins of the horizontal centroid shift since stats_lag_frames before (bearing drift; 0 = none)");
+  v("stats_shift_y_bins", p.stats_shift_y_bins, "bins of the vertical centroid shift (0 = none)");
+  v("stats_shift_range_px", p.stats_shift_range_px, "the shift bins span +-this px (outer bins open)");
+  v("stats_growth_bins", p.stats_growth_bins, "bins of the extent's change since stats_lag_frames before (0 = none)");
+  v("stats_growth_range_px", p.stats_growth_range_px, "the growth bins span +-this px (outer bins open)");
+  v("stats_lag_frames", p.stats_lag_frames, "shift and growth compare the newest frame with the one this many before");
+  v("stats_spread", p.stats_spread, "statistics: bins driven on each side of the value's (0 = one-hot)");
+  v("stats_copies", p.stats_copies, "input neurons per statistics bin");
 }
 void Validate(const BallInputParams& p);
 
@@ -95,10 +146,32 @@ class BallInputEncoder {
   void PushFrame(std::span<const physics::PixelEvent> events);
   // The active inputs now, for a UAV at lateral offset y_m moving at v_mps.
   std::span<const std::int32_t> Encode(double y_m, double v_mps);
+  // First input index of the statistics code (n_inputs() when it is off).
+  int stats_first() const { return stats_first_; }
+
+  // One frame's event statistics (the retina stage).
+  struct FrameStats {
+    int count = 0;             // events
+    double x_px = 0, y_px = 0;  // centroid (pixel centres at col + 0.5, row + 0.5)
+    double extent_px = 0;      // larger side of the bounding box, in pixels (>= 1 with events)
+  };
+  // The newest frame's (all zero before the first frame).
+  const FrameStats& newest_stats() const { return stats_[static_cast<std::size_t>(stats_newest_)]; }
 
  private:
+  // Drives bins [bin - spread, bin + spread] of a quantity with `bins` bins
+  // whose first input is `first` (each bin stats_copies neurons).
+  void DriveBins(int first, int bins, int bin);
+
   BallInputParams p_;
-  int width_, n_pixels_, cells_x_, n_cells_, n_inputs_, odometry_first_, clock_first_;
+  int width_, height_, n_pixels_, cells_x_, n_cells_, n_inputs_, odometry_first_, clock_first_;
+  int stats_first_ = 0;
+  // First input of each statistics quantity (x, y, extent, count, shift x, shift y, growth).
+  int stats_x_first_ = 0, stats_y_first_ = 0, stats_extent_first_ = 0, stats_count_first_ = 0;
+  int stats_shift_x_first_ = 0, stats_shift_y_first_ = 0, stats_growth_first_ = 0;
+  bool stats_on_ = false;
+  std::vector<FrameStats> stats_;  // ring of stats_lag_frames + 1 frames' statistics
+  int stats_newest_ = 0, stats_stored_ = 0;
   int frames_seen_ = 0;  // frames pushed since Reset
   std::vector<std::uint8_t> seen_;  // (n_inputs) marks while encoding: each input once
   std::vector<std::vector<physics::PixelEvent>> history_;  // ring of `frames` frames
