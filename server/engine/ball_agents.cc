@@ -484,6 +484,7 @@ void Validate(const BallInputParams& p) {
   if (!std::isfinite(p.stats_count_max) || p.stats_count_max <= 1.0)
     Reject("stats_count_max", p.stats_count_max, "must be a finite number > 1");
   snn::check::Positive("stats_shift_range_px", p.stats_shift_range_px);
+  snn::check::Positive("stats_shift_y_range_px", p.stats_shift_y_range_px);
   snn::check::Positive("stats_growth_range_px", p.stats_growth_range_px);
   if (p.stats_lag_frames < 1 || p.stats_lag_frames > 64)
     Reject("stats_lag_frames", p.stats_lag_frames, "must be in [1, 64]");
@@ -625,11 +626,11 @@ std::span<const std::int32_t> BallInputEncoder::Encode(double y_m, double v_mps)
       const int ring = static_cast<int>(stats_.size());
       const FrameStats& old = stats_[static_cast<std::size_t>((stats_newest_ + 1) % ring)];  // lag frames before
       if (stats_stored_ == ring && old.count > 0) {
-        const double r = p_.stats_shift_range_px, g = p_.stats_growth_range_px;
+        const double r = p_.stats_shift_range_px, ry = p_.stats_shift_y_range_px, g = p_.stats_growth_range_px;
         if (p_.stats_shift_x_bins > 0)
           DriveBins(stats_shift_x_first_, p_.stats_shift_x_bins, LinearBin(f.x_px - old.x_px, -r, r, p_.stats_shift_x_bins));
         if (p_.stats_shift_y_bins > 0)
-          DriveBins(stats_shift_y_first_, p_.stats_shift_y_bins, LinearBin(f.y_px - old.y_px, -r, r, p_.stats_shift_y_bins));
+          DriveBins(stats_shift_y_first_, p_.stats_shift_y_bins, LinearBin(f.y_px - old.y_px, -ry, ry, p_.stats_shift_y_bins));
         if (p_.stats_growth_bins > 0)
           DriveBins(stats_growth_first_, p_.stats_growth_bins,
                     LinearBin(f.extent_px - old.extent_px, -g, g, p_.stats_growth_bins));

@@ -61,7 +61,7 @@ namespace spikefly::engine {
 //    event count (log-spaced from 1 to stats_count_max), and, against the
 //    frame stats_lag_frames before it (when both have events), the
 //    centroid's shift (bearing drift, horizontal and vertical, over
-//    +-stats_shift_range_px) and the extent's change (over
+//    +-stats_shift_range_px and +-stats_shift_y_range_px) and the extent's change (over
 //    +-stats_growth_range_px). Each value drives its bin and stats_spread
 //    bins on each side (0: one-hot; k: overlapping receptive fields, a
 //    coarse population code); each such neuron is repeated stats_copies
@@ -89,7 +89,8 @@ struct BallInputParams {
   double stats_count_max = 300.0;  // the count bins span [1, this] events (last bin open)
   int stats_shift_x_bins = 0;      // bins of the horizontal centroid shift over the lag (0 = none)
   int stats_shift_y_bins = 0;      // bins of the vertical centroid shift (0 = none)
-  double stats_shift_range_px = 3.0;  // the shift bins span +-this (outer bins open)
+  double stats_shift_range_px = 3.0;  // the horizontal shift bins span +-this (outer bins open)
+  double stats_shift_y_range_px = 3.0;  // the vertical shift bins span +-this (outer bins open)
   int stats_growth_bins = 0;       // bins of the extent's change over the lag (0 = none)
   double stats_growth_range_px = 3.0;  // the growth bins span +-this (outer bins open)
   int stats_lag_frames = 1;        // shift and growth: newest frame against the one this many frames before
@@ -120,7 +121,8 @@ void VisitFields(Params& p, Visitor&& v) {
   v("stats_shift_x_bins", p.stats_shift_x_bins,
     "bins of the horizontal centroid shift since stats_lag_frames before (bearing drift; 0 = none)");
   v("stats_shift_y_bins", p.stats_shift_y_bins, "bins of the vertical centroid shift (0 = none)");
-  v("stats_shift_range_px", p.stats_shift_range_px, "the shift bins span +-this px (outer bins open)");
+  v("stats_shift_range_px", p.stats_shift_range_px, "the horizontal shift bins span +-this px (outer bins open)");
+  v("stats_shift_y_range_px", p.stats_shift_y_range_px, "the vertical shift bins span +-this px (outer bins open)");
   v("stats_growth_bins", p.stats_growth_bins, "bins of the extent's change since stats_lag_frames before (0 = none)");
   v("stats_growth_range_px", p.stats_growth_range_px, "the growth bins span +-this px (outer bins open)");
   v("stats_lag_frames", p.stats_lag_frames, "shift and growth compare the newest frame with the one this many before");

@@ -55,6 +55,7 @@ TEST(BallInputStatsTest, TheStatisticsNeuronsFireWhereTheBlobIs) {
   p.stats_shift_x_bins = 5;  // +-5 px: 2 px a bin, bin 2 = [-1, 1)
   p.stats_shift_y_bins = 5;
   p.stats_shift_range_px = 5.0;
+  p.stats_shift_y_range_px = 5.0;
   p.stats_growth_bins = 3;   // +-3 px: bin 1 = [-1, 1)
   BallInputEncoder enc(p, 64, 48);
   ASSERT_EQ(enc.stats_first(), 0);
@@ -163,6 +164,9 @@ TEST(BallInputStatsTest, BadValuesAreRejectedNamingTheField) {
   p = {};
   p.stats_growth_range_px = -1.0;
   rejects(p, "stats_growth_range_px");
+  p = {};
+  p.stats_shift_y_range_px = 0.0;
+  rejects(p, "stats_shift_y_range_px");
   p = {};
   p.stats_lag_frames = 0;
   rejects(p, "stats_lag_frames");
