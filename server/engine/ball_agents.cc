@@ -395,7 +395,8 @@ bool MlpWorker::Tick(bool frame_ready, std::span<const std::int32_t> inputs) {
   s.d.value = learning_ ? static_cast<double>(w[2].row(3).tail(h).dot(s.h.tail(h)) + w[3](3, 0)) : 0.0;
   const float m = std::max({logits[0], logits[1], logits[2]});
   double total = 0.0;
-  for (int a = 0; a < 3; ++a) total += (s.d.policy[static_cast<std::size_t>(a)] = std::exp(logits[a] - m));
+  for (int a = 0; a < 3; ++a)
+    total += (s.d.policy[static_cast<std::size_t>(a)] = static_cast<double>(std::exp(logits[a] - m)));
   for (double& p : s.d.policy) p /= total;
   s.d.greedy = static_cast<int>(std::max_element(s.d.policy.begin(), s.d.policy.end()) - s.d.policy.begin());
   s.d.hidden_active = static_cast<int>((s.h.head(rows).array().abs() > 0.5f).count());
