@@ -212,18 +212,22 @@ TEST(BallTrainerTest, SameSeedSameWeightsWithOneAndTwoThreads) {
 // flies the throws (share 1) and labels every decision; the same weights
 // on one and two threads, the labels reach the update, and the oracle-flown
 // training throws earn what the oracle earns (none hit).
+// A short imitation warm start whose throws the teacher flies.
+BallConfig ImitationRun(const char* agent, int threads, const char* teacher) {
+  BallConfig c = SmallRun(agent, threads);
+  c.training.episodes_per_batch = 4;
+  c.training.imitation_episodes = 4;
+  c.training.imitation_teacher = teacher;
+  c.training.imitation_oracle_start = 1.0;
+  c.training.imitation_oracle_end = 1.0;
+  c.training.imitation_hover_weight = 0.2;
+  c.training.validate_every = 0;
+  return c;
+}
+
 TEST(BallTrainerTest, ImitationLearnsTheOraclesLabelsOnAnyThreadCount) {
   for (const char* agent : {"snn", "ann"}) {
-    auto config = [&](int threads) {
-      BallConfig c = SmallRun(agent, threads);
-      c.training.episodes_per_batch = 4;
-      c.training.imitation_episodes = 4;
-      c.training.imitation_oracle_start = 1.0;
-      c.training.imitation_oracle_end = 1.0;
-      c.training.imitation_hover_weight = 0.2;
-      c.training.validate_every = 0;
-      return c;
-    };
+    auto config = [&](int threads) { return ImitationRun(agent, threads, "oracle"); };
     BallTrainer one(7, config(1), 4), two(7, config(2), 4);
     NullSink sink;
     nlohmann::json row;
@@ -250,17 +254,7 @@ TEST(BallTrainerTest, ImitationLearnsTheOraclesLabelsOnAnyThreadCount) {
 // function of the agent's own inputs): deterministic on one and two
 // threads, the labels reach the update, the teacher flies its throws.
 TEST(BallTrainerTest, ImitationOfTheCameraTeacherOnAnyThreadCount) {
-  auto config = [&](int threads) {
-    BallConfig c = SmallRun("snn", threads);
-    c.training.episodes_per_batch = 4;
-    c.training.imitation_episodes = 4;
-    c.training.imitation_teacher = "camera";
-    c.training.imitation_oracle_start = 1.0;
-    c.training.imitation_oracle_end = 1.0;
-    c.training.imitation_hover_weight = 0.2;
-    c.training.validate_every = 0;
-    return c;
-  };
+  auto config = [&](int threads) { return ImitationRun("snn", threads, "camera"); };
   BallTrainer one(7, config(1), 4), two(7, config(2), 4);
   NullSink sink;
   nlohmann::json row;
