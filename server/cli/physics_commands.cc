@@ -287,7 +287,7 @@ void AddPhysicsCommands(CLI::App& app) {
     cmd->add_option("--scenario", *scenario, "ball or window")->capture_default_str();
     cmd->add_option("--seed", *seed, "Episode seed")->capture_default_str();
     cmd->add_option("--out", *out, "Output directory (created)")->required();
-    cmd->add_option("--policy", *policy, "Ball task: hover, random or oracle (window: greedy)")
+    cmd->add_option("--policy", *policy, "Ball task: hover, random, left, right, oracle or camera (window: greedy)")
         ->capture_default_str();
     cmd->add_option("--scale", *scale, "Enlarge the PNGs by this integer factor (1-16)")
         ->capture_default_str();
