@@ -168,7 +168,7 @@ BallEpisodeResult DecodeResult(const std::string& bytes) {
   if (at + std::size_t{bins} * sizeof(int) != bytes.size())
     throw std::runtime_error("ball: episode result of the wrong size from another rank");
   r.decision_hist.resize(bins);
-  std::memcpy(r.decision_hist.data(), bytes.data() + at, std::size_t{bins} * sizeof(int));
+  if (bins > 0) std::memcpy(r.decision_hist.data(), bytes.data() + at, std::size_t{bins} * sizeof(int));
   return r;
 }
 

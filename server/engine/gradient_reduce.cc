@@ -24,7 +24,7 @@ void Put(std::string& out, const void* data, std::size_t bytes) {
 // Reads `bytes` from `in` at `at`, advancing it.
 void Get(std::string_view in, std::size_t& at, void* data, std::size_t bytes) {
   if (at + bytes > in.size()) throw std::runtime_error("gradient record: truncated (shape mismatch between ranks?)");
-  std::memcpy(data, in.data() + at, bytes);
+  if (bytes > 0) std::memcpy(data, in.data() + at, bytes);  // an empty block's data() may be null
   at += bytes;
 }
 

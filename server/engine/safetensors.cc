@@ -94,7 +94,8 @@ WeightsExport ReadSafetensors(std::string_view bytes) {
       if (off[1] - off[0] != count * sizeof(float))
         throw std::invalid_argument(key + ": data_offsets do not match the shape");
       t.data.resize(count);
-      std::memcpy(t.data.data(), data.data() + off[0], count * sizeof(float));
+      // An empty tensor's vector has no storage: memcpy's pointers must not be null.
+      if (count > 0) std::memcpy(t.data.data(), data.data() + off[0], count * sizeof(float));
       begins.push_back(off[0]);
     } catch (const nlohmann::json::exception& e) {
       throw std::invalid_argument(key + ": " + e.what());

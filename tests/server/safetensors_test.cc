@@ -42,6 +42,17 @@ TEST(Safetensors, RoundTrips) {
   EXPECT_EQ(back.tensors[1].name, "actor.layer0.weight") << "tensors come back in file order";
 }
 
+// The format allows a tensor with a zero in its shape (no bytes); CI's
+// fuzzer found the reader passing a null pointer to memcpy for one.
+TEST(Safetensors, RoundTripsAnEmptyTensor) {
+  WeightsExport w;
+  w.tensors.push_back({"empty", {0, 3}, {}});
+  const WeightsExport back = ReadSafetensors(WriteSafetensors(w));
+  ASSERT_EQ(back.tensors.size(), 1u);
+  EXPECT_EQ(back.tensors[0].shape, (std::vector<std::int64_t>{0, 3}));
+  EXPECT_TRUE(back.tensors[0].data.empty());
+}
+
 TEST(Safetensors, RejectsTruncatedAndInconsistentFiles) {
   const std::string bytes = WriteSafetensors(Sample());
   EXPECT_THROW(ReadSafetensors(bytes.substr(0, 5)), std::invalid_argument);
