@@ -351,7 +351,8 @@ TEST(GradientReduceTest, CostAssignmentsCoverBalanceAndAreTheSameOnEveryRank) {
 // process's bits with either protocol.
 TEST(GradientReduceTest, AnyAssignmentOverRanksGivesTheOneProcessBits) {
   const int n = 12;
-  const auto gs = RandomGradients(n, 11);
+  auto gs = RandomGradients(n, 11);
+  gs[4].Clear();  // an episode that touched no column: a record without index or columns
   std::vector<const AgentGradient*> all;
   for (const AgentGradient& g : gs) all.push_back(&g);
   AgentGradient expected = gs[0];
