@@ -29,10 +29,12 @@ void Ranks::AbortIfDistributed(int code) const {
   if (world_ && world_->size() > 1) world_->Abort(code);
 }
 
-void Distribute(engine::Trainer& trainer, const Ranks& ranks, engine::ReduceProtocol protocol) {
+void Distribute(engine::Trainer& trainer, const Ranks& ranks, engine::ReduceProtocol protocol,
+                const std::string& schedule) {
   if (!ranks.distributed()) return;
   if (auto* ball = dynamic_cast<engine::BallTrainer*>(&trainer)) {
-    ball->SetReducer(std::make_unique<engine::MpiReducer>(*ranks.world(), protocol));
+    const bool dynamic = schedule == "dynamic" || (schedule == "auto" && ranks.world()->one_node());
+    ball->SetReducer(std::make_unique<engine::MpiReducer>(*ranks.world(), protocol, dynamic));
     return;
   }
   if (auto* grid = dynamic_cast<engine::GridworldTrainer*>(&trainer)) {
@@ -217,6 +219,13 @@ void AddTrainFlags(CLI::App* cmd, TrainFlags& flags) {
                   "then the slices are gathered; traffic and summing per rank shrink as 1/ranks)")
       ->check(CLI::IsMember({"gather", "owner"}))
       ->capture_default_str();
+  cmd->add_option("--mpi-schedule", flags.mpi_schedule,
+                  "Under mpirun, how a ball batch's episodes are split over the ranks (the same bits either way): "
+                  "cost (fixed shares balanced by each throw's expected length), dynamic (the ranks draw the "
+                  "episodes, longest first, from a counter on rank 0: a rank slowed by a busy core runs fewer), "
+                  "or auto (dynamic when every rank is on one machine, else cost)")
+      ->check(CLI::IsMember({"auto", "cost", "dynamic"}))
+      ->capture_default_str();
 }
 
 TrainResult RunTrainCommand(RunRequest request, const TrainFlags& flags, engine::EventSink& sink,
@@ -250,7 +259,8 @@ TrainResult RunTrainCommand(RunRequest request, const TrainFlags& flags, engine:
   out.trainer = engine::MakeTrainer(request.scenario, request.seed, request.config, request.budget,
                                     init ? &*init : request.init);
   Distribute(*out.trainer, ranks,
-             flags.mpi_reduce == "owner" ? engine::ReduceProtocol::kOwner : engine::ReduceProtocol::kGather);
+             flags.mpi_reduce == "owner" ? engine::ReduceProtocol::kOwner : engine::ReduceProtocol::kGather,
+             flags.mpi_schedule);
   if (!flags.resume.empty()) {
     out.trainer->LoadCheckpoint(checkpoint);
     if (out.folder) out.folder->Resumed(*out.trainer);

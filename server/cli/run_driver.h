@@ -52,9 +52,12 @@ class Ranks {
 };
 
 // Over MPI, gives `trainer` the MPI reduce backend (ball; gridworld in sweep
-// mode). A scenario that cannot be split throws std::invalid_argument.
+// mode); `schedule` (ball: auto, cost or dynamic, --mpi-schedule) says how
+// the batch's episodes are split. A scenario that cannot be split throws
+// std::invalid_argument.
 void Distribute(engine::Trainer& trainer, const Ranks& ranks,
-                engine::ReduceProtocol protocol = engine::ReduceProtocol::kGather);
+                engine::ReduceProtocol protocol = engine::ReduceProtocol::kGather,
+                const std::string& schedule = "auto");
 
 // What a run was created with (run.json's request fields).
 struct RunRequest {
@@ -127,6 +130,7 @@ struct TrainFlags {
   std::string resume;              // existing run folder to continue
   std::int64_t checkpoint_every = 0;  // units (batches, sweeps) between checkpoints; 0: at the end only
   std::string mpi_reduce = "gather";  // under mpirun: how ranks reduce a batch (gather, owner)
+  std::string mpi_schedule = "auto";  // under mpirun: how a batch's episodes are split (auto, cost, dynamic)
 };
 // Adds --out's companions --resume and --checkpoint-every to cmd.
 void AddTrainFlags(CLI::App* cmd, TrainFlags& flags);

@@ -1,6 +1,7 @@
 #include "server/engine/ball_trainer.h"
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -752,7 +753,11 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
   // balanced over the ranks by each throw's expected length (the ranks
   // then finish together); the process's task k runs episode mine_[k] with
   // gradient slot k.
+  // With a shared counter (MPI ranks on one node) the ranks draw the
+  // episodes instead, longest expected first (episode 0, whose flight is
+  // the raster, on rank 0): a rank slowed by a busy core then runs fewer.
   rank_of_.assign(static_cast<std::size_t>(n), 0);
+  const bool draw = reducer_->size() > 1 && reducer_->can_draw();
   if (reducer_->size() > 1) {
     costs_.resize(static_cast<std::size_t>(n));
     for (int e = 0; e < n; ++e) {
@@ -761,12 +766,11 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
           curriculum ? config_.curriculum : config_.scenario,
           SeedFor(seed_, kTrainStream, static_cast<std::uint64_t>(first + e)));
     }
-    rank_of_ = reducer_->AssignByCost(costs_);
+    if (!draw) rank_of_ = reducer_->AssignByCost(costs_);
   }
-  mine_ = reducer_->MineOf(rank_of_);
   EnsureGradients();
   const int n_actions = config_.agent == "snn" ? config_.snn.n_actions : 3;
-  Slots().Run(static_cast<int>(mine_.size()), [&](int task, int worker) {
+  const auto run_episode = [&](int task, int worker) {
     AgentGradient& g = grads_[static_cast<std::size_t>(task)];
     g.Clear();
     const int episode = mine_[static_cast<std::size_t>(task)];
@@ -796,9 +800,15 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
         RunBallEpisode(*agent_, *workers_[static_cast<std::size_t>(worker)], *encoders_[static_cast<std::size_t>(worker)],
                        env, s, tp.discount_horizon_ms, tp.lambda, &g, want_raster && episode == 0 ? &raster : nullptr,
                        imitation ? &teacher : nullptr);
-  });
+  };
   std::vector<const AgentGradient*> parts;
-  for (std::size_t i = 0; i < mine_.size(); ++i) parts.push_back(&grads_[i]);
+  if (draw) {
+    RunDrawn(n, run_episode, parts);
+  } else {
+    mine_ = reducer_->MineOf(rank_of_);
+    Slots().Run(static_cast<int>(mine_.size()), run_episode);
+    for (std::size_t i = 0; i < mine_.size(); ++i) parts.push_back(&grads_[i]);
+  }
   reducer_->Reduce(parts, rank_of_, total_);
   GatherResults(rank_of_, results_);
   double scale = std::pow(tp.rate_end_scale, progress) / n;
@@ -931,6 +941,78 @@ BallEvaluation BallTrainer::EvaluateStream(std::uint64_t seed, std::uint64_t str
   });
   GatherResults(rank_of, results);
   return Aggregate(results, results.size());
+}
+
+void BallTrainer::RunDrawn(int n, const std::function<void(int task, int worker)>& run_episode,
+                           std::vector<const AgentGradient*>& parts) {
+  // The drawing order: every episode but 0 by expected length, longest
+  // first (the same on every rank: the costs are exact functions of the
+  // throws' seeds).
+  order_.clear();
+  for (int e = 1; e < n; ++e) order_.push_back(e);
+  std::stable_sort(order_.begin(), order_.end(), [&](int a, int b) {
+    return costs_[static_cast<std::size_t>(a)] > costs_[static_cast<std::size_t>(b)];
+  });
+  mine_.assign(static_cast<std::size_t>(n), -1);
+  std::atomic<int> slots{0};
+  std::atomic<bool> first_taken{reducer_->rank() != 0};
+  std::atomic<std::int64_t> draws{0};
+  const int workers = Slots().slots();
+  Slots().Run(workers, [&](int, int worker) {
+    for (;;) {
+      int episode = -1;
+      if (!first_taken.exchange(true)) {
+        episode = 0;
+      } else {
+        const std::int64_t k = reducer_->Draw();
+        draws.fetch_add(1);
+        if (k < 0 || k >= static_cast<std::int64_t>(order_.size())) return;
+        episode = order_[static_cast<std::size_t>(k)];
+      }
+      const int task = slots.fetch_add(1);
+      mine_[static_cast<std::size_t>(task)] = episode;
+      run_episode(task, worker);
+    }
+  });
+  mine_.resize(static_cast<std::size_t>(slots.load()));
+  // Every rank's episodes (and draws), so that every rank knows who ran
+  // which: the reduce and the results go by rank_of.
+  std::string mine(sizeof(std::int64_t) + mine_.size() * sizeof(std::int32_t), '\0');
+  const std::int64_t my_draws = draws.load();
+  std::memcpy(mine.data(), &my_draws, sizeof my_draws);
+  for (std::size_t k = 0; k < mine_.size(); ++k) {
+    const auto e = static_cast<std::int32_t>(mine_[k]);
+    std::memcpy(mine.data() + sizeof my_draws + k * sizeof e, &e, sizeof e);
+  }
+  const std::vector<std::string> all = reducer_->AllGather({std::move(mine)});
+  if (all.size() != static_cast<std::size_t>(reducer_->size()))
+    throw std::runtime_error("ball: drawn episodes from " + std::to_string(all.size()) + " ranks, expected " +
+                             std::to_string(reducer_->size()));
+  rank_of_.assign(static_cast<std::size_t>(n), -1);
+  std::int64_t total_draws = 0;
+  for (std::size_t r = 0; r < all.size(); ++r) {
+    const std::string& b = all[r];
+    if (b.size() < sizeof(std::int64_t) || (b.size() - sizeof(std::int64_t)) % sizeof(std::int32_t) != 0)
+      throw std::runtime_error("ball: a malformed list of drawn episodes from rank " + std::to_string(r));
+    std::int64_t d = 0;
+    std::memcpy(&d, b.data(), sizeof d);
+    total_draws += d;
+    for (std::size_t at = sizeof d; at < b.size(); at += sizeof(std::int32_t)) {
+      std::int32_t e = 0;
+      std::memcpy(&e, b.data() + at, sizeof e);
+      if (e < 0 || e >= n || rank_of_[static_cast<std::size_t>(e)] != -1)
+        throw std::runtime_error("ball: episode " + std::to_string(e) + " drawn twice or out of range");
+      rank_of_[static_cast<std::size_t>(e)] = static_cast<int>(r);
+    }
+  }
+  for (int e = 0; e < n; ++e)
+    if (rank_of_[static_cast<std::size_t>(e)] < 0) throw std::runtime_error("ball: episode " + std::to_string(e) + " drawn by no rank");
+  reducer_->EndRound(total_draws);
+  // The reduce takes this rank's gradients in episode order.
+  std::vector<int> slot_of(static_cast<std::size_t>(n), -1);
+  for (std::size_t k = 0; k < mine_.size(); ++k) slot_of[static_cast<std::size_t>(mine_[k])] = static_cast<int>(k);
+  std::sort(mine_.begin(), mine_.end());
+  for (const int e : mine_) parts.push_back(&grads_[static_cast<std::size_t>(slot_of[static_cast<std::size_t>(e)])]);
 }
 
 // Over MPI, every rank receives every episode's result of the batch (the

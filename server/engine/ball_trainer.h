@@ -18,6 +18,7 @@
 #define SPIKEFLY_SERVER_ENGINE_BALL_TRAINER_H_
 
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
 #include <optional>
@@ -304,6 +305,12 @@ class BallTrainer final : public Trainer {
   // agent worker and input encoder per slot; the batch's gradients.
   Executor& Slots() const;
   void EnsureGradients();
+  // Over ranks that share a counter: this rank's workers draw the batch's
+  // n episodes until none is left, running each with run_episode(slot,
+  // worker); then every rank learns who ran which (rank_of_) and `parts`
+  // gets this rank's gradients in episode order (mine_ sorted).
+  void RunDrawn(int n, const std::function<void(int task, int worker)>& run_episode,
+                std::vector<const AgentGradient*>& parts);
 
   // The first checkpoint format (weights as JSON text), still readable.
   void LoadJsonCheckpoint(std::string_view bytes);
@@ -328,6 +335,7 @@ class BallTrainer final : public Trainer {
   mutable std::vector<BallEpisodeResult> results_;
   std::vector<double> costs_;  // over MPI: the batch's expected episode lengths (AssignByCost)
   std::vector<int> rank_of_, mine_;  // the batch's episodes' ranks, this process's episodes
+  std::vector<int> order_;           // over a shared counter: the order the episodes are drawn in
   nlohmann::json last_eval_;
   nlohmann::json Scored(const BallEvaluation& e, std::uint64_t seed) const;
   mutable std::optional<BallLevels> validation_levels_;

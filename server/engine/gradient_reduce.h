@@ -24,6 +24,7 @@
 #include <cstdlib>
 #include <memory>
 #include <span>
+#include <stdexcept>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -63,6 +64,18 @@ class GradientReducer {
   std::vector<int> AssignByCost(std::span<const double> costs) const;
   // The units rank_of gives this process, in index order.
   std::vector<int> MineOf(std::span<const int> rank_of) const;
+
+  // Dynamic scheduling: a counter shared by every process. Draw() returns
+  // the round's next value (0, 1, 2, ... over every process's calls
+  // together, in the order they come; safe from several threads of a
+  // process) and EndRound(draws), called by every process with the same
+  // number (every process's draws of the round summed), starts the next
+  // round at 0. A process that is slowed (a busy core) then draws fewer
+  // units and the others more, where AssignByCost's fixed shares would
+  // make every other process wait for it. Only when can_draw().
+  virtual bool can_draw() const { return false; }
+  virtual std::int64_t Draw() { throw std::logic_error("GradientReducer: no shared counter to draw from"); }
+  virtual void EndRound(std::int64_t) {}
 
   // `parts`: the gradients of this process's units, in index order; rank_of:
   // the process of each of the batch's units (empty: contiguous shares in

@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
+#include <mutex>
 #include <stdexcept>
 
 namespace spikefly::engine {
@@ -43,10 +44,20 @@ bool LaunchedByMpi() {
 
 MpiWorld::MpiWorld() {
   int provided = 0;
-  Check(MPI_Init_thread(nullptr, nullptr, MPI_THREAD_FUNNELED, &provided), "MPI_Init_thread");
+  // Serialized: the episode threads draw from MpiCounter (under its lock);
+  // every other call comes from the main thread.
+  Check(MPI_Init_thread(nullptr, nullptr, MPI_THREAD_SERIALIZED, &provided), "MPI_Init_thread");
+  serialized_ = provided >= MPI_THREAD_SERIALIZED;
   MPI_Comm_set_errhandler(MPI_COMM_WORLD, MPI_ERRORS_RETURN);
   Check(MPI_Comm_rank(MPI_COMM_WORLD, &rank_), "MPI_Comm_rank");
   Check(MPI_Comm_size(MPI_COMM_WORLD, &size_), "MPI_Comm_size");
+  MPI_Comm node = MPI_COMM_NULL;
+  Check(MPI_Comm_split_type(MPI_COMM_WORLD, MPI_COMM_TYPE_SHARED, 0, MPI_INFO_NULL, &node), "MPI_Comm_split_type");
+  int node_size = 0;
+  Check(MPI_Comm_size(node, &node_size), "MPI_Comm_size");
+  MPI_Comm_free(&node);
+  // The same answer on every rank: all on one node, or not.
+  one_node_ = node_size == size_;
 }
 
 MpiWorld::~MpiWorld() { MPI_Finalize(); }
@@ -144,6 +155,41 @@ std::string MpiWorld::Broadcast(std::string bytes) const {
   bytes.resize(len);
   Check(MPI_Bcast(bytes.data(), static_cast<int>(len), MPI_BYTE, 0, MPI_COMM_WORLD), "MPI_Bcast");
   return bytes;
+}
+
+struct MpiCounter::Window {
+  MPI_Win win = MPI_WIN_NULL;
+  std::int64_t* value = nullptr;
+  std::mutex mu;
+};
+
+MpiCounter::MpiCounter(const MpiWorld& world) : window_(std::make_unique<Window>()) {
+  const MPI_Aint bytes = world.rank() == 0 ? static_cast<MPI_Aint>(sizeof(std::int64_t)) : 0;
+  Check(MPI_Win_allocate(bytes, sizeof(std::int64_t), MPI_INFO_NULL, MPI_COMM_WORLD, &window_->value, &window_->win),
+        "MPI_Win_allocate");
+  MPI_Win_set_errhandler(window_->win, MPI_ERRORS_RETURN);
+  if (world.rank() == 0) *window_->value = 0;
+  Check(MPI_Barrier(MPI_COMM_WORLD), "MPI_Barrier");  // rank 0's zero before anyone adds
+  Check(MPI_Win_lock_all(MPI_MODE_NOCHECK, window_->win), "MPI_Win_lock_all");
+}
+
+MpiCounter::~MpiCounter() {
+  MPI_Win_unlock_all(window_->win);
+  MPI_Win_free(&window_->win);
+}
+
+std::int64_t MpiCounter::FetchIncrement() {
+  std::lock_guard<std::mutex> lock(window_->mu);
+  const std::int64_t one = 1;
+  std::int64_t before = 0;
+  Check(MPI_Fetch_and_op(&one, &before, MPI_INT64_T, 0, 0, MPI_SUM, window_->win), "MPI_Fetch_and_op");
+  Check(MPI_Win_flush(0, window_->win), "MPI_Win_flush");
+  return before;
+}
+
+std::int64_t MpiReducer::Draw() {
+  if (!counter_) throw std::logic_error("MpiReducer: no shared counter to draw from");
+  return counter_->FetchIncrement() - base_;
 }
 
 void MpiWorld::Barrier() const { Check(MPI_Barrier(MPI_COMM_WORLD), "MPI_Barrier"); }

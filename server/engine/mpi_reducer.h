@@ -8,6 +8,8 @@
 #define SPIKEFLY_SERVER_ENGINE_MPI_REDUCER_H_
 
 #include <cstddef>
+#include <cstdint>
+#include <memory>
 #include <span>
 #include <string>
 #include <vector>
@@ -55,19 +57,53 @@ class MpiWorld {
   void Barrier() const;
   // Ends every rank of the job with `code` (after a message on stderr).
   [[noreturn]] void Abort(int code) const;
+  // Every rank runs on this rank's machine (one shared-memory node).
+  bool one_node() const { return one_node_; }
+  // MPI gave MPI_THREAD_SERIALIZED (any thread may call, one at a time).
+  bool serialized() const { return serialized_; }
 
  private:
   int rank_ = 0;
   int size_ = 1;
+  bool one_node_ = true;
+  bool serialized_ = false;
+};
+
+// A 64-bit counter on rank 0 that every rank fetches and increments
+// (MPI one-sided: MPI_Fetch_and_op in a passive-target epoch that lasts
+// the object's life). Constructed and destroyed by every rank together.
+// On one node the increment is an atomic in shared memory and never waits
+// for rank 0; across machines it may wait for rank 0 to enter MPI, so the
+// trainer draws from it only on one node (MpiReducer's `dynamic`).
+class MpiCounter {
+ public:
+  explicit MpiCounter(const MpiWorld& world);
+  ~MpiCounter();
+  MpiCounter(const MpiCounter&) = delete;
+  MpiCounter& operator=(const MpiCounter&) = delete;
+  // The counter's value before adding 1 (thread-safe: calls are serialized).
+  std::int64_t FetchIncrement();
+
+ private:
+  struct Window;
+  std::unique_ptr<Window> window_;
 };
 
 // A reducer over the ranks of `world` (which must outlive it).
+// With `dynamic` (and more than one rank, and MPI_THREAD_SERIALIZED), it
+// has a shared counter to draw units from (can_draw()); every rank must
+// pass the same `dynamic`.
 class MpiReducer final : public RankReducer {
  public:
-  explicit MpiReducer(const MpiWorld& world, ReduceProtocol protocol = ReduceProtocol::kGather)
-      : RankReducer(protocol), world_(world) {}
+  explicit MpiReducer(const MpiWorld& world, ReduceProtocol protocol = ReduceProtocol::kGather, bool dynamic = false)
+      : RankReducer(protocol), world_(world) {
+    if (dynamic && world.size() > 1 && world.serialized()) counter_ = std::make_unique<MpiCounter>(world);
+  }
   int size() const override { return world_.size(); }
   int rank() const override { return world_.rank(); }
+  bool can_draw() const override { return counter_ != nullptr; }
+  std::int64_t Draw() override;
+  void EndRound(std::int64_t draws) override { base_ += draws; }
   std::vector<std::string> AllGather(std::vector<std::string> local) override { return world_.AllGather(local); }
 
  protected:
@@ -83,6 +119,8 @@ class MpiReducer final : public RankReducer {
 
  private:
   const MpiWorld& world_;
+  std::unique_ptr<MpiCounter> counter_;
+  std::int64_t base_ = 0;  // the counter's value when the round began
 };
 
 }  // namespace spikefly::engine

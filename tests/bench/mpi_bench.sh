@@ -4,8 +4,9 @@
 # the same bit for bit: the digests are checked), and the reduce's bytes
 # and time per batch; beside them the cheap baseline on the same work, one
 # process with 2 threads. Not a test: it prints numbers.
-#   tests/bench/mpi_bench.sh build/server/spikefly [EPISODES] [BATCH] [AGENT] [REDUCE] [ROUNDS]
+#   tests/bench/mpi_bench.sh build/server/spikefly [EPISODES] [BATCH] [AGENT] [REDUCE] [ROUNDS] [SCHEDULE]
 # REDUCE: the ranks' reduce, gather (default) or owner (--mpi-reduce).
+# SCHEDULE: how the ranks split a batch, auto (default), cost or dynamic (--mpi-schedule).
 # ROUNDS (default 1): the three runs are repeated that many times, one
 # after the other (1 rank, 2 ranks, 2 threads, 1 rank, ...); each round's
 # ratios are printed, then their medians: on a shared machine a single
@@ -17,6 +18,7 @@ batch=${3:-16}
 agent=${4:-snn}
 reduce=${5:-gather}
 rounds=${6:-1}
+schedule=${7:-auto}
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
 # Training only: no validation or learning-curve evaluation inside the timing.
 config='{"training": {"validate_every": 0, "eval_episodes": 16}}'
@@ -28,7 +30,7 @@ echo "load before: $(uptime)"
 ratios=() thread_ratios=() digests=ok
 for ((k = 1; k <= rounds; ++k)); do
   one=$("$spikefly" "${args[@]}" 2>/dev/null)
-  two=$(mpirun -np 2 --oversubscribe --bind-to none "$spikefly" "${args[@]}" --mpi-reduce "$reduce" 2>/dev/null)
+  two=$(mpirun -np 2 --oversubscribe --bind-to none "$spikefly" "${args[@]}" --mpi-reduce "$reduce" --mpi-schedule "$schedule" 2>/dev/null)
   threads=$("$spikefly" "${args[@]:0:${#args[@]}-1}" 2 2>/dev/null)
   w1=$(field wall_s "$one"); w2=$(field wall_s "$two"); wt=$(field wall_s "$threads")
   d1=$(str weights_digest "$one"); d2=$(str weights_digest "$two"); dt=$(str weights_digest "$threads")
@@ -40,7 +42,7 @@ for ((k = 1; k <= rounds; ++k)); do
            k, w1, w2, w1 / w2, wt, w1 / wt }'
 done
 echo "load after:  $(uptime)"
-awk -v w1="$w1" -v w2="$w2" -v n="$episodes" -v b="$batch" -v reduce="$reduce" -v rounds="$rounds" \
+awk -v w1="$w1" -v w2="$w2" -v n="$episodes" -v b="$batch" -v reduce="$reduce $schedule" -v rounds="$rounds" \
     -v med="$(printf '%s\n' "${ratios[@]}" | median)" -v medt="$(printf '%s\n' "${thread_ratios[@]}" | median)" \
     -v bytes="$(field bytes_per_reduce "$two")" -v sent="$(field bytes_sent_per_reduce "$two")" \
     -v ms="$(field ms_per_reduce "$two")" -v wait="$(field wait_ms_per_reduce "$two")" -v xch="$(field exchange_ms_per_reduce "$two")" -v sum="$(field sum_ms_per_reduce "$two")" \

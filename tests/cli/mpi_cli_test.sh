@@ -38,9 +38,15 @@ for agent in snn ann; do
   [ "$d1" = "$d2" ] || fail "ball $agent: --threads 1 ($d1) != --threads 2 ($d2)"
   [ "$d1" = "$dm" ] || fail "ball $agent: mpirun -np 2 ($dm) != one process ($d1)"
   [ "$(grep -c . <<<"$mpi")" = 1 ] || fail "ball $agent: under mpirun only rank 0 prints: $mpi"
-  # The column-owner reduce gives the same bits.
-  owner=$("${mpirun[@]}" "$spikefly" "${ball[@]}" --agent "$agent" --threads 1 --mpi-reduce owner)
-  [ "$(digest "$owner")" = "$d1" ] || fail "ball $agent: mpirun -np 2 --mpi-reduce owner ($(digest "$owner")) != one process ($d1)"
+  # The column-owner reduce gives the same bits; so do fixed shares by
+  # cost (the default on one machine draws the episodes from a counter).
+  owner=$("${mpirun[@]}" "$spikefly" "${ball[@]}" --agent "$agent" --threads 1 --mpi-reduce owner --mpi-schedule cost)
+  [ "$(digest "$owner")" = "$d1" ] || fail "ball $agent: mpirun -np 2 --mpi-reduce owner --mpi-schedule cost ($(digest "$owner")) != one process ($d1)"
+  # Two threads per rank drawing episodes from the ranks' shared counter.
+  if [ "$agent" = snn ]; then
+    drawn=$("${mpirun[@]}" "$spikefly" "${ball[@]}" --agent "$agent" --threads 2)
+    [ "$(digest "$drawn")" = "$d1" ] || fail "ball $agent: mpirun -np 2 --threads 2 ($(digest "$drawn")) != one process ($d1)"
+  fi
   # The reference levels of the summary (oracle, blind-best), flown split over the ranks.
   for field in oracle_return blind_best_return score; do
     v1=$(sed -n "s/.*\"$field\":\([^,}]*\).*/\1/p" <<<"$one"); vm=$(sed -n "s/.*\"$field\":\([^,}]*\).*/\1/p" <<<"$mpi")
