@@ -45,6 +45,7 @@ void Validate(const HiddenActorCriticParams& p) {
   NonNegative("recruit_hidden", p.recruit_hidden);
   NonNegative("recruit_output", p.recruit_output);
   NonNegative("max_grad_norm", p.max_grad_norm);
+  NonNegative("imitation_silent_push", p.imitation_silent_push);
   if (p.event_driven != 0 && p.event_driven != 1) Reject("event_driven", p.event_driven, "must be 0 or 1");
 }
 
@@ -339,6 +340,90 @@ void HiddenActorCritic::AccumulateUpdate(HiddenWindow& w, const HiddenDecision& 
         AccumulateSpikeTimeGradient(model_, net_, w.net, dloss, g0, std::span<Weights>(&g1, 1), push);
         return true;
       });
+}
+
+namespace {
+
+// HiddenActorCritic::AccumulateImitation into a first-layer gradient reached
+// by column (input_col(j)) and layer 1's dense g1; backward(dloss_dt) runs
+// the spike-time backward pass into the same storage.
+template <class InputColumn, class Backward>
+void AccumulateImitationInto(const HiddenActorCritic& ac, HiddenWindow& w, const HiddenDecision& d, int label,
+                             double weight, double temperature_ms, double critic_delta, InputColumn&& input_col,
+                             Weights& g1, Backward&& backward) {
+  if (w.actor_only) throw std::logic_error("HiddenActorCritic::AccumulateImitation: an actor-only window cannot learn");
+  const HiddenActorCriticParams& p = ac.params();
+  const int na = p.n_actions, h = p.n_hidden;
+  assert(label >= 0 && label < na);
+  const double tau_v = ac.model().params().tau_v_ms;
+  w.dloss_dt.setZero();
+  const double t_c = d.first_ms[static_cast<std::size_t>(na)];
+  if (t_c >= 0.0 && t_c > p.value_one_ms) {
+    w.dloss_dt[na] = p.alpha * critic_delta * (-(d.value - p.value_min) / tau_v);
+  } else if (t_c >= 0.0 && critic_delta < 0.0) {
+    w.dloss_dt[na] = p.alpha * critic_delta * (-(p.value_max - p.value_min) / tau_v);
+  }
+  // Softmax of -t / T over the fired actors (shifted by the earliest).
+  double t_min = 1e300;
+  for (int b = 0; b < na; ++b) {
+    const double t = d.first_ms[static_cast<std::size_t>(b)];
+    if (t >= 0.0) t_min = std::min(t_min, t);
+  }
+  const bool label_fired = d.first_ms[static_cast<std::size_t>(label)] >= 0.0;
+  if (t_min < 1e300 && label_fired) {
+    double pi[64];
+    double total = 0.0;
+    for (int b = 0; b < na; ++b) {
+      const double t = d.first_ms[static_cast<std::size_t>(b)];
+      pi[b] = 0.0;
+      if (t >= 0.0) total += (pi[b] = std::exp(-(t - t_min) / temperature_ms));
+    }
+    for (int b = 0; b < na; ++b) {
+      if (d.first_ms[static_cast<std::size_t>(b)] < 0.0) continue;
+      const double gb = weight * ((b == label ? 1.0 : 0.0) - pi[b] / total);
+      w.dloss_dt[b] = gb * (-1.0 / temperature_ms);
+    }
+  }
+  backward(w.dloss_dt);
+  g1.topRightCorner(na, h).setZero();
+  g1.bottomLeftCorner(1, h).setZero();
+  const LayerState& hidden = w.net.layers[0];
+  const LayerState& out = w.net.layers[1];
+  if (!label_fired) {
+    const auto r = static_cast<Scalar>(p.imitation_silent_push * weight);
+    for (const Spike& sp : hidden.spikes)
+      if (sp.neuron < h) g1(label, sp.neuron) += r;
+  }
+  if (p.recruit_hidden > 0.0 && hidden.n_fired < 2 * h) {
+    const auto r = static_cast<Scalar>(p.recruit_hidden);
+    for (const std::int32_t j : w.pixels) input_col(j) += r * hidden.silent;
+    if (p.bias_input) input_col(ac.n_pixels()) += r * hidden.silent;
+  }
+  if (p.recruit_output > 0.0 && out.first_step[static_cast<std::size_t>(na)] < 0 && critic_delta > 0.0) {
+    const auto r = static_cast<Scalar>(p.recruit_output);
+    for (const Spike& sp : hidden.spikes)
+      if (sp.neuron >= h && sp.neuron < 2 * h) g1(na, sp.neuron) += r;
+  }
+}
+
+}  // namespace
+
+void HiddenActorCritic::AccumulateImitation(HiddenWindow& w, const HiddenDecision& d, int label, double weight,
+                                            double temperature_ms, double critic_delta, SparseColumns& g0,
+                                            Weights& g1) const {
+  AccumulateImitationInto(
+      *this, w, d, label, weight, temperature_ms, critic_delta, [&](int j) { return g0.col(j); }, g1,
+      [&](const Eigen::VectorXd& dloss) {
+        AccumulateSpikeTimeGradient(model_, net_, w.net, dloss, g0, std::span<Weights>(&g1, 1));
+      });
+}
+
+void HiddenActorCritic::AccumulateImitation(HiddenWindow& w, const HiddenDecision& d, int label, double weight,
+                                            double temperature_ms, double critic_delta,
+                                            std::vector<Weights>& grads) const {
+  AccumulateImitationInto(
+      *this, w, d, label, weight, temperature_ms, critic_delta, [&](int j) { return grads[0].col(j); }, grads[1],
+      [&](const Eigen::VectorXd& dloss) { AccumulateSpikeTimeGradient(model_, net_, w.net, dloss, grads); });
 }
 
 void HiddenActorCritic::SetTemperature(double temperature_ms) {

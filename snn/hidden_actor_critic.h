@@ -58,6 +58,10 @@ struct HiddenActorCriticParams {
   double recruit_output = 0.005;    // weight push per window from the fired hidden neurons to a silent output
   double max_grad_norm = 0.0;       // > 0: a batch's update is scaled down to at most this L2 norm
   int event_driven = 1;             // 1: windows solved from event to event; 0: stepped every dt (the reference)
+  // Imitation (AccumulateImitation): a label whose actor stayed silent has
+  // no spike time to move; its weights from the fired actor hidden neurons
+  // are pushed up by this times the step's weight.
+  double imitation_silent_push = 0.01;
 };
 
 template <class Params, class Visitor>
@@ -91,6 +95,8 @@ void VisitFields(Params& p, Visitor&& v) {
   v("max_grad_norm", p.max_grad_norm, "> 0: a batch's update is scaled down to at most this L2 norm");
   v("event_driven", p.event_driven,
     "1: windows solved from event to event (closed form in between, same results); 0: stepped every dt");
+  v("imitation_silent_push", p.imitation_silent_push,
+    "imitation: a silent label's weights from the fired actor hidden neurons are pushed up by this times the step");
 }
 
 // Throws std::invalid_argument "<field>: ..." for unusable parameters.
@@ -188,6 +194,21 @@ class HiddenActorCritic {
   // written columns. Allocates nothing once g0's storage holds the columns.
   void AccumulateUpdate(HiddenWindow& w, const HiddenDecision& d, int action, double delta, SparseColumns& g0,
                         Weights& g1) const;
+
+  // The imitation (behaviour-cloning) step of the decision read from w
+  // towards `label`: the critic's TD term as in AccumulateUpdate (alpha *
+  // critic_delta * dV/dW), the actor's the cross-entropy step
+  //   weight * dlog pi(label)/dW,  pi = softmax(-t / temperature_ms) over the actors that fired,
+  // through the exact first-spike-time gradient. A silent label has no
+  // spike time: its weights from the fired actor hidden neurons are pushed
+  // up by imitation_silent_push * weight (the fired actors are left alone).
+  // The recruit pushes are AccumulateUpdate's (the silent critic's only when
+  // critic_delta > 0). Allocates nothing once g0's storage holds the columns.
+  void AccumulateImitation(HiddenWindow& w, const HiddenDecision& d, int label, double weight, double temperature_ms,
+                           double critic_delta, SparseColumns& g0, Weights& g1) const;
+  // The same into dense gradients (tests): the same bits.
+  void AccumulateImitation(HiddenWindow& w, const HiddenDecision& d, int label, double weight, double temperature_ms,
+                           double critic_delta, std::vector<Weights>& grads) const;
 
   // weights += scale * update; block structure and clips re-imposed.
   void ApplyUpdate(const std::vector<Weights>& update, double scale = 1.0);

@@ -30,7 +30,7 @@ gtest_discover_tests(snn_f64_test TEST_PREFIX f64. DISCOVERY_TIMEOUT 60)
 
 add_executable(engine_test engine/gridworld_trainer_test.cc engine/ball_trainer_test.cc engine/ball_checkpoint_test.cc
                engine/episode_record_test.cc engine/registry_test.cc engine/sweep_test.cc engine/window_trainer_test.cc
-               engine/ball_allocation_test.cc engine/ball_agents_test.cc engine/task_pool_test.cc engine/gradient_reduce_test.cc allocation_counter.cc)
+               engine/ball_allocation_test.cc engine/ball_agents_test.cc engine/ball_imitation_fit_test.cc engine/task_pool_test.cc engine/gradient_reduce_test.cc allocation_counter.cc)
 target_link_libraries(engine_test PRIVATE spikefly_engine GTest::gtest_main spikefly_options)
 gtest_discover_tests(engine_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS engine)
 

@@ -54,68 +54,13 @@ nlohmann::json OutputNames(int n_actions) {
 
 class SpikingAgent;
 
-// The imitation step of a learning window (BallAgentWorker::Imitate): the
-// critic's term as in HiddenActorCritic::AccumulateUpdate (alpha *
-// critic_delta * dV/dt), the actor's the cross-entropy step weight *
-// dlog pi(label)/dt_b over the actors that fired, pi = softmax(-t / T),
-// both through the exact first-spike-time gradient (snn/gradients.h).
-// A silent label has no spike time to move: its weights from the fired
-// actor hidden neurons are pushed up (the fired actors are left alone).
-// The recruit push of silent hidden neurons is the actor-critic's.
-constexpr double kSilentLabelPush = 0.01;  // per fired hidden neuron, times weight
-
+// The imitation step of a learning window (BallAgentWorker::Imitate):
+// snn::HiddenActorCritic::AccumulateImitation (the cross-entropy step on
+// softmax(-t / T) through the exact first-spike-time gradient, the critic's
+// TD term, the silent label's push and the recruit pushes).
 void SpikingImitate(const snn::HiddenActorCritic& ac, snn::HiddenWindow& w, const snn::HiddenDecision& d, int label,
                     double weight, double temperature_ms, double critic_delta, snn::SparseColumns& g0, Weights& g1) {
-  const snn::HiddenActorCriticParams& p = ac.params();
-  const int na = p.n_actions, h = p.n_hidden;
-  const double tau_v = ac.model().params().tau_v_ms;
-  w.dloss_dt.setZero();
-  const double t_c = d.first_ms[static_cast<std::size_t>(na)];
-  if (t_c >= 0.0 && t_c > p.value_one_ms) {
-    w.dloss_dt[na] = p.alpha * critic_delta * (-(d.value - p.value_min) / tau_v);
-  } else if (t_c >= 0.0 && critic_delta < 0.0) {
-    w.dloss_dt[na] = p.alpha * critic_delta * (-(p.value_max - p.value_min) / tau_v);
-  }
-  // Softmax of -t / T over the fired actors (shifted by the earliest).
-  double t_min = 1e300;
-  for (int b = 0; b < na; ++b) {
-    const double t = d.first_ms[static_cast<std::size_t>(b)];
-    if (t >= 0.0) t_min = std::min(t_min, t);
-  }
-  const bool label_fired = d.first_ms[static_cast<std::size_t>(label)] >= 0.0;
-  if (t_min < 1e300 && label_fired) {
-    double pi[8] = {0, 0, 0, 0, 0, 0, 0, 0};
-    double total = 0.0;
-    for (int b = 0; b < na; ++b) {
-      const double t = d.first_ms[static_cast<std::size_t>(b)];
-      if (t >= 0.0) total += (pi[b] = std::exp(-(t - t_min) / temperature_ms));
-    }
-    for (int b = 0; b < na; ++b) {
-      if (d.first_ms[static_cast<std::size_t>(b)] < 0.0) continue;
-      const double gb = weight * ((b == label ? 1.0 : 0.0) - pi[b] / total);
-      w.dloss_dt[b] = gb * (-1.0 / temperature_ms);
-    }
-  }
-  snn::AccumulateSpikeTimeGradient(ac.model(), ac.network(), w.net, w.dloss_dt, g0, std::span<Weights>(&g1, 1));
-  g1.topRightCorner(na, h).setZero();
-  g1.bottomLeftCorner(1, h).setZero();
-  const snn::LayerState& hidden = w.net.layers[0];
-  const snn::LayerState& out = w.net.layers[1];
-  if (!label_fired) {
-    const auto r = static_cast<Scalar>(kSilentLabelPush * weight);
-    for (const snn::Spike& sp : hidden.spikes)
-      if (sp.neuron < h) g1(label, sp.neuron) += r;
-  }
-  if (p.recruit_hidden > 0.0 && hidden.n_fired < 2 * h) {
-    const auto r = static_cast<Scalar>(p.recruit_hidden);
-    for (const std::int32_t j : w.pixels) g0.col(j) += r * hidden.silent;
-    if (p.bias_input) g0.col(ac.n_pixels()) += r * hidden.silent;
-  }
-  if (p.recruit_output > 0.0 && out.first_step[static_cast<std::size_t>(na)] < 0 && critic_delta > 0.0) {
-    const auto r = static_cast<Scalar>(p.recruit_output);
-    for (const snn::Spike& sp : hidden.spikes)
-      if (sp.neuron >= h && sp.neuron < 2 * h) g1(na, sp.neuron) += r;
-  }
+  ac.AccumulateImitation(w, d, label, weight, temperature_ms, critic_delta, g0, g1);
 }
 
 class SpikingWorker final : public BallAgentWorker {

@@ -4,6 +4,7 @@
 // finite differences; the block structure holds; a window allocates nothing.
 #include "snn/hidden_actor_critic.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <random>
@@ -183,6 +184,101 @@ TEST(HiddenActorCriticTest, EntropyLatencyAndValueClipStandInAreTheirGradients) 
   EXPECT_GT(nonzero, 50);
 }
 
+// The imitation step (AccumulateImitation) is the gradient of
+//   alpha * critic_delta * V + weight * log softmax(-t / T)[label]
+// over the actors that fired, checked against central finite differences;
+// the sparse form has the dense bits; a silent label gets the push alone.
+TEST(HiddenActorCriticTest, ImitationStepIsTheGradientOfTheLabelsLogSoftmax) {
+  Fixture f;
+  std::mt19937_64 rng(7);
+  HiddenActorCritic ac(f.lif, f.p, 12);
+  ac.SetWeights(f.Weights0(rng));
+  HiddenWindow w = ac.MakeWindow();
+  const HiddenDecision d = RunToEnd(ac, w, f.pixels);
+  ASSERT_EQ(w.net.layers[1].n_fired, f.p.n_actions + 1) << "every output must fire for the check";
+  const int label = d.action == 0 ? 1 : 0;
+  const double weight = 0.4, temperature = 3.0, critic_delta = 0.5;
+  ASSERT_NE(d.action, label) << "the label is not already first: both directions of the step are exercised";
+  const auto& layers = ac.network().layers;
+  std::vector<Weights> grads = {Weights::Zero(layers[0].rows(), layers[0].cols()),
+                                Weights::Zero(layers[1].rows(), layers[1].cols())};
+  ac.AccumulateImitation(w, d, label, weight, temperature, critic_delta, grads);
+  SparseColumns g0(static_cast<int>(layers[0].rows()), static_cast<int>(layers[0].cols()), 2);
+  Weights g1 = Weights::Zero(layers[1].rows(), layers[1].cols());
+  ac.AccumulateImitation(w, d, label, weight, temperature, critic_delta, g0, g1);
+  const Weights g0_dense = g0.ToDense();
+  EXPECT_EQ(std::memcmp(g0_dense.data(), grads[0].data(), sizeof(Scalar) * static_cast<std::size_t>(grads[0].size())), 0);
+  EXPECT_EQ(std::memcmp(g1.data(), grads[1].data(), sizeof(Scalar) * static_cast<std::size_t>(g1.size())), 0);
+
+  auto objective = [&](const HiddenDecision& x) {
+    double t_min = 1e300, total = 0;
+    for (int b = 0; b < f.p.n_actions; ++b) t_min = std::min(t_min, x.first_ms[static_cast<std::size_t>(b)]);
+    for (int b = 0; b < f.p.n_actions; ++b) total += std::exp(-(x.first_ms[static_cast<std::size_t>(b)] - t_min) / temperature);
+    const double log_pi = -(x.first_ms[static_cast<std::size_t>(label)] - t_min) / temperature - std::log(total);
+    return f.p.alpha * critic_delta * x.value + weight * log_pi;
+  };
+  constexpr bool kDouble = std::is_same_v<Scalar, double>;
+  const double eps = kDouble ? 1e-6 : 1e-3;
+  const double rel = kDouble ? 1e-4 : 5e-2, abs = kDouble ? 1e-7 : 2e-3;
+  int compared = 0, nonzero = 0;
+  const std::vector<Weights> base = layers;
+  HiddenWindow wp = ac.MakeWindow(), wm = ac.MakeWindow();
+  for (std::size_t l = 0; l < base.size(); ++l) {
+    for (int r = 0; r < base[l].rows(); ++r) {
+      for (int c = 0; c < base[l].cols(); ++c) {
+        if (base[l](r, c) == Scalar{0}) {
+          EXPECT_EQ(grads[l](r, c), Scalar{0}) << "layer " << l << " (" << r << "," << c << ")";
+          continue;
+        }
+        std::vector<Weights> plus = base, minus = base;
+        plus[l](r, c) += static_cast<Scalar>(eps);
+        minus[l](r, c) -= static_cast<Scalar>(eps);
+        HiddenActorCritic ap(f.lif, f.p, 12), am(f.lif, f.p, 12);
+        ap.SetWeights(plus);
+        am.SetWeights(minus);
+        const HiddenDecision dp = RunToEnd(ap, wp, f.pixels), dm = RunToEnd(am, wm, f.pixels);
+        bool same = true;
+        for (std::size_t k = 0; k < 2; ++k)
+          same = same && wp.net.layers[k].first_step == w.net.layers[k].first_step &&
+                 wm.net.layers[k].first_step == w.net.layers[k].first_step;
+        if (!same) continue;
+        const double fd = (objective(dp) - objective(dm)) / (2 * eps);
+        EXPECT_NEAR(static_cast<double>(grads[l](r, c)), fd, abs + rel * std::abs(fd))
+            << "layer " << l << " (" << r << "," << c << ")";
+        ++compared;
+        nonzero += std::abs(fd) > 1e-6 ? 1 : 0;
+      }
+    }
+  }
+  EXPECT_GT(compared, 100);
+  EXPECT_GT(nonzero, 50);
+
+  // A silent label: no spike-time gradient, its weights from the fired actor
+  // hidden neurons pushed up by imitation_silent_push * weight, nothing else.
+  HiddenDecision silent = d;
+  silent.first_ms[static_cast<std::size_t>(label)] = -1.0;
+  HiddenActorCriticParams q = f.p;
+  q.imitation_silent_push = 0.25;
+  q.alpha = 0.0;
+  HiddenActorCritic aq(f.lif, q, 12);
+  aq.SetWeights(base);
+  HiddenWindow wq = aq.MakeWindow();
+  RunToEnd(aq, wq, f.pixels);
+  std::vector<Weights> gs = {Weights::Zero(layers[0].rows(), layers[0].cols()),
+                             Weights::Zero(layers[1].rows(), layers[1].cols())};
+  aq.AccumulateImitation(wq, silent, label, weight, temperature, critic_delta, gs);
+  EXPECT_EQ(gs[0].cwiseAbs().sum(), Scalar{0});
+  int pushed = 0;
+  for (int r = 0; r < gs[1].rows(); ++r)
+    for (int c = 0; c < gs[1].cols(); ++c) {
+      const bool fired = wq.net.layers[0].first_step[static_cast<std::size_t>(c)] >= 0;
+      const Scalar want = r == label && c < q.n_hidden && fired ? static_cast<Scalar>(0.25 * weight) : Scalar{0};
+      EXPECT_EQ(gs[1](r, c), want) << "(" << r << "," << c << ")";
+      pushed += want != Scalar{0};
+    }
+  EXPECT_GT(pushed, 0);
+}
+
 // The sparse first-layer gradient (only the written columns stored) holds
 // the dense gradient's bits, summed over windows with different pixels, and
 // the sparse update gives the dense update's weights bit for bit.
@@ -281,6 +377,14 @@ TEST(HiddenActorCriticTest, RejectsBadParametersNamingTheField) {
   p = {};
   p.value_max = p.value_min;
   EXPECT_THROW(Validate(p), std::invalid_argument);
+  p = {};
+  p.imitation_silent_push = -0.1;
+  try {
+    Validate(p);
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("imitation_silent_push: ", 0), 0u) << e.what();
+  }
 }
 
 }  // namespace
