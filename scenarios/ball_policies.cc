@@ -456,15 +456,21 @@ BallOracleParams PlannerParams(const BallCameraParams& c) {
 
 }  // namespace
 
-CameraPolicy::CameraPolicy(const BallAvoidanceParams& p, const BallCameraParams& c)
-    : p_(p), c_(c), camera_(p.camera), planner_(p, PlannerParams(c)) {
+BallTracker::BallTracker(const BallAvoidanceParams& p, const BallCameraParams& c)
+    : p_(p), c_(c), camera_(p.camera) {
+  Validate(c);
   x_.setZero();
+  sightings_.reserve(static_cast<std::size_t>(c.max_frames) + 1);
+  const Eigen::Index rows = 3 * static_cast<Eigen::Index>(c.max_frames);
+  res_.setZero(rows);
+  res_h_.setZero(rows);
+  res_try_.setZero(rows);
+  J_.setZero(rows, 6);
 }
 
-void CameraPolicy::Reset(std::uint64_t seed) {
-  planner_.Reset(seed);
+void BallTracker::Reset() {
   sightings_.clear();
-  seen_ = released_ = returning_ = false;
+  seen_ = released_ = false;
   first_v_px_ = 0.0;
   last_blob_ = BallBlob{};
   last_camera_y_m_ = 0.0;
@@ -473,21 +479,23 @@ void CameraPolicy::Reset(std::uint64_t seed) {
   estimate_ = BallEstimate{};
 }
 
-BallAction CameraPolicy::Act(const BallObservation& obs, const BallInfo& info) {
-  // Odometry only: the UAV's lateral offset from the start (at y = 0) and its rate.
-  return Decide(obs, info.uav.p_W.y(), info.uav.v_W.y());
-}
-
-Eigen::Vector3d CameraPolicy::PositionAt(const Eigen::Matrix<double, 6, 1>& x, double t_s) const {
+Eigen::Vector3d BallTracker::PositionAt(const Eigen::Matrix<double, 6, 1>& x, double t_s) const {
   const double dt = t_s - ref_t_s_;
   Eigen::Vector3d pos = x.head<3>() + dt * x.tail<3>();
   pos.z() -= 0.5 * p_.world.gravity_mps2 * dt * dt;
   return pos;
 }
 
-void CameraPolicy::AddFrame(const BallObservation& obs, double y_m, double v_mps) {
+Eigen::Vector3d BallTracker::VelocityAt(double t_s) const {
+  Eigen::Vector3d v = x_.tail<3>();
+  v.z() -= p_.world.gravity_mps2 * (t_s - ref_t_s_);
+  return v;
+}
+
+void BallTracker::AddFrame(std::span<const physics::PixelEvent> events, double frame_time_ms, double y_m,
+                           double v_mps) {
   const double camera_y = y_m;
-  const BallBlob blob = MeasureBlob(obs.events, p_.camera.width_px, p_.camera.height_px);
+  const BallBlob blob = MeasureBlob(events, p_.camera.width_px, p_.camera.height_px);
   const bool had_blob = last_blob_.events >= c_.min_events;
   const double previous_camera_y = last_camera_y_m_;
   last_camera_y_m_ = camera_y;
@@ -511,7 +519,7 @@ void CameraPolicy::AddFrame(const BallObservation& obs, double y_m, double v_mps
   // half a frame ago, seen from half-way between the two camera positions.
   const double shift = had_blob ? std::abs(blob.u_px - previous.u_px) : 0.0;
   Sighting s;
-  s.t_s = (obs.frame_time_ms - 0.5 * camera_.frame_period_ms()) * 1e-3;
+  s.t_s = (frame_time_ms - 0.5 * camera_.frame_period_ms()) * 1e-3;
   const double mid_y = had_blob || sightings_.empty() ? 0.5 * (camera_y + previous_camera_y) : camera_y;
   s.c_W = Eigen::Vector3d(p_.uav.camera_forward_m, mid_y, p_.episode.altitude_m);
   s.u_px = blob.u_px;
@@ -523,7 +531,7 @@ void CameraPolicy::AddFrame(const BallObservation& obs, double y_m, double v_mps
   if (static_cast<int>(sightings_.size()) >= c_.min_frames) Fit();
 }
 
-void CameraPolicy::Fit() {
+void BallTracker::Fit() {
   using Vec6 = Eigen::Matrix<double, 6, 1>;
   const double f = camera_.focal_px();
   const double r = p_.ball.radius_m;
@@ -553,8 +561,11 @@ void CameraPolicy::Fit() {
   }
   ref_t_s_ = new_ref;
   const int n = static_cast<int>(sightings_.size());
-  auto residuals = [&](const Vec6& xs, Eigen::VectorXd& res) {
-    res.resize(3 * n);
+  const Eigen::Index m = 3 * static_cast<Eigen::Index>(n);
+  // The scratch's first m rows (sized for max_frames at construction: no allocation here).
+  auto res = res_.head(m), res_h = res_h_.head(m), res_try = res_try_.head(m);
+  auto J = J_.topRows(m);
+  auto residuals = [&](const Vec6& xs, auto& out) {
     for (int i = 0; i < n; ++i) {
       const Sighting& s = sightings_[static_cast<std::size_t>(i)];
       const Eigen::Vector3d pos = PositionAt(xs, s.t_s);
@@ -562,17 +573,15 @@ void CameraPolicy::Fit() {
       const double w = s.whole ? 1.0 : 0.5;
       const std::optional<Eigen::Vector2d> px = camera_.Project(s.c_W, pos);
       if (px) {
-        res(3 * i) = w * (px->x() - s.u_px) / c_.bearing_sigma_px;
-        res(3 * i + 1) = w * (px->y() - s.v_px) / c_.bearing_sigma_px;
+        out(3 * i) = w * (px->x() - s.u_px) / c_.bearing_sigma_px;
+        out(3 * i + 1) = w * (px->y() - s.v_px) / c_.bearing_sigma_px;
       } else {
-        res(3 * i) = res(3 * i + 1) = 100.0;  // behind the camera
+        out(3 * i) = out(3 * i + 1) = 100.0;  // behind the camera
       }
       const double dist = std::max(rel.norm(), r * 1.01);
-      res(3 * i + 2) = s.whole ? (2.0 * f * std::asin(r / dist) - s.d_px) / c_.size_sigma_px : 0.0;
+      out(3 * i + 2) = s.whole ? (2.0 * f * std::asin(r / dist) - s.d_px) / c_.size_sigma_px : 0.0;
     }
   };
-  Eigen::VectorXd res, res_h, res_try;
-  Eigen::MatrixXd J(3 * n, 6);
   residuals(x, res);
   double cost = res.squaredNorm();
   double lambda = 1e-3;
@@ -614,10 +623,24 @@ void CameraPolicy::Fit() {
   estimate_.v_W = x.tail<3>();
 }
 
-BallAction CameraPolicy::Decide(const BallObservation& obs, double y_m, double v_mps) {
-  if (obs.frame_ready) AddFrame(obs, y_m, v_mps);
+CameraPolicy::CameraPolicy(const BallAvoidanceParams& p, const BallCameraParams& c)
+    : p_(p), planner_(p, PlannerParams(c)), tracker_(p, c) {}
+
+void CameraPolicy::Reset(std::uint64_t seed) {
+  planner_.Reset(seed);
+  tracker_.Reset();
   returning_ = false;
-  if (!estimate_.valid) {
+}
+
+BallAction CameraPolicy::Act(const BallObservation& obs, const BallInfo& info) {
+  // Odometry only: the UAV's lateral offset from the start (at y = 0) and its rate.
+  return Decide(obs, info.uav.p_W.y(), info.uav.v_W.y());
+}
+
+BallAction CameraPolicy::Decide(const BallObservation& obs, double y_m, double v_mps) {
+  if (obs.frame_ready) tracker_.AddFrame(obs.events, obs.frame_time_ms, y_m, v_mps);
+  returning_ = false;
+  if (!tracker_.estimate().valid) {
     // Nothing seen in flight yet: hold the start (fly back to it when off it).
     const BallAction a = ReturnToStart(p_.uav, y_m, v_mps);
     returning_ = a != BallAction::kHover;
@@ -625,18 +648,18 @@ BallAction CameraPolicy::Decide(const BallObservation& obs, double y_m, double v
   }
   // The planner's view: the estimated ball now (no drag, as fitted) and the odometry.
   const double now_s = obs.time_ms * 1e-3;
-  const double dt = now_s - ref_t_s_;
   view_ = BallInfo{};
   view_.released = true;
-  view_.ball.p_W = PositionAt(x_, now_s);
-  view_.ball.v_W = x_.tail<3>();
-  view_.ball.v_W.z() -= p_.world.gravity_mps2 * dt;
+  view_.ball.p_W = tracker_.PositionAt(now_s);
+  view_.ball.v_W = tracker_.VelocityAt(now_s);
   view_.uav.p_W = Eigen::Vector3d(0.0, y_m, p_.episode.altitude_m);
   view_.uav.v_W = Eigen::Vector3d(0.0, v_mps, 0.0);
   return planner_.Act(obs, view_);
 }
 
-bool CameraPolicy::returning() const { return returning_ || (estimate_.valid && planner_.returning()); }
+bool CameraPolicy::returning() const {
+  return returning_ || (tracker_.estimate().valid && planner_.returning());
+}
 
 std::unique_ptr<BallPolicy> MakeBallPolicy(const std::string& name, const BallAvoidanceParams& p,
                                            const BallCameraParams& camera) {

@@ -289,17 +289,64 @@ struct BallEstimate {
   Eigen::Vector3d p_W = Eigen::Vector3d::Zero(), v_W = Eigen::Vector3d::Zero();
 };
 
-// Sees what the agent sees and nothing else: the events of each camera
-// frame (physics::PixelEvent, at the frames' times) and the UAV's own
-// odometry (lateral offset from the start and its rate). Classic vision, no
+// The camera heuristic's perception, apart from its planner: it sees what
+// the agent sees and nothing else, the events of each camera frame
+// (physics::PixelEvent, at the frames' times) and the UAV's own odometry
+// (lateral offset from the start and its rate). Classic vision, no
 // learning: each frame's event blob gives the ball's bearing (pinhole
-// model) and its apparent size (range: the ball's radius is known); a
-// ballistic path (gravity, no drag) is fitted to the blobs of the frames
-// since the release by Gauss-Newton (bearing and size residuals), and the
-// estimated ball state drives the oracle's planner (OraclePolicy's plans:
-// hover, dodge left / right now or later for D ms, hold, fly back; its
-// margin widened to margin_m). Until the release is seen it hovers (or
-// flies back to the start).
+// model) and its apparent size (range: the ball's radius is known); the
+// release is the first events while the UAV is still, or the blob rising
+// rise_px above its first sighting; a ballistic path (gravity, no drag) is
+// fitted to the blobs of the last max_frames frames since the release by
+// Gauss-Newton / Levenberg-Marquardt (bearing and size residuals), warm
+// started from the last frame's fit. Used by CameraPolicy (which plans on
+// the estimate) and by the agents' input encoder (engine::BallInputEncoder's
+// tracker code). Sized at construction: AddFrame allocates nothing.
+class BallTracker {
+ public:
+  explicit BallTracker(const BallAvoidanceParams& p, const BallCameraParams& c = {});
+  // Forgets the ball (a new episode).
+  void Reset();
+  // A new camera frame: its events, its capture time and the UAV's lateral
+  // offset and rate when it arrived.
+  void AddFrame(std::span<const physics::PixelEvent> events, double frame_time_ms, double y_m, double v_mps);
+  const BallEstimate& estimate() const { return estimate_; }
+  bool seen() const { return seen_; }
+  bool released() const { return released_; }
+  // The estimated ball at time t_s (ballistic, no drag, as fitted; valid estimates only).
+  Eigen::Vector3d PositionAt(double t_s) const { return PositionAt(x_, t_s); }
+  Eigen::Vector3d VelocityAt(double t_s) const;
+
+ private:
+  struct Sighting {
+    double t_s;                 // when the ball was where the blob shows it (mid-frame)
+    Eigen::Vector3d c_W;        // camera position then
+    double u_px, v_px, d_px;    // centroid and diameter
+    bool whole;                 // the blob does not touch the image's border (its size counts)
+  };
+  void Fit();
+  Eigen::Vector3d PositionAt(const Eigen::Matrix<double, 6, 1>& x, double t_s) const;
+
+  BallAvoidanceParams p_;
+  BallCameraParams c_;
+  physics::Camera camera_;
+  std::vector<Sighting> sightings_;     // capacity max_frames + 1
+  bool seen_ = false, released_ = false;
+  double first_v_px_ = 0.0;
+  BallBlob last_blob_;
+  double last_camera_y_m_ = 0.0;
+  double ref_t_s_ = 0.0;                // time of the fitted state
+  Eigen::Matrix<double, 6, 1> x_;       // fitted (p, v) at ref_t_s_
+  BallEstimate estimate_;
+  // The fit's scratch, sized for max_frames sightings (the first 3 n rows used).
+  Eigen::VectorXd res_, res_h_, res_try_;
+  Eigen::MatrixXd J_;
+};
+
+// The camera heuristic: BallTracker's estimate drives the oracle's planner
+// (OraclePolicy's plans: hover, dodge left / right now or later for D ms,
+// hold, fly back; its margin widened to margin_m). Until the release is
+// seen it hovers (or flies back to the start).
 class CameraPolicy final : public BallPolicy {
  public:
   explicit CameraPolicy(const BallAvoidanceParams& p, const BallCameraParams& c = {});
@@ -310,32 +357,15 @@ class CameraPolicy final : public BallPolicy {
   // The policy proper: events and odometry in, action out.
   BallAction Decide(const BallObservation& obs, double y_m, double v_mps);
   bool returning() const override;
-  const BallEstimate& estimate() const { return estimate_; }
-  bool released() const { return released_; }
+  const BallEstimate& estimate() const { return tracker_.estimate(); }
+  bool released() const { return tracker_.released(); }
+  const BallTracker& tracker() const { return tracker_; }
 
  private:
-  struct Sighting {
-    double t_s;                 // when the ball was where the blob shows it (mid-frame)
-    Eigen::Vector3d c_W;        // camera position then
-    double u_px, v_px, d_px;    // centroid and diameter
-    bool whole;                 // the blob does not touch the image's border (its size counts)
-  };
-  void AddFrame(const BallObservation& obs, double y_m, double v_mps);
-  void Fit();
-  Eigen::Vector3d PositionAt(const Eigen::Matrix<double, 6, 1>& x, double t_s) const;
-
   BallAvoidanceParams p_;
-  BallCameraParams c_;
-  physics::Camera camera_;
   OraclePolicy planner_;
-  std::vector<Sighting> sightings_;
-  bool seen_ = false, released_ = false, returning_ = false;
-  double first_v_px_ = 0.0;
-  BallBlob last_blob_;
-  double last_camera_y_m_ = 0.0;
-  double ref_t_s_ = 0.0;                // time of the fitted state
-  Eigen::Matrix<double, 6, 1> x_;       // fitted (p, v) at ref_t_s_
-  BallEstimate estimate_;
+  BallTracker tracker_;
+  bool returning_ = false;
   BallInfo view_;                       // what the planner is given: the estimate and the odometry
 };
 
