@@ -316,6 +316,7 @@ class BallTracker {
   // The estimated ball at time t_s (ballistic, no drag, as fitted; valid estimates only).
   Eigen::Vector3d PositionAt(double t_s) const { return PositionAt(x_, t_s); }
   Eigen::Vector3d VelocityAt(double t_s) const;
+  double gravity_mps2() const { return p_.world.gravity_mps2; }
 
  private:
   struct Sighting {

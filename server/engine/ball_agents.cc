@@ -491,8 +491,25 @@ void Validate(const BallInputParams& p) {
     Reject("stats_lag_frames", p.stats_lag_frames, "must be in [1, 64]");
   if (p.stats_spread < 0 || p.stats_spread > 100) Reject("stats_spread", p.stats_spread, "must be in [0, 100]");
   if (p.stats_copies < 1 || p.stats_copies > 100) Reject("stats_copies", p.stats_copies, "must be in [1, 100]");
-  if (p.pixels == 0 && !stats && p.odometry_bins == 0 && p.clock_bins == 0)
-    Reject("pixels", p.pixels, "0 leaves no input: set stats_*_bins, odometry_bins or clock_bins");
+  if (p.track_state != 0 && p.track_state != 1) Reject("track_state", p.track_state, "must be 0 or 1");
+  const std::pair<const char*, int> track_bins[] = {{"track_miss_bins", p.track_miss_bins},
+                                                    {"track_miss_z_bins", p.track_miss_z_bins},
+                                                    {"track_tta_bins", p.track_tta_bins},
+                                                    {"track_frames_bins", p.track_frames_bins}};
+  bool track = p.track_state == 1;
+  for (const auto& [name, n] : track_bins) {
+    if (n < 0 || n > 1000) Reject(name, n, "must be in [0, 1000]");
+    track = track || n > 0;
+  }
+  snn::check::Positive("track_miss_range_m", p.track_miss_range_m);
+  snn::check::Positive("track_miss_z_range_m", p.track_miss_z_range_m);
+  snn::check::Positive("track_tta_max_ms", p.track_tta_max_ms);
+  if (p.track_frames_max < 1 || p.track_frames_max > 1000)
+    Reject("track_frames_max", p.track_frames_max, "must be in [1, 1000]");
+  if (p.track_spread < 0 || p.track_spread > 100) Reject("track_spread", p.track_spread, "must be in [0, 100]");
+  if (p.track_copies < 1 || p.track_copies > 100) Reject("track_copies", p.track_copies, "must be in [1, 100]");
+  if (p.pixels == 0 && !stats && !track && p.odometry_bins == 0 && p.clock_bins == 0)
+    Reject("pixels", p.pixels, "0 leaves no input: set stats_*_bins, track_*, odometry_bins or clock_bins");
 }
 
 namespace {
@@ -530,8 +547,20 @@ BallInputEncoder::BallInputEncoder(const BallInputParams& p, int width_px, int h
   place(stats_shift_x_first_, p.stats_shift_x_bins);
   place(stats_shift_y_first_, p.stats_shift_y_bins);
   place(stats_growth_first_, p.stats_growth_bins);
+  stats_on_ = next > stats_first_;
+  track_first_ = next;
+  track_state_first_ = next;
+  next += p.track_state ? 4 * p.track_copies : 0;
+  auto place_track = [&](int& first, int bins) {
+    first = next;
+    next += bins * p.track_copies;
+  };
+  place_track(track_miss_first_, p.track_miss_bins);
+  place_track(track_miss_z_first_, p.track_miss_z_bins);
+  place_track(track_tta_first_, p.track_tta_bins);
+  place_track(track_frames_first_, p.track_frames_bins);
   n_inputs_ = next;
-  stats_on_ = n_inputs_ > stats_first_;
+  track_on_ = n_inputs_ > track_first_;
   stats_.assign(static_cast<std::size_t>(p.stats_lag_frames + 1), FrameStats{});
   history_.resize(static_cast<std::size_t>(p.frames));
   for (auto& h : history_) h.reserve(static_cast<std::size_t>(n_pixels_));
@@ -539,7 +568,18 @@ BallInputEncoder::BallInputEncoder(const BallInputParams& p, int width_px, int h
   seen_.assign(static_cast<std::size_t>(n_inputs_), 0);
 }
 
+BallInputEncoder::BallInputEncoder(const BallInputParams& p, const scenarios::BallAvoidanceParams& scenario,
+                                   const scenarios::BallCameraParams& camera)
+    : BallInputEncoder(p, scenario.camera.width_px, scenario.camera.height_px) {
+  if (track_on_) {
+    tracker_ = std::make_unique<scenarios::BallTracker>(scenario, camera);
+    track_altitude_m_ = scenario.episode.altitude_m;
+  }
+}
+
 void BallInputEncoder::Reset() {
+  track_ = TrackFeatures{};
+  if (tracker_) tracker_->Reset();
   for (auto& h : history_) h.clear();
   newest_ = 0;
   stored_ = 0;
@@ -549,7 +589,42 @@ void BallInputEncoder::Reset() {
   stats_stored_ = 0;
 }
 
+void BallInputEncoder::PushFrame(std::span<const physics::PixelEvent> events, double frame_time_ms, double y_m,
+                                 double v_mps) {
+  if (track_on_) {
+    if (!tracker_) throw std::logic_error("BallInputEncoder: input.track_* needs the encoder made with the scenario");
+    scenarios::BallTracker& t = *tracker_;
+    t.AddFrame(events, frame_time_ms, y_m, v_mps);
+    track_ = TrackFeatures{};
+    if (t.estimate().valid) {
+      // Ballistic (no drag, as fitted) from the newest frame's capture to the UAV's plane x = 0.
+      const double now_s = frame_time_ms * 1e-3;
+      const Eigen::Vector3d pos = t.PositionAt(now_s), vel = t.VelocityAt(now_s);
+      track_.frames = t.estimate().frames;
+      if (vel.x() < -1e-6 && pos.x() > 0.0) {
+        const double dt = -pos.x() / vel.x();
+        track_.phase = TrackPhase::kApproaching;
+        track_.cross_y_m = pos.y() + vel.y() * dt;
+        track_.miss_z_m = pos.z() + vel.z() * dt - 0.5 * t.gravity_mps2() * dt * dt - track_altitude_m_;
+        track_.tta_ms = dt * 1e3;
+      } else {
+        track_.phase = TrackPhase::kPast;
+      }
+    } else if (t.released()) {
+      track_.phase = TrackPhase::kReleased;
+    } else if (t.seen()) {
+      track_.phase = TrackPhase::kInHand;
+    }
+  }
+  PushEvents(events);
+}
+
 void BallInputEncoder::PushFrame(std::span<const physics::PixelEvent> events) {
+  if (track_on_) throw std::logic_error("BallInputEncoder: input.track_* needs the frame's time and odometry");
+  PushEvents(events);
+}
+
+void BallInputEncoder::PushEvents(std::span<const physics::PixelEvent> events) {
   newest_ = (newest_ + 1) % p_.frames;
   auto& h = history_[static_cast<std::size_t>(newest_)];
   h.assign(events.begin(), events.end());
@@ -579,10 +654,10 @@ void BallInputEncoder::PushFrame(std::span<const physics::PixelEvent> events) {
   f.extent_px = std::max(c_max - c_min + 1, r_max - r_min + 1);
 }
 
-void BallInputEncoder::DriveBins(int first, int bins, int bin) {
-  const int lo = std::max(bin - p_.stats_spread, 0), hi = std::min(bin + p_.stats_spread, bins - 1);
+void BallInputEncoder::DriveBins(int first, int bins, int bin, int spread, int copies) {
+  const int lo = std::max(bin - spread, 0), hi = std::min(bin + spread, bins - 1);
   for (int b = lo; b <= hi; ++b)
-    for (int c = 0; c < p_.stats_copies; ++c) active_.push_back(first + b * p_.stats_copies + c);
+    for (int c = 0; c < copies; ++c) active_.push_back(first + b * copies + c);
 }
 
 std::span<const std::int32_t> BallInputEncoder::Encode(double y_m, double v_mps) {
@@ -636,6 +711,30 @@ std::span<const std::int32_t> BallInputEncoder::Encode(double y_m, double v_mps)
           DriveBins(stats_growth_first_, p_.stats_growth_bins,
                     LinearBin(f.extent_px - old.extent_px, -g, g, p_.stats_growth_bins));
       }
+    }
+  }
+  if (track_on_ && track_.phase != TrackPhase::kNone) {
+    const int copies = p_.track_copies, spread = p_.track_spread;
+    if (p_.track_state)
+      for (int k = 0; k < copies; ++k) active_.push_back(track_state_first_ + static_cast<int>(track_.phase) * copies + k);
+    if (track_.phase == TrackPhase::kApproaching) {
+      // The miss relative to where the UAV is now (positive: the ball passes on its left).
+      if (p_.track_miss_bins > 0) {
+        const double r = p_.track_miss_range_m;
+        DriveBins(track_miss_first_, p_.track_miss_bins, LinearBin(track_.cross_y_m - y_m, -r, r, p_.track_miss_bins),
+                  spread, copies);
+      }
+      if (p_.track_miss_z_bins > 0) {
+        const double r = p_.track_miss_z_range_m;
+        DriveBins(track_miss_z_first_, p_.track_miss_z_bins, LinearBin(track_.miss_z_m, -r, r, p_.track_miss_z_bins),
+                  spread, copies);
+      }
+      if (p_.track_tta_bins > 0)
+        DriveBins(track_tta_first_, p_.track_tta_bins,
+                  LinearBin(track_.tta_ms, 0.0, p_.track_tta_max_ms, p_.track_tta_bins), spread, copies);
+      if (p_.track_frames_bins > 0)
+        DriveBins(track_frames_first_, p_.track_frames_bins,
+                  LinearBin(track_.frames, 0.0, p_.track_frames_max, p_.track_frames_bins), spread, copies);
     }
   }
   return active_;

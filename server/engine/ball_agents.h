@@ -30,6 +30,7 @@
 #include <nlohmann/json.hpp>
 
 #include "physics/events.h"
+#include "scenarios/ball_policies.h"
 #include "server/engine/trainer.h"
 #include "snn/hidden_actor_critic.h"
 
@@ -68,9 +69,26 @@ namespace spikefly::engine {
 //    times (its weight in the sum grows with the copies). A frame without
 //    events drives none of them. With pixels 0 the event grid is left out
 //    and the agent sees the statistics (with odometry and clock) alone.
-// The input layout: [event grid (pixels 1)] [odometry] [clock] [statistics];
-// with every stats_*_bins 0 and pixels 1 (the defaults) it is the layout of
-// the configurations before the statistics existed, index for index.
+//  * with track_state 1 or any track_*_bins > 0, a tracker code (a fixed,
+//    non-learned stage, docs/results.md "Seventh pass (ball8)"): at every
+//    frame the camera heuristic's perception (scenarios::BallTracker: blob,
+//    release, ballistic fit over the last camera_policy.max_frames blobs;
+//    not its planner, not the true state) runs on the same events and
+//    odometry, and what a dodge decision needs is population-coded:
+//    track_state: 4 neurons, one driven: the ball seen still in the hand /
+//    released but not yet fitted / tracked and approaching / tracked and
+//    past the UAV's plane (x = 0); while approaching, the predicted lateral
+//    miss at that plane relative to the UAV's current offset (signed, over
+//    +-track_miss_range_m), the vertical miss (over +-track_miss_z_range_m),
+//    the time from the newest frame to the crossing (over [0,
+//    track_tta_max_ms], last bin open) and the number of blobs in the fit
+//    (over [0, track_frames_max], the estimate's confidence); each with
+//    track_spread neighbours on each side, each neuron track_copies times.
+//    Before the ball is seen nothing of it is driven.
+// The input layout: [event grid (pixels 1)] [odometry] [clock] [statistics]
+// [tracker]; with every stats_*_bins and track_* 0 and pixels 1 (the
+// defaults) it is the layout of the configurations before the statistics
+// existed, index for index.
 struct BallInputParams {
   int frames = 1;                  // camera frames on the input, newest first
   int polarity = 0;                // 1: on and off events on separate neurons
@@ -96,6 +114,17 @@ struct BallInputParams {
   int stats_lag_frames = 1;        // shift and growth: newest frame against the one this many frames before
   int stats_spread = 0;            // bins driven on each side of the value's (0 = one-hot)
   int stats_copies = 1;            // input neurons per statistics bin
+  int track_state = 0;             // 1: the tracker's state on 4 neurons (in hand, released, approaching, past)
+  int track_miss_bins = 0;         // bins of the predicted lateral miss (0 = none)
+  double track_miss_range_m = 2.0;  // the lateral miss bins span +-this (outer bins open)
+  int track_miss_z_bins = 0;       // bins of the predicted vertical miss (0 = none)
+  double track_miss_z_range_m = 1.0;  // the vertical miss bins span +-this (outer bins open)
+  int track_tta_bins = 0;          // bins of the predicted time to the crossing (0 = none)
+  double track_tta_max_ms = 1000.0;  // the time bins span [0, this] ms (last bin open)
+  int track_frames_bins = 0;       // bins of the number of blobs in the fit (0 = none)
+  int track_frames_max = 40;       // the fit-size bins span [0, this] blobs (last bin open)
+  int track_spread = 0;            // tracker bins driven on each side of the value's (0 = one-hot)
+  int track_copies = 1;            // input neurons per tracker bin (and state neuron)
 };
 
 template <class Params, class Visitor>
@@ -128,6 +157,19 @@ void VisitFields(Params& p, Visitor&& v) {
   v("stats_lag_frames", p.stats_lag_frames, "shift and growth compare the newest frame with the one this many before");
   v("stats_spread", p.stats_spread, "statistics: bins driven on each side of the value's (0 = one-hot)");
   v("stats_copies", p.stats_copies, "input neurons per statistics bin");
+  v("track_state", p.track_state,
+    "1: the tracker's state on 4 neurons (ball in hand, released, tracked approaching, past the UAV)");
+  v("track_miss_bins", p.track_miss_bins,
+    "bins of the tracker's predicted lateral miss at the UAV's plane, relative to the UAV (0 = none)");
+  v("track_miss_range_m", p.track_miss_range_m, "the lateral miss bins span +-this (outer bins open)");
+  v("track_miss_z_bins", p.track_miss_z_bins, "bins of the tracker's predicted vertical miss (0 = none)");
+  v("track_miss_z_range_m", p.track_miss_z_range_m, "the vertical miss bins span +-this (outer bins open)");
+  v("track_tta_bins", p.track_tta_bins, "bins of the tracker's predicted time from the newest frame to the crossing (0 = none)");
+  v("track_tta_max_ms", p.track_tta_max_ms, "the time bins span [0, this] ms (last bin open)");
+  v("track_frames_bins", p.track_frames_bins, "bins of the number of blobs in the tracker's fit (0 = none)");
+  v("track_frames_max", p.track_frames_max, "the fit-size bins span [0, this] blobs (last bin open)");
+  v("track_spread", p.track_spread, "tracker: bins driven on each side of the value's (0 = one-hot)");
+  v("track_copies", p.track_copies, "input neurons per tracker bin and state neuron");
 }
 void Validate(const BallInputParams& p);
 
@@ -136,7 +178,13 @@ void Validate(const BallInputParams& p);
 class BallInputEncoder {
  public:
   // A camera of width_px x height_px (pixel index row * width_px + col).
+  // Without the scenario there is no tracker: the layout (n_inputs) is
+  // right, but with a tracker code on, PushFrame throws std::logic_error.
   BallInputEncoder(const BallInputParams& p, int width_px, int height_px);
+  // The scenario's camera, and, with a tracker code on, its tracker (the
+  // camera heuristic's perception with `camera`'s settings).
+  BallInputEncoder(const BallInputParams& p, const scenarios::BallAvoidanceParams& scenario,
+                   const scenarios::BallCameraParams& camera = {});
   // A camera of one row of n_pixels.
   BallInputEncoder(const BallInputParams& p, int n_pixels) : BallInputEncoder(p, n_pixels, 1) {}
   int n_inputs() const { return n_inputs_; }
@@ -144,12 +192,30 @@ class BallInputEncoder {
   int n_cells() const { return n_cells_; }  // input neurons per frame age and polarity
   // Forgets the frames (a new episode).
   void Reset();
-  // A new frame's events.
+  // A new frame's events (no tracker code).
   void PushFrame(std::span<const physics::PixelEvent> events);
+  // A new frame's events, its capture time and the UAV's lateral offset and
+  // rate when it arrived (what the tracker reads with the events).
+  void PushFrame(std::span<const physics::PixelEvent> events, double frame_time_ms, double y_m, double v_mps);
   // The active inputs now, for a UAV at lateral offset y_m moving at v_mps.
   std::span<const std::int32_t> Encode(double y_m, double v_mps);
   // First input index of the statistics code (n_inputs() when it is off).
   int stats_first() const { return stats_first_; }
+  // First input index of the tracker code (n_inputs() when it is off).
+  int track_first() const { return track_first_; }
+
+  // What the tracker stage reads off the estimate at the newest frame.
+  enum class TrackPhase { kNone = -1, kInHand = 0, kReleased = 1, kApproaching = 2, kPast = 3 };
+  struct TrackFeatures {
+    TrackPhase phase = TrackPhase::kNone;
+    double cross_y_m = 0.0;   // predicted lateral offset at the UAV's plane (approaching)
+    double miss_z_m = 0.0;    // predicted height there above the start's altitude
+    double tta_ms = 0.0;      // from the newest frame's capture to the crossing
+    int frames = 0;           // blobs in the fit
+  };
+  const TrackFeatures& track() const { return track_; }
+  // The tracker (nullptr without a tracker code).
+  const scenarios::BallTracker* tracker() const { return tracker_.get(); }
 
   // One frame's event statistics (the retina stage).
   struct FrameStats {
@@ -163,7 +229,10 @@ class BallInputEncoder {
  private:
   // Drives bins [bin - spread, bin + spread] of a quantity with `bins` bins
   // whose first input is `first` (each bin stats_copies neurons).
-  void DriveBins(int first, int bins, int bin);
+  // The events' part of PushFrame (history and statistics).
+  void PushEvents(std::span<const physics::PixelEvent> events);
+  void DriveBins(int first, int bins, int bin) { DriveBins(first, bins, bin, p_.stats_spread, p_.stats_copies); }
+  void DriveBins(int first, int bins, int bin, int spread, int copies);
 
   BallInputParams p_;
   int width_, height_, n_pixels_, cells_x_, n_cells_, n_inputs_, odometry_first_, clock_first_;
@@ -172,6 +241,13 @@ class BallInputEncoder {
   int stats_x_first_ = 0, stats_y_first_ = 0, stats_extent_first_ = 0, stats_count_first_ = 0;
   int stats_shift_x_first_ = 0, stats_shift_y_first_ = 0, stats_growth_first_ = 0;
   bool stats_on_ = false;
+  // First input of the tracker's state, lateral miss, vertical miss, time to arrival, fit size.
+  int track_first_ = 0, track_state_first_ = 0, track_miss_first_ = 0, track_miss_z_first_ = 0;
+  int track_tta_first_ = 0, track_frames_first_ = 0;
+  bool track_on_ = false;
+  std::unique_ptr<scenarios::BallTracker> tracker_;
+  double track_altitude_m_ = 0.0;
+  TrackFeatures track_;
   std::vector<FrameStats> stats_;  // ring of stats_lag_frames + 1 frames' statistics
   int stats_newest_ = 0, stats_stored_ = 0;
   int frames_seen_ = 0;  // frames pushed since Reset

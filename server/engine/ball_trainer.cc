@@ -387,9 +387,9 @@ BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker
   scenarios::BallObservation t_obs = obs;
   scenarios::BallInfo t_info = env.info();
   encoder.Reset();
-  encoder.PushFrame(obs.events);
   const double y0 = env.start_W().y();
   double y_now = env.info().uav.p_W.y() - y0, v_now = env.info().uav.v_W.y();
+  encoder.PushFrame(obs.events, obs.frame_time_ms, y_now, v_now);
   // Encoded when read: at a window's opening and (conventional) at a new frame.
   std::span<const std::int32_t> inputs = encoder.Encode(y_now, v_now);
   bool frame_ready = obs.frame_ready;
@@ -471,9 +471,9 @@ BallEpisodeResult RunBallEpisode(const BallAgent& agent, BallAgentWorker& worker
       p.discount *= gamma_ms;
     }
     frame_ready = step.observation.frame_ready;
-    if (frame_ready) encoder.PushFrame(step.observation.events);
     y_now = step.info.uav.p_W.y() - y0;
     v_now = step.info.uav.v_W.y();
+    if (frame_ready) encoder.PushFrame(step.observation.events, step.observation.frame_time_ms, y_now, v_now);
     frame_ms = step.observation.frame_time_ms;
     now_ms = step.observation.time_ms;
     if (step.terminated || step.truncated) {
@@ -708,8 +708,7 @@ Executor& BallTrainer::Slots() const {
   while (static_cast<int>(envs_.size()) < exec_->slots()) {
     envs_.push_back(std::make_unique<scenarios::BallAvoidance>(config_.scenario));
     workers_.push_back(agent_->MakeWorker(config_.training.decision_slots));
-    encoders_.push_back(std::make_unique<BallInputEncoder>(
-        config_.input, config_.scenario.camera.width_px, config_.scenario.camera.height_px));
+    encoders_.push_back(std::make_unique<BallInputEncoder>(config_.input, config_.scenario, config_.camera_policy));
     if (config_.training.imitation_episodes > 0) {  // the teacher's set-up (its dodge profiles) only when it teaches
       if (config_.training.imitation_teacher == "camera") {
         teachers_.push_back(std::make_unique<scenarios::CameraPolicy>(config_.scenario, config_.camera_policy));
@@ -841,7 +840,8 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
     validation_agreement_move = v.teacher_agreement_move;
     validated = true;
     validation = v.success_rate;
-    sink.Publish({"episode_record", RecordBallEpisode(*agent_, config_.scenario, config_.input, SeedFor(seed_, kValidationStream, 0))});
+    sink.Publish({"episode_record", RecordBallEpisode(*agent_, config_.scenario, config_.input, SeedFor(seed_, kValidationStream, 0), {},
+                                                            config_.camera_policy)});
     validation_return = v.mean_return;
     // The latest of the best return (a hit cancels an episode's reward, so
     // it weighs success and staying near the start): ties go to the later

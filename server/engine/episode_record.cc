@@ -23,15 +23,16 @@ nlohmann::json SignedEvents(std::span<const physics::PixelEvent> events, int max
 }  // namespace
 
 nlohmann::json RecordBallEpisode(const BallAgent& agent, const scenarios::BallAvoidanceParams& params,
-                                 const BallInputParams& input, std::uint64_t seed, const EpisodeRecordParams& record) {
+                                 const BallInputParams& input, std::uint64_t seed, const EpisodeRecordParams& record,
+                                 const scenarios::BallCameraParams& camera) {
   scenarios::BallAvoidance env(params);
   auto worker = agent.MakeWorker(1);
-  BallInputEncoder encoder(input, params.camera.width_px, params.camera.height_px);
+  BallInputEncoder encoder(input, params, camera);
   scenarios::BallObservation obs = env.Reset(seed);
   encoder.Reset();
-  encoder.PushFrame(obs.events);
   const double y0 = env.start_W().y();
   double y_now = env.info().uav.p_W.y() - y0, v_now = env.info().uav.v_W.y();
+  encoder.PushFrame(obs.events, obs.frame_time_ms, y_now, v_now);
   std::vector<physics::PixelEvent> window_events(obs.events.begin(), obs.events.end());
   std::span<const physics::PixelEvent> events = obs.events;
   bool frame_ready = obs.frame_ready;
@@ -70,9 +71,9 @@ nlohmann::json RecordBallEpisode(const BallAgent& agent, const scenarios::BallAv
     step = env.Step(action);
     events = step.observation.events;
     frame_ready = step.observation.frame_ready;
-    if (frame_ready) encoder.PushFrame(events);
     y_now = step.info.uav.p_W.y() - y0;
     v_now = step.info.uav.v_W.y();
+    if (frame_ready) encoder.PushFrame(events, step.observation.frame_time_ms, y_now, v_now);
     if (step.observation.time_ms + 1e-9 >= next_sample) sample(step.observation.time_ms);
     if (step.terminated || step.truncated) break;
   }

@@ -31,9 +31,11 @@ struct EpisodeRecordParams {
 //    "decisions": [{"t_ms", "action", "decision_ms", "events": [pixel + 1 (ON) or -(pixel + 1) (OFF)],
 //                   "raster": {...} (a spiking agent's, for at most max_rasters decisions)}]}
 // Deterministic in (agent weights, params, seed).
-// `input` is what the agent perceives (the trainer's BallInputParams).
+// `input` is what the agent perceives (the trainer's BallInputParams);
+// `camera` the tracker's settings when `input` has a tracker code.
 nlohmann::json RecordBallEpisode(const BallAgent& agent, const scenarios::BallAvoidanceParams& params,
-                                 const BallInputParams& input, std::uint64_t seed, const EpisodeRecordParams& record = {});
+                                 const BallInputParams& input, std::uint64_t seed, const EpisodeRecordParams& record = {},
+                                 const scenarios::BallCameraParams& camera = {});
 
 }  // namespace spikefly::engine
 

@@ -3,11 +3,18 @@
 // them (centroid, extent, count, shift, growth) and none without events, bad
 // values are rejected naming the field, the defaults keep the old inputs
 // index for index (so old configs train the same weights), and a run with
-// the statistics gives the same weights on one and two threads.
+// the statistics gives the same weights on one and two threads. The tracker
+// code (docs/results.md "Seventh pass (ball8)"): its features for known
+// hover throws, nothing before the ball is seen, bad values named, off by
+// default, no allocation per frame, the same weights on 1 and 2 threads.
 #include "server/engine/ball_agents.h"
 
+#include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <span>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -16,6 +23,7 @@
 #include "scenarios/ball_avoidance.h"
 #include "scenarios/ball_policies.h"
 #include "server/engine/ball_trainer.h"
+#include "tests/allocation_counter.h"
 
 namespace spikefly::engine {
 namespace {
@@ -298,6 +306,279 @@ TEST(BallInputStatsTest, DISABLED_ProbeStatistics) {
         if (f.count > 0)
           std::printf("  t %5.0f n %4d x %5.1f y %5.1f ext %4.1f  ball y %5.2f x %5.2f\n", st.observation.time_ms,
                       f.count, f.x_px, f.y_px, f.extent_px, st.info.ball.p_W.y(), st.info.ball.p_W.x());
+      }
+      if (st.terminated || st.truncated) break;
+    }
+  }
+}
+
+
+// ---------------------------------------------------------------- the tracker code (ball8)
+
+// The tracker's input on all of its neurons (state, lateral miss over +-2 m
+// in 8 bins of 0.5 m, vertical miss, time to arrival, fit size).
+BallInputParams TrackInput() {
+  BallInputParams p;
+  p.pixels = 0;
+  p.odometry_bins = 8;
+  p.track_state = 1;
+  p.track_miss_bins = 8;
+  p.track_miss_range_m = 2.0;
+  p.track_miss_z_bins = 4;
+  p.track_tta_bins = 10;
+  p.track_tta_max_ms = 1000.0;
+  p.track_frames_bins = 4;
+  p.track_frames_max = 40;
+  return p;
+}
+
+
+// Hovering through default throws (raw seeds 1-8: 1, 2, 4, 5 harmless; 3, 6,
+// 7, 8 aimed): nothing of the tracker fires before the ball is seen; once
+// tracked and within 400 ms of the crossing, the predicted miss of an aimed
+// throw is under 0.3 m and that of a harmless one at least 0.7 m, and the
+// miss bins read it relative to the UAV's offset.
+TEST(BallInputTrackTest, TheTrackerCodesTheMissOfHoverThrows) {
+  scenarios::BallAvoidanceParams sp;
+  scenarios::BallAvoidance env(sp);
+  const BallInputParams p = TrackInput();
+  BallInputEncoder enc(p, sp);
+  const int first = enc.track_first();
+  ASSERT_EQ(first, 8 + 2) << "after the odometry";
+  ASSERT_EQ(enc.n_inputs(), first + 4 + 8 + 4 + 10 + 4);
+  int aimed = 0, harmless = 0;
+  for (std::uint64_t seed = 1; seed <= 8; ++seed) {
+    scenarios::BallObservation obs = env.Reset(seed);
+    enc.Reset();
+    enc.PushFrame(obs.events, obs.frame_time_ms, 0.0, 0.0);
+    bool seen = false;
+    double last_cross = 0.0;
+    int last_frames = 0;
+    for (;;) {
+      const scenarios::BallStep st = env.Step(scenarios::BallAction::kHover);
+      if (st.observation.frame_ready) {
+        enc.PushFrame(st.observation.events, st.observation.frame_time_ms, 0.0, 0.0);
+        seen = seen || !st.observation.events.empty();
+        const std::vector<std::int32_t> tracker = From(Active(enc), first);
+        if (!seen) {
+          EXPECT_TRUE(tracker.empty()) << "throw " << seed << " at " << st.observation.time_ms;
+          EXPECT_EQ(enc.track().phase, BallInputEncoder::TrackPhase::kNone);
+        }
+        const BallInputEncoder::TrackFeatures& f = enc.track();
+        if (seen) {
+          ASSERT_FALSE(tracker.empty());
+          EXPECT_EQ(tracker.front(), static_cast<int>(f.phase)) << "the state neuron first";
+        }
+        if (f.phase == BallInputEncoder::TrackPhase::kApproaching && f.tta_ms < 400.0) {
+          last_cross = f.cross_y_m;
+          last_frames = f.frames;
+          // One miss bin of 0.5 m: the crossing relative to the UAV at 0 and at +0.6 m.
+          const int bin = std::clamp(static_cast<int>(std::floor((f.cross_y_m + 2.0) / 0.5)), 0, 7);
+          const int bin_moved = std::clamp(static_cast<int>(std::floor((f.cross_y_m - 0.6 + 2.0) / 0.5)), 0, 7);
+          EXPECT_EQ(tracker.size(), 5u) << "state, lateral, vertical, time, fit size";
+          EXPECT_EQ(tracker[1], 4 + bin);
+          EXPECT_EQ(From(Active(enc, 0.6, 0.0), first)[1], 4 + bin_moved);
+        }
+      }
+      if (st.terminated || st.truncated) break;
+    }
+    ASSERT_GE(last_frames, 10) << "throw " << seed << " tracked";
+    if (env.current_throw().harmless) {
+      ++harmless;
+      EXPECT_GE(std::abs(last_cross), 0.7) << "harmless throw " << seed;
+    } else {
+      ++aimed;
+      EXPECT_LT(std::abs(last_cross), 0.3) << "aimed throw " << seed;
+    }
+  }
+  EXPECT_EQ(aimed, 4);
+  EXPECT_EQ(harmless, 4);
+}
+
+// The layout: the tracker after the statistics; off by default (the old
+// layout); a tracker code without the frame's time and odometry, or without
+// the scenario, is refused.
+TEST(BallInputTrackTest, LayoutAfterTheStatisticsAndOffByDefault) {
+  scenarios::BallAvoidanceParams sp;
+  BallInputParams p;
+  p.odometry_bins = 8;
+  p.stats_x_bins = 4;
+  {
+    BallInputEncoder enc(p, sp);
+    EXPECT_EQ(enc.track_first(), enc.n_inputs());
+    EXPECT_EQ(enc.tracker(), nullptr);
+    enc.Reset();
+    enc.PushFrame({});  // no tracker: the old call
+  }
+  p.track_miss_bins = 6;
+  p.track_copies = 2;
+  p.track_spread = 1;
+  BallInputEncoder enc(p, sp);
+  EXPECT_EQ(enc.track_first(), enc.stats_first() + 4);
+  EXPECT_EQ(enc.n_inputs(), enc.track_first() + 12);
+  ASSERT_NE(enc.tracker(), nullptr);
+  EXPECT_THROW(enc.PushFrame({}), std::logic_error);
+  BallInputEncoder layout_only(p, sp.camera.width_px, sp.camera.height_px);
+  EXPECT_EQ(layout_only.n_inputs(), enc.n_inputs());
+  EXPECT_THROW(layout_only.PushFrame({}, 0.0, 0.0, 0.0), std::logic_error);
+}
+
+TEST(BallInputTrackTest, BadValuesAreRejectedNamingTheField) {
+  auto rejects = [](const BallInputParams& p, const std::string& field) {
+    try {
+      Validate(p);
+      ADD_FAILURE() << field << " accepted";
+    } catch (const std::exception& e) {
+      EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
+    }
+  };
+  BallInputParams p;
+  p.track_state = 2;
+  rejects(p, "track_state");
+  p = {};
+  p.track_miss_bins = -1;
+  rejects(p, "track_miss_bins");
+  p = {};
+  p.track_miss_z_bins = 1001;
+  rejects(p, "track_miss_z_bins");
+  p = {};
+  p.track_tta_bins = -2;
+  rejects(p, "track_tta_bins");
+  p = {};
+  p.track_frames_bins = -1;
+  rejects(p, "track_frames_bins");
+  p = {};
+  p.track_miss_range_m = 0.0;
+  rejects(p, "track_miss_range_m");
+  p = {};
+  p.track_miss_z_range_m = -1.0;
+  rejects(p, "track_miss_z_range_m");
+  p = {};
+  p.track_tta_max_ms = 0.0;
+  rejects(p, "track_tta_max_ms");
+  p = {};
+  p.track_frames_max = 0;
+  rejects(p, "track_frames_max");
+  p = {};
+  p.track_spread = -1;
+  rejects(p, "track_spread");
+  p = {};
+  p.track_copies = 0;
+  rejects(p, "track_copies");
+  // pixels 0 with the tracker alone is an input.
+  p = {};
+  p.pixels = 0;
+  p.track_state = 1;
+  EXPECT_NO_THROW(Validate(p));
+  try {
+    BallConfigFromJson(nlohmann::json::parse(R"({"input": {"track_tta_max_ms": -5}})"));
+    ADD_FAILURE() << "accepted";
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("track_tta_max_ms"), std::string::npos) << e.what();
+  }
+}
+
+// After one episode has sized everything, a second episode's frames
+// (tracking, fitting, encoding) allocate nothing.
+TEST(BallInputTrackTest, FramesAllocateNothingAfterTheFirstEpisode) {
+  scenarios::BallAvoidanceParams sp;
+  scenarios::BallAvoidance env(sp);
+  BallInputEncoder enc(TrackInput(), sp);
+  for (std::uint64_t seed : {3u, 1u}) {
+    scenarios::BallObservation obs = env.Reset(seed);
+    enc.Reset();
+    enc.PushFrame(obs.events, obs.frame_time_ms, 0.0, 0.0);
+    long allocations = 0;
+    for (;;) {
+      const scenarios::BallStep st = env.Step(scenarios::BallAction::kHover);
+      if (st.observation.frame_ready) {
+        const long before = HeapAllocations();
+        enc.PushFrame(st.observation.events, st.observation.frame_time_ms, 0.0, 0.0);
+        const std::span<const std::int32_t> in = enc.Encode(0.0, 0.0);
+        allocations += HeapAllocations() - before;
+        ASSERT_LE(in.size(), 6u);  // odometry, state, lateral, vertical, time, fit size
+      }
+      if (st.terminated || st.truncated) break;
+    }
+    if (seed == 1u) EXPECT_EQ(allocations, 0) << "throw " << seed;
+    EXPECT_GE(enc.track().frames, 10);
+  }
+}
+
+// The same weights for an old config and that config with every tracker
+// field written at its default, and a run with the tracker (pixels 0, the
+// camera teacher's warm start) gives the same weights on one and two
+// threads, spiking and conventional.
+TEST(BallInputTrackTest, SameWeightsForOldConfigsAndOnOneAndTwoThreads) {
+  class Sink final : public EventSink {
+   public:
+    void Publish(Event) override {}
+  } sink;
+  auto small = [](BallConfig c, int threads) {
+    c.training.threads = threads;
+    c.training.episodes_per_batch = 4;
+    c.training.eval_episodes = 4;
+    c.training.validation_episodes = 0;
+    c.training.validate_every = 0;
+    c.training.reference_levels = 0;
+    return c;
+  };
+  auto train = [&](const BallConfig& c) {
+    BallTrainer t(3, c, 8);
+    while (!t.finished()) t.Advance(sink);
+    return t.ExportWeights();
+  };
+  const BallConfig old_config = small(BallConfigFromJson(nlohmann::json::object()), 1);
+  const nlohmann::json written = nlohmann::json::parse(R"({"input": {"track_state": 0, "track_miss_bins": 0,
+      "track_miss_range_m": 2.0, "track_miss_z_bins": 0, "track_miss_z_range_m": 1.0, "track_tta_bins": 0,
+      "track_tta_max_ms": 1000.0, "track_frames_bins": 0, "track_frames_max": 40, "track_spread": 0,
+      "track_copies": 1}})");
+  const WeightsExport a = train(old_config), b = train(small(BallConfigFromJson(written), 1));
+  ASSERT_EQ(a.tensors.size(), b.tensors.size());
+  for (std::size_t i = 0; i < a.tensors.size(); ++i) EXPECT_EQ(a.tensors[i].data, b.tensors[i].data);
+
+  for (const char* agent : {"snn", "ann"}) {
+    BallConfig c = BallDefaults(agent);
+    c.input = TrackInput();
+    c.input.track_spread = 1;
+    c.training.imitation_episodes = 4;  // the first batch imitates the camera teacher
+    c.training.imitation_teacher = "camera";
+    const WeightsExport one = train(small(c, 1)), two = train(small(c, 2));
+    ASSERT_EQ(one.tensors.size(), two.tensors.size());
+    for (std::size_t i = 0; i < one.tensors.size(); ++i)
+      EXPECT_EQ(one.tensors[i].data, two.tensors[i].data) << agent << " " << one.tensors[i].name;
+  }
+}
+
+// A probe for choosing the ranges (not run by default): the tracker's
+// features while hovering through default throws, per frame.
+TEST(BallInputTrackTest, DISABLED_ProbeTracker) {
+  scenarios::BallAvoidanceParams sp;
+  scenarios::BallAvoidance env(sp);
+  BallInputEncoder enc(TrackInput(), sp);
+  for (std::uint64_t seed = 1; seed <= 12; ++seed) {
+    scenarios::BallObservation obs = env.Reset(seed);
+    enc.Reset();
+    enc.PushFrame(obs.events, obs.frame_time_ms, 0.0, 0.0);
+    const auto& th = env.current_throw();
+    std::printf("throw %llu harmless %d release %.0f\n", static_cast<unsigned long long>(seed), th.harmless ? 1 : 0,
+                th.release_ms);
+    double cross_true = 0.0;
+    bool crossed = false;
+    for (;;) {
+      const scenarios::BallStep st = env.Step(scenarios::BallAction::kHover);
+      if (!crossed && st.info.ball.p_W.x() < 0.0 && st.info.released) {
+        crossed = true;
+        cross_true = st.info.ball.p_W.y();
+        std::printf("  true crossing y %.3f z %.3f at %.0f\n", cross_true, st.info.ball.p_W.z() - sp.episode.altitude_m,
+                    st.observation.time_ms);
+      }
+      if (st.observation.frame_ready) {
+        enc.PushFrame(st.observation.events, st.observation.frame_time_ms, 0.0, 0.0);
+        const auto& f = enc.track();
+        if (f.phase != BallInputEncoder::TrackPhase::kNone)
+          std::printf("  t %5.0f phase %d frames %2d cross_y %6.3f miss_z %6.3f tta %6.0f\n", st.observation.time_ms,
+                      static_cast<int>(f.phase), f.frames, f.cross_y_m, f.miss_z_m, f.tta_ms);
       }
       if (st.terminated || st.truncated) break;
     }
