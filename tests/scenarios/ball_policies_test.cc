@@ -1,5 +1,5 @@
 // The camera-only policy (CameraPolicy): what it reads, its blob
-// measurement, its settings' validation.
+// measurement, its perception (BallTracker), its settings' validation.
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -77,6 +77,47 @@ TEST(BallCameraPolicyTest, DecidesFromEventsAndOdometryOnly) {
   EXPECT_EQ(harmless, 1);
 }
 
+// Its perception is BallTracker's: a tracker fed the same frames and
+// odometry holds the policy's estimate bit for bit at every millisecond,
+// through a flight the policy flies (it dodges); no estimate before the
+// ball is seen; a reset forgets the ball.
+TEST(BallCameraPolicyTest, ItsPerceptionIsTheTracker) {
+  const BallAvoidanceParams p;
+  BallAvoidance env(p);
+  CameraPolicy policy(p);
+  BallTracker tracker(p);
+  for (const std::uint64_t seed : {3, 2}) {
+    BallObservation obs = env.Reset(seed);
+    policy.Reset(seed);
+    tracker.Reset();
+    EXPECT_FALSE(tracker.estimate().valid);
+    EXPECT_FALSE(tracker.seen());
+    BallInfo info = env.info();
+    bool seen = false;
+    int estimates = 0;
+    for (;;) {
+      const BallAction a = policy.Act(obs, info);
+      if (obs.frame_ready) tracker.AddFrame(obs.events, obs.frame_time_ms, info.uav.p_W.y(), info.uav.v_W.y());
+      seen = seen || !obs.events.empty();
+      if (!seen) EXPECT_FALSE(tracker.seen());
+      const BallEstimate& want = policy.estimate();
+      const BallEstimate& got = tracker.estimate();
+      ASSERT_EQ(got.valid, want.valid);
+      ASSERT_EQ(got.frames, want.frames);
+      ASSERT_EQ(got.p_W, want.p_W) << "seed " << seed << " at " << obs.time_ms;
+      ASSERT_EQ(got.v_W, want.v_W);
+      ASSERT_EQ(tracker.released(), policy.released());
+      estimates += got.valid ? 1 : 0;
+      const BallStep st = env.Step(a);
+      obs = st.observation;
+      info = st.info;
+      if (st.terminated || st.truncated) break;
+    }
+    EXPECT_GT(estimates, 300) << "seed " << seed;
+    EXPECT_GE(tracker.estimate().frames, 10);
+  }
+}
+
 TEST(BallCameraPolicyTest, BadSettingsAreRejectedNamingTheField) {
   const BallAvoidanceParams p;
   auto message = [&](auto edit) {
@@ -108,6 +149,9 @@ TEST(BallCameraPolicyTest, BadSettingsAreRejectedNamingTheField) {
   } catch (const std::invalid_argument& e) {
     EXPECT_NE(std::string(e.what()).find("camera"), std::string::npos);
   }
+  BallCameraParams bad;
+  bad.max_frames = 1;
+  EXPECT_THROW(BallTracker(p, bad), std::invalid_argument);
   BallOracleParams o;
   o.start_lead_ms = -1;
   EXPECT_THROW(OraclePolicy(p, o), std::invalid_argument);
