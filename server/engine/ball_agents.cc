@@ -495,7 +495,8 @@ void Validate(const BallInputParams& p) {
   const std::pair<const char*, int> track_bins[] = {{"track_miss_bins", p.track_miss_bins},
                                                     {"track_miss_z_bins", p.track_miss_z_bins},
                                                     {"track_tta_bins", p.track_tta_bins},
-                                                    {"track_frames_bins", p.track_frames_bins}};
+                                                    {"track_frames_bins", p.track_frames_bins},
+                                                    {"track_vy_bins", p.track_vy_bins}};
   bool track = p.track_state == 1;
   for (const auto& [name, n] : track_bins) {
     if (n < 0 || n > 1000) Reject(name, n, "must be in [0, 1000]");
@@ -504,6 +505,7 @@ void Validate(const BallInputParams& p) {
   snn::check::Positive("track_miss_range_m", p.track_miss_range_m);
   snn::check::Positive("track_miss_z_range_m", p.track_miss_z_range_m);
   snn::check::Positive("track_tta_max_ms", p.track_tta_max_ms);
+  snn::check::Positive("track_vy_range_mps", p.track_vy_range_mps);
   if (p.track_frames_max < 1 || p.track_frames_max > 1000)
     Reject("track_frames_max", p.track_frames_max, "must be in [1, 1000]");
   if (p.track_spread < 0 || p.track_spread > 100) Reject("track_spread", p.track_spread, "must be in [0, 100]");
@@ -559,6 +561,7 @@ BallInputEncoder::BallInputEncoder(const BallInputParams& p, int width_px, int h
   place_track(track_miss_z_first_, p.track_miss_z_bins);
   place_track(track_tta_first_, p.track_tta_bins);
   place_track(track_frames_first_, p.track_frames_bins);
+  place_track(track_vy_first_, p.track_vy_bins);
   n_inputs_ = next;
   track_on_ = n_inputs_ > track_first_;
   stats_.assign(static_cast<std::size_t>(p.stats_lag_frames + 1), FrameStats{});
@@ -607,6 +610,7 @@ void BallInputEncoder::PushFrame(std::span<const physics::PixelEvent> events, do
         track_.cross_y_m = pos.y() + vel.y() * dt;
         track_.miss_z_m = pos.z() + vel.z() * dt - 0.5 * t.gravity_mps2() * dt * dt - track_altitude_m_;
         track_.tta_ms = dt * 1e3;
+        track_.vy_mps = vel.y();
       } else {
         track_.phase = TrackPhase::kPast;
       }
@@ -735,6 +739,11 @@ std::span<const std::int32_t> BallInputEncoder::Encode(double y_m, double v_mps)
       if (p_.track_frames_bins > 0)
         DriveBins(track_frames_first_, p_.track_frames_bins,
                   LinearBin(track_.frames, 0.0, p_.track_frames_max, p_.track_frames_bins), spread, copies);
+      if (p_.track_vy_bins > 0) {
+        const double r = p_.track_vy_range_mps;
+        DriveBins(track_vy_first_, p_.track_vy_bins, LinearBin(track_.vy_mps, -r, r, p_.track_vy_bins), spread,
+                  copies);
+      }
     }
   }
   return active_;

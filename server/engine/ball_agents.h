@@ -82,7 +82,9 @@ namespace spikefly::engine {
 //    +-track_miss_range_m), the vertical miss (over +-track_miss_z_range_m),
 //    the time from the newest frame to the crossing (over [0,
 //    track_tta_max_ms], last bin open) and the number of blobs in the fit
-//    (over [0, track_frames_max], the estimate's confidence); each with
+//    (over [0, track_frames_max], the estimate's confidence), and the ball's
+//    lateral velocity (over +-track_vy_range_mps: the slope of its path
+//    across the UAV's, which decides the side to dodge to); each with
 //    track_spread neighbours on each side, each neuron track_copies times.
 //    Before the ball is seen nothing of it is driven.
 // The input layout: [event grid (pixels 1)] [odometry] [clock] [statistics]
@@ -123,6 +125,8 @@ struct BallInputParams {
   double track_tta_max_ms = 1000.0;  // the time bins span [0, this] ms (last bin open)
   int track_frames_bins = 0;       // bins of the number of blobs in the fit (0 = none)
   int track_frames_max = 40;       // the fit-size bins span [0, this] blobs (last bin open)
+  int track_vy_bins = 0;           // bins of the ball's estimated lateral velocity (0 = none)
+  double track_vy_range_mps = 3.0;  // the lateral velocity bins span +-this (outer bins open)
   int track_spread = 0;            // tracker bins driven on each side of the value's (0 = one-hot)
   int track_copies = 1;            // input neurons per tracker bin (and state neuron)
 };
@@ -168,6 +172,9 @@ void VisitFields(Params& p, Visitor&& v) {
   v("track_tta_max_ms", p.track_tta_max_ms, "the time bins span [0, this] ms (last bin open)");
   v("track_frames_bins", p.track_frames_bins, "bins of the number of blobs in the tracker's fit (0 = none)");
   v("track_frames_max", p.track_frames_max, "the fit-size bins span [0, this] blobs (last bin open)");
+  v("track_vy_bins", p.track_vy_bins,
+    "bins of the tracker's estimated lateral ball velocity (the slope of its path across the UAV's; 0 = none)");
+  v("track_vy_range_mps", p.track_vy_range_mps, "the lateral velocity bins span +-this m/s (outer bins open)");
   v("track_spread", p.track_spread, "tracker: bins driven on each side of the value's (0 = one-hot)");
   v("track_copies", p.track_copies, "input neurons per tracker bin and state neuron");
 }
@@ -211,6 +218,7 @@ class BallInputEncoder {
     double cross_y_m = 0.0;   // predicted lateral offset at the UAV's plane (approaching)
     double miss_z_m = 0.0;    // predicted height there above the start's altitude
     double tta_ms = 0.0;      // from the newest frame's capture to the crossing
+    double vy_mps = 0.0;      // the ball's lateral velocity
     int frames = 0;           // blobs in the fit
   };
   const TrackFeatures& track() const { return track_; }
@@ -243,7 +251,7 @@ class BallInputEncoder {
   bool stats_on_ = false;
   // First input of the tracker's state, lateral miss, vertical miss, time to arrival, fit size.
   int track_first_ = 0, track_state_first_ = 0, track_miss_first_ = 0, track_miss_z_first_ = 0;
-  int track_tta_first_ = 0, track_frames_first_ = 0;
+  int track_tta_first_ = 0, track_frames_first_ = 0, track_vy_first_ = 0;
   bool track_on_ = false;
   std::unique_ptr<scenarios::BallTracker> tracker_;
   double track_altitude_m_ = 0.0;

@@ -329,6 +329,8 @@ BallInputParams TrackInput() {
   p.track_tta_max_ms = 1000.0;
   p.track_frames_bins = 4;
   p.track_frames_max = 40;
+  p.track_vy_bins = 6;
+  p.track_vy_range_mps = 3.0;
   return p;
 }
 
@@ -345,7 +347,7 @@ TEST(BallInputTrackTest, TheTrackerCodesTheMissOfHoverThrows) {
   BallInputEncoder enc(p, sp);
   const int first = enc.track_first();
   ASSERT_EQ(first, 8 + 2) << "after the odometry";
-  ASSERT_EQ(enc.n_inputs(), first + 4 + 8 + 4 + 10 + 4);
+  ASSERT_EQ(enc.n_inputs(), first + 4 + 8 + 4 + 10 + 4 + 6);
   int aimed = 0, harmless = 0;
   for (std::uint64_t seed = 1; seed <= 8; ++seed) {
     scenarios::BallObservation obs = env.Reset(seed);
@@ -375,7 +377,8 @@ TEST(BallInputTrackTest, TheTrackerCodesTheMissOfHoverThrows) {
           // One miss bin of 0.5 m: the crossing relative to the UAV at 0 and at +0.6 m.
           const int bin = std::clamp(static_cast<int>(std::floor((f.cross_y_m + 2.0) / 0.5)), 0, 7);
           const int bin_moved = std::clamp(static_cast<int>(std::floor((f.cross_y_m - 0.6 + 2.0) / 0.5)), 0, 7);
-          EXPECT_EQ(tracker.size(), 5u) << "state, lateral, vertical, time, fit size";
+          EXPECT_EQ(tracker.size(), 6u) << "state, lateral, vertical, time, fit size, lateral velocity";
+          EXPECT_LT(std::abs(f.vy_mps), 3.5);
           EXPECT_EQ(tracker[1], 4 + bin);
           EXPECT_EQ(From(Active(enc, 0.6, 0.0), first)[1], 4 + bin_moved);
         }
@@ -460,6 +463,12 @@ TEST(BallInputTrackTest, BadValuesAreRejectedNamingTheField) {
   p.track_frames_max = 0;
   rejects(p, "track_frames_max");
   p = {};
+  p.track_vy_bins = -1;
+  rejects(p, "track_vy_bins");
+  p = {};
+  p.track_vy_range_mps = 0.0;
+  rejects(p, "track_vy_range_mps");
+  p = {};
   p.track_spread = -1;
   rejects(p, "track_spread");
   p = {};
@@ -496,7 +505,7 @@ TEST(BallInputTrackTest, FramesAllocateNothingAfterTheFirstEpisode) {
         enc.PushFrame(st.observation.events, st.observation.frame_time_ms, 0.0, 0.0);
         const std::span<const std::int32_t> in = enc.Encode(0.0, 0.0);
         allocations += HeapAllocations() - before;
-        ASSERT_LE(in.size(), 6u);  // odometry, state, lateral, vertical, time, fit size
+        ASSERT_LE(in.size(), 7u);  // odometry, state, lateral, vertical, time, fit size, velocity
       }
       if (st.terminated || st.truncated) break;
     }
@@ -531,7 +540,7 @@ TEST(BallInputTrackTest, SameWeightsForOldConfigsAndOnOneAndTwoThreads) {
   const BallConfig old_config = small(BallConfigFromJson(nlohmann::json::object()), 1);
   const nlohmann::json written = nlohmann::json::parse(R"({"input": {"track_state": 0, "track_miss_bins": 0,
       "track_miss_range_m": 2.0, "track_miss_z_bins": 0, "track_miss_z_range_m": 1.0, "track_tta_bins": 0,
-      "track_tta_max_ms": 1000.0, "track_frames_bins": 0, "track_frames_max": 40, "track_spread": 0,
+      "track_tta_max_ms": 1000.0, "track_frames_bins": 0, "track_frames_max": 40, "track_vy_bins": 0, "track_vy_range_mps": 3.0, "track_spread": 0,
       "track_copies": 1}})");
   const WeightsExport a = train(old_config), b = train(small(BallConfigFromJson(written), 1));
   ASSERT_EQ(a.tensors.size(), b.tensors.size());
