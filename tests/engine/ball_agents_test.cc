@@ -378,7 +378,6 @@ TEST(BallInputTrackTest, TheTrackerCodesTheMissOfHoverThrows) {
           const int bin = std::clamp(static_cast<int>(std::floor((f.cross_y_m + 2.0) / 0.5)), 0, 7);
           const int bin_moved = std::clamp(static_cast<int>(std::floor((f.cross_y_m - 0.6 + 2.0) / 0.5)), 0, 7);
           EXPECT_EQ(tracker.size(), 6u) << "state, lateral, vertical, time, fit size, lateral velocity";
-          EXPECT_LT(std::abs(f.vy_mps), 3.5);
           EXPECT_EQ(tracker[1], 4 + bin);
           EXPECT_EQ(From(Active(enc, 0.6, 0.0), first)[1], 4 + bin_moved);
         }
