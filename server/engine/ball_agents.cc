@@ -663,31 +663,31 @@ std::span<const std::int32_t> BallInputEncoder::Encode(double y_m, double v_mps)
     }
   }
   if (track_on_ && track_.phase != TrackPhase::kNone) {
-    const int copies = p_.track_copies, spread = p_.track_spread;
+    const int track_copies = p_.track_copies, spread = p_.track_spread;
     if (p_.track_state)
-      for (int k = 0; k < copies; ++k) active_.push_back(track_state_first_ + static_cast<int>(track_.phase) * copies + k);
+      for (int k = 0; k < track_copies; ++k) active_.push_back(track_state_first_ + static_cast<int>(track_.phase) * track_copies + k);
     if (track_.phase == TrackPhase::kApproaching) {
       // The miss relative to where the UAV is now (positive: the ball passes on its left).
       if (p_.track_miss_bins > 0) {
         const double r = p_.track_miss_range_m;
         DriveBins(track_miss_first_, p_.track_miss_bins, LinearBin(track_.cross_y_m - y_m, -r, r, p_.track_miss_bins),
-                  spread, copies);
+                  spread, track_copies);
       }
       if (p_.track_miss_z_bins > 0) {
         const double r = p_.track_miss_z_range_m;
         DriveBins(track_miss_z_first_, p_.track_miss_z_bins, LinearBin(track_.miss_z_m, -r, r, p_.track_miss_z_bins),
-                  spread, copies);
+                  spread, track_copies);
       }
       if (p_.track_tta_bins > 0)
         DriveBins(track_tta_first_, p_.track_tta_bins,
-                  LinearBin(track_.tta_ms, 0.0, p_.track_tta_max_ms, p_.track_tta_bins), spread, copies);
+                  LinearBin(track_.tta_ms, 0.0, p_.track_tta_max_ms, p_.track_tta_bins), spread, track_copies);
       if (p_.track_frames_bins > 0)
         DriveBins(track_frames_first_, p_.track_frames_bins,
-                  LinearBin(track_.frames, 0.0, p_.track_frames_max, p_.track_frames_bins), spread, copies);
+                  LinearBin(track_.frames, 0.0, p_.track_frames_max, p_.track_frames_bins), spread, track_copies);
       if (p_.track_vy_bins > 0) {
         const double r = p_.track_vy_range_mps;
         DriveBins(track_vy_first_, p_.track_vy_bins, LinearBin(track_.vy_mps, -r, r, p_.track_vy_bins), spread,
-                  copies);
+                  track_copies);
       }
     }
   }

@@ -508,7 +508,9 @@ TEST(BallInputTrackTest, FramesAllocateNothingAfterTheFirstEpisode) {
       }
       if (st.terminated || st.truncated) break;
     }
-    if (seed == 1u) EXPECT_EQ(allocations, 0) << "throw " << seed;
+    if (seed == 1u) {
+      EXPECT_EQ(allocations, 0) << "throw " << seed;
+    }
     EXPECT_GE(enc.track().frames, 10);
   }
 }

@@ -99,7 +99,9 @@ TEST(BallCameraPolicyTest, ItsPerceptionIsTheTracker) {
       const BallAction a = policy.Act(obs, info);
       if (obs.frame_ready) tracker.AddFrame(obs.events, obs.frame_time_ms, info.uav.p_W.y(), info.uav.v_W.y());
       seen = seen || !obs.events.empty();
-      if (!seen) EXPECT_FALSE(tracker.seen());
+      if (!seen) {
+        EXPECT_FALSE(tracker.seen());
+      }
       const BallEstimate& want = policy.estimate();
       const BallEstimate& got = tracker.estimate();
       ASSERT_EQ(got.valid, want.valid);
