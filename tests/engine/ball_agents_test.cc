@@ -16,6 +16,7 @@
 #include <span>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -434,47 +435,29 @@ TEST(BallInputTrackTest, BadValuesAreRejectedNamingTheField) {
       EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
     }
   };
+  // Each field with a bad value, alone.
+  const std::vector<std::pair<const char*, void (*)(BallInputParams&)>> bad = {
+      {"track_state", [](BallInputParams& q) { q.track_state = 2; }},
+      {"track_miss_bins", [](BallInputParams& q) { q.track_miss_bins = -1; }},
+      {"track_miss_z_bins", [](BallInputParams& q) { q.track_miss_z_bins = 1001; }},
+      {"track_tta_bins", [](BallInputParams& q) { q.track_tta_bins = -2; }},
+      {"track_frames_bins", [](BallInputParams& q) { q.track_frames_bins = -1; }},
+      {"track_miss_range_m", [](BallInputParams& q) { q.track_miss_range_m = 0.0; }},
+      {"track_miss_z_range_m", [](BallInputParams& q) { q.track_miss_z_range_m = -1.0; }},
+      {"track_tta_max_ms", [](BallInputParams& q) { q.track_tta_max_ms = 0.0; }},
+      {"track_frames_max", [](BallInputParams& q) { q.track_frames_max = 0; }},
+      {"track_vy_bins", [](BallInputParams& q) { q.track_vy_bins = -1; }},
+      {"track_vy_range_mps", [](BallInputParams& q) { q.track_vy_range_mps = 0.0; }},
+      {"track_spread", [](BallInputParams& q) { q.track_spread = -1; }},
+      {"track_copies", [](BallInputParams& q) { q.track_copies = 0; }},
+  };
+  for (const auto& [field, set] : bad) {
+    BallInputParams q;
+    set(q);
+    rejects(q, field);
+  }
   BallInputParams p;
-  p.track_state = 2;
-  rejects(p, "track_state");
-  p = {};
-  p.track_miss_bins = -1;
-  rejects(p, "track_miss_bins");
-  p = {};
-  p.track_miss_z_bins = 1001;
-  rejects(p, "track_miss_z_bins");
-  p = {};
-  p.track_tta_bins = -2;
-  rejects(p, "track_tta_bins");
-  p = {};
-  p.track_frames_bins = -1;
-  rejects(p, "track_frames_bins");
-  p = {};
-  p.track_miss_range_m = 0.0;
-  rejects(p, "track_miss_range_m");
-  p = {};
-  p.track_miss_z_range_m = -1.0;
-  rejects(p, "track_miss_z_range_m");
-  p = {};
-  p.track_tta_max_ms = 0.0;
-  rejects(p, "track_tta_max_ms");
-  p = {};
-  p.track_frames_max = 0;
-  rejects(p, "track_frames_max");
-  p = {};
-  p.track_vy_bins = -1;
-  rejects(p, "track_vy_bins");
-  p = {};
-  p.track_vy_range_mps = 0.0;
-  rejects(p, "track_vy_range_mps");
-  p = {};
-  p.track_spread = -1;
-  rejects(p, "track_spread");
-  p = {};
-  p.track_copies = 0;
-  rejects(p, "track_copies");
   // pixels 0 with the tracker alone is an input.
-  p = {};
   p.pixels = 0;
   p.track_state = 1;
   EXPECT_NO_THROW(Validate(p));
