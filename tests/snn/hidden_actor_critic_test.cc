@@ -49,6 +49,54 @@ HiddenDecision RunToEnd(const HiddenActorCritic& ac, HiddenWindow& w, std::span<
   return ac.Readout(w);
 }
 
+// Checks `grads` (what the update accumulated for `objective` at ac's
+// weights) against central finite differences, entry by entry; an entry
+// whose perturbation moves a first-spike step is skipped (the objective is
+// not smooth there). With zeros_stay_zero, a weight held at zero by the
+// block structure must get no update. Both layers, both heads: most
+// entries compared, many nonzero.
+template <class Objective>
+void ExpectCentralDifferences(const Fixture& f, const HiddenActorCritic& ac, const HiddenWindow& w,
+                              const std::vector<Weights>& grads, Objective&& objective, bool zeros_stay_zero) {
+  constexpr bool kDouble = std::is_same_v<Scalar, double>;
+  const double eps = kDouble ? 1e-6 : 1e-3;
+  const double rel = kDouble ? 1e-4 : 5e-2, abs = kDouble ? 1e-7 : 2e-3;
+  int compared = 0, nonzero = 0;
+  const std::vector<Weights> base = ac.network().layers;
+  HiddenWindow wp = ac.MakeWindow(), wm = ac.MakeWindow();
+  for (std::size_t l = 0; l < base.size(); ++l) {
+    for (int r = 0; r < base[l].rows(); ++r) {
+      for (int c = 0; c < base[l].cols(); ++c) {
+        if (base[l](r, c) == Scalar{0}) {
+          if (zeros_stay_zero) {
+            EXPECT_EQ(grads[l](r, c), Scalar{0}) << "layer " << l << " (" << r << "," << c << ")";
+          }
+          continue;
+        }
+        std::vector<Weights> plus = base, minus = base;
+        plus[l](r, c) += static_cast<Scalar>(eps);
+        minus[l](r, c) -= static_cast<Scalar>(eps);
+        HiddenActorCritic ap(f.lif, f.p, 12), am(f.lif, f.p, 12);
+        ap.SetWeights(plus);
+        am.SetWeights(minus);
+        const HiddenDecision dp = RunToEnd(ap, wp, f.pixels), dm = RunToEnd(am, wm, f.pixels);
+        bool same = true;
+        for (std::size_t k = 0; k < 2; ++k)
+          same = same && wp.net.layers[k].first_step == w.net.layers[k].first_step &&
+                 wm.net.layers[k].first_step == w.net.layers[k].first_step;
+        if (!same) continue;
+        const double fd = (objective(dp) - objective(dm)) / (2 * eps);
+        EXPECT_NEAR(static_cast<double>(grads[l](r, c)), fd, abs + rel * std::abs(fd))
+            << "layer " << l << " (" << r << "," << c << ")";
+        ++compared;
+        nonzero += std::abs(fd) > 1e-6 ? 1 : 0;
+      }
+    }
+  }
+  EXPECT_GT(compared, 100);
+  EXPECT_GT(nonzero, 50);
+}
+
 TEST(HiddenActorCriticTest, UpdateIsTheGradientOfValueAndLogPolicy) {
   Fixture f;
   std::mt19937_64 rng(7);
@@ -68,43 +116,7 @@ TEST(HiddenActorCriticTest, UpdateIsTheGradientOfValueAndLogPolicy) {
   auto objective = [&](const HiddenDecision& x) {
     return f.p.alpha * delta * x.value + f.p.beta * delta * std::log(x.policy[static_cast<std::size_t>(action)]);
   };
-  constexpr bool kDouble = std::is_same_v<Scalar, double>;
-  const double eps = kDouble ? 1e-6 : 1e-3;
-  const double rel = kDouble ? 1e-4 : 5e-2, abs = kDouble ? 1e-7 : 2e-3;
-  int compared = 0, nonzero = 0;
-  const std::vector<Weights> base = ac.network().layers;
-  HiddenWindow wp = ac.MakeWindow(), wm = ac.MakeWindow();
-  for (std::size_t l = 0; l < base.size(); ++l) {
-    for (int r = 0; r < base[l].rows(); ++r) {
-      for (int c = 0; c < base[l].cols(); ++c) {
-        if (base[l](r, c) == Scalar{0}) {
-          // Held at zero by the block structure: no update.
-          EXPECT_EQ(grads[l](r, c), Scalar{0}) << "layer " << l << " (" << r << "," << c << ")";
-          continue;
-        }
-        std::vector<Weights> plus = base, minus = base;
-        plus[l](r, c) += static_cast<Scalar>(eps);
-        minus[l](r, c) -= static_cast<Scalar>(eps);
-        HiddenActorCritic ap(f.lif, f.p, 12), am(f.lif, f.p, 12);
-        ap.SetWeights(plus);
-        am.SetWeights(minus);
-        const HiddenDecision dp = RunToEnd(ap, wp, f.pixels), dm = RunToEnd(am, wm, f.pixels);
-        bool same = true;
-        for (std::size_t k = 0; k < 2; ++k)
-          same = same && wp.net.layers[k].first_step == w.net.layers[k].first_step &&
-                 wm.net.layers[k].first_step == w.net.layers[k].first_step;
-        if (!same) continue;
-        const double fd = (objective(dp) - objective(dm)) / (2 * eps);
-        const auto an = static_cast<double>(grads[l](r, c));
-        EXPECT_NEAR(an, fd, abs + rel * std::abs(fd)) << "layer " << l << " (" << r << "," << c << ")";
-        ++compared;
-        nonzero += std::abs(fd) > 1e-6 ? 1 : 0;
-      }
-    }
-  }
-  // Both layers, both heads, most entries compared.
-  EXPECT_GT(compared, 100);
-  EXPECT_GT(nonzero, 50);
+  ExpectCentralDifferences(f, ac, w, grads, objective, /*zeros_stay_zero=*/true);
   // Touched columns: the driven pixels and the bias.
   for (const std::int32_t j : f.pixels) EXPECT_EQ(touched[static_cast<std::size_t>(j)], 1);
   EXPECT_EQ(touched[12], 1);
@@ -150,38 +162,7 @@ TEST(HiddenActorCriticTest, EntropyLatencyAndValueClipStandInAreTheirGradients) 
     return f.p.alpha * delta * v_ext + f.p.beta * delta * std::log(x.policy[static_cast<std::size_t>(action)]) +
            f.p.beta * f.p.entropy_bonus * h - f.p.latency_weight * t_sum;
   };
-  constexpr bool kDouble = std::is_same_v<Scalar, double>;
-  const double eps = kDouble ? 1e-6 : 1e-3;
-  const double rel = kDouble ? 1e-4 : 5e-2, abs = kDouble ? 1e-7 : 2e-3;
-  int compared = 0, nonzero = 0;
-  const std::vector<Weights> base = ac.network().layers;
-  HiddenWindow wp = ac.MakeWindow(), wm = ac.MakeWindow();
-  for (std::size_t l = 0; l < base.size(); ++l) {
-    for (int r = 0; r < base[l].rows(); ++r) {
-      for (int c = 0; c < base[l].cols(); ++c) {
-        if (base[l](r, c) == Scalar{0}) continue;
-        std::vector<Weights> plus = base, minus = base;
-        plus[l](r, c) += static_cast<Scalar>(eps);
-        minus[l](r, c) -= static_cast<Scalar>(eps);
-        HiddenActorCritic ap(f.lif, f.p, 12), am(f.lif, f.p, 12);
-        ap.SetWeights(plus);
-        am.SetWeights(minus);
-        const HiddenDecision dp = RunToEnd(ap, wp, f.pixels), dm = RunToEnd(am, wm, f.pixels);
-        bool same = true;
-        for (std::size_t k = 0; k < 2; ++k)
-          same = same && wp.net.layers[k].first_step == w.net.layers[k].first_step &&
-                 wm.net.layers[k].first_step == w.net.layers[k].first_step;
-        if (!same) continue;
-        const double fd = (objective(dp) - objective(dm)) / (2 * eps);
-        EXPECT_NEAR(static_cast<double>(grads[l](r, c)), fd, abs + rel * std::abs(fd))
-            << "layer " << l << " (" << r << "," << c << ")";
-        ++compared;
-        nonzero += std::abs(fd) > 1e-6 ? 1 : 0;
-      }
-    }
-  }
-  EXPECT_GT(compared, 100);
-  EXPECT_GT(nonzero, 50);
+  ExpectCentralDifferences(f, ac, w, grads, objective, /*zeros_stay_zero=*/false);
 }
 
 // The imitation step (AccumulateImitation) is the gradient of
@@ -217,41 +198,7 @@ TEST(HiddenActorCriticTest, ImitationStepIsTheGradientOfTheLabelsLogSoftmax) {
     const double log_pi = -(x.first_ms[static_cast<std::size_t>(label)] - t_min) / temperature - std::log(total);
     return f.p.alpha * critic_delta * x.value + weight * log_pi;
   };
-  constexpr bool kDouble = std::is_same_v<Scalar, double>;
-  const double eps = kDouble ? 1e-6 : 1e-3;
-  const double rel = kDouble ? 1e-4 : 5e-2, abs = kDouble ? 1e-7 : 2e-3;
-  int compared = 0, nonzero = 0;
-  const std::vector<Weights> base = layers;
-  HiddenWindow wp = ac.MakeWindow(), wm = ac.MakeWindow();
-  for (std::size_t l = 0; l < base.size(); ++l) {
-    for (int r = 0; r < base[l].rows(); ++r) {
-      for (int c = 0; c < base[l].cols(); ++c) {
-        if (base[l](r, c) == Scalar{0}) {
-          EXPECT_EQ(grads[l](r, c), Scalar{0}) << "layer " << l << " (" << r << "," << c << ")";
-          continue;
-        }
-        std::vector<Weights> plus = base, minus = base;
-        plus[l](r, c) += static_cast<Scalar>(eps);
-        minus[l](r, c) -= static_cast<Scalar>(eps);
-        HiddenActorCritic ap(f.lif, f.p, 12), am(f.lif, f.p, 12);
-        ap.SetWeights(plus);
-        am.SetWeights(minus);
-        const HiddenDecision dp = RunToEnd(ap, wp, f.pixels), dm = RunToEnd(am, wm, f.pixels);
-        bool same = true;
-        for (std::size_t k = 0; k < 2; ++k)
-          same = same && wp.net.layers[k].first_step == w.net.layers[k].first_step &&
-                 wm.net.layers[k].first_step == w.net.layers[k].first_step;
-        if (!same) continue;
-        const double fd = (objective(dp) - objective(dm)) / (2 * eps);
-        EXPECT_NEAR(static_cast<double>(grads[l](r, c)), fd, abs + rel * std::abs(fd))
-            << "layer " << l << " (" << r << "," << c << ")";
-        ++compared;
-        nonzero += std::abs(fd) > 1e-6 ? 1 : 0;
-      }
-    }
-  }
-  EXPECT_GT(compared, 100);
-  EXPECT_GT(nonzero, 50);
+  ExpectCentralDifferences(f, ac, w, grads, objective, /*zeros_stay_zero=*/true);
 
   // A silent label: no spike-time gradient, its weights from the fired actor
   // hidden neurons pushed up by imitation_silent_push * weight, nothing else.
@@ -261,7 +208,7 @@ TEST(HiddenActorCriticTest, ImitationStepIsTheGradientOfTheLabelsLogSoftmax) {
   q.imitation_silent_push = 0.25;
   q.alpha = 0.0;
   HiddenActorCritic aq(f.lif, q, 12);
-  aq.SetWeights(base);
+  aq.SetWeights(layers);
   HiddenWindow wq = aq.MakeWindow();
   RunToEnd(aq, wq, f.pixels);
   std::vector<Weights> gs = {Weights::Zero(layers[0].rows(), layers[0].cols()),
