@@ -483,30 +483,26 @@ BallInputEncoder::BallInputEncoder(const BallInputParams& p, int width_px, int h
   clock_first_ = odometry_first_ + (p.odometry_bins > 0 ? p.odometry_bins + 2 : 0);
   stats_first_ = clock_first_ + p.clock_bins;
   int next = stats_first_;
-  auto place = [&](int& first, int bins) {
+  // Each group's first input, its bins of `copies` neurons each after the last group.
+  auto place = [&](int& first, int bins, int copies) {
     first = next;
-    next += bins * p.stats_copies;
+    next += bins * copies;
   };
-  place(stats_x_first_, p.stats_x_bins);
-  place(stats_y_first_, p.stats_y_bins);
-  place(stats_extent_first_, p.stats_extent_bins);
-  place(stats_count_first_, p.stats_count_bins);
-  place(stats_shift_x_first_, p.stats_shift_x_bins);
-  place(stats_shift_y_first_, p.stats_shift_y_bins);
-  place(stats_growth_first_, p.stats_growth_bins);
+  place(stats_x_first_, p.stats_x_bins, p.stats_copies);
+  place(stats_y_first_, p.stats_y_bins, p.stats_copies);
+  place(stats_extent_first_, p.stats_extent_bins, p.stats_copies);
+  place(stats_count_first_, p.stats_count_bins, p.stats_copies);
+  place(stats_shift_x_first_, p.stats_shift_x_bins, p.stats_copies);
+  place(stats_shift_y_first_, p.stats_shift_y_bins, p.stats_copies);
+  place(stats_growth_first_, p.stats_growth_bins, p.stats_copies);
   stats_on_ = next > stats_first_;
   track_first_ = next;
-  track_state_first_ = next;
-  next += p.track_state ? 4 * p.track_copies : 0;
-  auto place_track = [&](int& first, int bins) {
-    first = next;
-    next += bins * p.track_copies;
-  };
-  place_track(track_miss_first_, p.track_miss_bins);
-  place_track(track_miss_z_first_, p.track_miss_z_bins);
-  place_track(track_tta_first_, p.track_tta_bins);
-  place_track(track_frames_first_, p.track_frames_bins);
-  place_track(track_vy_first_, p.track_vy_bins);
+  place(track_state_first_, p.track_state ? 4 : 0, p.track_copies);
+  place(track_miss_first_, p.track_miss_bins, p.track_copies);
+  place(track_miss_z_first_, p.track_miss_z_bins, p.track_copies);
+  place(track_tta_first_, p.track_tta_bins, p.track_copies);
+  place(track_frames_first_, p.track_frames_bins, p.track_copies);
+  place(track_vy_first_, p.track_vy_bins, p.track_copies);
   n_inputs_ = next;
   track_on_ = n_inputs_ > track_first_;
   stats_.assign(static_cast<std::size_t>(p.stats_lag_frames + 1), FrameStats{});

@@ -239,34 +239,38 @@ TEST(BallInputStatsTest, DefaultsKeepTheOldInputsIndexForIndex) {
   }
 }
 
+// A short run's config: 2 batches of 4 throws on `threads`, no validation
+// or reference levels; and the weights it trains (seed 3, 8 throws).
+BallConfig SmallRun(BallConfig c, int threads) {
+  c.training.threads = threads;
+  c.training.episodes_per_batch = 4;
+  c.training.eval_episodes = 4;
+  c.training.validation_episodes = 0;
+  c.training.validate_every = 0;
+  c.training.reference_levels = 0;
+  return c;
+}
+
+WeightsExport TrainSmall(const BallConfig& c) {
+  class Sink final : public EventSink {
+   public:
+    void Publish(Event) override {}
+  } sink;
+  BallTrainer t(3, c, 8);
+  while (!t.finished()) t.Advance(sink);
+  return t.ExportWeights();
+}
+
 // Old configs give the same weights: a short run of the default config and
 // of the same config with every statistics field written out at its default
 // (what an old weights.json lacks) train the same weights; and a run with
 // the statistics gives the same weights on one and two threads.
 TEST(BallInputStatsTest, SameWeightsForOldConfigsAndOnOneAndTwoThreads) {
-  class Sink final : public EventSink {
-   public:
-    void Publish(Event) override {}
-  } sink;
-  auto small = [](BallConfig c, int threads) {
-    c.training.threads = threads;
-    c.training.episodes_per_batch = 4;
-    c.training.eval_episodes = 4;
-    c.training.validation_episodes = 0;
-    c.training.validate_every = 0;
-    c.training.reference_levels = 0;
-    return c;
-  };
-  auto train = [&](const BallConfig& c) {
-    BallTrainer t(3, c, 8);
-    while (!t.finished()) t.Advance(sink);
-    return t.ExportWeights();
-  };
-  const BallConfig old_config = small(BallConfigFromJson(nlohmann::json::object()), 1);
+  const BallConfig old_config = SmallRun(BallConfigFromJson(nlohmann::json::object()), 1);
   const nlohmann::json written = nlohmann::json::parse(R"({"input": {"pixels": 1, "stats_x_bins": 0,
       "stats_y_bins": 0, "stats_extent_bins": 0, "stats_count_bins": 0, "stats_shift_x_bins": 0,
       "stats_shift_y_bins": 0, "stats_growth_bins": 0, "stats_spread": 0, "stats_copies": 1}})");
-  const WeightsExport a = train(old_config), b = train(small(BallConfigFromJson(written), 1));
+  const WeightsExport a = TrainSmall(old_config), b = TrainSmall(SmallRun(BallConfigFromJson(written), 1));
   ASSERT_EQ(a.tensors.size(), b.tensors.size());
   for (std::size_t i = 0; i < a.tensors.size(); ++i) EXPECT_EQ(a.tensors[i].data, b.tensors[i].data);
 
@@ -279,7 +283,7 @@ TEST(BallInputStatsTest, SameWeightsForOldConfigsAndOnOneAndTwoThreads) {
   for (const char* agent : {"snn", "ann"}) {
     BallConfig c = stats;
     c.agent = agent;
-    const WeightsExport one = train(small(c, 1)), two = train(small(c, 2));
+    const WeightsExport one = TrainSmall(SmallRun(c, 1)), two = TrainSmall(SmallRun(c, 2));
     ASSERT_EQ(one.tensors.size(), two.tensors.size());
     for (std::size_t i = 0; i < one.tensors.size(); ++i)
       EXPECT_EQ(one.tensors[i].data, two.tensors[i].data) << agent << " " << one.tensors[i].name;
@@ -503,30 +507,12 @@ TEST(BallInputTrackTest, FramesAllocateNothingAfterTheFirstEpisode) {
 // camera teacher's warm start) gives the same weights on one and two
 // threads, spiking and conventional.
 TEST(BallInputTrackTest, SameWeightsForOldConfigsAndOnOneAndTwoThreads) {
-  class Sink final : public EventSink {
-   public:
-    void Publish(Event) override {}
-  } sink;
-  auto small = [](BallConfig c, int threads) {
-    c.training.threads = threads;
-    c.training.episodes_per_batch = 4;
-    c.training.eval_episodes = 4;
-    c.training.validation_episodes = 0;
-    c.training.validate_every = 0;
-    c.training.reference_levels = 0;
-    return c;
-  };
-  auto train = [&](const BallConfig& c) {
-    BallTrainer t(3, c, 8);
-    while (!t.finished()) t.Advance(sink);
-    return t.ExportWeights();
-  };
-  const BallConfig old_config = small(BallConfigFromJson(nlohmann::json::object()), 1);
+  const BallConfig old_config = SmallRun(BallConfigFromJson(nlohmann::json::object()), 1);
   const nlohmann::json written = nlohmann::json::parse(R"({"input": {"track_state": 0, "track_miss_bins": 0,
       "track_miss_range_m": 2.0, "track_miss_z_bins": 0, "track_miss_z_range_m": 1.0, "track_tta_bins": 0,
       "track_tta_max_ms": 1000.0, "track_frames_bins": 0, "track_frames_max": 40, "track_vy_bins": 0, "track_vy_range_mps": 3.0, "track_spread": 0,
       "track_copies": 1}})");
-  const WeightsExport a = train(old_config), b = train(small(BallConfigFromJson(written), 1));
+  const WeightsExport a = TrainSmall(old_config), b = TrainSmall(SmallRun(BallConfigFromJson(written), 1));
   ASSERT_EQ(a.tensors.size(), b.tensors.size());
   for (std::size_t i = 0; i < a.tensors.size(); ++i) EXPECT_EQ(a.tensors[i].data, b.tensors[i].data);
 
@@ -536,7 +522,7 @@ TEST(BallInputTrackTest, SameWeightsForOldConfigsAndOnOneAndTwoThreads) {
     c.input.track_spread = 1;
     c.training.imitation_episodes = 4;  // the first batch imitates the camera teacher
     c.training.imitation_teacher = "camera";
-    const WeightsExport one = train(small(c, 1)), two = train(small(c, 2));
+    const WeightsExport one = TrainSmall(SmallRun(c, 1)), two = TrainSmall(SmallRun(c, 2));
     ASSERT_EQ(one.tensors.size(), two.tensors.size());
     for (std::size_t i = 0; i < one.tensors.size(); ++i)
       EXPECT_EQ(one.tensors[i].data, two.tensors[i].data) << agent << " " << one.tensors[i].name;
