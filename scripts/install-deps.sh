@@ -18,7 +18,6 @@ build_pkgs=(
   libpng-dev
   openmpi-bin libopenmpi-dev
   libgtest-dev libgmock-dev libbenchmark-dev
-  libpng-dev
 )
 # The browser test of the dashboard: Debian's chromium driven by playwright-core.
 browser_pkgs=(chromium)

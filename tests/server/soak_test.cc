@@ -62,11 +62,18 @@ TEST(Soak, FiftyStreamClientsOnABallRun) {
   // The first unit makes the trainer's episode slots and gradients (about
   // 120 MB): measure after it, so RSS growth is the clients' alone.
   for (int i = 0; i < 6000 && UnitsDone(s, id) == 0; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  // Units per second over at least `seconds`, and (short form) on until a
+  // unit has finished, for at most a minute: on a loaded machine one unit
+  // can take longer than the short phase.
   const auto rate = [&](double seconds) {
     const std::int64_t u0 = UnitsDone(s, id);
     const auto t0 = std::chrono::steady_clock::now();
     std::this_thread::sleep_for(std::chrono::duration<double>(seconds));
-    const std::int64_t u1 = UnitsDone(s, id);
+    std::int64_t u1 = UnitsDone(s, id);
+    for (int i = 0; !Long() && u1 == u0 && i < 600; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      u1 = UnitsDone(s, id);
+    }
     return static_cast<double>(u1 - u0) / std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   };
   double alone = 0, watched = 0;
