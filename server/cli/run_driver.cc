@@ -113,6 +113,12 @@ std::string RunFolder::CheckpointBytes() const {
   return ckpt->bytes;
 }
 
+void RunFolder::SetBudget(const json& budget) {
+  json j = ReadJson((dir_ / "run.json").string(), "resume");
+  j["budget"] = budget;
+  server::WriteFileAtomic(dir_ / "run.json", j.dump(2) + "\n");
+}
+
 void RunFolder::Resumed(const engine::Trainer& trainer) {
   checkpoint_units_ = trainer.units_done();
   store_.TruncateMetrics(id_, trainer.units_done());
@@ -207,7 +213,8 @@ namespace spikefly::cli {
 void AddTrainFlags(CLI::App* cmd, TrainFlags& flags) {
   cmd->add_option("--resume", flags.resume,
                   "Continue the run in this folder (made by --out) from its last checkpoint, on any number of "
-                  "threads or MPI ranks; the other flags but --threads are taken from its run.json")
+                  "threads or MPI ranks; the other flags but --threads are taken from its run.json, except a budget "
+                  "flag (--episodes, --iterations), which extends a finished or interrupted run to that budget")
       ->excludes("--out");
   cmd->add_option("--checkpoint-every", flags.checkpoint_every,
                   "Checkpoint the run folder every N units (batches or sweeps); 0: at the end only")
@@ -234,6 +241,7 @@ TrainResult RunTrainCommand(RunRequest request, const TrainFlags& flags, engine:
   TrainResult out;
   std::string checkpoint, init_bytes;
   std::optional<engine::WeightsExport> init;
+  bool extended = false;
   if (!flags.resume.empty()) {
     // Rank 0 reads the folder; every rank gets the same request and state.
     std::string record;
@@ -253,7 +261,10 @@ TrainResult RunTrainCommand(RunRequest request, const TrainFlags& flags, engine:
     if (!init_bytes.empty()) init = engine::ReadSafetensors(init_bytes);
     request.seed = r["seed"].get<std::uint64_t>();
     request.config = r["config"];
-    request.budget = r["budget"];
+    // A budget flag given with --resume (the same on every rank) replaces
+    // the stored budget: it extends (or shortens) the run.
+    extended = !request.budget.empty() && request.budget != r["budget"];
+    if (!extended) request.budget = r["budget"];
     if (adjust) adjust(request.config);
   }
   out.trainer = engine::MakeTrainer(request.scenario, request.seed, request.config, request.budget,
@@ -263,6 +274,11 @@ TrainResult RunTrainCommand(RunRequest request, const TrainFlags& flags, engine:
              flags.mpi_schedule);
   if (!flags.resume.empty()) {
     out.trainer->LoadCheckpoint(checkpoint);
+    if (out.trainer->units_done() > out.trainer->units_total())
+      throw std::invalid_argument("resume: the budget " + request.budget.dump() + " is " +
+                                  std::to_string(out.trainer->units_total()) + " units, below the " +
+                                  std::to_string(out.trainer->units_done()) + " the run has trained");
+    if (out.folder && extended) out.folder->SetBudget(request.budget);
     if (out.folder) out.folder->Resumed(*out.trainer);
   } else if (!flags.out.empty() && ranks.writer()) {
     out.folder = RunFolder::Create(flags.out, request, *out.trainer);

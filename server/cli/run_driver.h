@@ -98,6 +98,8 @@ class RunFolder {
   const std::filesystem::path& dir() const { return dir_; }
   // The checkpoint's trainer bytes ("resume: ..." error if there is none).
   std::string CheckpointBytes() const;
+  // run.json's budget replaced (--resume with a budget flag).
+  void SetBudget(const nlohmann::json& budget);
   // After the trainer loaded them: drops the metrics rows past its units.
   void Resumed(const engine::Trainer& trainer);
   void AppendRow(const nlohmann::json& row, std::int64_t unit);

@@ -13,21 +13,29 @@ foreach(f weights.json final.json metrics.csv batches.csv run.json status.json m
     message(FATAL_ERROR "train window: ${f} missing")
   endif()
 endforeach()
-# --resume: a run stopped after its first batch (here: the finished 1-batch
-# run given a 2-batch budget) continues to the 2-batch run's weights.
+# --resume with a budget flag: the finished 1-batch run extended to 2
+# batches continues to the 2-batch run's weights, and run.json keeps the
+# new budget; a budget below what was trained is refused.
 string(JSON digest GET "${wo}" weights_digest)
 execute_process(COMMAND ${SPIKEFLY} train window --seed 1 --episodes 8 --threads 1 --placements 3 --config ${cfg}
                 --out ${out}/w8 OUTPUT_VARIABLE full ERROR_VARIABLE e RESULT_VARIABLE rc)
 if(NOT rc EQUAL 0)
   message(FATAL_ERROR "train window (8 flights) failed (${rc}): ${e}")
 endif()
-file(READ ${out}/w/run.json run)
-string(JSON run SET "${run}" budget "{\"episodes\": 8}")
-file(WRITE ${out}/w/run.json "${run}")
-execute_process(COMMAND ${SPIKEFLY} train window --resume ${out}/w --threads 2
+execute_process(COMMAND ${SPIKEFLY} train window --resume ${out}/w --episodes 8 --threads 2
                 OUTPUT_VARIABLE resumed ERROR_VARIABLE e RESULT_VARIABLE rc)
 if(NOT rc EQUAL 0)
   message(FATAL_ERROR "train window --resume failed (${rc}): ${e}")
+endif()
+file(READ ${out}/w/run.json run)
+string(JSON budget GET "${run}" budget episodes)
+if(NOT budget EQUAL 8)
+  message(FATAL_ERROR "train window --resume --episodes 8: run.json's budget is ${budget}")
+endif()
+execute_process(COMMAND ${SPIKEFLY} train window --resume ${out}/w --episodes 4 --threads 1
+                OUTPUT_QUIET ERROR_VARIABLE e RESULT_VARIABLE rc)
+if(NOT rc EQUAL 2 OR NOT e MATCHES "below")
+  message(FATAL_ERROR "train window --resume below the trained budget: ${rc} ${e}")
 endif()
 string(JSON d_full GET "${full}" weights_digest)
 string(JSON d_resumed GET "${resumed}" weights_digest)
