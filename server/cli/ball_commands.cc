@@ -117,6 +117,11 @@ void AddBall(CLI::App* train, CLI::App* eval) {
       throw std::invalid_argument("weights: not ball weights (metadata.scenario = " +
                                   w.metadata.value("scenario", std::string("?")) + ")");
     json config = w.metadata.value("config", json::object());
+    // The `camera` baseline's settings: the trained config's, with
+    // --config's camera_policy fields over them. They stay apart from the
+    // agent's config, whose tracker input (input.track_*) keeps the
+    // settings it was trained with.
+    json baseline_config = config;
     const json other = ReadConfigArgument(e->config);
     for (const auto& [key, value] : other.items()) {
       if (key == "ann" && value.is_object() && value.size() == 1 && value.contains("sparse_input")) {
@@ -124,7 +129,8 @@ void AddBall(CLI::App* train, CLI::App* eval) {
         continue;
       }
       if (key == "camera_policy") {  // the settings of the `camera` baseline (a reference, not the agent)
-        config["camera_policy"] = value;
+        if (!value.is_object()) throw std::invalid_argument("config.camera_policy: must be a JSON object");
+        for (const auto& [field, v] : value.items()) baseline_config["camera_policy"][field] = v;
         continue;
       }
       if (key != "scenario")
@@ -132,11 +138,16 @@ void AddBall(CLI::App* train, CLI::App* eval) {
                                     ": eval ball --config takes scenario fields (and ann.sparse_input, camera_policy) only");
       for (const auto& [group, fields] : value.items()) {
         if (!fields.is_object()) throw std::invalid_argument("config.scenario." + group + ": must be a JSON object");
-        for (const auto& [field, v] : fields.items()) config["scenario"][group][field] = v;
+        for (const auto& [field, v] : fields.items()) {
+          config["scenario"][group][field] = v;
+          baseline_config["scenario"][group][field] = v;
+        }
       }
     }
     config["training"]["threads"] = e->threads;
     config["training"]["eval_episodes"] = e->episodes;
+    baseline_config["training"] = config["training"];
+    const engine::BallConfig c = engine::BallConfigFromJson(baseline_config);  // validated with or without --baselines
     auto trainer = engine::MakeTrainer("ball", w.metadata.value("seed", std::uint64_t{0}), config,
                                        {{"episodes", 1}}, &w);  // evaluation only: the budget is never trained
     json result = trainer->Evaluate(e->seed);
@@ -144,7 +155,6 @@ void AddBall(CLI::App* train, CLI::App* eval) {
     result.erase("decision_hist_ms");
     result["seed"] = e->seed;
     if (e->baselines) {
-      const engine::BallConfig c = engine::BallConfigFromJson(config);
       const std::vector<std::uint64_t> seeds = engine::BallThrowSeeds(e->seed, engine::kBallEvalStream, e->episodes);
       engine::BallLevels levels;
       levels.oracle_return = result["oracle_return"].get<double>();
