@@ -299,14 +299,20 @@ std::string SweepCsv(const SweepSpec& spec, const std::vector<SweepPoint>& point
   std::string csv;
   for (const SweepAxis& a : spec.grid) csv += CsvCell(a.field) + ",";
   csv += "seed,run";
-  for (const std::string& c : columns) csv += "," + CsvCell(c);
+  for (const std::string& c : columns) {
+    csv += ',';  // (not "," + CsvCell(c): GCC 12's -Wrestrict false positive on operator+(const char*, string&&))
+    csv += CsvCell(c);
+  }
   csv += "\n";
   for (std::size_t i = 0; i < points.size() && i < summaries.size(); ++i) {
     if (!summaries[i].is_object()) continue;
     const SweepPoint& p = points[i];
     for (const SweepAxis& a : spec.grid) csv += CsvCell(p.varied[a.field]) + ",";
     csv += std::to_string(p.seed) + "," + CsvCell(i < run_ids.size() ? json(run_ids[i]) : json());
-    for (const std::string& c : columns) csv += "," + CsvCell(summaries[i].value(c, json()));
+    for (const std::string& c : columns) {
+      csv += ',';
+      csv += CsvCell(summaries[i].value(c, json()));
+    }
     csv += "\n";
   }
   return csv;
