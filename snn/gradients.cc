@@ -141,11 +141,12 @@ struct DenseInput {
 // The backward pass; input.col_for_write(j, fresh) is the first layer's
 // gradient column j, layer(l) layer l's (l >= 1) dense gradient; `push`
 // (optional) is added to its columns (see ColumnPush), fused into the last
-// write of each column by the input step loop.
+// write of each column by the input step loop; `blocks` (optional) the last
+// layer's block structure (see TopBlocks).
 template <class Input, class Layer>
 void Accumulate(const LifModel& model, const Network& net, NetworkState& s,
                 const Eigen::Ref<const Eigen::VectorXd>& dloss_dt, Input& input, Layer&& layer,
-                const ColumnPush& push) {
+                const ColumnPush& push, const TopBlocks& blocks) {
   assert(dloss_dt.size() == net.n_outputs());
   const LifParams& p = model.params();
   const double inv_kappa = 1.0 / model.kappa();
@@ -252,19 +253,42 @@ void Accumulate(const LifModel& model, const Network& net, NetworkState& s,
       t[5] = c * inv_kappa * f * d1;
     }
     if (n_terms == 0) continue;
+    // A block-diagonal last layer: the terms of the first block's rows
+    // first, then the others', each in spike order (the order in which a
+    // presynaptic spike's adjoint sums them); a spike below reads the terms
+    // of its block only.
+    int split = n_terms;  // terms [0, split) read neurons [0, cols) below, [split, n_terms) the rest
+    const bool two_blocks = blocks.rows >= 0 && l + 1 == net.layers.size();
+    if (two_blocks) {
+      split = 0;
+      for (int t = 0; t < n_terms; ++t) {
+        if (terms[kTerms * t] >= blocks.rows) continue;
+        if (t != split) {
+          double moved[kTerms];
+          std::copy_n(terms + kTerms * t, kTerms, moved);
+          std::copy_backward(terms + kTerms * split, terms + kTerms * t, terms + kTerms * (t + 1));
+          std::copy_n(moved, kTerms, terms + kTerms * split);
+        }
+        ++split;
+      }
+    }
+    int last_step = 0;  // a spike before it acts on some post spike
+    for (int t = 0; t < n_terms; ++t) last_step = std::max(last_step, static_cast<int>(terms[kTerms * t + 1]));
     // Presynaptic spikes outside, so that a spike's gradient column and
     // weight column are contiguous.
     for (const Spike& q : pre) {
+      if (q.step >= last_step) break;  // spikes are in time order: none after this one acts
       const double r0 = below.decay0_at[q.neuron], r1 = below.decay1_at[q.neuron];
       Scalar* g_col = layer(l).col(q.neuron).data();
       const Scalar* w_col = w.col(q.neuron).data();
       double adj = 0.0;
-      bool later = false;
-      for (int t = 0; t < n_terms; ++t) {
+      const bool first_block = q.neuron < blocks.cols;
+      const int t_begin = two_blocks && !first_block ? split : 0;
+      const int t_end = two_blocks && first_block ? split : n_terms;
+      for (int t = t_begin; t < t_end; ++t) {
         const double* c = terms + kTerms * t;
         const int n = static_cast<int>(c[1]);
         if (q.step >= n) continue;
-        later = true;
         const int k = n - 1 - q.step;
         const double e0 = model.Decay0Pow(k) * r0, e1 = model.Decay1Pow(k) * r1;
         const bool last = k == 0;
@@ -273,7 +297,6 @@ void Accumulate(const LifModel& model, const Network& net, NetworkState& s,
         g_col[i] -= static_cast<Scalar>(k0 * e0 - k1 * e1);
         adj += static_cast<double>(w_col[i]) * (k1 * inv_tau1 * e1 - k0 * inv_tau0 * e0);
       }
-      if (!later) break;  // spikes are in time order: none after this one acts
       pre_adjoint[q.neuron] += adj;
     }
   }
@@ -287,16 +310,18 @@ void AccumulateSpikeTimeGradient(const LifModel& model, const Network& net, Netw
   assert(grads.size() == net.layers.size());
   DenseInput input{grads[0]};
   Accumulate(
-      model, net, s, dloss_dt, input, [&](std::size_t l) -> Weights& { return grads[l]; }, ColumnPush{});
+      model, net, s, dloss_dt, input, [&](std::size_t l) -> Weights& { return grads[l]; }, ColumnPush{},
+      TopBlocks{});
 }
 
 void AccumulateSpikeTimeGradient(const LifModel& model, const Network& net, NetworkState& s,
                                  const Eigen::Ref<const Eigen::VectorXd>& dloss_dt, SparseColumns& first,
-                                 std::span<Weights> upper, const ColumnPush& push) {
+                                 std::span<Weights> upper, const ColumnPush& push, const TopBlocks& blocks) {
   assert(upper.size() + 1 == net.layers.size());
   assert(first.rows() == net.layers[0].rows() && first.cols() == net.layers[0].cols());
+  assert(blocks.rows < 0 || (blocks.rows <= net.layers.back().rows() && blocks.cols <= net.layers.back().cols()));
   Accumulate(
-      model, net, s, dloss_dt, first, [&](std::size_t l) -> Weights& { return upper[l - 1]; }, push);
+      model, net, s, dloss_dt, first, [&](std::size_t l) -> Weights& { return upper[l - 1]; }, push, blocks);
 }
 
 bool FirstSpikeGradient(const LifModel& model, const Network& net, NetworkState& s, int output,

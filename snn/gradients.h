@@ -112,15 +112,30 @@ struct ColumnPush {
   const Scalar* push = nullptr;  // (rows of layer 0); nullptr: no push
 };
 
+// The last layer of a network whose weights are block-diagonal in two
+// blocks: its rows [0, rows) read only the neurons [0, cols) of the layer
+// below, its other rows only the neurons [cols, n); the weights outside the
+// blocks are zero (the hidden actor-critic's output layer: the actors read
+// the actor head, the critic the critic head). The backward pass then skips
+// the pairs outside the blocks: their gradient entries are not written (the
+// caller holds them at zero) and their adjoint terms, w = 0 times a finite
+// number, would add +-0: the same bits. rows < 0: no block structure.
+struct TopBlocks {
+  int rows = -1;
+  int cols = 0;
+};
+
 // The same with the first layer's gradient sparse (`first`, shaped like
 // net.layers[0]) and the layers above dense (upper[l - 1] for layer l):
 // the same additions on the same entries, so the same bits as the dense
 // call's columns. With a push, first.col(j) += push.push for j in push.cols
 // afterwards, fused into the backward pass's last write of the column where
-// it has one ((c - g) + push: the same bits as the two passes).
+// it has one ((c - g) + push: the same bits as the two passes). With
+// `blocks`, the last layer's entries outside its blocks are left as they are.
 void AccumulateSpikeTimeGradient(const LifModel& model, const Network& net, NetworkState& s,
                                  const Eigen::Ref<const Eigen::VectorXd>& dloss_dt, SparseColumns& first,
-                                 std::span<Weights> upper, const ColumnPush& push = {});
+                                 std::span<Weights> upper, const ColumnPush& push = {},
+                                 const TopBlocks& blocks = {});
 
 // Gradient of one output's first spike time: grads = dt_o/dW (set, not
 // accumulated). Returns false, leaving grads zero, when the output is silent.

@@ -337,7 +337,10 @@ void HiddenActorCritic::AccumulateUpdate(HiddenWindow& w, const HiddenDecision& 
   AccumulateUpdateInto(
       *this, w, d, action, delta, [&](int j) { return g0.col(j); }, g1,
       [&](const Eigen::VectorXd& dloss, const ColumnPush& push) {
-        AccumulateSpikeTimeGradient(model_, net_, w.net, dloss, g0, std::span<Weights>(&g1, 1), push);
+        // Layer 1's blocks (the actors read the actor head, the critic the
+        // critic head; AccumulateUpdateInto zeroes the entries outside them).
+        const TopBlocks blocks{params_.n_actions, params_.n_hidden};
+        AccumulateSpikeTimeGradient(model_, net_, w.net, dloss, g0, std::span<Weights>(&g1, 1), push, blocks);
         return true;
       });
 }
