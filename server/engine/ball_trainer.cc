@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <mutex>
 #include <optional>
 #include <random>
 #include <stdexcept>
@@ -769,8 +770,31 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
   }
   EnsureGradients();
   const int n_actions = config_.agent == "snn" ? config_.snn.n_actions : 3;
+  // One process: the batch's ordered sum runs as the episodes end, episode
+  // k added to the total once 0..k-1 are (the same additions in the same
+  // order as the reducer's, so the same bits), while its gradient is still
+  // in cache; its storage then goes to the next episode to start (the most
+  // recently freed first: on one thread every episode writes into the same
+  // warm storage, which grows once, not 16 times).
+  const bool streaming = !draw && reducer_->size() == 1;
+  std::mutex sum_mu, free_mu;
+  std::vector<int> free_grads, grad_of, ended;
+  int next_sum = 0;
+  if (streaming) {
+    for (int b = n; b-- > 0;) free_grads.push_back(b);
+    grad_of.assign(static_cast<std::size_t>(n), -1);
+    ended.assign(static_cast<std::size_t>(n), 0);
+    total_.Clear();
+  }
   const auto run_episode = [&](int task, int worker) {
-    AgentGradient& g = grads_[static_cast<std::size_t>(task)];
+    int slot = task;
+    if (streaming) {
+      const std::lock_guard<std::mutex> lock(free_mu);
+      slot = free_grads.back();
+      free_grads.pop_back();
+      grad_of[static_cast<std::size_t>(task)] = slot;
+    }
+    AgentGradient& g = grads_[static_cast<std::size_t>(slot)];
     g.Clear();
     const int episode = mine_[static_cast<std::size_t>(task)];
     const std::int64_t index = first + episode;
@@ -799,6 +823,19 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
         RunBallEpisode(*agent_, *workers_[static_cast<std::size_t>(worker)], *encoders_[static_cast<std::size_t>(worker)],
                        env, s, tp.discount_horizon_ms, tp.lambda, &g, want_raster && episode == 0 ? &raster : nullptr,
                        imitation ? &teacher : nullptr);
+    if (streaming) {
+      const std::lock_guard<std::mutex> lock(sum_mu);
+      ended[static_cast<std::size_t>(task)] = 1;
+      while (next_sum < n && ended[static_cast<std::size_t>(next_sum)]) {
+        const int done = grad_of[static_cast<std::size_t>(next_sum)];
+        total_.Add(grads_[static_cast<std::size_t>(done)]);
+        {
+          const std::lock_guard<std::mutex> free_lock(free_mu);
+          free_grads.push_back(done);
+        }
+        ++next_sum;
+      }
+    }
   };
   std::vector<const AgentGradient*> parts;
   if (draw) {
@@ -808,7 +845,11 @@ nlohmann::json BallTrainer::Advance(EventSink& sink) {
     Slots().Run(static_cast<int>(mine_.size()), run_episode);
     for (std::size_t i = 0; i < mine_.size(); ++i) parts.push_back(&grads_[i]);
   }
-  reducer_->Reduce(parts, rank_of_, total_);
+  if (streaming) {
+    if (next_sum != n) throw std::logic_error("BallTrainer::Advance: an episode's gradient was not summed");
+  } else {
+    reducer_->Reduce(parts, rank_of_, total_);
+  }
   GatherResults(rank_of_, results_);
   double scale = std::pow(tp.rate_end_scale, progress) / n;
   const double norm = std::sqrt(total_.SquaredNorm()) * scale;
