@@ -33,9 +33,29 @@ void SparseColumns::Clear() {
   touched_.clear();
 }
 
+namespace {
+
+// c += x, or c = 0 + x for a fresh column (entries unset, standing for zeros).
+SPIKEFLY_CLONES
+void AddColumn(Scalar* __restrict c, const Scalar* __restrict x, bool fresh, int n) {
+  if (fresh) {
+    for (int i = 0; i < n; ++i) c[i] = Scalar(0) + x[i];
+  } else {
+    for (int i = 0; i < n; ++i) c[i] += x[i];
+  }
+}
+
+}  // namespace
+
 void SparseColumns::Add(const SparseColumns& other) {
   assert(other.rows_ == rows_ && other.cols_ == cols_);
-  for (int k = 0; k < other.n_touched(); ++k) col(other.touched_[static_cast<std::size_t>(k)]) += other.data_.col(k);
+  // A column first touched here is written 0 + x in one pass (not zeroed,
+  // then added to): the same bits.
+  for (int k = 0; k < other.n_touched(); ++k) {
+    bool fresh = false;
+    Scalar* c = col_for_write(other.touched_[static_cast<std::size_t>(k)], fresh);
+    AddColumn(c, other.data_.col(k).data(), fresh, rows_);
+  }
 }
 
 double SparseColumns::SquaredNorm() const {
