@@ -85,12 +85,36 @@ namespace {
 // Doubles per post spike in LayerState::back_terms.
 constexpr int kTerms = 6;
 
+// CrossingTerms over every neuron at once, in vectors (a hidden layer most
+// of whose neurons fired): the same two divisions for each neuron that
+// fired, 0 for the others (never read: AddInputStepColumn masks silent
+// neurons).
+SPIKEFLY_CLONES
+void CrossingTermsAll(double* __restrict f, double* __restrict scale, const double* __restrict v_before,
+                      const double* __restrict v_at, const double* __restrict adjoint,
+                      const std::int32_t* __restrict first_step, double theta, double dt, double min_dv, int n) {
+  for (int i = 0; i < n; ++i) {
+    const double dv = v_at[i] - v_before[i];
+    const double fi = (theta - v_before[i]) / dv;
+    const double si = adjoint[i] * dt / std::max(dv, min_dv);
+    const bool fired = first_step[i] >= 0;
+    f[i] = fired ? fi : 0.0;
+    scale[i] = fired ? si : 0.0;
+  }
+}
+
 // The crossing of each first spike of `post` that has an adjoint:
 // f = (theta - V(n-1)) / dV and scale = adjoint * dt / max(dV, min_dV), so
 // that dL/dW_j = -scale * K_j(t) and dL/dt_j = scale * W_j K'_j(t) with K,
 // K' interpolated between the steps n-1 and n by f.
 void CrossingTerms(const LifParams& p, LayerState& post) {
   const double min_dv = p.min_slope_per_ms * p.dt_ms;
+  const auto n = static_cast<int>(post.first_step.size());
+  if (4 * static_cast<int>(post.spikes.size()) >= n) {
+    CrossingTermsAll(post.back_f.data(), post.back_scale.data(), post.v_before.data(), post.v_at.data(),
+                     post.adjoint.data(), post.first_step.data(), p.theta, p.dt_ms, min_dv, n);
+    return;
+  }
   for (const Spike& sp : post.spikes) {
     const int i = sp.neuron;
     const double dv = post.v_at[i] - post.v_before[i];
@@ -294,22 +318,41 @@ void Accumulate(const LifModel& model, const Network& net, NetworkState& s,
     }
     int last_step = 0;  // a spike before it acts on some post spike
     for (int t = 0; t < n_terms; ++t) last_step = std::max(last_step, static_cast<int>(terms[kTerms * t + 1]));
-    // Presynaptic spikes outside, so that a spike's gradient column and
-    // weight column are contiguous.
+    // The presynaptic spikes that act (those before last_step: spikes are in
+    // time order), with what their terms read, listed by block without a
+    // branch: the first block's from the front of the layer below's
+    // back_terms (free until its own turn), the others' from its back. Each
+    // list then runs over a fixed range of terms. Every spike is of another
+    // neuron, so the order of the spikes does not matter: each adjoint and
+    // gradient entry gets the same additions in the same order as before.
+    double* list = s.layers[l - 1].back_terms.data();
+    const int cap = static_cast<int>(below.first_step.size());
+    int n_first = 0, n_other = 0;
     for (const Spike& q : pre) {
-      if (q.step >= last_step) break;  // spikes are in time order: none after this one acts
-      const double r0 = below.decay0_at[q.neuron], r1 = below.decay1_at[q.neuron];
-      Scalar* g_col = layer(l).col(q.neuron).data();
-      const Scalar* w_col = w.col(q.neuron).data();
+      if (q.step >= last_step) break;
+      const bool first_block = !two_blocks || q.neuron < blocks.cols;
+      double* e = list + 4 * (first_block ? n_first : cap - 1 - n_other);
+      e[0] = q.neuron;
+      e[1] = q.step;
+      e[2] = below.decay0_at[q.neuron];
+      e[3] = below.decay1_at[q.neuron];
+      n_first += first_block ? 1 : 0;
+      n_other += first_block ? 0 : 1;
+    }
+    // A spike's terms t_begin..t_end (a spike's gradient column and weight
+    // column are contiguous).
+    const auto run = [&](const double* e, int t_begin, int t_end) {
+      const auto j = static_cast<int>(e[0]);
+      const auto step = static_cast<int>(e[1]);
+      const double r0 = e[2], r1 = e[3];
+      Scalar* g_col = layer(l).col(j).data();
+      const Scalar* w_col = w.col(j).data();
       double adj = 0.0;
-      const bool first_block = q.neuron < blocks.cols;
-      const int t_begin = two_blocks && !first_block ? split : 0;
-      const int t_end = two_blocks && first_block ? split : n_terms;
       for (int t = t_begin; t < t_end; ++t) {
         const double* c = terms + kTerms * t;
         const int n = static_cast<int>(c[1]);
-        if (q.step >= n) continue;
-        const int k = n - 1 - q.step;
+        if (step >= n) continue;
+        const int k = n - 1 - step;
         const double e0 = model.Decay0Pow(k) * r0, e1 = model.Decay1Pow(k) * r1;
         const bool last = k == 0;
         const double k0 = last ? c[4] : c[2], k1 = last ? c[5] : c[3];
@@ -317,8 +360,10 @@ void Accumulate(const LifModel& model, const Network& net, NetworkState& s,
         g_col[i] -= static_cast<Scalar>(k0 * e0 - k1 * e1);
         adj += static_cast<double>(w_col[i]) * (k1 * inv_tau1 * e1 - k0 * inv_tau0 * e0);
       }
-      pre_adjoint[q.neuron] += adj;
-    }
+      pre_adjoint[j] += adj;
+    };
+    for (int q = 0; q < n_first; ++q) run(list + 4 * q, 0, split);
+    for (int q = 0; q < n_other; ++q) run(list + 4 * (cap - 1 - q), split, n_terms);
   }
 }
 

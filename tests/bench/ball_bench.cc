@@ -106,6 +106,41 @@ BENCHMARK(BM_BallBareBatch)->UseRealTime()->Unit(benchmark::kMillisecond);
 void BM_BallBareBatchPaperEasy(benchmark::State& state) { BallBareBatch(state, true); }
 BENCHMARK(BM_BallBareBatchPaperEasy)->UseRealTime()->Unit(benchmark::kMillisecond);
 
+// The learning step of one spiking learning window (the TD update, the
+// backward pass through both heads, the recruit pushes) on a frame of 40
+// event pixels: the window is opened, solved to its decision and run on
+// (Finish(true)) once; each iteration accumulates its update into the
+// episode's sparse gradient (cleared every 64 iterations, as an episode
+// starts afresh). The per-window learning cost of the training batches.
+void BM_BallLearningStep(benchmark::State& state) {
+  const int n_pixels = 64 * 48;
+  snn::LifParams lif = BallDefaults("snn").lif;
+  snn::HiddenActorCriticParams p;
+  std::unique_ptr<BallAgent> agent = MakeSpikingBallAgent(lif, p, n_pixels);
+  std::mt19937_64 rng(1);
+  agent->InitWeights(rng);
+  auto worker = agent->MakeWorker(1);
+  worker->SetLearning(true);
+  std::vector<std::int32_t> events;
+  std::uniform_int_distribution<int> pix(0, n_pixels - 1);
+  for (int k = 0; k < 40; ++k) events.push_back(pix(rng));
+  worker->Select(0);
+  worker->Open(events);
+  while (!worker->Tick(true, events)) {
+  }
+  const BallDecision& d = worker->Finish(true);
+  const int action = d.greedy >= 0 ? d.greedy : 0;
+  AgentGradient g = agent->MakeGradient();
+  long n = 0;
+  for (auto _ : state) {
+    if (n++ % 64 == 0) g.Clear();
+    worker->Learn(0, action, 0.5, g);
+  }
+  benchmark::DoNotOptimize(g.input.n_touched());
+  state.counters["hidden_active"] = d.hidden_active;
+}
+BENCHMARK(BM_BallLearningStep)->Unit(benchmark::kMicrosecond);
+
 // One greedy decision on a frame of 40 event pixels (the median frame of a
 // throw has 10-60), as evaluation decides (SetLearning(false)): the spiking
 // window solved to its first actor spike for the actor head alone (0:
