@@ -248,9 +248,12 @@ namespace {
 // first-layer gradient reached by column (input_col(j), dense or sparse) and
 // layer 1's dense g1; backward(dloss_dt) runs the spike-time backward pass
 // into the same storage.
+// With blocks_skipped the backward pass left layer 1's entries outside its
+// blocks alone (TopBlocks), so they are still zero and not zeroed again.
 template <class InputColumn, class Backward>
 void AccumulateUpdateInto(const HiddenActorCritic& ac, HiddenWindow& w, const HiddenDecision& d, int action,
-                          double delta, InputColumn&& input_col, Weights& g1, Backward&& backward) {
+                          double delta, InputColumn&& input_col, Weights& g1, Backward&& backward,
+                          bool blocks_skipped) {
   if (w.actor_only) throw std::logic_error("HiddenActorCritic::AccumulateUpdate: an actor-only window cannot learn");
   const HiddenActorCriticParams& p = ac.params();
   const int na = p.n_actions, h = p.n_hidden;
@@ -300,9 +303,12 @@ void AccumulateUpdateInto(const HiddenActorCritic& ac, HiddenWindow& w, const Hi
   if (!backward(w.dloss_dt, push) && push.push != nullptr) {
     for (const std::int32_t j : w.driven) input_col(j) += hidden.back_push;
   }
-  // Layer 1 is block-structured: the entries held at zero get no update.
-  g1.topRightCorner(na, h).setZero();
-  g1.bottomLeftCorner(1, h).setZero();
+  // Layer 1 is block-structured: the entries held at zero get no update
+  // (the pushes below stay inside the blocks).
+  if (!blocks_skipped) {
+    g1.topRightCorner(na, h).setZero();
+    g1.bottomLeftCorner(1, h).setZero();
+  }
 
   if (p.recruit_output > 0.0) {
     const auto r = static_cast<Scalar>(p.recruit_output);
@@ -326,7 +332,8 @@ void HiddenActorCritic::AccumulateUpdate(HiddenWindow& w, const HiddenDecision& 
       [&](const Eigen::VectorXd& dloss, const ColumnPush&) {
         AccumulateSpikeTimeGradient(model_, net_, w.net, dloss, grads);
         return false;  // the push is added afterwards
-      });
+      },
+      false);
   for (const Spike& sp : w.net.input.spikes) touched[static_cast<std::size_t>(sp.neuron)] = 1;
   for (const std::int32_t j : w.pixels) touched[static_cast<std::size_t>(j)] = 1;
   if (params_.bias_input) touched[static_cast<std::size_t>(n_pixels_)] = 1;
@@ -342,7 +349,8 @@ void HiddenActorCritic::AccumulateUpdate(HiddenWindow& w, const HiddenDecision& 
         const TopBlocks blocks{params_.n_actions, params_.n_hidden};
         AccumulateSpikeTimeGradient(model_, net_, w.net, dloss, g0, std::span<Weights>(&g1, 1), push, blocks);
         return true;
-      });
+      },
+      true);
 }
 
 namespace {
