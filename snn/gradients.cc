@@ -33,9 +33,29 @@ void SparseColumns::Clear() {
   touched_.clear();
 }
 
+namespace {
+
+// c += x, or c = 0 + x for a fresh column (entries unset, standing for zeros).
+SPIKEFLY_CLONES
+void AddColumn(Scalar* __restrict c, const Scalar* __restrict x, bool fresh, int n) {
+  if (fresh) {
+    for (int i = 0; i < n; ++i) c[i] = Scalar(0) + x[i];
+  } else {
+    for (int i = 0; i < n; ++i) c[i] += x[i];
+  }
+}
+
+}  // namespace
+
 void SparseColumns::Add(const SparseColumns& other) {
   assert(other.rows_ == rows_ && other.cols_ == cols_);
-  for (int k = 0; k < other.n_touched(); ++k) col(other.touched_[static_cast<std::size_t>(k)]) += other.data_.col(k);
+  // A column first touched here is written 0 + x in one pass (not zeroed,
+  // then added to): the same bits.
+  for (int k = 0; k < other.n_touched(); ++k) {
+    bool fresh = false;
+    Scalar* c = col_for_write(other.touched_[static_cast<std::size_t>(k)], fresh);
+    AddColumn(c, other.data_.col(k).data(), fresh, rows_);
+  }
 }
 
 double SparseColumns::SquaredNorm() const {
@@ -65,12 +85,36 @@ namespace {
 // Doubles per post spike in LayerState::back_terms.
 constexpr int kTerms = 6;
 
+// CrossingTerms over every neuron at once, in vectors (a hidden layer most
+// of whose neurons fired): the same two divisions for each neuron that
+// fired, 0 for the others (never read: AddInputStepColumn masks silent
+// neurons).
+SPIKEFLY_CLONES
+void CrossingTermsAll(double* __restrict f, double* __restrict scale, const double* __restrict v_before,
+                      const double* __restrict v_at, const double* __restrict adjoint,
+                      const std::int32_t* __restrict first_step, double theta, double dt, double min_dv, int n) {
+  for (int i = 0; i < n; ++i) {
+    const double dv = v_at[i] - v_before[i];
+    const double fi = (theta - v_before[i]) / dv;
+    const double si = adjoint[i] * dt / std::max(dv, min_dv);
+    const bool fired = first_step[i] >= 0;
+    f[i] = fired ? fi : 0.0;
+    scale[i] = fired ? si : 0.0;
+  }
+}
+
 // The crossing of each first spike of `post` that has an adjoint:
 // f = (theta - V(n-1)) / dV and scale = adjoint * dt / max(dV, min_dV), so
 // that dL/dW_j = -scale * K_j(t) and dL/dt_j = scale * W_j K'_j(t) with K,
 // K' interpolated between the steps n-1 and n by f.
 void CrossingTerms(const LifParams& p, LayerState& post) {
   const double min_dv = p.min_slope_per_ms * p.dt_ms;
+  const auto n = static_cast<int>(post.first_step.size());
+  if (4 * static_cast<int>(post.spikes.size()) >= n) {
+    CrossingTermsAll(post.back_f.data(), post.back_scale.data(), post.v_before.data(), post.v_at.data(),
+                     post.adjoint.data(), post.first_step.data(), p.theta, p.dt_ms, min_dv, n);
+    return;
+  }
   for (const Spike& sp : post.spikes) {
     const int i = sp.neuron;
     const double dv = post.v_at[i] - post.v_before[i];
@@ -141,11 +185,12 @@ struct DenseInput {
 // The backward pass; input.col_for_write(j, fresh) is the first layer's
 // gradient column j, layer(l) layer l's (l >= 1) dense gradient; `push`
 // (optional) is added to its columns (see ColumnPush), fused into the last
-// write of each column by the input step loop.
+// write of each column by the input step loop; `blocks` (optional) the last
+// layer's block structure (see TopBlocks).
 template <class Input, class Layer>
 void Accumulate(const LifModel& model, const Network& net, NetworkState& s,
                 const Eigen::Ref<const Eigen::VectorXd>& dloss_dt, Input& input, Layer&& layer,
-                const ColumnPush& push) {
+                const ColumnPush& push, const TopBlocks& blocks) {
   assert(dloss_dt.size() == net.n_outputs());
   const LifParams& p = model.params();
   const double inv_kappa = 1.0 / model.kappa();
@@ -252,20 +297,62 @@ void Accumulate(const LifModel& model, const Network& net, NetworkState& s,
       t[5] = c * inv_kappa * f * d1;
     }
     if (n_terms == 0) continue;
-    // Presynaptic spikes outside, so that a spike's gradient column and
-    // weight column are contiguous.
-    for (const Spike& q : pre) {
-      const double r0 = below.decay0_at[q.neuron], r1 = below.decay1_at[q.neuron];
-      Scalar* g_col = layer(l).col(q.neuron).data();
-      const Scalar* w_col = w.col(q.neuron).data();
-      double adj = 0.0;
-      bool later = false;
+    // A block-diagonal last layer: the terms of the first block's rows
+    // first, then the others', each in spike order (the order in which a
+    // presynaptic spike's adjoint sums them); a spike below reads the terms
+    // of its block only.
+    int split = n_terms;  // terms [0, split) read neurons [0, cols) below, [split, n_terms) the rest
+    const bool two_blocks = blocks.rows >= 0 && l + 1 == net.layers.size();
+    if (two_blocks) {
+      split = 0;
       for (int t = 0; t < n_terms; ++t) {
+        if (terms[kTerms * t] >= blocks.rows) continue;
+        if (t != split) {
+          double moved[kTerms];
+          std::copy_n(terms + kTerms * t, kTerms, moved);
+          std::copy_backward(terms + kTerms * split, terms + kTerms * t, terms + kTerms * (t + 1));
+          std::copy_n(moved, kTerms, terms + kTerms * split);
+        }
+        ++split;
+      }
+    }
+    int last_step = 0;  // a spike before it acts on some post spike
+    for (int t = 0; t < n_terms; ++t) last_step = std::max(last_step, static_cast<int>(terms[kTerms * t + 1]));
+    // The presynaptic spikes that act (those before last_step: spikes are in
+    // time order), with what their terms read, listed by block without a
+    // branch: the first block's from the front of the layer below's
+    // back_terms (free until its own turn), the others' from its back. Each
+    // list then runs over a fixed range of terms. Every spike is of another
+    // neuron, so the order of the spikes does not matter: each adjoint and
+    // gradient entry gets the same additions in the same order as before.
+    double* list = s.layers[l - 1].back_terms.data();
+    const int cap = static_cast<int>(below.first_step.size());
+    int n_first = 0, n_other = 0;
+    for (const Spike& q : pre) {
+      if (q.step >= last_step) break;
+      const bool first_block = !two_blocks || q.neuron < blocks.cols;
+      double* e = list + 4 * (first_block ? n_first : cap - 1 - n_other);
+      e[0] = q.neuron;
+      e[1] = q.step;
+      e[2] = below.decay0_at[q.neuron];
+      e[3] = below.decay1_at[q.neuron];
+      n_first += first_block ? 1 : 0;
+      n_other += first_block ? 0 : 1;
+    }
+    // A spike's terms t_begin..t_end (a spike's gradient column and weight
+    // column are contiguous).
+    const auto run = [&](const double* e, int t_begin, int t_end) {
+      const auto j = static_cast<int>(e[0]);
+      const auto step = static_cast<int>(e[1]);
+      const double r0 = e[2], r1 = e[3];
+      Scalar* g_col = layer(l).col(j).data();
+      const Scalar* w_col = w.col(j).data();
+      double adj = 0.0;
+      for (int t = t_begin; t < t_end; ++t) {
         const double* c = terms + kTerms * t;
         const int n = static_cast<int>(c[1]);
-        if (q.step >= n) continue;
-        later = true;
-        const int k = n - 1 - q.step;
+        if (step >= n) continue;
+        const int k = n - 1 - step;
         const double e0 = model.Decay0Pow(k) * r0, e1 = model.Decay1Pow(k) * r1;
         const bool last = k == 0;
         const double k0 = last ? c[4] : c[2], k1 = last ? c[5] : c[3];
@@ -273,9 +360,10 @@ void Accumulate(const LifModel& model, const Network& net, NetworkState& s,
         g_col[i] -= static_cast<Scalar>(k0 * e0 - k1 * e1);
         adj += static_cast<double>(w_col[i]) * (k1 * inv_tau1 * e1 - k0 * inv_tau0 * e0);
       }
-      if (!later) break;  // spikes are in time order: none after this one acts
-      pre_adjoint[q.neuron] += adj;
-    }
+      pre_adjoint[j] += adj;
+    };
+    for (int q = 0; q < n_first; ++q) run(list + 4 * q, 0, split);
+    for (int q = 0; q < n_other; ++q) run(list + 4 * (cap - 1 - q), split, n_terms);
   }
 }
 
@@ -287,16 +375,18 @@ void AccumulateSpikeTimeGradient(const LifModel& model, const Network& net, Netw
   assert(grads.size() == net.layers.size());
   DenseInput input{grads[0]};
   Accumulate(
-      model, net, s, dloss_dt, input, [&](std::size_t l) -> Weights& { return grads[l]; }, ColumnPush{});
+      model, net, s, dloss_dt, input, [&](std::size_t l) -> Weights& { return grads[l]; }, ColumnPush{},
+      TopBlocks{});
 }
 
 void AccumulateSpikeTimeGradient(const LifModel& model, const Network& net, NetworkState& s,
                                  const Eigen::Ref<const Eigen::VectorXd>& dloss_dt, SparseColumns& first,
-                                 std::span<Weights> upper, const ColumnPush& push) {
+                                 std::span<Weights> upper, const ColumnPush& push, const TopBlocks& blocks) {
   assert(upper.size() + 1 == net.layers.size());
   assert(first.rows() == net.layers[0].rows() && first.cols() == net.layers[0].cols());
+  assert(blocks.rows < 0 || (blocks.rows <= net.layers.back().rows() && blocks.cols <= net.layers.back().cols()));
   Accumulate(
-      model, net, s, dloss_dt, first, [&](std::size_t l) -> Weights& { return upper[l - 1]; }, push);
+      model, net, s, dloss_dt, first, [&](std::size_t l) -> Weights& { return upper[l - 1]; }, push, blocks);
 }
 
 bool FirstSpikeGradient(const LifModel& model, const Network& net, NetworkState& s, int output,
