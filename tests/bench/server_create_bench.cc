@@ -108,7 +108,8 @@ int main(int argc, char** argv) {
       });
       Measure(ckpt, [&] {
         sv::RunRecord r;
-        r.id = "r" + std::to_string(t);
+        r.id = std::to_string(t);
+        r.id.insert(r.id.begin(), 'r');  // (not "r" + string&&: GCC 12's -Wrestrict false positive)
         r.scenario = "ball";
         store.Create(r, nullptr);
         store.WriteCheckpoint(r.id, {0, trainer->SaveCheckpoint()});
