@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cassert>
 #include <cmath>
+#include <cstdint>
 #include <cstring>
 #include <limits>
 
@@ -864,7 +865,182 @@ int RunEventDriven(const LifModel& model, const Network& net, NetworkState& s, i
   return n - start;
 }
 
+// FirstOutputSpikeSynchronous (network.h): the greedy decision of a
+// synchronous start, without the state of the window.
+
+// Output layers of at most this many neurons (one 4-lane column each).
+constexpr int kDecisionLanes = 4;
+// Interleaved copies of the per-step sums, so that consecutive crossings of
+// one step do not wait on one another's store.
+constexpr int kDecisionCopies = 4;  // AccumulateCrossings' unroll
+
+// Eight lanes of Scalar: an output layer's u0 (lanes 0-3) and u1 (4-7).
+typedef Scalar Lanes8 __attribute__((vector_size(8 * sizeof(Scalar))));
+
+// The trace factors exp(-(k dt - t) / tau0) and their fourth powers of the
+// first layer's crossings at steps found[i] under V_i(n) = w_i r[n], in
+// Scalar: x = (1 - f) dt / tau0 with f the crossing fraction, exp(-x) by its
+// Taylor polynomial (x < 0.02: to x^4 in float, below its rounding; to x^7
+// in double, as SubstepDecay0). Written for every neuron (the others' are
+// never read), so the loop vectorises; element-wise, so every target gives
+// the same bits.
+SPIKEFLY_CLONES
+void CrossingFactors(const Scalar* __restrict w, const std::int32_t* __restrict found, const Scalar* __restrict r,
+                     int n, int k_max, Scalar theta, Scalar x_scale, Scalar* __restrict e0s,
+                     Scalar* __restrict e1s) {
+  constexpr int kTerms = sizeof(Scalar) == sizeof(float) ? 4 : 7;
+  constexpr Scalar kInv[] = {0, 1, Scalar(1) / 2, Scalar(1) / 3, Scalar(1) / 4,
+                             Scalar(1) / 5, Scalar(1) / 6, Scalar(1) / 7};
+  for (int i = 0; i < n; ++i) {
+    const int f = found[i];
+    const int k = f < k_max ? f : k_max;
+    const Scalar vb = w[i] * r[k - 1], va = w[i] * r[k];
+    const Scalar x = (Scalar(1) - (theta - vb) / (va - vb)) * x_scale;
+    Scalar e = 1;
+    for (int j = kTerms; j >= 1; --j) e = Scalar(1) - x * kInv[j] * e;
+    e0s[i] = e;
+    e1s[i] = (e * e) * (e * e);
+  }
+}
+
+// Column j of the output weights in both halves of eight lanes (lanes of
+// rows past n1 are never read).
+template <bool kWide>
+inline Lanes8 OutputColumn(const Weights& w1, std::int32_t j, int n1) {
+  const Scalar* c = w1.col(j).data();
+  Scalar lanes[kDecisionLanes] = {};
+  if constexpr (kWide) {
+    std::memcpy(lanes, c, sizeof lanes);
+  } else {
+    for (int i = 0; i < n1; ++i) lanes[i] = c[i];
+  }
+  return Lanes8{lanes[0], lanes[1], lanes[2], lanes[3], lanes[0], lanes[1], lanes[2], lanes[3]};
+}
+
+// acc[c * rows + found[i]] += (e0_i x4, e1_i x4) * column i, copy c = i % 4;
+// neurons that do not cross by rows - 2 go to the last row.
+template <bool kWide>
+void AccumulateCrossings(const Weights& w1, int n1, const std::int32_t* found, const Scalar* e0s,
+                         const Scalar* e1s, int n0, Lanes8* acc, int rows) {
+  const std::int32_t dump = rows - 1;
+  auto add = [&](int c, std::int32_t i) {
+    const Scalar e0 = e0s[i], e1 = e1s[i];
+    const Lanes8 e = {e0, e0, e0, e0, e1, e1, e1, e1};
+    Lanes8& a = acc[c * rows + std::min(found[i], dump)];
+    a += e * OutputColumn<kWide>(w1, i, n1);
+  };
+  std::int32_t i = 0;
+  for (; i + 4 <= n0; i += 4) {
+    add(0, i);
+    add(1, i + 1);
+    add(2, i + 2);
+    add(3, i + 3);
+  }
+  for (int c = 0; i < n0; ++i, ++c) add(c, i);
+}
+
 }  // namespace
+
+DecisionScratch MakeDecisionScratch(int n0, int max_steps) {
+  assert(n0 > 0 && max_steps > 0);
+  DecisionScratch s;
+  s.add = Vector::Zero(n0);
+  s.tmp = Vector::Zero(n0);
+  s.decay0 = Vector::Zero(n0);
+  s.decay1 = Vector::Zero(n0);
+  s.found.assign(static_cast<std::size_t>((n0 + kBlock - 1) / kBlock * kBlock), 0);
+  s.response.assign(static_cast<std::size_t>(max_steps + 1), 0);
+  // Rows 0 .. max_steps (the last: neurons that do not cross), 64-byte aligned.
+  s.acc_store.assign(static_cast<std::size_t>(kDecisionCopies * (max_steps + 1) * 8) + 64 / sizeof(Scalar), 0);
+  s.max_steps = max_steps;
+  return s;
+}
+
+int FirstOutputSpikeSynchronous(const LifModel& model, const Network& net, int n0,
+                                std::span<const std::int32_t> driven, int last_step, DecisionScratch& scratch,
+                                LayerState& out, std::int32_t* hidden_fired) {
+  const LifParams& p = model.params();
+  const Weights& w0 = net.layers[0];
+  const Weights& w1 = net.layers[1];
+  const auto n1 = static_cast<int>(out.u0.size());
+  assert(net.layers.size() == 2 && n1 <= kDecisionLanes && n0 <= w0.rows() && n0 <= w1.cols());
+  assert(last_step >= 0 && last_step < scratch.max_steps && p.dt_ms / p.tau0_ms < 0.02);
+
+  // The first layer's summed weights, in SumDrivenColumns' order (its bits).
+  Scalar* add = scratch.add.data();
+  {
+    const Scalar* cols[16];
+    std::size_t k = 0;
+    if (driven.empty()) scratch.add.setZero();
+    for (bool first = true; k < driven.size(); first = false) {
+      int m = 0;
+      for (; m < 16 && k < driven.size(); ++m, ++k) cols[m] = w0.col(driven[k]).data();
+      if (first) {
+        detail::SumColumns(add, cols, m, n0);
+      } else {
+        detail::SumColumns(scratch.tmp.data(), cols, m, n0);
+        scratch.add += scratch.tmp;
+      }
+    }
+  }
+
+  // Their crossings (the synchronous start's) and trace factors.
+  std::int32_t* found = scratch.found.data();
+  TrainCrossings(add, found, n0, model.train_response_max(), last_step, static_cast<Scalar>(p.theta));
+  Scalar* r = scratch.response.data();
+  const double* rd = model.train_response();
+  const int k_max = std::max(last_step, 1);
+  for (int k = 0; k <= k_max; ++k) r[k] = static_cast<Scalar>(rd[k]);
+  CrossingFactors(add, found, r, n0, k_max, static_cast<Scalar>(p.theta), static_cast<Scalar>(p.dt_ms / p.tau0_ms),
+                  scratch.decay0.data(), scratch.decay1.data());
+
+  // Per-step sums of the crossings' columns, scaled by their factors.
+  const int rows = last_step + 2;
+  auto* acc = reinterpret_cast<Lanes8*>(
+      (reinterpret_cast<std::uintptr_t>(scratch.acc_store.data()) + 63) & ~std::uintptr_t{63});
+  std::fill(acc, acc + kDecisionCopies * rows, Lanes8{});
+  if (w1.rows() >= kDecisionLanes) {
+    AccumulateCrossings<true>(w1, n1, found, scratch.decay0.data(), scratch.decay1.data(), n0, acc, rows);
+  } else {
+    AccumulateCrossings<false>(w1, n1, found, scratch.decay0.data(), scratch.decay1.data(), n0, acc, rows);
+  }
+
+  // The second layer stepped on them: decay, test, integrate.
+  const auto d0 = static_cast<Scalar>(model.decay0());
+  const auto d1 = static_cast<Scalar>(model.decay1());
+  const auto inv_kappa = static_cast<Scalar>(1.0 / model.kappa());
+  const auto theta = static_cast<Scalar>(p.theta);
+  const Lanes8 decay = {d0, d0, d0, d0, d1, d1, d1, d1};
+  Lanes8 u = {};
+  Scalar v_prev[kDecisionLanes] = {};
+  for (int n = 0; n <= last_step; ++n) {
+    u *= decay;
+    Scalar v[kDecisionLanes];
+    bool fired = false;
+    for (int i = 0; i < kDecisionLanes; ++i) {
+      v[i] = (u[i] - u[i + 4]) * inv_kappa;
+      fired |= i < n1 && v[i] > theta;
+    }
+    u += (acc[n] + acc[rows + n]) + (acc[2 * rows + n] + acc[3 * rows + n]);
+    if (fired) {
+      ResetLayer(out);
+      for (std::int32_t i = 0; i < n1; ++i) {
+        if (v[i] > theta)
+          detail::RecordFirstSpike(model, out, i, n, static_cast<double>(v_prev[i]), static_cast<double>(v[i]));
+        out.u0[i] = u[i];
+        out.u1[i] = u[i + 4];
+        out.v[i] = v[i];
+      }
+      out.ref_step = n;
+      std::int32_t count = 0;
+      for (int i = 0; i < n0; ++i) count += found[i] <= n ? 1 : 0;
+      *hidden_fired = count;
+      return n;
+    }
+    for (int i = 0; i < kDecisionLanes; ++i) v_prev[i] = v[i];
+  }
+  return -1;
+}
 
 bool StopHolds(const NetworkState& s, const WindowStop& stop) {
   const LayerState& out = s.layers.back();

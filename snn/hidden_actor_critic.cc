@@ -128,6 +128,24 @@ HiddenWindow HiddenActorCritic::MakeWindow(bool actor_only) const {
   return w;
 }
 
+HiddenWindow HiddenActorCritic::MakeDecisionWindow() const {
+  HiddenWindow w = MakeWindow(true);
+  const LifParams& lif = model_.params();
+  if (w.actor_only && params_.n_actions <= 4 && lif.dt_ms / lif.tau0_ms < 0.02) {
+    w.decision_only = true;
+    w.decision = MakeDecisionScratch(params_.n_hidden, std::min(w.drive_steps, model_.window_steps()));
+  }
+  return w;
+}
+
+void HiddenActorCritic::CompleteWindow(HiddenWindow& w) const {
+  if (!w.partial) return;
+  w.partial = false;
+  w.inputs_off = false;
+  ResetWindow(w.net, w.driven);
+  Decide(w);
+}
+
 void HiddenActorCritic::Begin(HiddenWindow& w, std::span<const std::int32_t> pixels) const {
   InputState& in = w.net.input;
   for (const std::int32_t i : w.pixels) in.driven[static_cast<std::size_t>(i)] = 0;
@@ -145,6 +163,15 @@ void HiddenActorCritic::Begin(HiddenWindow& w, std::span<const std::int32_t> pix
     w.driven.push_back(n_pixels_);
   }
   w.inputs_off = false;
+  if (w.decision_only) {
+    // The decision alone is solved (Decide): the outputs are reset, the
+    // first layer and the inputs only when the event-driven solver runs.
+    ResetLayer(w.net.layers[1]);
+    w.net.layers[0].n_fired = 0;
+    w.net.step = -1;
+    w.partial = true;
+    return;
+  }
   ResetWindow(w.net, w.driven);
 }
 
@@ -183,6 +210,21 @@ void HiddenActorCritic::RunUntil(HiddenWindow& w, const WindowStop& stop) const 
 }
 
 int HiddenActorCritic::Decide(HiddenWindow& w) const {
+  if (w.partial) {
+    if (w.net.step >= 0) return w.net.step;  // decided already
+    const int last = std::min(w.drive_steps, model_.window_steps()) - 1;
+    std::int32_t hidden_fired = 0;
+    const int n = FirstOutputSpikeSynchronous(model_, net_, params_.n_hidden, w.driven, last, w.decision,
+                                              w.net.layers[1], &hidden_fired);
+    if (n >= 0) {
+      w.net.step = n;
+      w.net.layers[0].n_fired = hidden_fired;
+      return n;
+    }
+    // No actor fires while the pixels drive: the whole window, event-driven.
+    w.partial = false;
+    ResetWindow(w.net, w.driven);
+  }
   WindowStop stop;
   stop.all_outputs = false;
   stop.any_of_first = params_.n_actions;

@@ -123,6 +123,14 @@ struct HiddenWindow {
   // The actor head alone (MakeWindow(true)): its state holds the actor's
   // hidden neurons and outputs only; the critic is not simulated.
   bool actor_only = false;
+  // A greedy decision window (MakeDecisionWindow): an actor-only window that
+  // Decide may solve for the decision alone (FirstOutputSpikeSynchronous).
+  bool decision_only = false;
+  // Set by Begin on a decision window, cleared once `net` holds the whole
+  // window (the event-driven solver ran, or CompleteWindow): while set, only
+  // the outputs, net.step and the first layer's n_fired are this window's.
+  bool partial = false;
+  DecisionScratch decision;          // the decision-only solve's scratch
 };
 
 // The model: parameters, neuron model and the two-layer block network.
@@ -155,6 +163,19 @@ class HiddenActorCritic {
   // window's; it cannot Finish or learn, and reads no critic value (0).
   // With event_driven 0 (the stepped reference) it is a full window.
   HiddenWindow MakeWindow(bool actor_only = false) const;
+  // An actor-only window for greedy decisions that Decide solves for the
+  // decision alone when it can (event-driven, at most 4 actors, the first
+  // actor spike before drive_ms: FirstOutputSpikeSynchronous), otherwise as
+  // MakeWindow(true). Its action, decision step, hidden_fired and actor spike
+  // steps are the actor-only window's; the actors' interpolated times may
+  // differ from them by rounding (the output layer's sums are added in
+  // another order), so in rare near-ties the action may too. Its hidden and
+  // input spikes are left unsolved (CompleteWindow solves them).
+  HiddenWindow MakeDecisionWindow() const;
+  // Brings a decision window's state to what MakeWindow(true)'s would hold
+  // (solving it again with the event-driven solver; e.g. for a raster). A
+  // no-op on other windows and on decision windows already complete.
+  void CompleteWindow(HiddenWindow& w) const;
 
   // Opens a window on `pixels` (event pixel indices, any order, duplicates
   // allowed) and the bias neuron.

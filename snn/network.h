@@ -243,6 +243,44 @@ bool StopHolds(const NetworkState& s, const WindowStop& stop);
 int AdvanceWindow(const LifModel& model, const Network& net, NetworkState& s, int last_step,
                   const WindowStop& stop, WindowSolver solver);
 
+// Scratch of FirstOutputSpikeSynchronous, sized once (MakeDecisionScratch):
+// nothing is allocated per window.
+struct DecisionScratch {
+  Vector add;                       // (n0) summed weights of the driven inputs
+  Vector tmp;                       // (n0) partial sums
+  Vector decay0, decay1;            // (n0) trace factors of the first layer's crossings
+  std::vector<std::int32_t> found;  // (n0) crossing steps
+  std::vector<Scalar> response;     // (max_steps + 1) LifModel::train_response in Scalar
+  std::vector<Scalar> acc_store;    // per-step sums of the output layer (aligned inside)
+  int max_steps = 0;                // last_step + 1 the scratch holds
+};
+
+// A scratch for first layers of n0 neurons and stretches of up to max_steps steps.
+DecisionScratch MakeDecisionScratch(int n0, int max_steps);
+
+// The greedy decision of a fresh window of a two-layer network whose driven
+// inputs all fire one regular train from step 0 (the synchronous start): the
+// first step n <= last_step at which some neuron of the second layer (the
+// first `out.u0.size()` <= 4 rows of net.layers[1], reading its first n0
+// columns; the first layer is the first n0 rows of net.layers[0]) crosses
+// theta. Only what that needs is computed: the first layer's crossings
+// (the synchronous start's, the same bits), their trace factors in Scalar,
+// and the second layer's traces from per-step sums of the crossings' columns
+// (four interleaved copies, then one scan over the steps): no spike list,
+// no sort, nothing of the first layer's or the inputs' state. The second
+// layer's summation order is not stepping's, so its potentials may differ
+// from stepping's by rounding (the same steps and interpolated times to
+// rounding; tests/snn/decision_window_test.cc).
+//
+// Returns n and leaves `out` reset and holding the first spikes of step n
+// (RecordFirstSpike) and *hidden_fired the first layer's neurons fired by
+// step n; returns -1 (out untouched) when nothing fires by last_step.
+// Requires dt / tau0 < 0.02 (the trace factors' polynomial) and
+// last_step < scratch.max_steps.
+int FirstOutputSpikeSynchronous(const LifModel& model, const Network& net, int n0,
+                                std::span<const std::int32_t> driven, int last_step, DecisionScratch& scratch,
+                                LayerState& out, std::int32_t* hidden_fired);
+
 // RunWindow with the event-driven solver only (no synchronous shortcut).
 int RunWindowEventDriven(const LifModel& model, const Network& net, NetworkState& s,
                          bool stop_early = true);

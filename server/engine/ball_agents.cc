@@ -67,7 +67,7 @@ class SpikingWorker final : public BallAgentWorker {
  public:
   SpikingWorker(const snn::HiddenActorCritic& ac, int slots)
       : ac_(ac), slots_(static_cast<std::size_t>(slots)), dec_(slots_.size()), out_(slots_.size()),
-        greedy_(ac.MakeWindow(true)) {
+        greedy_(ac.MakeDecisionWindow()) {
     for (auto& s : slots_) s = ac.MakeWindow();
     for (auto& d : dec_) d = ac.MakeDecision();
     for (auto& d : out_) d.policy.assign(static_cast<std::size_t>(ac.params().n_actions), 0.0);
@@ -113,6 +113,7 @@ class SpikingWorker final : public BallAgentWorker {
   int window_ms() const override { return ticks_; }
   bool decides_on_newest_frame() const override { return false; }
   nlohmann::json Raster() const override {
+    ac_.CompleteWindow(*window_);  // a greedy window holds its decision only
     const snn::NetworkState& s = window_->net;
     const int h = ac_.params().n_hidden;
     nlohmann::json spikes = nlohmann::json::array();
@@ -134,7 +135,7 @@ class SpikingWorker final : public BallAgentWorker {
   std::vector<snn::HiddenWindow> slots_;
   std::vector<snn::HiddenDecision> dec_;
   std::vector<BallDecision> out_;
-  snn::HiddenWindow greedy_;              // the actor-only window of greedy decisions
+  snn::HiddenWindow greedy_;              // the decision window of greedy decisions
   snn::HiddenWindow* window_ = nullptr;   // the open window: a slot's or greedy_
   bool learning_ = true;
   std::size_t cur_ = 0;
