@@ -270,7 +270,7 @@ DecisionScratch MakeDecisionScratch(int n0, int max_steps);
 // no sort, nothing of the first layer's or the inputs' state. The second
 // layer's summation order is not stepping's, so its potentials may differ
 // from stepping's by rounding (the same steps and interpolated times to
-// rounding; tests/snn/decision_window_test.cc).
+// rounding; EventWindowTest.DecisionWindowsDecideAsTheActorOnlyAndSteppedWindows).
 //
 // Returns n and leaves `out` reset and holding the first spikes of step n
 // (RecordFirstSpike) and *hidden_fired the first layer's neurons fired by

@@ -135,6 +135,39 @@ TEST(AllocationTest, HiddenActorCriticWindowsAndUpdatesAllocateNothing) {
   }
 }
 
+// Greedy decision windows (MakeDecisionWindow): the decision-only solve,
+// its event-driven fallback (weak outputs: some decisions after drive_ms)
+// and CompleteWindow, with the read-out into the caller's decision.
+TEST(AllocationTest, DecisionWindowsAllocateNothing) {
+  LifParams lif;
+  lif.window_ms = 60;
+  HiddenActorCriticParams p;
+  p.init_out_mean = 0.02;
+  HiddenActorCritic ac(lif, p, 64 * 48);
+  std::mt19937_64 rng(3);
+  ac.InitWeights(rng);
+  HiddenWindow w = ac.MakeDecisionWindow();
+  HiddenDecision d = ac.MakeDecision();
+  std::vector<std::int32_t> pixels;
+  pixels.reserve(200);
+  const long before = spikefly::HeapAllocations();
+  int partial = 0, decisions = 0;
+  for (int window = 0; window < 30; ++window) {
+    pixels.clear();
+    for (int i = 0; i < 10 + 6 * window; ++i) pixels.push_back((i * 37 + window * 11) % (64 * 48));
+    ac.Begin(w, pixels);
+    ac.Decide(w);
+    partial += w.partial ? 1 : 0;
+    ac.Readout(w, d);
+    decisions += d.action >= 0 ? 1 : 0;
+    if (window % 4 == 0) ac.CompleteWindow(w);
+  }
+  EXPECT_EQ(spikefly::HeapAllocations() - before, 0);
+  EXPECT_GT(partial, 0);
+  EXPECT_LT(partial, 30);
+  EXPECT_GT(decisions, 0);
+}
+
 // The sparse first-layer gradient: once its storage holds the columns
 // (a warm-up round of the same windows), updates and Clear allocate nothing.
 TEST(AllocationTest, SparseUpdatesAllocateNothingOnceSized) {

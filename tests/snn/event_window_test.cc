@@ -5,7 +5,9 @@
 // and with inputs that switch on and off mid-window.
 #include <algorithm>
 #include <cmath>
+#include <iterator>
 #include <random>
+#include <string>
 #include <stdexcept>
 #include <type_traits>
 #include <vector>
@@ -315,6 +317,119 @@ TEST(EventWindowTest, ActorOnlyWindowsDecideBitIdentically) {
   }
   EXPECT_GT(decided, 16);
   EXPECT_GT(late, 2);
+}
+
+// Whether the two earliest fired actors of d are within tol of each other
+// (then rounding may pick either).
+bool NearTie(const HiddenDecision& d, int n_actions, double tol) {
+  for (int a = 0; a < n_actions; ++a)
+    for (int b = a + 1; b < n_actions; ++b) {
+      const double ta = d.first_ms[static_cast<std::size_t>(a)], tb = d.first_ms[static_cast<std::size_t>(b)];
+      if (ta >= 0.0 && tb >= 0.0 && std::abs(ta - tb) < tol) return true;
+    }
+  return false;
+}
+
+// Checks a decision against a reference's: the same action (but in a near
+// tie), decision step and actors that fired, the times within kTimeTol.
+void ExpectSameDecision(const HiddenDecision& d, const HiddenDecision& ref, int n_actions, const std::string& what) {
+  EXPECT_EQ(d.decision_step, ref.decision_step) << what;
+  if (!NearTie(ref, n_actions, 2 * kTimeTol)) EXPECT_EQ(d.action, ref.action) << what;
+  for (int a = 0; a < n_actions; ++a) {
+    const double t = d.first_ms[static_cast<std::size_t>(a)], tr = ref.first_ms[static_cast<std::size_t>(a)];
+    EXPECT_EQ(t < 0.0, tr < 0.0) << what << " actor " << a;
+    if (t >= 0.0 && tr >= 0.0) EXPECT_NEAR(t, tr, kTimeTol) << what << " actor " << a;
+    EXPECT_NEAR(d.policy[static_cast<std::size_t>(a)], ref.policy[static_cast<std::size_t>(a)], kDouble ? 1e-9 : 5e-3)
+        << what << " actor " << a;
+  }
+}
+
+// The greedy decision window (MakeDecisionWindow: the decision alone, the
+// output layer summed per step) against the actor-only window of the
+// event-driven solver and against the stepped reference, on randomized
+// windows: the same decision step, actors that fired, hidden neurons fired
+// and action, the actors' times within 1e-9 ms in the double build (2e-3 ms
+// in float). With and without the bias input, 2, 3 and 4 actors (2: the
+// output weights have fewer than 4 rows), weak outputs (decisions after
+// drive_ms: the event-driven fallback), all-silent hidden layers and windows
+// without pixels. Windows completed afterwards (CompleteWindow) hold the
+// actor-only window's state bit for bit.
+TEST(EventWindowTest, DecisionWindowsDecideAsTheActorOnlyAndSteppedWindows) {
+  LifParams lif;
+  lif.window_ms = 60;
+  lif.tau_v_ms = 20;
+  struct Setup {
+    int n_hidden, n_actions, bias_input;
+    double out_mean, in_mean, bias_mean;
+  };
+  const Setup setups[] = {
+      {40, 3, 1, 0.25, 0.0, 4.0},   // decisions well before drive_ms
+      {40, 3, 1, 0.08, 0.0, 4.0},   // weak outputs: some decisions after it, some never
+      {64, 2, 0, 0.3, 0.15, 0.0},   // no bias, 2 actors (3 output rows)
+      {48, 4, 1, 0.2, 0.0, 3.0},    // 4 actors
+      {32, 3, 1, 0.3, -1.0, -4.0},  // every hidden neuron silent
+  };
+  int fast = 0, fallback = 0, silent_hidden = 0, compared = 0;
+  for (std::size_t c = 0; c < std::size(setups); ++c) {
+    const Setup& u = setups[c];
+    HiddenActorCriticParams p;
+    p.n_hidden = u.n_hidden;
+    p.n_actions = u.n_actions;
+    p.bias_input = u.bias_input;
+    p.init_out_mean = u.out_mean;
+    p.init_in_mean = u.in_mean;
+    p.init_bias_mean = u.bias_mean;
+    HiddenActorCriticParams ps = p;
+    ps.event_driven = 0;
+    const int n_pixels = 300;
+    HiddenActorCritic ac(lif, p, n_pixels), st(lif, ps, n_pixels);
+    std::mt19937_64 rng(40 + c);
+    ac.InitWeights(rng);
+    st.SetWeights(ac.network().layers);
+    HiddenWindow dec = ac.MakeDecisionWindow(), act = ac.MakeWindow(true), ref = st.MakeWindow();
+    ASSERT_TRUE(dec.decision_only);
+    HiddenDecision dd = ac.MakeDecision(), da = ac.MakeDecision(), ds = st.MakeDecision();
+    for (int window = 0; window < 16; ++window) {
+      const std::string what = "setup " + std::to_string(c) + " window " + std::to_string(window);
+      std::vector<std::int32_t> pixels;
+      std::uniform_int_distribution<int> pix(0, n_pixels - 1);
+      const int count = window == 0 ? 0 : 4 + 5 * window;
+      for (int k = 0; k < count; ++k) pixels.push_back(pix(rng));
+      ac.Begin(dec, pixels);
+      ac.Begin(act, pixels);
+      st.Begin(ref, pixels);
+      const int sd = ac.Decide(dec), sa = ac.Decide(act);
+      while (!st.ended(ref) && st.FirstActor(ref) < 0) st.Step(ref);
+      EXPECT_EQ(sd, sa) << what;
+      EXPECT_EQ(sd, ref.net.step) << what;
+      (dec.partial ? fast : fallback) += 1;
+      ac.Readout(dec, dd);
+      ac.Readout(act, da);
+      st.Readout(ref, ds);
+      ExpectSameDecision(dd, da, p.n_actions, what + " vs actor-only");
+      ExpectSameDecision(dd, ds, p.n_actions, what + " vs stepped");
+      EXPECT_EQ(dd.hidden_fired, da.hidden_fired) << what;
+      EXPECT_EQ(dd.value, 0.0) << what;
+      silent_hidden += da.hidden_fired == 0;
+      ++compared;
+      if (window % 3 == 0) {
+        ac.CompleteWindow(dec);
+        EXPECT_FALSE(dec.partial);
+        for (std::size_t l = 0; l < 2; ++l) {
+          EXPECT_EQ(dec.net.layers[l].first_step, act.net.layers[l].first_step) << what << " layer " << l;
+          EXPECT_EQ(dec.net.layers[l].spikes.size(), act.net.layers[l].spikes.size()) << what << " layer " << l;
+        }
+        EXPECT_EQ(dec.net.input.spikes.size(), act.net.input.spikes.size()) << what;
+        ac.Readout(dec, dd);
+        EXPECT_EQ(dd.first_ms, da.first_ms) << what;
+        EXPECT_EQ(dd.action, da.action) << what;
+      }
+    }
+  }
+  EXPECT_GT(fast, 30);
+  EXPECT_GT(fallback, 8);
+  EXPECT_GT(silent_hidden, 8);
+  EXPECT_EQ(compared, 80);
 }
 
 }  // namespace
