@@ -872,71 +872,184 @@ int RunEventDriven(const LifModel& model, const Network& net, NetworkState& s, i
 constexpr int kDecisionLanes = 4;
 // Interleaved copies of the per-step sums, so that consecutive crossings of
 // one step do not wait on one another's store.
-constexpr int kDecisionCopies = 4;  // AccumulateCrossings' unroll
+constexpr int kDecisionCopies = 4;
 
 // Eight lanes of Scalar: an output layer's u0 (lanes 0-3) and u1 (4-7).
 typedef Scalar Lanes8 __attribute__((vector_size(8 * sizeof(Scalar))));
 
-// The trace factors exp(-(k dt - t) / tau0) and their fourth powers of the
-// first layer's crossings at steps found[i] under V_i(n) = w_i r[n], in
-// Scalar: x = (1 - f) dt / tau0 with f the crossing fraction, exp(-x) by its
-// Taylor polynomial (x < 0.02: to x^4 in float, below its rounding; to x^7
-// in double, as SubstepDecay0). Written for every neuron (the others' are
-// never read), so the loop vectorises; element-wise, so every target gives
-// the same bits.
-SPIKEFLY_CLONES
-void CrossingFactors(const Scalar* __restrict w, const std::int32_t* __restrict found, const Scalar* __restrict r,
-                     int n, int k_max, Scalar theta, Scalar x_scale, Scalar* __restrict e0s,
-                     Scalar* __restrict e1s) {
+// Entries of the scratch that take the neurons that do not cross: never
+// read (so never cleared), spread so that their additions form no chain.
+constexpr int kDumpEntries = 64;
+
+// The trace factor exp(-(k dt - t) / tau0) and its fourth power of a
+// first-layer neuron with summed weight w crossing at step k, given
+// rb = r[k - 1] and ra = r[k] (V(n) = w r[n]), in Scalar: x = (1 - f) dt /
+// tau0 with f the crossing fraction, exp(-x) by its Taylor polynomial
+// (x < 0.02: to x^4 in float, below its rounding; to x^7 in double, as
+// SubstepDecay0). T is Scalar or a vector of Scalar: the same operations,
+// so the same bits (contracted alike).
+template <class T>
+inline void TraceFactors(T w, T rb, T ra, Scalar theta, Scalar x_scale, T& e0, T& e1) {
   constexpr int kTerms = sizeof(Scalar) == sizeof(float) ? 4 : 7;
   constexpr Scalar kInv[] = {0, 1, Scalar(1) / 2, Scalar(1) / 3, Scalar(1) / 4,
                              Scalar(1) / 5, Scalar(1) / 6, Scalar(1) / 7};
+  const T vb = w * rb, va = w * ra;
+  const T x = (Scalar(1) - (theta - vb) / (va - vb)) * x_scale;
+  T e = Scalar(1) - x * kInv[kTerms];
+  for (int j = kTerms - 1; j >= 1; --j) e = Scalar(1) - x * kInv[j] * e;
+  e0 = e;
+  e1 = (e * e) * (e * e);
+}
+
+// Each neuron's entry of the per-step sums (AccumulateCrossings): copy
+// i % 4, row f if f < rows, else one of the dump entries after the rows.
+inline std::int32_t SumEntry(std::int32_t i, std::int32_t f, int rows) {
+  return f < rows ? (i & (kDecisionCopies - 1)) * rows + f
+                  : kDecisionCopies * rows + (i & (kDumpEntries - 1));
+}
+
+// TraceFactors and SumEntry of the first layer's neurons crossing at steps
+// found[i] (kNever: not by k_max; their factors are never read). Written
+// for every neuron, so the loop vectorises.
+SPIKEFLY_CLONES
+void CrossingFactors(const Scalar* __restrict w, const std::int32_t* __restrict found, const Scalar* __restrict r,
+                     int n, int k_max, Scalar theta, Scalar x_scale, Scalar* __restrict e0s, Scalar* __restrict e1s,
+                     std::int32_t* __restrict entry, int rows) {
   for (int i = 0; i < n; ++i) {
     const int f = found[i];
     const int k = f < k_max ? f : k_max;
-    const Scalar vb = w[i] * r[k - 1], va = w[i] * r[k];
-    const Scalar x = (Scalar(1) - (theta - vb) / (va - vb)) * x_scale;
-    Scalar e = 1;
-    for (int j = kTerms; j >= 1; --j) e = Scalar(1) - x * kInv[j] * e;
-    e0s[i] = e;
-    e1s[i] = (e * e) * (e * e);
+    TraceFactors(w[i], r[k - 1], r[k], theta, x_scale, e0s[i], e1s[i]);
+    entry[i] = SumEntry(i, f, rows);
   }
 }
 
-// Column j of the output weights in both halves of eight lanes (lanes of
-// rows past n1 are never read).
-template <bool kWide>
-inline Lanes8 OutputColumn(const Weights& w1, std::int32_t j, int n1) {
-  const Scalar* c = w1.col(j).data();
-  Scalar lanes[kDecisionLanes] = {};
-  if constexpr (kWide) {
-    std::memcpy(lanes, c, sizeof lanes);
-  } else {
-    for (int i = 0; i < n1; ++i) lanes[i] = c[i];
+#ifdef SPIKEFLY_TRAIN_SEARCH_AVX512
+typedef float Float16 __attribute__((vector_size(64)));
+
+// FirstTrainCrossings512 and CrossingFactors in one pass (n_hi <= 31): the
+// crossing search in registers, r[k - 1] and r[k] read from the 32-entry
+// table r32 (r padded with its last entry) in two registers, the factors
+// by TraceFactors on 16 lanes. The same crossings, factors and entries
+// (bit for bit) as TrainCrossings and CrossingFactors.
+[[gnu::target("avx512f")]]
+void CrossingsAndFactors512(const float* __restrict w, std::int32_t* __restrict found, float* __restrict e0s,
+                            float* __restrict e1s, std::int32_t* __restrict entry, int m, const float* x32,
+                            const float* r32, int n_hi, int k_max, float theta, float x_scale, int rows) {
+  const __m512 t_lo = _mm512_loadu_ps(x32);
+  const __m512 t_hi = _mm512_loadu_ps(x32 + 16);
+  const __m512 r_lo = _mm512_loadu_ps(r32);
+  const __m512 r_hi = _mm512_loadu_ps(r32 + 16);
+  const __m512 th = _mm512_set1_ps(theta);
+  const __m512i never = _mm512_set1_epi32(kNever);
+  const __m512i limit = _mm512_set1_epi32(n_hi);
+  const __m512i kmax = _mm512_set1_epi32(k_max);
+  const __m512i one = _mm512_set1_epi32(1);
+  const __m512i rows_v = _mm512_set1_epi32(rows);
+  const __m512i copy_mask = _mm512_set1_epi32(kDecisionCopies - 1);
+  const __m512i dump_mask = _mm512_set1_epi32(kDumpEntries - 1);
+  const __m512i dump = _mm512_set1_epi32(kDecisionCopies * rows);
+  const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  for (int j = 0; j < m; j += 16) {
+    const int left = m - j;
+    const __mmask16 lanes = left >= 16 ? __mmask16(0xffff) : static_cast<__mmask16>((1u << left) - 1u);
+    const __m512 wv = _mm512_maskz_loadu_ps(lanes, w + j);
+    __m512i p = _mm512_setzero_si512();
+    for (int step = 16; step >= 1; step /= 2) {
+      const __m512i idx = _mm512_add_epi32(p, _mm512_set1_epi32(step));
+      const __m512 xv = _mm512_permutex2var_ps(t_lo, idx, t_hi);
+      const __mmask16 le = _mm512_cmp_ps_mask(_mm512_mul_ps(wv, xv), th, _CMP_LE_OQ);
+      p = _mm512_mask_mov_epi32(p, le, idx);
+    }
+    const __m512i f = _mm512_add_epi32(p, one);  // <= 32
+    const __mmask16 crossed = _mm512_cmple_epi32_mask(f, limit);
+    _mm512_mask_storeu_epi32(found + j, lanes, _mm512_mask_mov_epi32(never, crossed, f));
+    // k = found < k_max ? found : k_max (found = kNever past n_hi).
+    const __m512i k = _mm512_mask_mov_epi32(kmax, crossed & _mm512_cmplt_epi32_mask(f, kmax), f);
+    const __m512 rb = _mm512_permutex2var_ps(r_lo, _mm512_sub_epi32(k, one), r_hi);
+    const __m512 ra = _mm512_permutex2var_ps(r_lo, k, r_hi);
+    Float16 e0, e1;
+    TraceFactors(reinterpret_cast<Float16>(wv), reinterpret_cast<Float16>(rb), reinterpret_cast<Float16>(ra), theta,
+                 x_scale, e0, e1);
+    _mm512_mask_storeu_ps(e0s + j, lanes, reinterpret_cast<__m512>(e0));
+    _mm512_mask_storeu_ps(e1s + j, lanes, reinterpret_cast<__m512>(e1));
+    // SumEntry: found < rows (rows = n_hi + 1: exactly the crossed lanes).
+    const __m512i i = _mm512_add_epi32(_mm512_set1_epi32(j), lane);
+    const __m512i in_row = _mm512_add_epi32(_mm512_mullo_epi32(_mm512_and_si512(i, copy_mask), rows_v), f);
+    const __m512i in_dump = _mm512_add_epi32(dump, _mm512_and_si512(i, dump_mask));
+    _mm512_mask_storeu_epi32(entry + j, lanes, _mm512_mask_mov_epi32(in_dump, crossed, in_row));
   }
-  return Lanes8{lanes[0], lanes[1], lanes[2], lanes[3], lanes[0], lanes[1], lanes[2], lanes[3]};
+}
+#endif
+
+}  // namespace
+
+namespace detail {
+
+void DecisionCrossings(const Scalar* w, std::int32_t* found, Scalar* e0s, Scalar* e1s, std::int32_t* entry, int m,
+                       const double* rmax, const double* r, Scalar* r_scalar, int n_hi, Scalar theta, Scalar x_scale,
+                       bool vectorised) {
+  const int k_max = std::max(n_hi, 1);
+#ifdef SPIKEFLY_TRAIN_SEARCH_AVX512
+  if (vectorised && n_hi <= 31 && HasAvx512()) {
+    float x32[32], r32[32];
+    for (int n = 0; n < 32; ++n) {
+      x32[n] = static_cast<float>(rmax[std::min(n, n_hi)]);
+      r32[n] = static_cast<float>(r[std::min(n, k_max)]);
+    }
+    CrossingsAndFactors512(w, found, e0s, e1s, entry, m, x32, r32, n_hi, k_max, theta, x_scale, n_hi + 1);
+    return;
+  }
+#endif
+  (void)vectorised;
+  TrainCrossings(w, found, m, rmax, n_hi, theta);
+  for (int k = 0; k <= k_max; ++k) r_scalar[k] = static_cast<Scalar>(r[k]);
+  CrossingFactors(w, found, r_scalar, m, k_max, theta, x_scale, e0s, e1s, entry, n_hi + 1);
 }
 
-// acc[c * rows + found[i]] += (e0_i x4, e1_i x4) * column i, copy c = i % 4;
-// neurons that do not cross by rows - 2 go to the last row.
+}  // namespace detail
+
+namespace {
+
+#if defined(__AVX__) && !defined(SPIKEFLY_SNN_DOUBLE)
+// (e0 x4, e1 x4) and column j in both halves: three broadcasts from memory.
+inline Lanes8 FactorLanes(const float* e0, const float* e1) {
+  return reinterpret_cast<Lanes8>(_mm256_set_m128(_mm_broadcast_ss(e1), _mm_broadcast_ss(e0)));
+}
+inline Lanes8 ColumnLanes(const float* c) {
+  return reinterpret_cast<Lanes8>(_mm256_broadcast_ps(reinterpret_cast<const __m128*>(c)));
+}
+#else
+inline Lanes8 FactorLanes(const Scalar* e0, const Scalar* e1) {
+  return Lanes8{*e0, *e0, *e0, *e0, *e1, *e1, *e1, *e1};
+}
+inline Lanes8 ColumnLanes(const Scalar* c) { return Lanes8{c[0], c[1], c[2], c[3], c[0], c[1], c[2], c[3]}; }
+#endif
+
+// acc[entry[i]] += (e0_i x4, e1_i x4) * (column i of the output weights in
+// both halves; lanes of rows past n1 are never read).
 template <bool kWide>
-void AccumulateCrossings(const Weights& w1, int n1, const std::int32_t* found, const Scalar* e0s,
-                         const Scalar* e1s, int n0, Lanes8* acc, int rows) {
-  const std::int32_t dump = rows - 1;
-  auto add = [&](int c, std::int32_t i) {
-    const Scalar e0 = e0s[i], e1 = e1s[i];
-    const Lanes8 e = {e0, e0, e0, e0, e1, e1, e1, e1};
-    Lanes8& a = acc[c * rows + std::min(found[i], dump)];
-    a += e * OutputColumn<kWide>(w1, i, n1);
+void AccumulateCrossings(const Weights& w1, int n1, const std::int32_t* __restrict entry,
+                         const Scalar* __restrict e0s, const Scalar* __restrict e1s, int n0, Lanes8* __restrict acc) {
+  auto add = [&](std::int32_t i) {
+    const Scalar* c = w1.col(i).data();
+    Lanes8 col;
+    if constexpr (kWide) {
+      col = ColumnLanes(c);
+    } else {
+      Scalar lanes[kDecisionLanes] = {};
+      for (int q = 0; q < n1; ++q) lanes[q] = c[q];
+      col = ColumnLanes(lanes);
+    }
+    acc[entry[i]] += FactorLanes(e0s + i, e1s + i) * col;
   };
   std::int32_t i = 0;
   for (; i + 4 <= n0; i += 4) {
-    add(0, i);
-    add(1, i + 1);
-    add(2, i + 2);
-    add(3, i + 3);
+    add(i);
+    add(i + 1);
+    add(i + 2);
+    add(i + 3);
   }
-  for (int c = 0; i < n0; ++i, ++c) add(c, i);
+  for (; i < n0; ++i) add(i);
 }
 
 }  // namespace
@@ -949,9 +1062,11 @@ DecisionScratch MakeDecisionScratch(int n0, int max_steps) {
   s.decay0 = Vector::Zero(n0);
   s.decay1 = Vector::Zero(n0);
   s.found.assign(static_cast<std::size_t>((n0 + kBlock - 1) / kBlock * kBlock), 0);
-  s.response.assign(static_cast<std::size_t>(max_steps + 1), 0);
-  // Rows 0 .. max_steps (the last: neurons that do not cross), 64-byte aligned.
-  s.acc_store.assign(static_cast<std::size_t>(kDecisionCopies * (max_steps + 1) * 8) + 64 / sizeof(Scalar), 0);
+  s.response.assign(static_cast<std::size_t>(std::max(max_steps, 2)), 0);
+  s.entry.assign(static_cast<std::size_t>(n0), 0);
+  // Rows 0 .. max_steps - 1 of each copy, then the dump entries, 64-byte aligned.
+  s.acc_store.assign(static_cast<std::size_t>((kDecisionCopies * max_steps + kDumpEntries) * 8) + 64 / sizeof(Scalar),
+                     0);
   s.max_steps = max_steps;
   return s;
 }
@@ -984,25 +1099,23 @@ int FirstOutputSpikeSynchronous(const LifModel& model, const Network& net, int n
     }
   }
 
-  // Their crossings (the synchronous start's) and trace factors.
+  // Their crossings (the synchronous start's), trace factors and entries
+  // of the per-step sums.
   std::int32_t* found = scratch.found.data();
-  TrainCrossings(add, found, n0, model.train_response_max(), last_step, static_cast<Scalar>(p.theta));
-  Scalar* r = scratch.response.data();
-  const double* rd = model.train_response();
-  const int k_max = std::max(last_step, 1);
-  for (int k = 0; k <= k_max; ++k) r[k] = static_cast<Scalar>(rd[k]);
-  CrossingFactors(add, found, r, n0, k_max, static_cast<Scalar>(p.theta), static_cast<Scalar>(p.dt_ms / p.tau0_ms),
-                  scratch.decay0.data(), scratch.decay1.data());
+  std::int32_t* entry = scratch.entry.data();
+  detail::DecisionCrossings(add, found, scratch.decay0.data(), scratch.decay1.data(), entry, n0,
+                            model.train_response_max(), model.train_response(), scratch.response.data(), last_step,
+                            static_cast<Scalar>(p.theta), static_cast<Scalar>(p.dt_ms / p.tau0_ms), true);
+  const int rows = last_step + 1;  // steps 0 .. last_step
 
   // Per-step sums of the crossings' columns, scaled by their factors.
-  const int rows = last_step + 2;
   auto* acc = reinterpret_cast<Lanes8*>(
       (reinterpret_cast<std::uintptr_t>(scratch.acc_store.data()) + 63) & ~std::uintptr_t{63});
   std::fill(acc, acc + kDecisionCopies * rows, Lanes8{});
   if (w1.rows() >= kDecisionLanes) {
-    AccumulateCrossings<true>(w1, n1, found, scratch.decay0.data(), scratch.decay1.data(), n0, acc, rows);
+    AccumulateCrossings<true>(w1, n1, entry, scratch.decay0.data(), scratch.decay1.data(), n0, acc);
   } else {
-    AccumulateCrossings<false>(w1, n1, found, scratch.decay0.data(), scratch.decay1.data(), n0, acc, rows);
+    AccumulateCrossings<false>(w1, n1, entry, scratch.decay0.data(), scratch.decay1.data(), n0, acc);
   }
 
   // The second layer stepped on them: decay, test, integrate.
@@ -1021,6 +1134,7 @@ int FirstOutputSpikeSynchronous(const LifModel& model, const Network& net, int n
       v[i] = (u[i] - u[i + 4]) * inv_kappa;
       fired |= i < n1 && v[i] > theta;
     }
+    static_assert(kDecisionCopies == 4);
     u += (acc[n] + acc[rows + n]) + (acc[2 * rows + n] + acc[3 * rows + n]);
     if (fired) {
       ResetLayer(out);

@@ -56,6 +56,20 @@ inline void RecordFirstSpike(const LifModel& model, LayerState& s, std::int32_t 
 // add = sum of the m columns cols[0..m) of length n (m >= 0; add = 0 if m = 0).
 void SumColumns(Scalar* __restrict add, const Scalar* const* cols, int m, int n);
 
+// The first layer's part of FirstOutputSpikeSynchronous (network.h) for
+// the m summed weights w under one regular train (rmax, r: LifModel's
+// train_response_max and train_response): found[i], the first step in
+// [1, n_hi] with w[i] * rmax > theta or kNever (the synchronous start's
+// crossings); the trace factors e0s[i], e1s[i] of those that cross; entry[i],
+// the neuron's entry of the output layer's per-step sums (copy i % 4, row
+// found[i], or a dump entry for those that do not cross). r_scalar: scratch
+// of n_hi + 1 (at least 2) entries. With `vectorised` and n_hi <= 31 on a
+// CPU with AVX-512 (float build), one fused pass in registers; otherwise the
+// crossing search and a vectorised loop: the same bits either way (tested).
+void DecisionCrossings(const Scalar* w, std::int32_t* found, Scalar* e0s, Scalar* e1s, std::int32_t* entry, int m,
+                       const double* rmax, const double* r, Scalar* r_scalar, int n_hi, Scalar theta, Scalar x_scale,
+                       bool vectorised);
+
 }  // namespace spikefly::snn::detail
 
 #endif  // SPIKEFLY_SNN_KERNELS_H_

@@ -250,6 +250,7 @@ struct DecisionScratch {
   Vector tmp;                       // (n0) partial sums
   Vector decay0, decay1;            // (n0) trace factors of the first layer's crossings
   std::vector<std::int32_t> found;  // (n0) crossing steps
+  std::vector<std::int32_t> entry;  // (n0) each neuron's entry of the per-step sums
   std::vector<Scalar> response;     // (max_steps + 1) LifModel::train_response in Scalar
   std::vector<Scalar> acc_store;    // per-step sums of the output layer (aligned inside)
   int max_steps = 0;                // last_step + 1 the scratch holds

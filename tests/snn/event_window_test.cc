@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <iterator>
+#include <limits>
 #include <random>
 #include <string>
 #include <stdexcept>
@@ -16,6 +17,7 @@
 
 #include "snn/gradients.h"
 #include "snn/hidden_actor_critic.h"
+#include "snn/kernels.h"
 #include "snn/network.h"
 #include "tests/snn/test_util.h"
 
@@ -317,6 +319,63 @@ TEST(EventWindowTest, ActorOnlyWindowsDecideBitIdentically) {
   }
   EXPECT_GT(decided, 16);
   EXPECT_GT(late, 2);
+}
+
+// The decision's first-layer pass (detail::DecisionCrossings): the fused
+// AVX-512 pass (where this CPU has it) gives the bits of the search and the
+// vectorised loop, on stretches of 1 to 31 steps and on 203 neurons whose
+// summed weights cross from the first steps to never; the crossings are the
+// synchronous start's (TrainCrossings: w * rmax > theta first at found).
+TEST(EventWindowTest, DecisionCrossingsAreTheSameBitsOnEveryPath) {
+  LifParams lp;
+  const LifModel model(lp);
+  std::mt19937_64 rng(17);
+  // Weights that cross near a random step in [1, 40] (some never: negative).
+  std::uniform_int_distribution<int> target(1, 40);
+  std::uniform_real_distribution<double> jitter(0.97, 1.03);
+  const double* rmax = model.train_response_max();
+  const int m = 203;
+  std::vector<Scalar> w(static_cast<std::size_t>(m));
+  for (Scalar& x : w) x = static_cast<Scalar>(rng() % 10 == 0 ? -1.0 : lp.theta / rmax[target(rng)] * jitter(rng));
+  for (const int n_hi : {1, 2, 7, 16, 31}) {
+    std::vector<std::int32_t> found_a(208), found_b(208), entry_a(208), entry_b(208);
+    std::vector<Scalar> e0a(208), e1a(208), e0b(208), e1b(208), rs(64);
+    const auto theta = static_cast<Scalar>(lp.theta);
+    const auto xs = static_cast<Scalar>(lp.dt_ms / lp.tau0_ms);
+    detail::DecisionCrossings(w.data(), found_a.data(), e0a.data(), e1a.data(), entry_a.data(), m, rmax,
+                              model.train_response(), rs.data(), n_hi, theta, xs, true);
+    detail::DecisionCrossings(w.data(), found_b.data(), e0b.data(), e1b.data(), entry_b.data(), m, rmax,
+                              model.train_response(), rs.data(), n_hi, theta, xs, false);
+    int crossed = 0;
+    for (int i = 0; i < m; ++i) {
+      const auto k = static_cast<std::size_t>(i);
+      ASSERT_EQ(found_a[k], found_b[k]) << n_hi << " " << i;
+      EXPECT_EQ(entry_a[k], entry_b[k]) << n_hi << " " << i;
+      // The first step with w * rmax > theta in [1, n_hi] (products in Scalar).
+      int expect = std::numeric_limits<std::int32_t>::max();
+      for (int n = 1; n <= n_hi; ++n)
+        if (w[k] * static_cast<Scalar>(rmax[n]) > theta) {
+          expect = n;
+          break;
+        }
+      EXPECT_EQ(found_a[k], expect) << n_hi << " " << i;
+      if (found_a[k] > n_hi) {
+        EXPECT_GE(entry_a[k], 4 * (n_hi + 1)) << n_hi << " " << i;  // a dump entry
+        continue;
+      }
+      ++crossed;
+      EXPECT_EQ(entry_a[k], (i % 4) * (n_hi + 1) + found_a[k]) << n_hi << " " << i;
+      EXPECT_EQ(e0a[k], e0b[k]) << n_hi << " " << i;
+      EXPECT_EQ(e1a[k], e1b[k]) << n_hi << " " << i;
+      // The factor of the interpolated time, as the records compute it.
+      const double v_prev = static_cast<double>(w[k]) * model.train_response()[found_a[k] - 1];
+      const double v = static_cast<double>(w[k]) * model.train_response()[found_a[k]];
+      const double t = (found_a[k] - 1 + (lp.theta - v_prev) / (v - v_prev)) * lp.dt_ms;
+      EXPECT_NEAR(static_cast<double>(e0a[k]), model.SubstepDecay0(found_a[k] * lp.dt_ms - t), kDouble ? 1e-14 : 1e-6);
+    }
+    EXPECT_GT(crossed, n_hi >= 7 ? 20 : 0) << n_hi;
+    EXPECT_LT(crossed, m) << n_hi;
+  }
 }
 
 // Whether the two earliest fired actors of d are within tol of each other
