@@ -1052,6 +1052,50 @@ void AccumulateCrossings(const Weights& w1, int n1, const std::int32_t* __restri
   for (; i < n0; ++i) add(i);
 }
 
+// 16 lanes of Scalar (one AVX-512 register of floats).
+typedef Scalar Lanes16 __attribute__((vector_size(16 * sizeof(Scalar))));
+
+inline Lanes16 LoadLanes16(const Scalar* p) {
+  Lanes16 v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+
+// add[0, n) = the sum of the m columns cols[k], with the bits of
+// SumDrivenColumns (groups of 16 columns, each summed by SumColumns: four
+// at a time as (a + b) + (c + d) added to the group's sum, the rest one by
+// one; every group after the first added to the first's), computed in
+// registers 64 rows at a time over all columns (no pass over `add` per
+// four columns). n is a multiple of 64.
+SPIKEFLY_CLONES
+void SumColumnsInRegisters(Scalar* __restrict add, const Scalar* const* cols, int m, int n) {
+  constexpr int kRows = 64;
+  constexpr int kV = kRows / 16;
+  for (int r = 0; r < n; r += kRows) {
+    Lanes16 total[kV] = {};
+    for (int g = 0; g < m; g += 16) {
+      const int end = std::min(m, g + 16);
+      Lanes16 sum[kV] = {};
+      int k = g;
+      for (; k + 4 <= end; k += 4) {
+        const Scalar* a = cols[k] + r;
+        const Scalar* b = cols[k + 1] + r;
+        const Scalar* c = cols[k + 2] + r;
+        const Scalar* d = cols[k + 3] + r;
+        for (int v = 0; v < kV; ++v) {
+          const Lanes16 q = (LoadLanes16(a + 16 * v) + LoadLanes16(b + 16 * v)) +
+                            (LoadLanes16(c + 16 * v) + LoadLanes16(d + 16 * v));
+          sum[v] = k == g ? q : sum[v] + q;
+        }
+      }
+      for (; k < end; ++k)
+        for (int v = 0; v < kV; ++v) sum[v] += LoadLanes16(cols[k] + r + 16 * v);
+      for (int v = 0; v < kV; ++v) total[v] = g == 0 ? sum[v] : total[v] + sum[v];
+    }
+    std::memcpy(add + r, total, sizeof total);
+  }
+}
+
 }  // namespace
 
 DecisionScratch MakeDecisionScratch(int n0, int max_steps) {
@@ -1083,7 +1127,20 @@ int FirstOutputSpikeSynchronous(const LifModel& model, const Network& net, int n
 
   // The first layer's summed weights, in SumDrivenColumns' order (its bits).
   Scalar* add = scratch.add.data();
-  {
+  if (n0 % 64 == 0 && !driven.empty()) {
+    const Scalar* cols[256];
+    const std::size_t m = std::min<std::size_t>(driven.size(), 256);
+    for (std::size_t k = 0; k < m; ++k) cols[k] = w0.col(driven[k]).data();
+    SumColumnsInRegisters(add, cols, static_cast<int>(m), n0);
+    for (std::size_t k = m; k < driven.size(); k += 16) {
+      // More than 256 columns: the rest group by group, as SumDrivenColumns.
+      const std::size_t e = std::min(driven.size(), k + 16);
+      const Scalar* more[16];
+      for (std::size_t j = k; j < e; ++j) more[j - k] = w0.col(driven[j]).data();
+      detail::SumColumns(scratch.tmp.data(), more, static_cast<int>(e - k), n0);
+      scratch.add += scratch.tmp;
+    }
+  } else {
     const Scalar* cols[16];
     std::size_t k = 0;
     if (driven.empty()) scratch.add.setZero();

@@ -427,6 +427,7 @@ TEST(EventWindowTest, DecisionWindowsDecideAsTheActorOnlyAndSteppedWindows) {
       {64, 2, 0, 0.3, 0.15, 0.0},   // no bias, 2 actors (3 output rows)
       {48, 4, 1, 0.2, 0.0, 3.0},    // 4 actors
       {32, 3, 1, 0.3, -1.0, -4.0},  // every hidden neuron silent
+      {128, 3, 1, 0.1, 0.0, 4.0},   // 64-row blocks: the first layer's sums in registers
   };
   int fast = 0, fallback = 0, silent_hidden = 0, compared = 0;
   for (std::size_t c = 0; c < std::size(setups); ++c) {
@@ -462,6 +463,11 @@ TEST(EventWindowTest, DecisionWindowsDecideAsTheActorOnlyAndSteppedWindows) {
       EXPECT_EQ(sd, sa) << what;
       EXPECT_EQ(sd, ref.net.step) << what;
       (dec.partial ? fast : fallback) += 1;
+      if (dec.partial && window > 0) {
+        // The first layer's summed weights: the synchronous start's bits.
+        const Vector& sum = act.net.layers[0].add;
+        for (int i = 0; i < p.n_hidden; ++i) EXPECT_EQ(dec.decision.add[i], sum[i]) << what << " neuron " << i;
+      }
       ac.Readout(dec, dd);
       ac.Readout(act, da);
       st.Readout(ref, ds);
@@ -488,7 +494,7 @@ TEST(EventWindowTest, DecisionWindowsDecideAsTheActorOnlyAndSteppedWindows) {
   EXPECT_GT(fast, 30);
   EXPECT_GT(fallback, 8);
   EXPECT_GT(silent_hidden, 8);
-  EXPECT_EQ(compared, 80);
+  EXPECT_EQ(compared, 96);
 }
 
 }  // namespace
