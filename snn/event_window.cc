@@ -15,6 +15,10 @@
 
 #include "snn/kernels.h"
 
+// The lane types below (16 floats, 8 doubles: 64 bytes) are passed and
+// returned only by inline functions of this file, never across an ABI.
+#pragma GCC diagnostic ignored "-Wpsabi"
+
 namespace spikefly::snn {
 namespace {
 
@@ -150,6 +154,78 @@ void FireAt(const LifModel& model, LayerState& s, int n) {
   }
 }
 
+// 16 lanes of Scalar (one AVX-512 register of floats).
+typedef Scalar Lanes16 __attribute__((vector_size(16 * sizeof(Scalar))));
+
+inline Lanes16 LoadLanes16(const Scalar* p) {
+  Lanes16 v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+
+// add[0, n) = the sum of the m columns cols[k], with the bits of
+// SumDrivenColumns (groups of 16 columns, each summed by SumColumns: four
+// at a time as (a + b) + (c + d) added to the group's sum, the rest one by
+// one; every group after the first added to the first's), computed in
+// registers 64 rows at a time over all columns (no pass over `add` per
+// four columns). n is a multiple of 64.
+SPIKEFLY_CLONES
+void SumColumnsInRegisters(Scalar* __restrict add, const Scalar* const* cols, int m, int n) {
+  constexpr int kRows = 64;
+  constexpr int kV = kRows / 16;
+  for (int r = 0; r < n; r += kRows) {
+    Lanes16 total[kV] = {};
+    for (int g = 0; g < m; g += 16) {
+      const int end = std::min(m, g + 16);
+      Lanes16 sum[kV] = {};
+      int k = g;
+      for (; k + 4 <= end; k += 4) {
+        const Scalar* a = cols[k] + r;
+        const Scalar* b = cols[k + 1] + r;
+        const Scalar* c = cols[k + 2] + r;
+        const Scalar* d = cols[k + 3] + r;
+        for (int v = 0; v < kV; ++v) {
+          const Lanes16 q = (LoadLanes16(a + 16 * v) + LoadLanes16(b + 16 * v)) +
+                            (LoadLanes16(c + 16 * v) + LoadLanes16(d + 16 * v));
+          sum[v] = k == g ? q : sum[v] + q;
+        }
+      }
+      for (; k < end; ++k)
+        for (int v = 0; v < kV; ++v) sum[v] += LoadLanes16(cols[k] + r + 16 * v);
+      for (int v = 0; v < kV; ++v) total[v] = g == 0 ? sum[v] : total[v] + sum[v];
+    }
+    std::memcpy(add + r, total, sizeof total);
+  }
+}
+
+// add[0, n) = the sum of the m columns column(k) (k < m) of w, with the
+// bits of summing them sixteen at a time by SumColumns, every group after
+// the first added to the first's (IntegrateInputs' and SumDrivenColumns'
+// arithmetic, whichever way it is computed); tmp: scratch of n.
+template <class ColumnOf>
+void SumInputColumns(const Weights& w, std::size_t m, ColumnOf&& column, Scalar* __restrict add,
+                     Scalar* __restrict tmp, int n) {
+  std::size_t k = 0;
+  if (m > 0 && n % 64 == 0) {
+    const Scalar* cols[256];
+    k = std::min<std::size_t>(m, 256);
+    for (std::size_t j = 0; j < k; ++j) cols[j] = w.col(column(j)).data();
+    SumColumnsInRegisters(add, cols, static_cast<int>(k), n);
+  }
+  const Scalar* cols[16];
+  if (m == 0) std::fill(add, add + n, Scalar{0});
+  for (bool first = k == 0; k < m; first = false) {
+    int g = 0;
+    for (; g < 16 && k < m; ++g, ++k) cols[g] = w.col(column(k)).data();
+    if (first) {
+      detail::SumColumns(add, cols, g, n);
+    } else {
+      detail::SumColumns(tmp, cols, g, n);
+      for (int i = 0; i < n; ++i) add[i] += tmp[i];
+    }
+  }
+}
+
 // Adds the input spikes `pre` (all on the grid, at the layer's reference
 // step) to the traces. The sum of their columns is kept: a synchronous
 // population fires the same set again one interspike interval later.
@@ -157,21 +233,10 @@ void IntegrateInputs(const Weights& w, LayerState& s, std::span<const Spike> pre
   bool same = static_cast<std::size_t>(s.n_sum_cols) == pre.size();
   for (std::size_t k = 0; same && k < pre.size(); ++k) same = s.sum_cols[k] == pre[k].neuron;
   if (!same) {
-    // Sixteen columns at a time (SumColumns sums them four by four).
-    const Scalar* cols[16];
-    const auto n = static_cast<int>(s.add.size());
-    std::size_t k = 0;
-    for (bool first = true; k < pre.size(); first = false) {
-      int m = 0;
-      for (; m < 16 && k < pre.size(); ++m, ++k) cols[m] = w.col(pre[k].neuron).data();
-      if (first) {
-        detail::SumColumns(s.add.data(), cols, m, n);
-      } else {
-        detail::SumColumns(s.v_new.data(), cols, m, n);
-        s.add += s.v_new;
-      }
-    }
-    for (k = 0; k < pre.size(); ++k) s.sum_cols[k] = pre[k].neuron;
+    SumInputColumns(
+        w, pre.size(), [&](std::size_t k) { return pre[k].neuron; }, s.add.data(), s.v_new.data(),
+        static_cast<int>(s.add.size()));
+    for (std::size_t k = 0; k < pre.size(); ++k) s.sum_cols[k] = pre[k].neuron;
     s.n_sum_cols = static_cast<std::int32_t>(pre.size());
   }
   s.u0 += s.add;
@@ -511,20 +576,9 @@ void TrainCrossingRecords(const Vector& w, const std::int32_t* found, const doub
 // Sums the columns of the driven inputs into the first layer's `add` (in
 // IntegrateInputs' order and arithmetic) and keeps them as its cached set.
 void SumDrivenColumns(const Weights& w, LayerState& s, std::span<const std::int32_t> driven) {
-  const Scalar* cols[16];
-  const auto n = static_cast<int>(s.add.size());
-  std::size_t k = 0;
-  if (driven.empty()) s.add.setZero();
-  for (bool first = true; k < driven.size(); first = false) {
-    int m = 0;
-    for (; m < 16 && k < driven.size(); ++m, ++k) cols[m] = w.col(driven[k]).data();
-    if (first) {
-      detail::SumColumns(s.add.data(), cols, m, n);
-    } else {
-      detail::SumColumns(s.v_new.data(), cols, m, n);
-      s.add += s.v_new;
-    }
-  }
+  SumInputColumns(
+      w, driven.size(), [&](std::size_t k) { return driven[k]; }, s.add.data(), s.v_new.data(),
+      static_cast<int>(s.add.size()));
   std::copy(driven.begin(), driven.end(), s.sum_cols.begin());
   s.n_sum_cols = static_cast<std::int32_t>(driven.size());
 }
@@ -1052,50 +1106,6 @@ void AccumulateCrossings(const Weights& w1, int n1, const std::int32_t* __restri
   for (; i < n0; ++i) add(i);
 }
 
-// 16 lanes of Scalar (one AVX-512 register of floats).
-typedef Scalar Lanes16 __attribute__((vector_size(16 * sizeof(Scalar))));
-
-inline Lanes16 LoadLanes16(const Scalar* p) {
-  Lanes16 v;
-  std::memcpy(&v, p, sizeof v);
-  return v;
-}
-
-// add[0, n) = the sum of the m columns cols[k], with the bits of
-// SumDrivenColumns (groups of 16 columns, each summed by SumColumns: four
-// at a time as (a + b) + (c + d) added to the group's sum, the rest one by
-// one; every group after the first added to the first's), computed in
-// registers 64 rows at a time over all columns (no pass over `add` per
-// four columns). n is a multiple of 64.
-SPIKEFLY_CLONES
-void SumColumnsInRegisters(Scalar* __restrict add, const Scalar* const* cols, int m, int n) {
-  constexpr int kRows = 64;
-  constexpr int kV = kRows / 16;
-  for (int r = 0; r < n; r += kRows) {
-    Lanes16 total[kV] = {};
-    for (int g = 0; g < m; g += 16) {
-      const int end = std::min(m, g + 16);
-      Lanes16 sum[kV] = {};
-      int k = g;
-      for (; k + 4 <= end; k += 4) {
-        const Scalar* a = cols[k] + r;
-        const Scalar* b = cols[k + 1] + r;
-        const Scalar* c = cols[k + 2] + r;
-        const Scalar* d = cols[k + 3] + r;
-        for (int v = 0; v < kV; ++v) {
-          const Lanes16 q = (LoadLanes16(a + 16 * v) + LoadLanes16(b + 16 * v)) +
-                            (LoadLanes16(c + 16 * v) + LoadLanes16(d + 16 * v));
-          sum[v] = k == g ? q : sum[v] + q;
-        }
-      }
-      for (; k < end; ++k)
-        for (int v = 0; v < kV; ++v) sum[v] += LoadLanes16(cols[k] + r + 16 * v);
-      for (int v = 0; v < kV; ++v) total[v] = g == 0 ? sum[v] : total[v] + sum[v];
-    }
-    std::memcpy(add + r, total, sizeof total);
-  }
-}
-
 }  // namespace
 
 DecisionScratch MakeDecisionScratch(int n0, int max_steps) {
@@ -1127,34 +1137,8 @@ int FirstOutputSpikeSynchronous(const LifModel& model, const Network& net, int n
 
   // The first layer's summed weights, in SumDrivenColumns' order (its bits).
   Scalar* add = scratch.add.data();
-  if (n0 % 64 == 0 && !driven.empty()) {
-    const Scalar* cols[256];
-    const std::size_t m = std::min<std::size_t>(driven.size(), 256);
-    for (std::size_t k = 0; k < m; ++k) cols[k] = w0.col(driven[k]).data();
-    SumColumnsInRegisters(add, cols, static_cast<int>(m), n0);
-    for (std::size_t k = m; k < driven.size(); k += 16) {
-      // More than 256 columns: the rest group by group, as SumDrivenColumns.
-      const std::size_t e = std::min(driven.size(), k + 16);
-      const Scalar* more[16];
-      for (std::size_t j = k; j < e; ++j) more[j - k] = w0.col(driven[j]).data();
-      detail::SumColumns(scratch.tmp.data(), more, static_cast<int>(e - k), n0);
-      scratch.add += scratch.tmp;
-    }
-  } else {
-    const Scalar* cols[16];
-    std::size_t k = 0;
-    if (driven.empty()) scratch.add.setZero();
-    for (bool first = true; k < driven.size(); first = false) {
-      int m = 0;
-      for (; m < 16 && k < driven.size(); ++m, ++k) cols[m] = w0.col(driven[k]).data();
-      if (first) {
-        detail::SumColumns(add, cols, m, n0);
-      } else {
-        detail::SumColumns(scratch.tmp.data(), cols, m, n0);
-        scratch.add += scratch.tmp;
-      }
-    }
-  }
+  SumInputColumns(
+      w0, driven.size(), [&](std::size_t k) { return driven[k]; }, add, scratch.tmp.data(), n0);
 
   // Their crossings (the synchronous start's), trace factors and entries
   // of the per-step sums.
