@@ -393,11 +393,15 @@ bool NearTie(const HiddenDecision& d, int n_actions, double tol) {
 // tie), decision step and actors that fired, the times within kTimeTol.
 void ExpectSameDecision(const HiddenDecision& d, const HiddenDecision& ref, int n_actions, const std::string& what) {
   EXPECT_EQ(d.decision_step, ref.decision_step) << what;
-  if (!NearTie(ref, n_actions, 2 * kTimeTol)) EXPECT_EQ(d.action, ref.action) << what;
+  if (!NearTie(ref, n_actions, 2 * kTimeTol)) {
+    EXPECT_EQ(d.action, ref.action) << what;
+  }
   for (int a = 0; a < n_actions; ++a) {
     const double t = d.first_ms[static_cast<std::size_t>(a)], tr = ref.first_ms[static_cast<std::size_t>(a)];
     EXPECT_EQ(t < 0.0, tr < 0.0) << what << " actor " << a;
-    if (t >= 0.0 && tr >= 0.0) EXPECT_NEAR(t, tr, kTimeTol) << what << " actor " << a;
+    if (t >= 0.0 && tr >= 0.0) {
+      EXPECT_NEAR(t, tr, kTimeTol) << what << " actor " << a;
+    }
     EXPECT_NEAR(d.policy[static_cast<std::size_t>(a)], ref.policy[static_cast<std::size_t>(a)], kDouble ? 1e-9 : 5e-3)
         << what << " actor " << a;
   }
