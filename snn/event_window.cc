@@ -1040,22 +1040,28 @@ void CrossingsAndFactors512(const float* __restrict w, std::int32_t* __restrict 
 namespace detail {
 
 void DecisionCrossings(const Scalar* w, std::int32_t* found, Scalar* e0s, Scalar* e1s, std::int32_t* entry, int m,
-                       const double* rmax, const double* r, Scalar* r_scalar, int n_hi, Scalar theta, Scalar x_scale,
-                       bool vectorised) {
+                       const double* rmax, const double* r, int n_hi, Scalar theta, Scalar x_scale, bool vectorised,
+                       DecisionScratch& tables) {
   const int k_max = std::max(n_hi, 1);
 #ifdef SPIKEFLY_TRAIN_SEARCH_AVX512
   if (vectorised && n_hi <= 31 && HasAvx512()) {
-    float x32[32], r32[32];
-    for (int n = 0; n < 32; ++n) {
-      x32[n] = static_cast<float>(rmax[std::min(n, n_hi)]);
-      r32[n] = static_cast<float>(r[std::min(n, k_max)]);
+    if (tables.tables_rmax != rmax || tables.tables_n_hi != n_hi) {
+      for (int n = 0; n < 32; ++n) {
+        tables.tables_x32[n] = static_cast<float>(rmax[std::min(n, n_hi)]);
+        tables.tables_r32[n] = static_cast<float>(r[std::min(n, k_max)]);
+      }
+      tables.tables_rmax = rmax;
+      tables.tables_n_hi = n_hi;
     }
-    CrossingsAndFactors512(w, found, e0s, e1s, entry, m, x32, r32, n_hi, k_max, theta, x_scale, n_hi + 1);
+    CrossingsAndFactors512(w, found, e0s, e1s, entry, m, tables.tables_x32, tables.tables_r32, n_hi, k_max, theta,
+                           x_scale, n_hi + 1);
     return;
   }
 #endif
   (void)vectorised;
   TrainCrossings(w, found, m, rmax, n_hi, theta);
+  Scalar* r_scalar = tables.response.data();
+  assert(tables.response.size() > static_cast<std::size_t>(k_max));
   for (int k = 0; k <= k_max; ++k) r_scalar[k] = static_cast<Scalar>(r[k]);
   CrossingFactors(w, found, r_scalar, m, k_max, theta, x_scale, e0s, e1s, entry, n_hi + 1);
 }
@@ -1116,7 +1122,7 @@ DecisionScratch MakeDecisionScratch(int n0, int max_steps) {
   s.decay0 = Vector::Zero(n0);
   s.decay1 = Vector::Zero(n0);
   s.found.assign(static_cast<std::size_t>((n0 + kBlock - 1) / kBlock * kBlock), 0);
-  s.response.assign(static_cast<std::size_t>(std::max(max_steps, 2)), 0);
+  s.response.assign(static_cast<std::size_t>(std::max(max_steps, 2)), 0);  // steps 0 .. max(last_step, 1)
   s.entry.assign(static_cast<std::size_t>(n0), 0);
   // Rows 0 .. max_steps - 1 of each copy, then the dump entries, 64-byte aligned.
   s.acc_store.assign(static_cast<std::size_t>((kDecisionCopies * max_steps + kDumpEntries) * 8) + 64 / sizeof(Scalar),
@@ -1145,8 +1151,8 @@ int FirstOutputSpikeSynchronous(const LifModel& model, const Network& net, int n
   std::int32_t* found = scratch.found.data();
   std::int32_t* entry = scratch.entry.data();
   detail::DecisionCrossings(add, found, scratch.decay0.data(), scratch.decay1.data(), entry, n0,
-                            model.train_response_max(), model.train_response(), scratch.response.data(), last_step,
-                            static_cast<Scalar>(p.theta), static_cast<Scalar>(p.dt_ms / p.tau0_ms), true);
+                            model.train_response_max(), model.train_response(), last_step,
+                            static_cast<Scalar>(p.theta), static_cast<Scalar>(p.dt_ms / p.tau0_ms), true, scratch);
   const int rows = last_step + 1;  // steps 0 .. last_step
 
   // Per-step sums of the crossings' columns, scaled by their factors.

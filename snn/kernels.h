@@ -62,13 +62,15 @@ void SumColumns(Scalar* __restrict add, const Scalar* const* cols, int m, int n)
 // [1, n_hi] with w[i] * rmax > theta or kNever (the synchronous start's
 // crossings); the trace factors e0s[i], e1s[i] of those that cross; entry[i],
 // the neuron's entry of the output layer's per-step sums (copy i % 4, row
-// found[i], or a dump entry for those that do not cross). r_scalar: scratch
-// of n_hi + 1 (at least 2) entries. With `vectorised` and n_hi <= 31 on a
+// found[i], or a dump entry for those that do not cross). `tables`: the
+// scratch's response tables (its `response` holds n_hi + 1 entries, at least
+// 2; the float tables are cached for rmax and n_hi). With `vectorised` and
+// n_hi <= 31 on a
 // CPU with AVX-512 (float build), one fused pass in registers; otherwise the
 // crossing search and a vectorised loop: the same bits either way (tested).
 void DecisionCrossings(const Scalar* w, std::int32_t* found, Scalar* e0s, Scalar* e1s, std::int32_t* entry, int m,
-                       const double* rmax, const double* r, Scalar* r_scalar, int n_hi, Scalar theta, Scalar x_scale,
-                       bool vectorised);
+                       const double* rmax, const double* r, int n_hi, Scalar theta, Scalar x_scale, bool vectorised,
+                       DecisionScratch& tables);
 
 }  // namespace spikefly::snn::detail
 

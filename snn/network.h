@@ -252,6 +252,12 @@ struct DecisionScratch {
   std::vector<std::int32_t> found;  // (n0) crossing steps
   std::vector<std::int32_t> entry;  // (n0) each neuron's entry of the per-step sums
   std::vector<Scalar> response;     // (max_steps + 1) LifModel::train_response in Scalar
+  // The train response tables in float for the AVX-512 pass, padded to 32
+  // steps, valid for tables_rmax and tables_n_hi (filled on first use; a
+  // scratch serves the one model whose tables these are).
+  float tables_x32[32] = {}, tables_r32[32] = {};
+  const double* tables_rmax = nullptr;
+  int tables_n_hi = -1;
   std::vector<Scalar> acc_store;    // per-step sums of the output layer (aligned inside)
   int max_steps = 0;                // last_step + 1 the scratch holds
 };

@@ -339,13 +339,14 @@ TEST(EventWindowTest, DecisionCrossingsAreTheSameBitsOnEveryPath) {
   for (Scalar& x : w) x = static_cast<Scalar>(rng() % 10 == 0 ? -1.0 : lp.theta / rmax[target(rng)] * jitter(rng));
   for (const int n_hi : {1, 2, 7, 16, 31}) {
     std::vector<std::int32_t> found_a(208), found_b(208), entry_a(208), entry_b(208);
-    std::vector<Scalar> e0a(208), e1a(208), e0b(208), e1b(208), rs(64);
+    std::vector<Scalar> e0a(208), e1a(208), e0b(208), e1b(208);
+    DecisionScratch tables = MakeDecisionScratch(8, 32);
     const auto theta = static_cast<Scalar>(lp.theta);
     const auto xs = static_cast<Scalar>(lp.dt_ms / lp.tau0_ms);
     detail::DecisionCrossings(w.data(), found_a.data(), e0a.data(), e1a.data(), entry_a.data(), m, rmax,
-                              model.train_response(), rs.data(), n_hi, theta, xs, true);
+                              model.train_response(), n_hi, theta, xs, true, tables);
     detail::DecisionCrossings(w.data(), found_b.data(), e0b.data(), e1b.data(), entry_b.data(), m, rmax,
-                              model.train_response(), rs.data(), n_hi, theta, xs, false);
+                              model.train_response(), n_hi, theta, xs, false, tables);
     int crossed = 0;
     for (int i = 0; i < m; ++i) {
       const auto k = static_cast<std::size_t>(i);
