@@ -171,7 +171,7 @@ inline Lanes16 LoadLanes16(const Scalar* p) {
 // four columns). n is a multiple of 64.
 SPIKEFLY_CLONES
 void SumColumnsInRegisters(Scalar* __restrict add, const Scalar* const* cols, int m, int n) {
-  constexpr int kRows = 64;
+  constexpr int kRows = 128;
   constexpr int kV = kRows / 16;
   for (int r = 0; r < n; r += kRows) {
     Lanes16 total[kV] = {};
@@ -206,7 +206,7 @@ template <class ColumnOf>
 void SumInputColumns(const Weights& w, std::size_t m, ColumnOf&& column, Scalar* __restrict add,
                      Scalar* __restrict tmp, int n) {
   std::size_t k = 0;
-  if (m > 0 && n % 64 == 0) {
+  if (m > 0 && n % 128 == 0) {
     const Scalar* cols[256];
     k = std::min<std::size_t>(m, 256);
     for (std::size_t j = 0; j < k; ++j) cols[j] = w.col(column(j)).data();
