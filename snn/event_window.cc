@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cassert>
 #include <cmath>
+#include <cstdint>
 #include <cstring>
 #include <limits>
 
@@ -13,6 +14,10 @@
 #include "snn/network.h"
 
 #include "snn/kernels.h"
+
+// The lane types below (16 floats, 8 doubles: 64 bytes) are passed and
+// returned only by inline functions of this file, never across an ABI.
+#pragma GCC diagnostic ignored "-Wpsabi"
 
 namespace spikefly::snn {
 namespace {
@@ -149,6 +154,78 @@ void FireAt(const LifModel& model, LayerState& s, int n) {
   }
 }
 
+// 16 lanes of Scalar (one AVX-512 register of floats).
+typedef Scalar Lanes16 __attribute__((vector_size(16 * sizeof(Scalar))));
+
+inline Lanes16 LoadLanes16(const Scalar* p) {
+  Lanes16 v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+
+// add[0, n) = the sum of the m columns cols[k], with the bits of
+// SumDrivenColumns (groups of 16 columns, each summed by SumColumns: four
+// at a time as (a + b) + (c + d) added to the group's sum, the rest one by
+// one; every group after the first added to the first's), computed in
+// registers 64 rows at a time over all columns (no pass over `add` per
+// four columns). n is a multiple of 64.
+SPIKEFLY_CLONES
+void SumColumnsInRegisters(Scalar* __restrict add, const Scalar* const* cols, int m, int n) {
+  constexpr int kRows = 128;
+  constexpr int kV = kRows / 16;
+  for (int r = 0; r < n; r += kRows) {
+    Lanes16 total[kV] = {};
+    for (int g = 0; g < m; g += 16) {
+      const int end = std::min(m, g + 16);
+      Lanes16 sum[kV] = {};
+      int k = g;
+      for (; k + 4 <= end; k += 4) {
+        const Scalar* a = cols[k] + r;
+        const Scalar* b = cols[k + 1] + r;
+        const Scalar* c = cols[k + 2] + r;
+        const Scalar* d = cols[k + 3] + r;
+        for (int v = 0; v < kV; ++v) {
+          const Lanes16 q = (LoadLanes16(a + 16 * v) + LoadLanes16(b + 16 * v)) +
+                            (LoadLanes16(c + 16 * v) + LoadLanes16(d + 16 * v));
+          sum[v] = k == g ? q : sum[v] + q;
+        }
+      }
+      for (; k < end; ++k)
+        for (int v = 0; v < kV; ++v) sum[v] += LoadLanes16(cols[k] + r + 16 * v);
+      for (int v = 0; v < kV; ++v) total[v] = g == 0 ? sum[v] : total[v] + sum[v];
+    }
+    std::memcpy(add + r, total, sizeof total);
+  }
+}
+
+// add[0, n) = the sum of the m columns column(k) (k < m) of w, with the
+// bits of summing them sixteen at a time by SumColumns, every group after
+// the first added to the first's (IntegrateInputs' and SumDrivenColumns'
+// arithmetic, whichever way it is computed); tmp: scratch of n.
+template <class ColumnOf>
+void SumInputColumns(const Weights& w, std::size_t m, ColumnOf&& column, Scalar* __restrict add,
+                     Scalar* __restrict tmp, int n) {
+  std::size_t k = 0;
+  if (m > 0 && n % 128 == 0) {
+    const Scalar* cols[256];
+    k = std::min<std::size_t>(m, 256);
+    for (std::size_t j = 0; j < k; ++j) cols[j] = w.col(column(j)).data();
+    SumColumnsInRegisters(add, cols, static_cast<int>(k), n);
+  }
+  const Scalar* cols[16];
+  if (m == 0) std::fill(add, add + n, Scalar{0});
+  for (bool first = k == 0; k < m; first = false) {
+    int g = 0;
+    for (; g < 16 && k < m; ++g, ++k) cols[g] = w.col(column(k)).data();
+    if (first) {
+      detail::SumColumns(add, cols, g, n);
+    } else {
+      detail::SumColumns(tmp, cols, g, n);
+      for (int i = 0; i < n; ++i) add[i] += tmp[i];
+    }
+  }
+}
+
 // Adds the input spikes `pre` (all on the grid, at the layer's reference
 // step) to the traces. The sum of their columns is kept: a synchronous
 // population fires the same set again one interspike interval later.
@@ -156,21 +233,10 @@ void IntegrateInputs(const Weights& w, LayerState& s, std::span<const Spike> pre
   bool same = static_cast<std::size_t>(s.n_sum_cols) == pre.size();
   for (std::size_t k = 0; same && k < pre.size(); ++k) same = s.sum_cols[k] == pre[k].neuron;
   if (!same) {
-    // Sixteen columns at a time (SumColumns sums them four by four).
-    const Scalar* cols[16];
-    const auto n = static_cast<int>(s.add.size());
-    std::size_t k = 0;
-    for (bool first = true; k < pre.size(); first = false) {
-      int m = 0;
-      for (; m < 16 && k < pre.size(); ++m, ++k) cols[m] = w.col(pre[k].neuron).data();
-      if (first) {
-        detail::SumColumns(s.add.data(), cols, m, n);
-      } else {
-        detail::SumColumns(s.v_new.data(), cols, m, n);
-        s.add += s.v_new;
-      }
-    }
-    for (k = 0; k < pre.size(); ++k) s.sum_cols[k] = pre[k].neuron;
+    SumInputColumns(
+        w, pre.size(), [&](std::size_t k) { return pre[k].neuron; }, s.add.data(), s.v_new.data(),
+        static_cast<int>(s.add.size()));
+    for (std::size_t k = 0; k < pre.size(); ++k) s.sum_cols[k] = pre[k].neuron;
     s.n_sum_cols = static_cast<std::int32_t>(pre.size());
   }
   s.u0 += s.add;
@@ -510,20 +576,9 @@ void TrainCrossingRecords(const Vector& w, const std::int32_t* found, const doub
 // Sums the columns of the driven inputs into the first layer's `add` (in
 // IntegrateInputs' order and arithmetic) and keeps them as its cached set.
 void SumDrivenColumns(const Weights& w, LayerState& s, std::span<const std::int32_t> driven) {
-  const Scalar* cols[16];
-  const auto n = static_cast<int>(s.add.size());
-  std::size_t k = 0;
-  if (driven.empty()) s.add.setZero();
-  for (bool first = true; k < driven.size(); first = false) {
-    int m = 0;
-    for (; m < 16 && k < driven.size(); ++m, ++k) cols[m] = w.col(driven[k]).data();
-    if (first) {
-      detail::SumColumns(s.add.data(), cols, m, n);
-    } else {
-      detail::SumColumns(s.v_new.data(), cols, m, n);
-      s.add += s.v_new;
-    }
-  }
+  SumInputColumns(
+      w, driven.size(), [&](std::size_t k) { return driven[k]; }, s.add.data(), s.v_new.data(),
+      static_cast<int>(s.add.size()));
   std::copy(driven.begin(), driven.end(), s.sum_cols.begin());
   s.n_sum_cols = static_cast<std::int32_t>(driven.size());
 }
@@ -864,7 +919,289 @@ int RunEventDriven(const LifModel& model, const Network& net, NetworkState& s, i
   return n - start;
 }
 
+// FirstOutputSpikeSynchronous (network.h): the greedy decision of a
+// synchronous start, without the state of the window.
+
+// Output layers of at most this many neurons (one 4-lane column each).
+constexpr int kDecisionLanes = 4;
+// Interleaved copies of the per-step sums, so that consecutive crossings of
+// one step do not wait on one another's store.
+constexpr int kDecisionCopies = 4;
+
+// Eight lanes of Scalar: an output layer's u0 (lanes 0-3) and u1 (4-7).
+typedef Scalar Lanes8 __attribute__((vector_size(8 * sizeof(Scalar))));
+
+// Entries of the scratch that take the neurons that do not cross: never
+// read (so never cleared), spread so that their additions form no chain.
+constexpr int kDumpEntries = 64;
+
+// The trace factor exp(-(k dt - t) / tau0) and its fourth power of a
+// first-layer neuron with summed weight w crossing at step k, given
+// rb = r[k - 1] and ra = r[k] (V(n) = w r[n]), in Scalar: x = (1 - f) dt /
+// tau0 with f the crossing fraction, exp(-x) by its Taylor polynomial
+// (x < 0.02: to x^4 in float, below its rounding; to x^7 in double, as
+// SubstepDecay0). T is Scalar or a vector of Scalar: the same operations,
+// so the same bits (contracted alike).
+template <class T>
+inline void TraceFactors(T w, T rb, T ra, Scalar theta, Scalar x_scale, T& e0, T& e1) {
+  constexpr int kTerms = sizeof(Scalar) == sizeof(float) ? 4 : 7;
+  constexpr Scalar kInv[] = {0, 1, Scalar(1) / 2, Scalar(1) / 3, Scalar(1) / 4,
+                             Scalar(1) / 5, Scalar(1) / 6, Scalar(1) / 7};
+  const T vb = w * rb, va = w * ra;
+  const T x = (Scalar(1) - (theta - vb) / (va - vb)) * x_scale;
+  T e = Scalar(1) - x * kInv[kTerms];
+  for (int j = kTerms - 1; j >= 1; --j) e = Scalar(1) - x * kInv[j] * e;
+  e0 = e;
+  e1 = (e * e) * (e * e);
+}
+
+// Each neuron's entry of the per-step sums (AccumulateCrossings): copy
+// i % 4, row f if f < rows, else one of the dump entries after the rows.
+inline std::int32_t SumEntry(std::int32_t i, std::int32_t f, int rows) {
+  return f < rows ? (i & (kDecisionCopies - 1)) * rows + f
+                  : kDecisionCopies * rows + (i & (kDumpEntries - 1));
+}
+
+// TraceFactors and SumEntry of the first layer's neurons crossing at steps
+// found[i] (kNever: not by k_max; their factors are never read). Written
+// for every neuron, so the loop vectorises.
+SPIKEFLY_CLONES
+void CrossingFactors(const Scalar* __restrict w, const std::int32_t* __restrict found, const Scalar* __restrict r,
+                     int n, int k_max, Scalar theta, Scalar x_scale, Scalar* __restrict e0s, Scalar* __restrict e1s,
+                     std::int32_t* __restrict entry, int rows) {
+  for (int i = 0; i < n; ++i) {
+    const int f = found[i];
+    const int k = f < k_max ? f : k_max;
+    TraceFactors(w[i], r[k - 1], r[k], theta, x_scale, e0s[i], e1s[i]);
+    entry[i] = SumEntry(i, f, rows);
+  }
+}
+
+#ifdef SPIKEFLY_TRAIN_SEARCH_AVX512
+typedef float Float16 __attribute__((vector_size(64)));
+
+// FirstTrainCrossings512 and CrossingFactors in one pass (n_hi <= 31): the
+// crossing search in registers, r[k - 1] and r[k] read from the 32-entry
+// table r32 (r padded with its last entry) in two registers, the factors
+// by TraceFactors on 16 lanes. The same crossings, factors and entries
+// (bit for bit) as TrainCrossings and CrossingFactors.
+[[gnu::target("avx512f")]]
+void CrossingsAndFactors512(const float* __restrict w, std::int32_t* __restrict found, float* __restrict e0s,
+                            float* __restrict e1s, std::int32_t* __restrict entry, int m, const float* x32,
+                            const float* r32, int n_hi, int k_max, float theta, float x_scale, int rows) {
+  const __m512 t_lo = _mm512_loadu_ps(x32);
+  const __m512 t_hi = _mm512_loadu_ps(x32 + 16);
+  const __m512 r_lo = _mm512_loadu_ps(r32);
+  const __m512 r_hi = _mm512_loadu_ps(r32 + 16);
+  const __m512 th = _mm512_set1_ps(theta);
+  const __m512i never = _mm512_set1_epi32(kNever);
+  const __m512i limit = _mm512_set1_epi32(n_hi);
+  const __m512i kmax = _mm512_set1_epi32(k_max);
+  const __m512i one = _mm512_set1_epi32(1);
+  const __m512i rows_v = _mm512_set1_epi32(rows);
+  const __m512i copy_mask = _mm512_set1_epi32(kDecisionCopies - 1);
+  const __m512i dump_mask = _mm512_set1_epi32(kDumpEntries - 1);
+  const __m512i dump = _mm512_set1_epi32(kDecisionCopies * rows);
+  const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  for (int j = 0; j < m; j += 16) {
+    const int left = m - j;
+    const __mmask16 lanes = left >= 16 ? __mmask16(0xffff) : static_cast<__mmask16>((1u << left) - 1u);
+    const __m512 wv = _mm512_maskz_loadu_ps(lanes, w + j);
+    __m512i p = _mm512_setzero_si512();
+    for (int step = 16; step >= 1; step /= 2) {
+      const __m512i idx = _mm512_add_epi32(p, _mm512_set1_epi32(step));
+      const __m512 xv = _mm512_permutex2var_ps(t_lo, idx, t_hi);
+      const __mmask16 le = _mm512_cmp_ps_mask(_mm512_mul_ps(wv, xv), th, _CMP_LE_OQ);
+      p = _mm512_mask_mov_epi32(p, le, idx);
+    }
+    const __m512i f = _mm512_add_epi32(p, one);  // <= 32
+    const __mmask16 crossed = _mm512_cmple_epi32_mask(f, limit);
+    _mm512_mask_storeu_epi32(found + j, lanes, _mm512_mask_mov_epi32(never, crossed, f));
+    // k = found < k_max ? found : k_max (found = kNever past n_hi).
+    const __m512i k = _mm512_mask_mov_epi32(kmax, crossed & _mm512_cmplt_epi32_mask(f, kmax), f);
+    const __m512 rb = _mm512_permutex2var_ps(r_lo, _mm512_sub_epi32(k, one), r_hi);
+    const __m512 ra = _mm512_permutex2var_ps(r_lo, k, r_hi);
+    Float16 e0, e1;
+    TraceFactors(reinterpret_cast<Float16>(wv), reinterpret_cast<Float16>(rb), reinterpret_cast<Float16>(ra), theta,
+                 x_scale, e0, e1);
+    _mm512_mask_storeu_ps(e0s + j, lanes, reinterpret_cast<__m512>(e0));
+    _mm512_mask_storeu_ps(e1s + j, lanes, reinterpret_cast<__m512>(e1));
+    // SumEntry: found < rows (rows = n_hi + 1: exactly the crossed lanes).
+    const __m512i i = _mm512_add_epi32(_mm512_set1_epi32(j), lane);
+    const __m512i in_row = _mm512_add_epi32(_mm512_mullo_epi32(_mm512_and_si512(i, copy_mask), rows_v), f);
+    const __m512i in_dump = _mm512_add_epi32(dump, _mm512_and_si512(i, dump_mask));
+    _mm512_mask_storeu_epi32(entry + j, lanes, _mm512_mask_mov_epi32(in_dump, crossed, in_row));
+  }
+}
+#endif
+
 }  // namespace
+
+namespace detail {
+
+void DecisionCrossings(const Scalar* w, std::int32_t* found, Scalar* e0s, Scalar* e1s, std::int32_t* entry, int m,
+                       const double* rmax, const double* r, int n_hi, Scalar theta, Scalar x_scale, bool vectorised,
+                       DecisionScratch& tables) {
+  const int k_max = std::max(n_hi, 1);
+#ifdef SPIKEFLY_TRAIN_SEARCH_AVX512
+  if (vectorised && n_hi <= 31 && HasAvx512()) {
+    if (tables.tables_rmax != rmax || tables.tables_n_hi != n_hi) {
+      for (int n = 0; n < 32; ++n) {
+        tables.tables_x32[n] = static_cast<float>(rmax[std::min(n, n_hi)]);
+        tables.tables_r32[n] = static_cast<float>(r[std::min(n, k_max)]);
+      }
+      tables.tables_rmax = rmax;
+      tables.tables_n_hi = n_hi;
+    }
+    CrossingsAndFactors512(w, found, e0s, e1s, entry, m, tables.tables_x32, tables.tables_r32, n_hi, k_max, theta,
+                           x_scale, n_hi + 1);
+    return;
+  }
+#endif
+  (void)vectorised;
+  TrainCrossings(w, found, m, rmax, n_hi, theta);
+  Scalar* r_scalar = tables.response.data();
+  assert(tables.response.size() > static_cast<std::size_t>(k_max));
+  for (int k = 0; k <= k_max; ++k) r_scalar[k] = static_cast<Scalar>(r[k]);
+  CrossingFactors(w, found, r_scalar, m, k_max, theta, x_scale, e0s, e1s, entry, n_hi + 1);
+}
+
+}  // namespace detail
+
+namespace {
+
+#if defined(__AVX__) && !defined(SPIKEFLY_SNN_DOUBLE)
+// (e0 x4, e1 x4) and column j in both halves: three broadcasts from memory.
+inline Lanes8 FactorLanes(const float* e0, const float* e1) {
+  return reinterpret_cast<Lanes8>(_mm256_set_m128(_mm_broadcast_ss(e1), _mm_broadcast_ss(e0)));
+}
+inline Lanes8 ColumnLanes(const float* c) {
+  return reinterpret_cast<Lanes8>(_mm256_broadcast_ps(reinterpret_cast<const __m128*>(c)));
+}
+#else
+inline Lanes8 FactorLanes(const Scalar* e0, const Scalar* e1) {
+  return Lanes8{*e0, *e0, *e0, *e0, *e1, *e1, *e1, *e1};
+}
+inline Lanes8 ColumnLanes(const Scalar* c) { return Lanes8{c[0], c[1], c[2], c[3], c[0], c[1], c[2], c[3]}; }
+#endif
+
+// acc[entry[i]] += (e0_i x4, e1_i x4) * (column i of the output weights in
+// both halves; lanes of rows past n1 are never read).
+template <bool kWide>
+void AccumulateCrossings(const Weights& w1, int n1, const std::int32_t* __restrict entry,
+                         const Scalar* __restrict e0s, const Scalar* __restrict e1s, int n0, Lanes8* __restrict acc) {
+  auto add = [&](std::int32_t i) {
+    const Scalar* c = w1.col(i).data();
+    Lanes8 col;
+    if constexpr (kWide) {
+      col = ColumnLanes(c);
+    } else {
+      Scalar lanes[kDecisionLanes] = {};
+      for (int q = 0; q < n1; ++q) lanes[q] = c[q];
+      col = ColumnLanes(lanes);
+    }
+    acc[entry[i]] += FactorLanes(e0s + i, e1s + i) * col;
+  };
+  std::int32_t i = 0;
+  for (; i + 4 <= n0; i += 4) {
+    add(i);
+    add(i + 1);
+    add(i + 2);
+    add(i + 3);
+  }
+  for (; i < n0; ++i) add(i);
+}
+
+}  // namespace
+
+DecisionScratch MakeDecisionScratch(int n0, int max_steps) {
+  assert(n0 > 0 && max_steps > 0);
+  DecisionScratch s;
+  s.add = Vector::Zero(n0);
+  s.tmp = Vector::Zero(n0);
+  s.decay0 = Vector::Zero(n0);
+  s.decay1 = Vector::Zero(n0);
+  s.found.assign(static_cast<std::size_t>((n0 + kBlock - 1) / kBlock * kBlock), 0);
+  s.response.assign(static_cast<std::size_t>(std::max(max_steps, 2)), 0);  // steps 0 .. max(last_step, 1)
+  s.entry.assign(static_cast<std::size_t>(n0), 0);
+  // Rows 0 .. max_steps - 1 of each copy, then the dump entries, 64-byte aligned.
+  s.acc_store.assign(static_cast<std::size_t>((kDecisionCopies * max_steps + kDumpEntries) * 8) + 64 / sizeof(Scalar),
+                     0);
+  s.max_steps = max_steps;
+  return s;
+}
+
+int FirstOutputSpikeSynchronous(const LifModel& model, const Network& net, int n0,
+                                std::span<const std::int32_t> driven, int last_step, DecisionScratch& scratch,
+                                LayerState& out, std::int32_t* hidden_fired) {
+  const LifParams& p = model.params();
+  const Weights& w0 = net.layers[0];
+  const Weights& w1 = net.layers[1];
+  const auto n1 = static_cast<int>(out.u0.size());
+  assert(net.layers.size() == 2 && n1 <= kDecisionLanes && n0 <= w0.rows() && n0 <= w1.cols());
+  assert(last_step >= 0 && last_step < scratch.max_steps && p.dt_ms / p.tau0_ms < 0.02);
+
+  // The first layer's summed weights, in SumDrivenColumns' order (its bits).
+  Scalar* add = scratch.add.data();
+  SumInputColumns(
+      w0, driven.size(), [&](std::size_t k) { return driven[k]; }, add, scratch.tmp.data(), n0);
+
+  // Their crossings (the synchronous start's), trace factors and entries
+  // of the per-step sums.
+  std::int32_t* found = scratch.found.data();
+  std::int32_t* entry = scratch.entry.data();
+  detail::DecisionCrossings(add, found, scratch.decay0.data(), scratch.decay1.data(), entry, n0,
+                            model.train_response_max(), model.train_response(), last_step,
+                            static_cast<Scalar>(p.theta), static_cast<Scalar>(p.dt_ms / p.tau0_ms), true, scratch);
+  const int rows = last_step + 1;  // steps 0 .. last_step
+
+  // Per-step sums of the crossings' columns, scaled by their factors.
+  auto* acc = reinterpret_cast<Lanes8*>(
+      (reinterpret_cast<std::uintptr_t>(scratch.acc_store.data()) + 63) & ~std::uintptr_t{63});
+  std::fill(acc, acc + kDecisionCopies * rows, Lanes8{});
+  if (w1.rows() >= kDecisionLanes) {
+    AccumulateCrossings<true>(w1, n1, entry, scratch.decay0.data(), scratch.decay1.data(), n0, acc);
+  } else {
+    AccumulateCrossings<false>(w1, n1, entry, scratch.decay0.data(), scratch.decay1.data(), n0, acc);
+  }
+
+  // The second layer stepped on them: decay, test, integrate.
+  const auto d0 = static_cast<Scalar>(model.decay0());
+  const auto d1 = static_cast<Scalar>(model.decay1());
+  const auto inv_kappa = static_cast<Scalar>(1.0 / model.kappa());
+  const auto theta = static_cast<Scalar>(p.theta);
+  const Lanes8 decay = {d0, d0, d0, d0, d1, d1, d1, d1};
+  Lanes8 u = {};
+  Scalar v_prev[kDecisionLanes] = {};
+  for (int n = 0; n <= last_step; ++n) {
+    u *= decay;
+    Scalar v[kDecisionLanes];
+    bool fired = false;
+    for (int i = 0; i < kDecisionLanes; ++i) {
+      v[i] = (u[i] - u[i + 4]) * inv_kappa;
+      fired |= i < n1 && v[i] > theta;
+    }
+    static_assert(kDecisionCopies == 4);
+    u += (acc[n] + acc[rows + n]) + (acc[2 * rows + n] + acc[3 * rows + n]);
+    if (fired) {
+      ResetLayer(out);
+      for (std::int32_t i = 0; i < n1; ++i) {
+        if (v[i] > theta)
+          detail::RecordFirstSpike(model, out, i, n, static_cast<double>(v_prev[i]), static_cast<double>(v[i]));
+        out.u0[i] = u[i];
+        out.u1[i] = u[i + 4];
+        out.v[i] = v[i];
+      }
+      out.ref_step = n;
+      std::int32_t count = 0;
+      for (int i = 0; i < n0; ++i) count += found[i] <= n ? 1 : 0;
+      *hidden_fired = count;
+      return n;
+    }
+    for (int i = 0; i < kDecisionLanes; ++i) v_prev[i] = v[i];
+  }
+  return -1;
+}
 
 bool StopHolds(const NetworkState& s, const WindowStop& stop) {
   const LayerState& out = s.layers.back();

@@ -5,7 +5,10 @@
 // and with inputs that switch on and off mid-window.
 #include <algorithm>
 #include <cmath>
+#include <iterator>
+#include <limits>
 #include <random>
+#include <string>
 #include <stdexcept>
 #include <type_traits>
 #include <vector>
@@ -14,6 +17,7 @@
 
 #include "snn/gradients.h"
 #include "snn/hidden_actor_critic.h"
+#include "snn/kernels.h"
 #include "snn/network.h"
 #include "tests/snn/test_util.h"
 
@@ -315,6 +319,187 @@ TEST(EventWindowTest, ActorOnlyWindowsDecideBitIdentically) {
   }
   EXPECT_GT(decided, 16);
   EXPECT_GT(late, 2);
+}
+
+// The decision's first-layer pass (detail::DecisionCrossings): the fused
+// AVX-512 pass (where this CPU has it) gives the bits of the search and the
+// vectorised loop, on stretches of 1 to 31 steps and on 203 neurons whose
+// summed weights cross from the first steps to never; the crossings are the
+// synchronous start's (TrainCrossings: w * rmax > theta first at found).
+TEST(EventWindowTest, DecisionCrossingsAreTheSameBitsOnEveryPath) {
+  LifParams lp;
+  const LifModel model(lp);
+  std::mt19937_64 rng(17);
+  // Weights that cross near a random step in [1, 40] (some never: negative).
+  std::uniform_int_distribution<int> target(1, 40);
+  std::uniform_real_distribution<double> jitter(0.97, 1.03);
+  const double* rmax = model.train_response_max();
+  const int m = 203;
+  std::vector<Scalar> w(static_cast<std::size_t>(m));
+  for (Scalar& x : w) x = static_cast<Scalar>(rng() % 10 == 0 ? -1.0 : lp.theta / rmax[target(rng)] * jitter(rng));
+  for (const int n_hi : {1, 2, 7, 16, 31}) {
+    std::vector<std::int32_t> found_a(208), found_b(208), entry_a(208), entry_b(208);
+    std::vector<Scalar> e0a(208), e1a(208), e0b(208), e1b(208);
+    DecisionScratch tables = MakeDecisionScratch(8, 32);
+    const auto theta = static_cast<Scalar>(lp.theta);
+    const auto xs = static_cast<Scalar>(lp.dt_ms / lp.tau0_ms);
+    detail::DecisionCrossings(w.data(), found_a.data(), e0a.data(), e1a.data(), entry_a.data(), m, rmax,
+                              model.train_response(), n_hi, theta, xs, true, tables);
+    detail::DecisionCrossings(w.data(), found_b.data(), e0b.data(), e1b.data(), entry_b.data(), m, rmax,
+                              model.train_response(), n_hi, theta, xs, false, tables);
+    int crossed = 0;
+    for (int i = 0; i < m; ++i) {
+      const auto k = static_cast<std::size_t>(i);
+      ASSERT_EQ(found_a[k], found_b[k]) << n_hi << " " << i;
+      EXPECT_EQ(entry_a[k], entry_b[k]) << n_hi << " " << i;
+      // The first step with w * rmax > theta in [1, n_hi] (products in Scalar).
+      int expect = std::numeric_limits<std::int32_t>::max();
+      for (int n = 1; n <= n_hi; ++n)
+        if (w[k] * static_cast<Scalar>(rmax[n]) > theta) {
+          expect = n;
+          break;
+        }
+      EXPECT_EQ(found_a[k], expect) << n_hi << " " << i;
+      if (found_a[k] > n_hi) {
+        EXPECT_GE(entry_a[k], 4 * (n_hi + 1)) << n_hi << " " << i;  // a dump entry
+        continue;
+      }
+      ++crossed;
+      EXPECT_EQ(entry_a[k], (i % 4) * (n_hi + 1) + found_a[k]) << n_hi << " " << i;
+      EXPECT_EQ(e0a[k], e0b[k]) << n_hi << " " << i;
+      EXPECT_EQ(e1a[k], e1b[k]) << n_hi << " " << i;
+      // The factor of the interpolated time, as the records compute it.
+      const double v_prev = static_cast<double>(w[k]) * model.train_response()[found_a[k] - 1];
+      const double v = static_cast<double>(w[k]) * model.train_response()[found_a[k]];
+      const double t = (found_a[k] - 1 + (lp.theta - v_prev) / (v - v_prev)) * lp.dt_ms;
+      EXPECT_NEAR(static_cast<double>(e0a[k]), model.SubstepDecay0(found_a[k] * lp.dt_ms - t), kDouble ? 1e-14 : 1e-6);
+    }
+    EXPECT_GT(crossed, n_hi >= 7 ? 20 : 0) << n_hi;
+    EXPECT_LT(crossed, m) << n_hi;
+  }
+}
+
+// Whether the two earliest fired actors of d are within tol of each other
+// (then rounding may pick either).
+bool NearTie(const HiddenDecision& d, int n_actions, double tol) {
+  for (int a = 0; a < n_actions; ++a)
+    for (int b = a + 1; b < n_actions; ++b) {
+      const double ta = d.first_ms[static_cast<std::size_t>(a)], tb = d.first_ms[static_cast<std::size_t>(b)];
+      if (ta >= 0.0 && tb >= 0.0 && std::abs(ta - tb) < tol) return true;
+    }
+  return false;
+}
+
+// Checks a decision against a reference's: the same action (but in a near
+// tie), decision step and actors that fired, the times within kTimeTol.
+void ExpectSameDecision(const HiddenDecision& d, const HiddenDecision& ref, int n_actions, const std::string& what) {
+  EXPECT_EQ(d.decision_step, ref.decision_step) << what;
+  if (!NearTie(ref, n_actions, 2 * kTimeTol)) {
+    EXPECT_EQ(d.action, ref.action) << what;
+  }
+  for (int a = 0; a < n_actions; ++a) {
+    const double t = d.first_ms[static_cast<std::size_t>(a)], tr = ref.first_ms[static_cast<std::size_t>(a)];
+    EXPECT_EQ(t < 0.0, tr < 0.0) << what << " actor " << a;
+    if (t >= 0.0 && tr >= 0.0) {
+      EXPECT_NEAR(t, tr, kTimeTol) << what << " actor " << a;
+    }
+    EXPECT_NEAR(d.policy[static_cast<std::size_t>(a)], ref.policy[static_cast<std::size_t>(a)], kDouble ? 1e-9 : 5e-3)
+        << what << " actor " << a;
+  }
+}
+
+// The greedy decision window (MakeDecisionWindow: the decision alone, the
+// output layer summed per step) against the actor-only window of the
+// event-driven solver and against the stepped reference, on randomized
+// windows: the same decision step, actors that fired, hidden neurons fired
+// and action, the actors' times within 1e-9 ms in the double build (2e-3 ms
+// in float). With and without the bias input, 2, 3 and 4 actors (2: the
+// output weights have fewer than 4 rows), weak outputs (decisions after
+// drive_ms: the event-driven fallback), all-silent hidden layers and windows
+// without pixels. Windows completed afterwards (CompleteWindow) hold the
+// actor-only window's state bit for bit.
+TEST(EventWindowTest, DecisionWindowsDecideAsTheActorOnlyAndSteppedWindows) {
+  LifParams lif;
+  lif.window_ms = 60;
+  lif.tau_v_ms = 20;
+  struct Setup {
+    int n_hidden, n_actions, bias_input;
+    double out_mean, in_mean, bias_mean;
+  };
+  const Setup setups[] = {
+      {40, 3, 1, 0.25, 0.0, 4.0},   // decisions well before drive_ms
+      {40, 3, 1, 0.08, 0.0, 4.0},   // weak outputs: some decisions after it, some never
+      {64, 2, 0, 0.3, 0.15, 0.0},   // no bias, 2 actors (3 output rows)
+      {48, 4, 1, 0.2, 0.0, 3.0},    // 4 actors
+      {32, 3, 1, 0.3, -1.0, -4.0},  // every hidden neuron silent
+      {128, 3, 1, 0.1, 0.0, 4.0},   // 64-row blocks: the first layer's sums in registers
+  };
+  int fast = 0, fallback = 0, silent_hidden = 0, compared = 0;
+  for (std::size_t c = 0; c < std::size(setups); ++c) {
+    const Setup& u = setups[c];
+    HiddenActorCriticParams p;
+    p.n_hidden = u.n_hidden;
+    p.n_actions = u.n_actions;
+    p.bias_input = u.bias_input;
+    p.init_out_mean = u.out_mean;
+    p.init_in_mean = u.in_mean;
+    p.init_bias_mean = u.bias_mean;
+    HiddenActorCriticParams ps = p;
+    ps.event_driven = 0;
+    const int n_pixels = 300;
+    HiddenActorCritic ac(lif, p, n_pixels), st(lif, ps, n_pixels);
+    std::mt19937_64 rng(40 + c);
+    ac.InitWeights(rng);
+    st.SetWeights(ac.network().layers);
+    HiddenWindow dec = ac.MakeDecisionWindow(), act = ac.MakeWindow(true), ref = st.MakeWindow();
+    ASSERT_TRUE(dec.decision_only);
+    HiddenDecision dd = ac.MakeDecision(), da = ac.MakeDecision(), ds = st.MakeDecision();
+    for (int window = 0; window < 16; ++window) {
+      const std::string what = "setup " + std::to_string(c) + " window " + std::to_string(window);
+      std::vector<std::int32_t> pixels;
+      std::uniform_int_distribution<int> pix(0, n_pixels - 1);
+      const int count = window == 0 ? 0 : 4 + 5 * window;
+      for (int k = 0; k < count; ++k) pixels.push_back(pix(rng));
+      ac.Begin(dec, pixels);
+      ac.Begin(act, pixels);
+      st.Begin(ref, pixels);
+      const int sd = ac.Decide(dec), sa = ac.Decide(act);
+      while (!st.ended(ref) && st.FirstActor(ref) < 0) st.Step(ref);
+      EXPECT_EQ(sd, sa) << what;
+      EXPECT_EQ(sd, ref.net.step) << what;
+      (dec.partial ? fast : fallback) += 1;
+      if (dec.partial && window > 0) {
+        // The first layer's summed weights: the synchronous start's bits.
+        const Vector& sum = act.net.layers[0].add;
+        for (int i = 0; i < p.n_hidden; ++i) EXPECT_EQ(dec.decision.add[i], sum[i]) << what << " neuron " << i;
+      }
+      ac.Readout(dec, dd);
+      ac.Readout(act, da);
+      st.Readout(ref, ds);
+      ExpectSameDecision(dd, da, p.n_actions, what + " vs actor-only");
+      ExpectSameDecision(dd, ds, p.n_actions, what + " vs stepped");
+      EXPECT_EQ(dd.hidden_fired, da.hidden_fired) << what;
+      EXPECT_EQ(dd.value, 0.0) << what;
+      silent_hidden += da.hidden_fired == 0;
+      ++compared;
+      if (window % 3 == 0) {
+        ac.CompleteWindow(dec);
+        EXPECT_FALSE(dec.partial);
+        for (std::size_t l = 0; l < 2; ++l) {
+          EXPECT_EQ(dec.net.layers[l].first_step, act.net.layers[l].first_step) << what << " layer " << l;
+          EXPECT_EQ(dec.net.layers[l].spikes.size(), act.net.layers[l].spikes.size()) << what << " layer " << l;
+        }
+        EXPECT_EQ(dec.net.input.spikes.size(), act.net.input.spikes.size()) << what;
+        ac.Readout(dec, dd);
+        EXPECT_EQ(dd.first_ms, da.first_ms) << what;
+        EXPECT_EQ(dd.action, da.action) << what;
+      }
+    }
+  }
+  EXPECT_GT(fast, 30);
+  EXPECT_GT(fallback, 8);
+  EXPECT_GT(silent_hidden, 8);
+  EXPECT_EQ(compared, 96);
 }
 
 }  // namespace
