@@ -46,6 +46,7 @@ void Validate(const HiddenActorCriticParams& p) {
   NonNegative("recruit_output", p.recruit_output);
   NonNegative("max_grad_norm", p.max_grad_norm);
   NonNegative("imitation_silent_push", p.imitation_silent_push);
+  NonNegative("imitation_latency_weight", p.imitation_latency_weight);
   if (p.event_driven != 0 && p.event_driven != 1) Reject("event_driven", p.event_driven, "must be 0 or 1");
 }
 
@@ -383,6 +384,12 @@ void AccumulateImitationInto(const HiddenActorCritic& ac, HiddenWindow& w, const
       const double gb = weight * ((b == label ? 1.0 : 0.0) - pi[b] / total);
       w.dloss_dt[b] = gb * (-1.0 / temperature_ms);
     }
+  }
+  // The latency push: every fired actor earlier while the decision is late.
+  if (p.imitation_latency_weight > 0.0 && d.action >= 0 &&
+      d.first_ms[static_cast<std::size_t>(d.action)] > p.latency_target_ms) {
+    for (int b = 0; b < na; ++b)
+      if (d.first_ms[static_cast<std::size_t>(b)] >= 0.0) w.dloss_dt[b] -= p.imitation_latency_weight * weight;
   }
   backward(w.dloss_dt);
   g1.topRightCorner(na, h).setZero();

@@ -62,6 +62,12 @@ struct HiddenActorCriticParams {
   // no spike time to move; its weights from the fired actor hidden neurons
   // are pushed up by this times the step's weight.
   double imitation_silent_push = 0.01;
+  // Imitation: while the decision (the first actor spike) is later than
+  // latency_target_ms, every fired actor is pushed earlier by this times the
+  // step's weight per ms (the softmax is invariant to a common shift, so
+  // without it nothing in the imitation loss pulls the decision early).
+  // 0: off (the step without it, bit for bit).
+  double imitation_latency_weight = 0.0;
 };
 
 template <class Params, class Visitor>
@@ -97,6 +103,9 @@ void VisitFields(Params& p, Visitor&& v) {
     "1: windows solved from event to event (closed form in between, same results); 0: stepped every dt");
   v("imitation_silent_push", p.imitation_silent_push,
     "imitation: a silent label's weights from the fired actor hidden neurons are pushed up by this times the step");
+  v("imitation_latency_weight", p.imitation_latency_weight,
+    "imitation: while the decision is later than latency_target_ms, every fired actor is pushed earlier by this "
+    "times the step's weight (per ms; 0 = off)");
 }
 
 // Throws std::invalid_argument "<field>: ..." for unusable parameters.
@@ -202,6 +211,9 @@ class HiddenActorCritic {
   // through the exact first-spike-time gradient. A silent label has no
   // spike time: its weights from the fired actor hidden neurons are pushed
   // up by imitation_silent_push * weight (the fired actors are left alone).
+  // With imitation_latency_weight > 0 and the decision later than
+  // latency_target_ms, the objective also has
+  //   - imitation_latency_weight * weight * sum of the fired actors' times.
   // The recruit pushes are AccumulateUpdate's (the silent critic's only when
   // critic_delta > 0). Allocates nothing once g0's storage holds the columns.
   void AccumulateImitation(HiddenWindow& w, const HiddenDecision& d, int label, double weight, double temperature_ms,

@@ -273,14 +273,17 @@ TEST(BallTrainerTest, ImitationOfTheCameraTeacherOnAnyThreadCount) {
   EXPECT_EQ(one.config()["training"]["imitation_teacher"], "camera");
 }
 
-// An old config (written before snn.imitation_silent_push existed) and the
+// An old config (written before snn.imitation_silent_push and
+// snn.imitation_latency_weight existed) and the
 // same config with it at its default train the same weights, bit for bit
 // (the push itself is checked in tests/snn/hidden_actor_critic_test.cc).
 TEST(BallTrainerTest, ImitationSilentPushAtItsDefaultIsTheOldStep) {
   nlohmann::json old_config = ToJson(ImitationRun("snn", 2, "oracle"));
   old_config["snn"].erase("imitation_silent_push");
+  old_config["snn"].erase("imitation_latency_weight");
   nlohmann::json explicit_default = old_config;
   explicit_default["snn"]["imitation_silent_push"] = 0.01;
+  explicit_default["snn"]["imitation_latency_weight"] = 0.0;
   BallTrainer a(7, BallConfigFromJson(old_config), 4), b(7, BallConfigFromJson(explicit_default), 4);
   NullSink sink;
   Train(a, sink);
@@ -431,6 +434,7 @@ TEST(BallTrainerTest, BadConfigIsRejectedNamingTheField) {
   EXPECT_EQ(message({{"training", {{"imitation_hover_weight", -1.0}}}}).rfind("training.imitation_hover_weight: ", 0), 0u);
   EXPECT_EQ(message({{"training", {{"imitation_margin_m", -0.1}}}}).rfind("training.imitation_margin_m: ", 0), 0u);
   EXPECT_EQ(message({{"snn", {{"imitation_silent_push", -0.5}}}}).rfind("snn.imitation_silent_push: ", 0), 0u);
+  EXPECT_EQ(message({{"snn", {{"imitation_latency_weight", -0.5}}}}).rfind("snn.imitation_latency_weight: ", 0), 0u);
   EXPECT_EQ(message({{"training", {{"imitation_teacher", "teacher"}}}}).rfind("training.imitation_teacher: ", 0), 0u);
   EXPECT_EQ(message({{"training", {{"imitation_teacher", 1}}}}).rfind("training.imitation_teacher: ", 0), 0u);
   EXPECT_EQ(message({{"training", {{"imitation_teacher", "camera"}}}}), "accepted");

@@ -226,6 +226,66 @@ TEST(HiddenActorCriticTest, ImitationStepIsTheGradientOfTheLabelsLogSoftmax) {
   EXPECT_GT(pushed, 0);
 }
 
+// The imitation step's latency push (imitation_latency_weight, while the
+// decision is later than latency_target_ms) is the gradient of
+//   - imitation_latency_weight * weight * sum of the fired actors' times
+// added to the objective above; sparse = dense bits; off (0) and a decision
+// earlier than the target leave the step's bits as they were.
+TEST(HiddenActorCriticTest, ImitationLatencyPushIsItsGradient) {
+  Fixture f;
+  f.p.imitation_latency_weight = 0.7;
+  f.p.latency_target_ms = 0;  // every decision is late
+  std::mt19937_64 rng(7);
+  HiddenActorCritic ac(f.lif, f.p, 12);
+  ac.SetWeights(f.Weights0(rng));
+  HiddenWindow w = ac.MakeWindow();
+  const HiddenDecision d = RunToEnd(ac, w, f.pixels);
+  ASSERT_EQ(w.net.layers[1].n_fired, f.p.n_actions + 1) << "every output must fire for the check";
+  const int label = d.action == 0 ? 1 : 0;
+  const double weight = 0.4, temperature = 3.0, critic_delta = 0.5;
+  const auto& layers = ac.network().layers;
+  auto zeros = [&] {
+    return std::vector<Weights>{Weights::Zero(layers[0].rows(), layers[0].cols()),
+                                Weights::Zero(layers[1].rows(), layers[1].cols())};
+  };
+  std::vector<Weights> grads = zeros();
+  ac.AccumulateImitation(w, d, label, weight, temperature, critic_delta, grads);
+  SparseColumns g0(static_cast<int>(layers[0].rows()), static_cast<int>(layers[0].cols()), 2);
+  Weights g1 = Weights::Zero(layers[1].rows(), layers[1].cols());
+  ac.AccumulateImitation(w, d, label, weight, temperature, critic_delta, g0, g1);
+  const Weights g0_dense = g0.ToDense();
+  EXPECT_EQ(std::memcmp(g0_dense.data(), grads[0].data(), sizeof(Scalar) * static_cast<std::size_t>(grads[0].size())), 0);
+  EXPECT_EQ(std::memcmp(g1.data(), grads[1].data(), sizeof(Scalar) * static_cast<std::size_t>(g1.size())), 0);
+  auto objective = [&](const HiddenDecision& x) {
+    double t_min = 1e300, total = 0, t_sum = 0;
+    for (int b = 0; b < f.p.n_actions; ++b) t_min = std::min(t_min, x.first_ms[static_cast<std::size_t>(b)]);
+    for (int b = 0; b < f.p.n_actions; ++b) {
+      total += std::exp(-(x.first_ms[static_cast<std::size_t>(b)] - t_min) / temperature);
+      t_sum += x.first_ms[static_cast<std::size_t>(b)];
+    }
+    const double log_pi = -(x.first_ms[static_cast<std::size_t>(label)] - t_min) / temperature - std::log(total);
+    return f.p.alpha * critic_delta * x.value + weight * log_pi - f.p.imitation_latency_weight * weight * t_sum;
+  };
+  ExpectCentralDifferences(f, ac, w, grads, objective, /*zeros_stay_zero=*/true);
+
+  // Off, or a decision at or before the target: the step without the push, bit for bit.
+  HiddenActorCriticParams off = f.p, early = f.p;
+  off.imitation_latency_weight = 0;
+  early.latency_target_ms = d.first_ms[static_cast<std::size_t>(d.action)] + 1.0;
+  std::vector<Weights> g_off = zeros(), g_early = zeros();
+  HiddenActorCritic a_off(f.lif, off, 12), a_early(f.lif, early, 12);
+  a_off.SetWeights(layers);
+  a_early.SetWeights(layers);
+  HiddenWindow w_off = a_off.MakeWindow(), w_early = a_early.MakeWindow();
+  const HiddenDecision d_off = RunToEnd(a_off, w_off, f.pixels), d_early = RunToEnd(a_early, w_early, f.pixels);
+  a_off.AccumulateImitation(w_off, d_off, label, weight, temperature, critic_delta, g_off);
+  a_early.AccumulateImitation(w_early, d_early, label, weight, temperature, critic_delta, g_early);
+  for (std::size_t l = 0; l < 2; ++l) {
+    EXPECT_EQ(std::memcmp(g_off[l].data(), g_early[l].data(), sizeof(Scalar) * static_cast<std::size_t>(g_off[l].size())), 0);
+    EXPECT_GT((g_off[l] - grads[l]).cwiseAbs().sum(), Scalar{0}) << "the push changes layer " << l;
+  }
+}
+
 // The sparse first-layer gradient (only the written columns stored) holds
 // the dense gradient's bits, summed over windows with different pixels, and
 // the sparse update gives the dense update's weights bit for bit.
@@ -331,6 +391,14 @@ TEST(HiddenActorCriticTest, RejectsBadParametersNamingTheField) {
     FAIL();
   } catch (const std::invalid_argument& e) {
     EXPECT_EQ(std::string(e.what()).rfind("imitation_silent_push: ", 0), 0u) << e.what();
+  }
+  p = {};
+  p.imitation_latency_weight = -0.1;
+  try {
+    Validate(p);
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("imitation_latency_weight: ", 0), 0u) << e.what();
   }
 }
 
