@@ -359,6 +359,44 @@ TEST(BallTrainerTest, DefaultRecipeWaitsForTheThrowWithItsEyes) {
   EXPECT_GT(agent.mean_return_harmless, best_constant + kShortRunMargin) << "it stays for some harmless throws";
 }
 
+// The tracker-imitation recipe (docs/configs/ball_tracker_imitation.json,
+// docs/results.md "Eighth pass (ball10)") shortened to kTrackerRunThrows
+// throws without validation: a fixed seed, the greedy spiking agent on the
+// 40 fixed default throws of the blind-ceiling test, against the best blind
+// plan in hindsight on the same throws. Beating blind-best needs the
+// camera: which throws to dodge, when, which way (and flying back).
+constexpr int kTrackerRunThrows = 160;
+constexpr double kTrackerRunMargin = 0.3;
+
+TEST(BallTrainerTest, TrackerImitationBeatsBlindBestInAShortRun) {
+  nlohmann::json recipe = nlohmann::json::parse(R"({
+    "input": {"pixels": 0, "track_state": 1, "track_miss_bins": 16, "track_miss_range_m": 2.0,
+              "track_miss_z_bins": 6, "track_miss_z_range_m": 1.0, "track_tta_bins": 16, "track_tta_max_ms": 800,
+              "track_frames_bins": 4, "track_frames_max": 40, "track_vy_bins": 9, "track_spread": 1},
+    "snn": {"n_actions": 4, "init_bias_mean": 0.5, "init_bias_std": 0.5, "init_in_std": 2.0},
+    "camera_policy": {"lead_ms": 150, "margin_m": 0.25},
+    "training": {"imitation_episodes": 200, "imitation_rate": 0.0002, "imitation_hover_weight": 0.5,
+                 "imitation_home": 1, "imitation_teacher": "camera"}})");
+  recipe["training"]["imitation_episodes"] = kTrackerRunThrows;
+  recipe["training"]["validate_every"] = 0;
+  recipe["training"]["reference_levels"] = 0;
+  recipe["training"]["threads"] = 2;
+  const BallConfig c = BallConfigFromJson(recipe);
+  BallTrainer t(1, c, kTrackerRunThrows);
+  NullSink sink;
+  Train(t, sink);
+  const std::vector<std::uint64_t> seeds = BallThrowSeeds(7, kBallEvalStream, 40);
+  const BallEvaluation agent = t.EvaluateAgent(7, 40);
+  const BallPolicyResult blind = RunBallPolicy("blind-best", c.scenario, seeds, 2);
+  std::printf("%d throws: agent return %.3f (success %.3f, threatening hit %.3f, harmless stayed %.3f, ends %.2f m "
+              "away, decision %.1f ms), blind-best %.3f (%s)\n",
+              kTrackerRunThrows, agent.mean_return, agent.success_rate, agent.hit_rate_threatening,
+              agent.stay_rate_harmless, agent.mean_final_distance_m, agent.mean_decision_ms, blind.mean_return,
+              blind.plan.c_str());
+  EXPECT_GT(agent.mean_return, blind.mean_return + kTrackerRunMargin) << "it sees which throws to dodge, when and where";
+  EXPECT_GT(agent.stay_rate_harmless, 0.2) << "it stays for some harmless throws";
+}
+
 TEST(BallTrainerTest, ConventionalBaselineLearnsToo) {
   BallConfig c = EasyRun("ann", 2);
   c.training.episodes_per_batch = 16;
