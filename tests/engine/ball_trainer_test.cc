@@ -361,7 +361,7 @@ TEST(BallTrainerTest, DefaultRecipeWaitsForTheThrowWithItsEyes) {
 
 // The tracker-imitation recipe (docs/configs/ball_tracker_imitation.json,
 // docs/results.md "Eighth pass (ball10)") shortened to kTrackerRunThrows
-// throws without validation: a fixed seed, the greedy spiking agent on the
+// throws in batches of 8 without validation: a fixed seed, the greedy spiking agent on the
 // 40 fixed default throws of the blind-ceiling test, against the best blind
 // plan in hindsight on the same throws. Beating blind-best needs the
 // camera: which throws to dodge, when, which way (and flying back).
@@ -378,6 +378,7 @@ TEST(BallTrainerTest, TrackerImitationBeatsBlindBestInAShortRun) {
     "training": {"imitation_episodes": 200, "imitation_rate": 0.0002, "imitation_hover_weight": 0.5,
                  "imitation_home": 1, "imitation_teacher": "camera"}})");
   recipe["training"]["imitation_episodes"] = kTrackerRunThrows;
+  recipe["training"]["episodes_per_batch"] = 8;  // twice the updates of the recipe's 16 (a short run needs them)
   recipe["training"]["validate_every"] = 0;
   recipe["training"]["reference_levels"] = 0;
   recipe["training"]["threads"] = 2;
