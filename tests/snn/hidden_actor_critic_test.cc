@@ -49,6 +49,31 @@ HiddenDecision RunToEnd(const HiddenActorCritic& ac, HiddenWindow& w, std::span<
   return ac.Readout(w);
 }
 
+// The imitation step's gradient into dense blocks, checked against the
+// sparse form's bits (the same step into SparseColumns + a dense layer 1).
+std::vector<Weights> ImitationStep(const HiddenActorCritic& ac, HiddenWindow& w, const HiddenDecision& d,
+                                   int label, double weight, double temperature, double critic_delta) {
+  const auto& layers = ac.network().layers;
+  std::vector<Weights> grads = {Weights::Zero(layers[0].rows(), layers[0].cols()),
+                                Weights::Zero(layers[1].rows(), layers[1].cols())};
+  ac.AccumulateImitation(w, d, label, weight, temperature, critic_delta, grads);
+  SparseColumns g0(static_cast<int>(layers[0].rows()), static_cast<int>(layers[0].cols()), 2);
+  Weights g1 = Weights::Zero(layers[1].rows(), layers[1].cols());
+  ac.AccumulateImitation(w, d, label, weight, temperature, critic_delta, g0, g1);
+  const Weights g0_dense = g0.ToDense();
+  EXPECT_EQ(std::memcmp(g0_dense.data(), grads[0].data(), sizeof(Scalar) * static_cast<std::size_t>(grads[0].size())), 0);
+  EXPECT_EQ(std::memcmp(g1.data(), grads[1].data(), sizeof(Scalar) * static_cast<std::size_t>(g1.size())), 0);
+  return grads;
+}
+
+// log softmax(-t / temperature)[label] over the actors' first-spike times.
+double LogSoftmaxOfLabel(const HiddenDecision& x, int n_actions, int label, double temperature) {
+  double t_min = 1e300, total = 0;
+  for (int b = 0; b < n_actions; ++b) t_min = std::min(t_min, x.first_ms[static_cast<std::size_t>(b)]);
+  for (int b = 0; b < n_actions; ++b) total += std::exp(-(x.first_ms[static_cast<std::size_t>(b)] - t_min) / temperature);
+  return -(x.first_ms[static_cast<std::size_t>(label)] - t_min) / temperature - std::log(total);
+}
+
 // Checks `grads` (what the update accumulated for `objective` at ac's
 // weights) against central finite differences, entry by entry; an entry
 // whose perturbation moves a first-spike step is skipped (the objective is
@@ -181,22 +206,9 @@ TEST(HiddenActorCriticTest, ImitationStepIsTheGradientOfTheLabelsLogSoftmax) {
   const double weight = 0.4, temperature = 3.0, critic_delta = 0.5;
   ASSERT_NE(d.action, label) << "the label is not already first: both directions of the step are exercised";
   const auto& layers = ac.network().layers;
-  std::vector<Weights> grads = {Weights::Zero(layers[0].rows(), layers[0].cols()),
-                                Weights::Zero(layers[1].rows(), layers[1].cols())};
-  ac.AccumulateImitation(w, d, label, weight, temperature, critic_delta, grads);
-  SparseColumns g0(static_cast<int>(layers[0].rows()), static_cast<int>(layers[0].cols()), 2);
-  Weights g1 = Weights::Zero(layers[1].rows(), layers[1].cols());
-  ac.AccumulateImitation(w, d, label, weight, temperature, critic_delta, g0, g1);
-  const Weights g0_dense = g0.ToDense();
-  EXPECT_EQ(std::memcmp(g0_dense.data(), grads[0].data(), sizeof(Scalar) * static_cast<std::size_t>(grads[0].size())), 0);
-  EXPECT_EQ(std::memcmp(g1.data(), grads[1].data(), sizeof(Scalar) * static_cast<std::size_t>(g1.size())), 0);
-
+  const std::vector<Weights> grads = ImitationStep(ac, w, d, label, weight, temperature, critic_delta);
   auto objective = [&](const HiddenDecision& x) {
-    double t_min = 1e300, total = 0;
-    for (int b = 0; b < f.p.n_actions; ++b) t_min = std::min(t_min, x.first_ms[static_cast<std::size_t>(b)]);
-    for (int b = 0; b < f.p.n_actions; ++b) total += std::exp(-(x.first_ms[static_cast<std::size_t>(b)] - t_min) / temperature);
-    const double log_pi = -(x.first_ms[static_cast<std::size_t>(label)] - t_min) / temperature - std::log(total);
-    return f.p.alpha * critic_delta * x.value + weight * log_pi;
+    return f.p.alpha * critic_delta * x.value + weight * LogSoftmaxOfLabel(x, f.p.n_actions, label, temperature);
   };
   ExpectCentralDifferences(f, ac, w, grads, objective, /*zeros_stay_zero=*/true);
 
@@ -248,23 +260,12 @@ TEST(HiddenActorCriticTest, ImitationLatencyPushIsItsGradient) {
     return std::vector<Weights>{Weights::Zero(layers[0].rows(), layers[0].cols()),
                                 Weights::Zero(layers[1].rows(), layers[1].cols())};
   };
-  std::vector<Weights> grads = zeros();
-  ac.AccumulateImitation(w, d, label, weight, temperature, critic_delta, grads);
-  SparseColumns g0(static_cast<int>(layers[0].rows()), static_cast<int>(layers[0].cols()), 2);
-  Weights g1 = Weights::Zero(layers[1].rows(), layers[1].cols());
-  ac.AccumulateImitation(w, d, label, weight, temperature, critic_delta, g0, g1);
-  const Weights g0_dense = g0.ToDense();
-  EXPECT_EQ(std::memcmp(g0_dense.data(), grads[0].data(), sizeof(Scalar) * static_cast<std::size_t>(grads[0].size())), 0);
-  EXPECT_EQ(std::memcmp(g1.data(), grads[1].data(), sizeof(Scalar) * static_cast<std::size_t>(g1.size())), 0);
+  const std::vector<Weights> grads = ImitationStep(ac, w, d, label, weight, temperature, critic_delta);
   auto objective = [&](const HiddenDecision& x) {
-    double t_min = 1e300, total = 0, t_sum = 0;
-    for (int b = 0; b < f.p.n_actions; ++b) t_min = std::min(t_min, x.first_ms[static_cast<std::size_t>(b)]);
-    for (int b = 0; b < f.p.n_actions; ++b) {
-      total += std::exp(-(x.first_ms[static_cast<std::size_t>(b)] - t_min) / temperature);
-      t_sum += x.first_ms[static_cast<std::size_t>(b)];
-    }
-    const double log_pi = -(x.first_ms[static_cast<std::size_t>(label)] - t_min) / temperature - std::log(total);
-    return f.p.alpha * critic_delta * x.value + weight * log_pi - f.p.imitation_latency_weight * weight * t_sum;
+    double t_sum = 0;
+    for (int b = 0; b < f.p.n_actions; ++b) t_sum += x.first_ms[static_cast<std::size_t>(b)];
+    return f.p.alpha * critic_delta * x.value + weight * LogSoftmaxOfLabel(x, f.p.n_actions, label, temperature) -
+           f.p.imitation_latency_weight * weight * t_sum;
   };
   ExpectCentralDifferences(f, ac, w, grads, objective, /*zeros_stay_zero=*/true);
 
