@@ -422,6 +422,20 @@ void FirstTrainCrossings(const Scalar* __restrict w, std::int32_t* __restrict fo
 
 #if !defined(SPIKEFLY_NO_TARGET_CLONES) && !defined(SPIKEFLY_SNN_DOUBLE) && defined(__x86_64__)
 #define SPIKEFLY_TRAIN_SEARCH_AVX512 1
+// Per lane the count of steps n in [1, 31] with w * x[n] <= theta, by a
+// branch-free binary search over the 32-step table held in (t_lo, t_hi)
+// (vpermt2ps; x non-decreasing, so the predicate is monotone in n).
+[[gnu::target("avx512f")]] inline __m512i StepsBelowThreshold512(__m512 wv, __m512 t_lo, __m512 t_hi, __m512 th) {
+  __m512i p = _mm512_setzero_si512();
+  for (int step = 16; step >= 1; step /= 2) {
+    const __m512i idx = _mm512_add_epi32(p, _mm512_set1_epi32(step));
+    const __m512 xv = _mm512_permutex2var_ps(t_lo, idx, t_hi);
+    const __mmask16 le = _mm512_cmp_ps_mask(_mm512_mul_ps(wv, xv), th, _CMP_LE_OQ);
+    p = _mm512_mask_mov_epi32(p, le, idx);
+  }
+  return p;
+}
+
 // FirstTrainCrossings for n_hi <= 31 with AVX-512: per lane a branch-free
 // binary search for the count of steps n in [1, 31] with w * x[n] <= theta
 // (x: rmax in float, padded past n_hi with x[n_hi]; non-decreasing, so the
@@ -441,13 +455,7 @@ void FirstTrainCrossings512(const float* __restrict w, std::int32_t* __restrict 
     const int left = m - j;
     const __mmask16 lanes = left >= 16 ? __mmask16(0xffff) : static_cast<__mmask16>((1u << left) - 1u);
     const __m512 wv = _mm512_maskz_loadu_ps(lanes, w + j);
-    __m512i p = _mm512_setzero_si512();
-    for (int step = 16; step >= 1; step /= 2) {
-      const __m512i idx = _mm512_add_epi32(p, _mm512_set1_epi32(step));
-      const __m512 xv = _mm512_permutex2var_ps(t_lo, idx, t_hi);
-      const __mmask16 le = _mm512_cmp_ps_mask(_mm512_mul_ps(wv, xv), th, _CMP_LE_OQ);
-      p = _mm512_mask_mov_epi32(p, le, idx);
-    }
+    const __m512i p = StepsBelowThreshold512(wv, t_lo, t_hi, th);
     // found = p + 1, kNever past n_hi.
     const __m512i f = _mm512_add_epi32(p, one);
     const __m512i out = _mm512_mask_mov_epi32(f, _mm512_cmpgt_epi32_mask(f, limit), never);
@@ -1007,13 +1015,7 @@ void CrossingsAndFactors512(const float* __restrict w, std::int32_t* __restrict 
     const int left = m - j;
     const __mmask16 lanes = left >= 16 ? __mmask16(0xffff) : static_cast<__mmask16>((1u << left) - 1u);
     const __m512 wv = _mm512_maskz_loadu_ps(lanes, w + j);
-    __m512i p = _mm512_setzero_si512();
-    for (int step = 16; step >= 1; step /= 2) {
-      const __m512i idx = _mm512_add_epi32(p, _mm512_set1_epi32(step));
-      const __m512 xv = _mm512_permutex2var_ps(t_lo, idx, t_hi);
-      const __mmask16 le = _mm512_cmp_ps_mask(_mm512_mul_ps(wv, xv), th, _CMP_LE_OQ);
-      p = _mm512_mask_mov_epi32(p, le, idx);
-    }
+    const __m512i p = StepsBelowThreshold512(wv, t_lo, t_hi, th);
     const __m512i f = _mm512_add_epi32(p, one);  // <= 32
     const __mmask16 crossed = _mm512_cmple_epi32_mask(f, limit);
     _mm512_mask_storeu_epi32(found + j, lanes, _mm512_mask_mov_epi32(never, crossed, f));
