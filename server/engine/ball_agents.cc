@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <span>
 #include <sstream>
 #include <stdexcept>
 #include <utility>
@@ -421,11 +422,16 @@ void Validate(const BallInputParams& p) {
       {"stats_extent_bins", p.stats_extent_bins}, {"stats_count_bins", p.stats_count_bins},
       {"stats_shift_x_bins", p.stats_shift_x_bins}, {"stats_shift_y_bins", p.stats_shift_y_bins},
       {"stats_growth_bins", p.stats_growth_bins}};
-  bool stats = false;
-  for (const auto& [name, n] : bins) {
-    if (n < 0 || n > 1000) Reject(name, n, "must be in [0, 1000]");
-    stats = stats || n > 0;
-  }
+  // Each bin count in [0, 1000]; whether any group is on.
+  const auto any_bins = [](std::span<const std::pair<const char*, int>> group) {
+    bool on = false;
+    for (const auto& [name, n] : group) {
+      if (n < 0 || n > 1000) Reject(name, n, "must be in [0, 1000]");
+      on = on || n > 0;
+    }
+    return on;
+  };
+  const bool stats = any_bins(bins);
   if (!std::isfinite(p.stats_extent_max_px) || p.stats_extent_max_px <= 1.0)
     Reject("stats_extent_max_px", p.stats_extent_max_px, "must be a finite number > 1");
   if (!std::isfinite(p.stats_count_max) || p.stats_count_max <= 1.0)
@@ -443,11 +449,7 @@ void Validate(const BallInputParams& p) {
                                                     {"track_tta_bins", p.track_tta_bins},
                                                     {"track_frames_bins", p.track_frames_bins},
                                                     {"track_vy_bins", p.track_vy_bins}};
-  bool track = p.track_state == 1;
-  for (const auto& [name, n] : track_bins) {
-    if (n < 0 || n > 1000) Reject(name, n, "must be in [0, 1000]");
-    track = track || n > 0;
-  }
+  const bool track = any_bins(track_bins) || p.track_state == 1;
   snn::check::Positive("track_miss_range_m", p.track_miss_range_m);
   snn::check::Positive("track_miss_z_range_m", p.track_miss_z_range_m);
   snn::check::Positive("track_tta_max_ms", p.track_tta_max_ms);
